@@ -405,6 +405,53 @@ impl FieldSpec {
         Some(sum.into_iter().map(|s| s / total).collect())
     }
 
+    /// Separate regions of an activation: the face-connected groups of units whose activation
+    /// is at least `frac` of the maximum (e.g. 0.5: above half the maximum). Each region lists
+    /// its units ascending; regions are ordered by their first unit. Empty for a zero
+    /// activation. A solution manifold through a coarse grid falls apart into several such
+    /// regions; elbow-up and elbow-down are two of them.
+    pub fn regions(&self, act: &[f32], frac: f32) -> Vec<Vec<usize>> {
+        let max = act.iter().copied().fold(0.0, f32::max);
+        if max <= 0.0 || act.len() != self.units() {
+            return Vec::new();
+        }
+        let on: Vec<bool> = act.iter().map(|&a| a >= frac * max).collect();
+        let mut seen = vec![false; act.len()];
+        let mut out = Vec::new();
+        let mut stack = Vec::new();
+        for start in 0..act.len() {
+            if !on[start] || seen[start] {
+                continue;
+            }
+            seen[start] = true;
+            stack.push(start);
+            let mut region = Vec::new();
+            while let Some(j) = stack.pop() {
+                region.push(j);
+                let mut rest = j;
+                for (&st, d) in self.strides.iter().zip(&self.dims) {
+                    let c = rest / st;
+                    rest %= st;
+                    let mut visit = |n: usize| {
+                        if on[n] && !seen[n] {
+                            seen[n] = true;
+                            stack.push(n);
+                        }
+                    };
+                    if c > 0 {
+                        visit(j - st);
+                    }
+                    if c + 1 < d.units {
+                        visit(j + st);
+                    }
+                }
+            }
+            region.sort_unstable();
+            out.push(region);
+        }
+        out
+    }
+
     /// Decodes a single encoded value: the exact inverse of [`FieldSpec::encode`].
     ///
     /// Takes the most active unit and, per dimension, one active neighbour; since the width is
@@ -533,6 +580,25 @@ mod tests {
                 ..
             })
         ));
+    }
+
+    #[test]
+    fn regions_are_face_connected_groups_above_the_fraction() {
+        let f = FieldSpec::new(
+            "q",
+            vec![Dim::new("a", 0.0, 1.0, 4), Dim::new("b", 0.0, 1.0, 4)],
+            0.6,
+            1e-3,
+        )
+        .unwrap();
+        // Two blobs touching only diagonally stay separate; a weak unit does not count.
+        let mut act = vec![0f32; 16];
+        for (c, a) in [([0, 0], 1.0), ([0, 1], 0.8), ([1, 2], 0.9), ([3, 3], 0.2)] {
+            act[f.flat_index(&c).unwrap()] = a;
+        }
+        assert_eq!(f.regions(&act, 0.5), vec![vec![0, 1], vec![6]]);
+        assert_eq!(f.regions(&act, 0.1).len(), 3);
+        assert!(f.regions(&[0.0; 16], 0.5).is_empty());
     }
 
     #[test]

@@ -5,43 +5,8 @@ use skillfield_population::{Activation, Dim, FieldSpec, SparseActivation};
 use skillfield_sigmapi::{Given, Layout, NetworkOptions, SigmaPi};
 use std::f64::consts::PI;
 
-/// Face-connected regions of units whose activation is at least `frac` of the maximum.
 fn regions(spec: &FieldSpec, act: &[f32], frac: f32) -> Vec<Vec<usize>> {
-    let max = act.iter().copied().fold(0.0, f32::max);
-    let on: Vec<bool> = act.iter().map(|&a| max > 0.0 && a >= frac * max).collect();
-    let mut seen = vec![false; act.len()];
-    let mut out = Vec::new();
-    for start in 0..act.len() {
-        if !on[start] || seen[start] {
-            continue;
-        }
-        let mut stack = vec![start];
-        seen[start] = true;
-        let mut region = Vec::new();
-        while let Some(j) = stack.pop() {
-            region.push(j);
-            let c = spec.unit_coords(j);
-            for d in 0..c.len() {
-                for step in [-1i64, 1] {
-                    let mut n = c.clone();
-                    let v = n[d] as i64 + step;
-                    if v < 0 {
-                        continue;
-                    }
-                    n[d] = v as usize;
-                    if let Some(k) = spec.flat_index(&n)
-                        && on[k]
-                        && !seen[k]
-                    {
-                        seen[k] = true;
-                        stack.push(k);
-                    }
-                }
-            }
-        }
-        out.push(region);
-    }
-    out
+    spec.regions(act, frac)
 }
 
 #[test]
