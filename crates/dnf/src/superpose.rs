@@ -1,0 +1,195 @@
+//! Superposition of skill responses into the field input (Eq. 19).
+
+use crate::DnfError;
+
+/// The plateau nonlinearity `sigma` of Eq. 19: turns a graded network response into a plateau
+/// of uniform activation, `sigma(u) = clamp((u - threshold) / width, 0, 1)`.
+///
+/// Responses at or below `threshold` give 0, responses at or above `threshold + width` give 1,
+/// linear in between (a steep, saturating ramp).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plateau {
+    /// Response level below which a unit is not on the manifold (finite, >= 0).
+    pub threshold: f32,
+    /// Width of the ramp from 0 to the full plateau (finite, > 0). Small values make the
+    /// plateau flatter (closer to a step).
+    pub width: f32,
+}
+
+impl Default for Plateau {
+    /// `threshold` 0.2, `width` 0.1: responses >= 0.3 form a full plateau. Sigma-pi responses
+    /// on a solution manifold are typically well above 0.3 of their maximum 1, while the
+    /// Gaussian tails that leak next to the manifold are below 0.2.
+    fn default() -> Self {
+        Self {
+            threshold: 0.2,
+            width: 0.1,
+        }
+    }
+}
+
+impl Plateau {
+    /// Evaluates `sigma(u)`.
+    #[must_use]
+    pub fn apply(&self, u: f32) -> f32 {
+        ((u - self.threshold) / self.width).clamp(0.0, 1.0)
+    }
+
+    /// Checks the fields.
+    ///
+    /// # Errors
+    /// [`DnfError::InvalidParameter`] if `threshold` is negative or not finite, or `width` is
+    /// not finite and > 0.
+    pub fn validate(&self) -> Result<(), DnfError> {
+        if !(self.threshold.is_finite() && self.threshold >= 0.0) {
+            return Err(DnfError::InvalidParameter {
+                name: "threshold",
+                value: self.threshold,
+                reason: "must be finite and >= 0",
+            });
+        }
+        if !(self.width.is_finite() && self.width > 0.0) {
+            return Err(DnfError::InvalidParameter {
+                name: "width",
+                value: self.width,
+                reason: "must be finite and > 0",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// How a set of priorities combines tasks (Sec. III-C).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Regime {
+    /// Every priority exceeds the sum of all lower ones (`a_1 > a_2 + a_3 + ...`,
+    /// `a_2 > a_3 + ...`, after sorting). A unit on a higher-priority manifold always has a
+    /// higher input than any unit that is not, whatever lower-priority manifolds intersect
+    /// there: the tasks are strictly ordered, lower tasks are only pursued in the null space of
+    /// the higher ones, and the highest plateau is the intersection of the top tasks.
+    Strict,
+    /// Some priority does not exceed the sum of the lower ones: an intersection of several
+    /// lower-priority manifolds can get a higher input than a higher-priority manifold alone
+    /// and outvote it (the tasks are traded off by weight).
+    Weighted,
+}
+
+/// Classifies priorities into a [`Regime`]. Zero priorities are ignored (they contribute
+/// nothing); fewer than two non-zero priorities is [`Regime::Strict`].
+///
+/// # Errors
+/// [`DnfError::InvalidPriority`] for a negative, NaN or infinite priority.
+pub fn regime(priorities: &[f32]) -> Result<Regime, DnfError> {
+    check_priorities(priorities.iter().copied())?;
+    let mut sorted: Vec<f32> = priorities.iter().copied().filter(|&a| a > 0.0).collect();
+    sorted.sort_by(|a, b| b.total_cmp(a));
+    let mut lower_sum = 0.0f64;
+    let mut strict = true;
+    for &a in sorted.iter().rev() {
+        if lower_sum > 0.0 && f64::from(a) <= lower_sum {
+            strict = false;
+        }
+        lower_sum += f64::from(a);
+    }
+    Ok(if strict {
+        Regime::Strict
+    } else {
+        Regime::Weighted
+    })
+}
+
+/// The priorities `a_k'` of Eq. 19 after normalisation: unchanged if they sum to <= 1,
+/// otherwise divided by their sum (so the sum is bounded by 1, as the paper requires).
+///
+/// # Errors
+/// [`DnfError::InvalidPriority`] for a negative, NaN or infinite priority.
+pub fn normalized_priorities(priorities: &[f32]) -> Result<Vec<f32>, DnfError> {
+    check_priorities(priorities.iter().copied())?;
+    let scale = priority_scale(priorities.iter().copied());
+    Ok(priorities.iter().map(|&a| a * scale).collect())
+}
+
+fn check_priorities(priorities: impl Iterator<Item = f32>) -> Result<(), DnfError> {
+    for (index, value) in priorities.enumerate() {
+        if !(value.is_finite() && value >= 0.0) {
+            return Err(DnfError::InvalidPriority { index, value });
+        }
+    }
+    Ok(())
+}
+
+fn priority_scale(priorities: impl Iterator<Item = f32>) -> f32 {
+    let sum: f64 = priorities.map(f64::from).sum();
+    if sum > 1.0 {
+        #[allow(clippy::cast_possible_truncation)]
+        let s = (1.0 / sum) as f32;
+        s
+    } else {
+        1.0
+    }
+}
+
+/// Superposes skill responses into the input of the field (Eq. 19):
+/// `out_i = sum_k a_k' * sigma(u_k,i)`, with `sigma` the [`Plateau`] nonlinearity and `a_k'`
+/// the priorities normalised as in [`normalized_priorities`] (so `out_i` is in `[0, 1]`).
+///
+/// Each element of `responses` is `(a_k, u_k)`: the priority of skill `k` and its response on
+/// the motor field, one value per unit. Units on several manifolds get the sum of their
+/// priorities, so intersections form the highest plateau. Returns the [`Regime`] of the
+/// priorities. With no responses `out` is all zero (then the field falls to rest).
+///
+/// # Errors
+/// [`DnfError::InvalidPriority`] for a negative, NaN or infinite priority,
+/// [`DnfError::ResponseLength`] if a response is not as long as `out`, or the error of
+/// [`Plateau::validate`]. On error `out` is left unchanged.
+pub fn superpose(
+    responses: &[(f32, &[f32])],
+    plateau: &Plateau,
+    out: &mut [f32],
+) -> Result<Regime, DnfError> {
+    plateau.validate()?;
+    check_priorities(responses.iter().map(|r| r.0))?;
+    for (index, (_, resp)) in responses.iter().enumerate() {
+        if resp.len() != out.len() {
+            return Err(DnfError::ResponseLength {
+                index,
+                expected: out.len(),
+                got: resp.len(),
+            });
+        }
+    }
+    let scale = priority_scale(responses.iter().map(|r| r.0));
+    out.fill(0.0);
+    let (thr, inv_w) = (plateau.threshold, 1.0 / plateau.width);
+    for &(a, resp) in responses {
+        let a = a * scale;
+        if a == 0.0 {
+            continue;
+        }
+        for (o, &u) in out.iter_mut().zip(resp) {
+            *o += a * ((u - thr) * inv_w).clamp(0.0, 1.0);
+        }
+    }
+    // Allocation-free classification for the common small case.
+    regime_no_alloc(responses)
+}
+
+fn regime_no_alloc(responses: &[(f32, &[f32])]) -> Result<Regime, DnfError> {
+    // For every non-zero priority, the sum of all strictly-lower-ranked priorities must be
+    // smaller. Ranking ties: two equal non-zero priorities make the regime weighted.
+    for (i, &(a, _)) in responses.iter().enumerate() {
+        if a <= 0.0 {
+            continue;
+        }
+        let mut lower = 0.0f64;
+        for (j, &(b, _)) in responses.iter().enumerate() {
+            if j != i && b > 0.0 && (b < a || (b == a && j > i)) {
+                lower += f64::from(b);
+            }
+        }
+        if lower > 0.0 && f64::from(a) <= lower {
+            return Ok(Regime::Weighted);
+        }
+    }
+    Ok(Regime::Strict)
+}
