@@ -19,7 +19,8 @@ fn realistic(n: usize) -> (Dnf, Vec<f32>) {
             *x = 0.4;
         }
     }
-    dnf.run_until_settled(&input, 3000, 1e-5).expect("lengths match");
+    dnf.run_until_settled(&input, 3000, 1e-5)
+        .expect("lengths match");
     (dnf, input)
 }
 
@@ -60,7 +61,11 @@ fn bench_superpose(c: &mut Criterion) {
     c.bench_function("superpose_3x10000", |b| {
         b.iter(|| {
             superpose(
-                black_box(&[(0.5, r[0].as_slice()), (0.3, r[1].as_slice()), (0.2, r[2].as_slice())]),
+                black_box(&[
+                    (0.5, r[0].as_slice()),
+                    (0.3, r[1].as_slice()),
+                    (0.2, r[2].as_slice()),
+                ]),
                 &plateau,
                 &mut out,
             )

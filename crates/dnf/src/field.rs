@@ -435,10 +435,10 @@ impl Dnf {
             if f > t {
                 let w = f64::from(f);
                 total += w;
-                for d in 0..nd {
+                for ((a, &s), &n) in acc.iter_mut().zip(&self.strides).zip(&self.shape) {
                     #[allow(clippy::cast_precision_loss)]
-                    let c = ((i / self.strides[d]) % self.shape[d]) as f64;
-                    acc[d] += w * c;
+                    let c = ((i / s) % n) as f64;
+                    *a += w * c;
                 }
             }
         }

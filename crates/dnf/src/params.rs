@@ -160,7 +160,12 @@ impl DnfParams {
         check("h", self.h, true, "must be finite")?;
         check("w_e", self.w_e, self.w_e >= 0.0, "must be finite and >= 0")?;
         check("w_i", self.w_i, self.w_i >= 0.0, "must be finite and >= 0")?;
-        check("sigma_e", self.sigma_e, self.sigma_e > 0.0, "must be finite and > 0")?;
+        check(
+            "sigma_e",
+            self.sigma_e,
+            self.sigma_e > 0.0,
+            "must be finite and > 0",
+        )?;
         check(
             "kernel_radius_sigmas",
             self.kernel_radius_sigmas,

@@ -1,5 +1,6 @@
 //! What the paper's literal values (`DnfParams::default()`) do: they do not select. These
 //! numbers are quoted in the crate documentation.
+#![allow(clippy::unwrap_used)] // test helpers: a panic is the failure report
 
 mod common;
 
@@ -44,6 +45,10 @@ fn literal_model_spreads_over_hundreds_of_units_4d() {
     let mut input = vec![0.0; dnf.len()];
     plane.iter().for_each(|&i| input[i] = 0.4);
     dnf.run_until_settled(&input, 1000, 1e-5).unwrap();
-    assert!(active_units(&dnf).len() > 200, "{}", active_units(&dnf).len());
+    assert!(
+        active_units(&dnf).len() > 200,
+        "{}",
+        active_units(&dnf).len()
+    );
     assert_eq!(steps_to_rest(&mut dnf, 500), 500);
 }

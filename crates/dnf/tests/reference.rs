@@ -1,4 +1,5 @@
 //! The separable, bounding-box step equals a brute-force O(t^2) evaluation of Eq. 12-14.
+#![allow(clippy::unwrap_used)] // test helpers: a panic is the failure report
 
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng, rngs::StdRng};
@@ -27,8 +28,9 @@ fn brute_step(dnf: &Dnf, input: &[f32]) -> Vec<f32> {
                 lateral += (f64::from(p.w_e) * g - f64::from(p.w_i)) * fj;
             }
             let ui = f64::from(u[i]);
-            let du = (-ui + f64::from(p.h) + f64::from(p.input_gain) * f64::from(input[i]) + lateral)
-                / f64::from(p.tau);
+            let du =
+                (-ui + f64::from(p.h) + f64::from(p.input_gain) * f64::from(input[i]) + lateral)
+                    / f64::from(p.tau);
             #[allow(clippy::cast_possible_truncation)]
             let v = (ui + du) as f32;
             v
@@ -61,7 +63,10 @@ fn check(shape: &[usize], params: DnfParams, seed: u64, active_fraction: f32) {
     dnf.step(&s).unwrap();
     for (i, (a, b)) in dnf.state().iter().zip(&expected).enumerate() {
         // 1e-5: f32 sums of at most a few hundred terms of magnitude <= w_e vs an f64 reference.
-        assert!((a - b).abs() <= 1e-5, "unit {i}: separable {a} vs brute force {b}");
+        assert!(
+            (a - b).abs() <= 1e-5,
+            "unit {i}: separable {a} vs brute force {b}"
+        );
     }
 }
 
@@ -120,7 +125,10 @@ fn implicit_inhibition_solves_the_backward_euler_equation() {
 
 #[test]
 fn construction_and_length_errors() {
-    assert_eq!(Dnf::new(&[], DnfParams::default()).err(), Some(DnfError::EmptyShape));
+    assert_eq!(
+        Dnf::new(&[], DnfParams::default()).err(),
+        Some(DnfError::EmptyShape)
+    );
     assert_eq!(
         Dnf::new(&[4, 0, 3], DnfParams::default()).err(),
         Some(DnfError::ZeroLengthDimension { dim: 1 })
@@ -139,12 +147,48 @@ fn construction_and_length_errors() {
     );
     assert!(dnf.set_state(&[0.0; 13]).is_err());
     for (name, p) in [
-        ("tau", DnfParams { tau: 0.0, ..DnfParams::default() }),
-        ("tau", DnfParams { tau: f32::NAN, ..DnfParams::default() }),
-        ("sigma_e", DnfParams { sigma_e: -1.0, ..DnfParams::default() }),
-        ("w_i", DnfParams { w_i: -0.1, ..DnfParams::default() }),
-        ("h", DnfParams { h: f32::INFINITY, ..DnfParams::default() }),
-        ("rest_threshold", DnfParams { rest_threshold: 1.0, ..DnfParams::default() }),
+        (
+            "tau",
+            DnfParams {
+                tau: 0.0,
+                ..DnfParams::default()
+            },
+        ),
+        (
+            "tau",
+            DnfParams {
+                tau: f32::NAN,
+                ..DnfParams::default()
+            },
+        ),
+        (
+            "sigma_e",
+            DnfParams {
+                sigma_e: -1.0,
+                ..DnfParams::default()
+            },
+        ),
+        (
+            "w_i",
+            DnfParams {
+                w_i: -0.1,
+                ..DnfParams::default()
+            },
+        ),
+        (
+            "h",
+            DnfParams {
+                h: f32::INFINITY,
+                ..DnfParams::default()
+            },
+        ),
+        (
+            "rest_threshold",
+            DnfParams {
+                rest_threshold: 1.0,
+                ..DnfParams::default()
+            },
+        ),
     ] {
         match Dnf::new(&[3], p) {
             Err(DnfError::InvalidParameter { name: got, .. }) => assert_eq!(got, name),

@@ -1,4 +1,5 @@
 //! Behaviour of the tuned preset: selection, rest, tracking, noise, in 1-D, 2-D and 4-D.
+#![allow(clippy::unwrap_used)] // test helpers: a panic is the failure report
 
 mod common;
 
@@ -28,7 +29,10 @@ fn two_plateaus(shape: &[usize], strong: &[usize], weak: &[usize], max_active: u
     assert!(!active.is_empty(), "no peak formed");
     assert_eq!(dnf.peak_count(), 1, "expected exactly one active region");
     for i in &active {
-        assert!(strong.contains(i), "unit {i} is active but not on the strong plateau");
+        assert!(
+            strong.contains(i),
+            "unit {i} is active but not on the strong plateau"
+        );
     }
     // Localized: far fewer active units than the plateau has.
     assert!(
@@ -60,7 +64,9 @@ fn one_peak_on_stronger_plateau_2d() {
     let b = units_where(&dnf, |c| c[0] == 5 && (2..18).contains(&c[1]));
     two_plateaus(&[20, 20], &a, &b, 5);
     two_plateaus(&[20, 20], &b, &a, 5);
-    let a = units_where(&dnf, |c| (12..18).contains(&c[0]) && (12..18).contains(&c[1]));
+    let a = units_where(&dnf, |c| {
+        (12..18).contains(&c[0]) && (12..18).contains(&c[1])
+    });
     let b = units_where(&dnf, |c| (2..8).contains(&c[0]) && (2..8).contains(&c[1]));
     two_plateaus(&[20, 20], &a, &b, 9);
 }
@@ -88,7 +94,11 @@ fn one_localized_peak_on_a_large_hyperplane_4d() {
     dnf.run_until_settled(&input, SETTLE, 1e-5).unwrap();
     let active = active_units(&dnf);
     assert_eq!(dnf.peak_count(), 1);
-    assert!(!active.is_empty() && active.len() <= 20, "{} active", active.len());
+    assert!(
+        !active.is_empty() && active.len() <= 20,
+        "{} active",
+        active.len()
+    );
     assert!(active.iter().all(|i| plane.contains(i)));
 }
 
@@ -104,7 +114,11 @@ fn no_input_no_peak() {
         assert_eq!(dnf.peak_count(), 0);
         assert!(dnf.readout_grid().is_none());
         // u relaxes to h exactly.
-        assert!(dnf.state().iter().all(|&u| (u - dnf.params().h).abs() < 1e-4));
+        assert!(
+            dnf.state()
+                .iter()
+                .all(|&u| (u - dnf.params().h).abs() < 1e-4)
+        );
         // Sub-threshold input (below -h / gain) does not form a peak either.
         let weak = vec![0.25; dnf.len()];
         dnf.run_until_settled(&weak, 500, 1e-6).unwrap();
@@ -126,7 +140,9 @@ fn follows_moving_bump(shape: &[usize], lag: f64) {
         centre[0] = 2.5 + speed * f64::from(s);
         ball(&dnf, &centre, 1.5, 0.5, &mut input);
         dnf.step(&input).unwrap();
-        let r = dnf.readout_grid().expect("the peak vanished while the input moved");
+        let r = dnf
+            .readout_grid()
+            .expect("the peak vanished while the input moved");
         assert!(
             dist(&r, &centre) <= lag,
             "step {s}: readout {r:?} is {} from the input centre {centre:?}",
@@ -137,7 +153,10 @@ fn follows_moving_bump(shape: &[usize], lag: f64) {
     // After the input stops, the peak catches up.
     dnf.run_until_settled(&input, SETTLE, 1e-5).unwrap();
     let r = dnf.readout_grid().unwrap();
-    assert!(dist(&r, &centre) <= 1.0, "settled readout {r:?} vs {centre:?}");
+    assert!(
+        dist(&r, &centre) <= 1.0,
+        "settled readout {r:?} vs {centre:?}"
+    );
 }
 
 // Tolerances: the input is a discrete ball on the grid, so the input's own centre of mass
@@ -181,7 +200,10 @@ fn stable_under_noise(shape: &[usize], tol: f64, check_regions: bool) {
         }
         dnf.step(&noisy).unwrap();
         let r = dnf.readout_grid().expect("peak lost under noise");
-        assert!(dist(&r, &clean) <= tol, "step {s}: readout {r:?} vs clean {clean:?}");
+        assert!(
+            dist(&r, &clean) <= tol,
+            "step {s}: readout {r:?} vs clean {clean:?}"
+        );
         let half = 0.5 * dnf.max_output();
         for (i, &f) in dnf.output().iter().enumerate() {
             if f > half {

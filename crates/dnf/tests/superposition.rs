@@ -1,4 +1,5 @@
 //! Skill combination (Eq. 19): superposition, regimes, and what the field selects.
+#![allow(clippy::unwrap_used)] // test helpers: a panic is the failure report
 
 mod common;
 
@@ -39,7 +40,10 @@ fn three_level_landscape_selects_the_intersection_2d() {
     assert_relative_eq!(dnf.output()[best], max, epsilon = 1e-6);
     // The readout is within one unit of the intersection (the peak may lean along row 5).
     let r = dnf.readout_grid().unwrap();
-    assert!((r[0] - 5.0).abs() < 0.5 && (r[1] - 12.0).abs() <= 1.0, "{r:?}");
+    assert!(
+        (r[0] - 5.0).abs() < 0.5 && (r[1] - 12.0).abs() <= 1.0,
+        "{r:?}"
+    );
 }
 
 #[test]
@@ -52,7 +56,10 @@ fn three_level_landscape_selects_the_intersection_4d() {
     assert!(!active.is_empty() && active.len() <= 20);
     for i in active {
         let c = dnf.coords_of(i);
-        assert!(c[0] == 2 && c[1] == 7, "active unit {c:?} is off the intersection");
+        assert!(
+            c[0] == 2 && c[1] == 7,
+            "active unit {c:?} is off the intersection"
+        );
     }
 }
 
@@ -164,9 +171,17 @@ fn regime_classification() {
     // superpose reports the same regime, also for unnormalised priorities.
     let r = [1.0f32; 2];
     let mut out = [0.0; 2];
-    let reg = superpose(&[(4.0, &r), (3.0, &r), (3.0, &r)], &Plateau::default(), &mut out);
+    let reg = superpose(
+        &[(4.0, &r), (3.0, &r), (3.0, &r)],
+        &Plateau::default(),
+        &mut out,
+    );
     assert_eq!(reg.unwrap(), Regime::Weighted);
-    let reg = superpose(&[(5.0, &r), (3.0, &r), (1.0, &r)], &Plateau::default(), &mut out);
+    let reg = superpose(
+        &[(5.0, &r), (3.0, &r), (1.0, &r)],
+        &Plateau::default(),
+        &mut out,
+    );
     assert_eq!(reg.unwrap(), Regime::Strict);
 }
 
