@@ -1,5 +1,6 @@
 //! Criterion benchmarks: one DNF step (Eq. 12) on 10^4 and 20^4 units, and Eq. 19
 //! superposition of three responses on 10^4 units.
+#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use skillfield_dnf::{Dnf, DnfParams, Plateau, superpose};

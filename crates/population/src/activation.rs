@@ -108,7 +108,10 @@ impl SparseActivation {
     }
     /// (unit, activation) pairs, ascending by unit.
     pub fn iter(&self) -> impl Iterator<Item = (u32, f32)> + '_ {
-        self.indices.iter().copied().zip(self.values.iter().copied())
+        self.indices
+            .iter()
+            .copied()
+            .zip(self.values.iter().copied())
     }
     /// The largest activation (0 when empty).
     pub fn max(&self) -> f32 {

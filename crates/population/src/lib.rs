@@ -472,12 +472,16 @@ impl FieldSpec {
         let mut grid = Vec::with_capacity(self.ndim());
         for (k, d) in self.dims.iter().enumerate() {
             let c = coords[k];
-            let up = (c + 1 < d.units)
-                .then(|| act.get(j + self.strides[k]))
-                .unwrap_or(0.0);
-            let down = (c > 0)
-                .then(|| act.get(j - self.strides[k]))
-                .unwrap_or(0.0);
+            let up = if c + 1 < d.units {
+                act.get(j + self.strides[k])
+            } else {
+                0.0
+            };
+            let down = if c > 0 {
+                act.get(j - self.strides[k])
+            } else {
+                0.0
+            };
             let delta = if up > 0.0 && up >= down {
                 s2 * (up as f64 / a as f64).ln() + 0.5
             } else if down > 0.0 {
@@ -530,11 +534,12 @@ mod tests {
         let a = f.encode(&[0.3]).unwrap();
         assert!(a.len() < 10, "{} units active", a.len());
         assert!(a.indices().windows(2).all(|w| w[0] < w[1]));
-        assert!(a.values().iter().all(|&v| v as f64 >= f.cutoff() && v <= 1.0));
-        let (jmax, _) = a
-            .iter()
-            .max_by(|x, y| x.1.total_cmp(&y.1))
-            .unwrap();
+        assert!(
+            a.values()
+                .iter()
+                .all(|&v| v as f64 >= f.cutoff() && v <= 1.0)
+        );
+        let (jmax, _) = a.iter().max_by(|x, y| x.1.total_cmp(&y.1)).unwrap();
         assert!((f.centre(jmax as usize)[0] - 0.3).abs() <= 0.05);
     }
 
@@ -560,7 +565,10 @@ mod tests {
                 .sum();
             let want = (-d2 / (2.0 * 0.7 * 0.7)).exp();
             let want = if want >= 1e-3 { want } else { 0.0 };
-            assert!((got as f64 - want).abs() < 1e-6, "unit {j}: {got} vs {want}");
+            assert!(
+                (got as f64 - want).abs() < 1e-6,
+                "unit {j}: {got} vs {want}"
+            );
         }
     }
 

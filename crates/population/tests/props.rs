@@ -1,4 +1,5 @@
 //! Property tests: encode/readout round trips anywhere in the domain, and bad specs refused.
+#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
 use proptest::prelude::*;
 use skillfield_population::{Dim, FieldSpec, SpecError};

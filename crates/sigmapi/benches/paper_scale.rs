@@ -5,6 +5,7 @@
 //!
 //! `cargo bench -p skillfield-sigmapi --bench paper_scale` prints the weight statistics
 //! first, then criterion's timings.
+#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use skillfield_population::{Dim, FieldSpec};
@@ -15,7 +16,12 @@ use std::time::Instant;
 const SIGMA: f64 = 0.65;
 const CUTOFF: f64 = 0.01;
 /// Joint ranges (rad) of the same size as the iCub's shoulder and elbow limits.
-const RANGES: [(f64, f64); 4] = [(-1.667, 0.087), (0.0, 2.806), (-0.646, 1.745), (0.096, 1.850)];
+const RANGES: [(f64, f64); 4] = [
+    (-1.667, 0.087),
+    (0.0, 2.806),
+    (-0.646, 1.745),
+    (0.096, 1.850),
+];
 
 /// A smooth synthetic arm: three shoulder rotations, an upper arm, an elbow and a forearm.
 fn synthetic_hand(q: &[f64]) -> [f64; 3] {
@@ -57,8 +63,14 @@ fn dataset() -> (FieldSpec, FieldSpec, Vec<[f64; 7]>) {
     let units = [42, 36, 41];
     let dims = (0..3)
         .map(|d| {
-            let lo = samples.iter().map(|s| s[4 + d]).fold(f64::INFINITY, f64::min);
-            let hi = samples.iter().map(|s| s[4 + d]).fold(f64::NEG_INFINITY, f64::max);
+            let lo = samples
+                .iter()
+                .map(|s| s[4 + d])
+                .fold(f64::INFINITY, f64::min);
+            let hi = samples
+                .iter()
+                .map(|s| s[4 + d])
+                .fold(f64::NEG_INFINITY, f64::max);
             Dim::new(["x", "y", "z"][d], lo, hi, units[d])
         })
         .collect();
@@ -151,7 +163,13 @@ fn paper_scale(c: &mut Criterion) {
     g.bench_function("gradient_query_eq18", |b| {
         b.iter(|| {
             rows_only
-                .gradient(1, Given::from(&ut), Given::from(&observed), 0, black_box(&gate))
+                .gradient(
+                    1,
+                    Given::from(&ut),
+                    Given::from(&observed),
+                    0,
+                    black_box(&gate),
+                )
                 .expect("gradient")
         })
     });

@@ -250,7 +250,12 @@ impl SigmaPi {
                 got: net.weights.shape(),
             });
         }
-        if let Some(w) = net.weights.data().iter().find(|w| !(**w > 0.0 && **w <= 1.0)) {
+        if let Some(w) = net
+            .weights
+            .data()
+            .iter()
+            .find(|w| !(**w > 0.0 && **w <= 1.0))
+        {
             return Err(NetError::WeightRange { weight: *w });
         }
         net.rebuild_transpose();
@@ -342,10 +347,7 @@ impl SigmaPi {
     /// Weight `w_s` for one unit per field (`units[k]` is a unit of field `k`); 0 when absent.
     pub fn weight(&self, units: &[usize]) -> f32 {
         if units.len() != self.fields.len()
-            || units
-                .iter()
-                .zip(&self.fields)
-                .any(|(&u, f)| u >= f.units())
+            || units.iter().zip(&self.fields).any(|(&u, f)| u >= f.units())
         {
             return 0.0;
         }
@@ -365,8 +367,8 @@ impl SigmaPi {
     pub fn stats(&self) -> Stats {
         let bytes = |m: &Weights| {
             m.indptr().len() * size_of::<usize>()
-                + m.indices().len() * size_of::<u32>()
-                + m.data().len() * size_of::<f32>()
+                + std::mem::size_of_val(m.indices())
+                + std::mem::size_of_val(m.data())
         };
         let possible: u128 = self.fields.iter().map(|f| f.units() as u128).product();
         let nnz = self.weights.nnz();

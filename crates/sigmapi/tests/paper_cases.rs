@@ -1,5 +1,6 @@
 //! The paper's behaviours: Fig. 3 (y = x^2 keeps both roots) and a redundant planar arm whose
 //! inverse query keeps elbow-up and elbow-down while averaging them would miss the target.
+#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
 use skillfield_population::{Activation, Dim, FieldSpec, SparseActivation};
 use skillfield_sigmapi::{Given, Layout, NetworkOptions, SigmaPi};
@@ -31,16 +32,21 @@ fn fig3_query_y_equals_1_retrieves_both_roots() {
     let mut peaks: Vec<f64> = regs
         .iter()
         .map(|r| {
-            let j = *r
-                .iter()
-                .max_by(|a, b| ax[**a].total_cmp(&ax[**b]))
-                .unwrap();
+            let j = *r.iter().max_by(|a, b| ax[**a].total_cmp(&ax[**b])).unwrap();
             x.centre(j)[0]
         })
         .collect();
     peaks.sort_by(f64::total_cmp);
-    assert!((peaks[0] + 1.0).abs() <= step, "left maximum at {}", peaks[0]);
-    assert!((peaks[1] - 1.0).abs() <= step, "right maximum at {}", peaks[1]);
+    assert!(
+        (peaks[0] + 1.0).abs() <= step,
+        "left maximum at {}",
+        peaks[0]
+    );
+    assert!(
+        (peaks[1] - 1.0).abs() <= step,
+        "right maximum at {}",
+        peaks[1]
+    );
     let at_zero = ax[x.flat_index(&[10]).unwrap()];
     assert!(at_zero < 0.01, "activation at x = 0 is {at_zero}");
     let max = ax.iter().copied().fold(0.0, f32::max);
@@ -50,7 +56,10 @@ fn fig3_query_y_equals_1_retrieves_both_roots() {
     let px = x.encode(&[1.5]).unwrap();
     let ay = net.query(&[(0, Given::from(&px))], 1).unwrap();
     let yhat = y.readout(&ay).unwrap()[0];
-    assert!((yhat - 2.25).abs() <= y.dims()[0].spacing(), "forward: {yhat}");
+    assert!(
+        (yhat - 2.25).abs() <= y.dims()[0].spacing(),
+        "forward: {yhat}"
+    );
 }
 
 const L1: f64 = 1.0;
@@ -147,13 +156,19 @@ fn planar_arm_inverse_keeps_both_elbows_and_averaging_is_wrong() {
         let q = arm.hand.encode(&target).unwrap();
         let aq = arm
             .net
-            .query(&[(arm.net.field_index("hand").unwrap(), Given::from(&q))], 0)
+            .query(
+                &[(arm.net.field_index("hand").unwrap(), Given::from(&q))],
+                0,
+            )
             .unwrap();
         let max = aq.iter().copied().fold(0.0, f32::max);
         // Both analytic solutions sit on strongly active units (within one grid step).
         for (name, sol) in [("elbow-down", down), ("elbow-up", up)] {
             let a = peak_near(&arm.joints, &aq, sol, 1.0);
-            assert!(a >= 0.7 * max, "{name} {sol:?} for {target:?}: {a} vs max {max}");
+            assert!(
+                a >= 0.7 * max,
+                "{name} {sol:?} for {target:?}: {a} vs max {max}"
+            );
         }
         // ... in two separate regions of the solution manifold.
         let regs = regions(&arm.joints, &aq, 0.5);
@@ -172,8 +187,14 @@ fn planar_arm_inverse_keeps_both_elbows_and_averaging_is_wrong() {
             })
         };
         let (rd, ru) = (region_of(down), region_of(up));
-        assert!(rd.is_some() && ru.is_some(), "both solutions are in active regions");
-        assert_ne!(rd, ru, "elbow-up and elbow-down are separate regions for {target:?}");
+        assert!(
+            rd.is_some() && ru.is_some(),
+            "both solutions are in active regions"
+        );
+        assert_ne!(
+            rd, ru,
+            "elbow-up and elbow-down are separate regions for {target:?}"
+        );
 
         // Reading out each region on its own reaches the target; averaging them does not.
         for r in [rd.unwrap(), ru.unwrap()] {
@@ -262,6 +283,9 @@ fn gradient_query_points_from_the_observed_toward_the_target() {
         dist(&g1, &down) < dist(&g0, &down),
         "gradient step {g0:?} -> {g1:?} should approach {down:?}"
     );
-    assert!(d.iter().zip(&gate).all(|(dd, g)| *g != 0.0 || *dd == 0.0), "gated");
+    assert!(
+        d.iter().zip(&gate).all(|(dd, g)| *g != 0.0 || *dd == 0.0),
+        "gated"
+    );
     assert!(d.count_nonzero() > 0);
 }

@@ -1,5 +1,6 @@
 //! Training properties (Eq. 6 and 20): order independence, idempotence, weights in [0, 1],
 //! agreement with a brute-force dense implementation of the definitions, and typed errors.
+#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
 use proptest::prelude::*;
 use rand::seq::SliceRandom;
@@ -214,7 +215,11 @@ fn bad_input_is_refused_with_typed_errors() {
         .unwrap_err();
     assert!(matches!(e, NetError::Encode { sample: 1, .. }), "{e:?}");
     assert!(e.to_string().contains("sample 1") && e.to_string().contains("joints"));
-    assert_eq!(net.stats().nnz, 0, "a refused batch leaves the network untouched");
+    assert_eq!(
+        net.stats().nnz,
+        0,
+        "a refused batch leaves the network untouched"
+    );
 
     let a = fields[0].encode(&[0.0, 1.0]).unwrap();
     assert_eq!(net.query(&[], 1).unwrap_err(), NetError::NothingGiven);
@@ -233,7 +238,11 @@ fn bad_input_is_refused_with_typed_errors() {
     let short = vec![0.5f32; 3];
     assert!(matches!(
         net.query(&[(0, Given::from(&short))], 1),
-        Err(NetError::ActivationLength { expected: 132, got: 3, .. })
+        Err(NetError::ActivationLength {
+            expected: 132,
+            got: 3,
+            ..
+        })
     ));
     let mut nan = vec![0f32; 132];
     nan[4] = f32::NAN;
@@ -246,7 +255,10 @@ fn bad_input_is_refused_with_typed_errors() {
         Err(NetError::TooFewFields { got: 1 })
     ));
     assert!(matches!(
-        SigmaPi::new(vec![fields[0].clone(), fields[0].clone()], NetworkOptions::default()),
+        SigmaPi::new(
+            vec![fields[0].clone(), fields[0].clone()],
+            NetworkOptions::default()
+        ),
         Err(NetError::DuplicateField { .. })
     ));
     let (three, _) = three_fields();

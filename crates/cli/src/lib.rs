@@ -1,0 +1,57 @@
+//! The `skillfield` command: argument parsing and the subcommands.
+//!
+//! `main` parses the command line, installs logging and dispatches; each subcommand lives in
+//! its own module and returns `anyhow::Result`, so every error reaches the user with its
+//! context and a non-zero exit code.
+
+mod demo;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Robots that learn sensorimotor skills separately and use them together.
+#[derive(Debug, Parser)]
+#[command(name = "skillfield", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Show the model core at work: the paper's Fig. 3 query, a redundant planar arm whose
+    /// inverse query keeps both elbow solutions, and the dynamic neural field selecting one.
+    Demo(demo::DemoArgs),
+}
+
+/// Entry point of the binary: parse, run, report.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("skillfield: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs one parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Demo(args) => demo::run(&args, &mut std::io::stdout().lock()),
+    }
+}
+
+fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    // A second initialisation (tests calling `run` twice) is harmless: ignore its error.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}

@@ -1,0 +1,126 @@
+//! Helpers for tests that launch the real binaries: build them once, run them with a hard
+//! deadline, and never leave a process behind.
+//!
+//! `CARGO_BIN_EXE_<name>` only covers binaries of the package under test, and the binaries
+//! live in other packages, so [`binary`] builds them once per test process with the same
+//! cargo and profile that built the test, then returns their path.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+/// The workspace root.
+pub fn workspace_root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ lives in the workspace root")
+}
+
+/// Path of binary `name` of package `package`, built once per test process.
+pub fn binary(package: &str, name: &str) -> PathBuf {
+    static BUILT: OnceLock<std::sync::Mutex<Vec<String>>> = OnceLock::new();
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/<test> -> target/<profile>
+    let profile_dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("test executable inside target/<profile>/deps")
+        .to_path_buf();
+    let release = profile_dir.file_name().is_some_and(|n| n == "release");
+    let built = BUILT.get_or_init(Default::default);
+    let mut built = built.lock().unwrap_or_else(|e| e.into_inner());
+    let key = format!("{package}/{name}");
+    if !built.contains(&key) {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.current_dir(workspace_root())
+            .args(["build", "--quiet", "-p", package, "--bin", name]);
+        if release {
+            cmd.arg("--release");
+        }
+        let status = cmd.status().expect("running cargo build");
+        assert!(
+            status.success(),
+            "cargo build -p {package} --bin {name} failed"
+        );
+        built.push(key);
+    }
+    profile_dir.join(name)
+}
+
+/// The `skillfield` command.
+pub fn skillfield() -> Command {
+    Command::new(binary("skillfield-cli", "skillfield"))
+}
+
+/// A child process that is killed and reaped when dropped, whatever happens to the test.
+pub struct Guard {
+    child: Option<Child>,
+}
+
+impl Guard {
+    /// Spawns `cmd` with piped stdout and stderr.
+    pub fn spawn(cmd: &mut Command) -> Self {
+        let child = cmd
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawning child process");
+        Self { child: Some(child) }
+    }
+
+    /// Waits for the child to exit within `deadline`, killing it if it overruns, and returns
+    /// its output. Panics on a timeout (after the kill).
+    pub fn wait_with_deadline(mut self, deadline: Duration) -> Output {
+        let mut child = self.child.take().expect("child present");
+        // Drain the pipes on threads so a chatty child cannot block on a full pipe.
+        let mut so = child.stdout.take().expect("piped stdout");
+        let mut se = child.stderr.take().expect("piped stderr");
+        let out = std::thread::spawn(move || {
+            let mut v = Vec::new();
+            std::io::Read::read_to_end(&mut so, &mut v).map(|_| v)
+        });
+        let err = std::thread::spawn(move || {
+            let mut v = Vec::new();
+            std::io::Read::read_to_end(&mut se, &mut v).map(|_| v)
+        });
+        let start = Instant::now();
+        let status: ExitStatus = loop {
+            if let Some(s) = child.try_wait().expect("waiting for child") {
+                break s;
+            }
+            if start.elapsed() > deadline {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("child overran its deadline of {deadline:?} and was killed");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        Output {
+            status,
+            stdout: out.join().expect("stdout reader").unwrap_or_default(),
+            stderr: err.join().expect("stderr reader").unwrap_or_default(),
+        }
+    }
+}
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Runs `cmd` to completion within `deadline`; returns (status, stdout, stderr).
+pub fn run(cmd: &mut Command, deadline: Duration) -> (ExitStatus, String, String) {
+    let o = Guard::spawn(cmd).wait_with_deadline(deadline);
+    (
+        o.status,
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
