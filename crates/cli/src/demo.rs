@@ -24,7 +24,7 @@ use std::time::Instant;
 #[derive(Debug, Clone, clap::Args)]
 pub struct DemoArgs {
     /// Hand target of the planar-arm part, "x,y" in metres (the arm reaches 1.8 m).
-    #[arg(long, default_value = "1.0,0.9", value_parser = parse_point)]
+    #[arg(long, default_value = "1.0,0.9", value_parser = parse_point, allow_hyphen_values = true)]
     pub target: [f64; 2],
 }
 

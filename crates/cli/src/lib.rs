@@ -5,6 +5,10 @@
 //! context and a non-zero exit code.
 
 mod demo;
+mod plot;
+mod progress;
+mod robot;
+mod skills;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -24,6 +28,18 @@ pub enum Command {
     /// Show the model core at work: the paper's Fig. 3 query, a redundant planar arm whose
     /// inverse query keeps both elbow solutions, and the dynamic neural field selecting one.
     Demo(demo::DemoArgs),
+    /// Forward kinematics of a robot file: joints (CSV or one posture) in, hand position out
+    /// (CSV on stdout).
+    Fk(robot::FkArgs),
+    /// Record a dataset: postures on a grid or at random, with hand position and posture
+    /// quality (the robot's true kinematics, offline).
+    Babble(robot::BabbleArgs),
+    /// Train a skill from a spec and a dataset into a skill file.
+    Train(skills::TrainArgs),
+    /// Describe a skill file: fields, sizes, weights, hashes, provenance.
+    Inspect(skills::InspectArgs),
+    /// Query a skill file offline: constrain fields, retrieve another (Eq. 11).
+    Query(skills::QueryArgs),
 }
 
 /// Entry point of the binary: parse, run, report.
@@ -43,6 +59,11 @@ pub fn main() -> ExitCode {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Demo(args) => demo::run(&args, &mut std::io::stdout().lock()),
+        Command::Fk(args) => robot::fk(&args, &mut std::io::stdout().lock()),
+        Command::Babble(args) => robot::babble(&args, &mut std::io::stderr().lock()),
+        Command::Train(args) => skills::train(&args, &mut std::io::stdout().lock()),
+        Command::Inspect(args) => skills::inspect(&args, &mut std::io::stdout().lock()),
+        Command::Query(args) => skills::query(&args, &mut std::io::stdout().lock()),
     }
 }
 

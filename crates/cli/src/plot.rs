@@ -1,0 +1,171 @@
+//! Pictures of field activations (plotters; PNG, or SVG when the path ends in `.svg`).
+//!
+//! A 1-D field is drawn as a curve. A field of 2 or more dimensions is drawn as one heat map
+//! per pair of dimensions, each the maximum of the activation over the other dimensions (a
+//! max projection: every solution region shows, in the spirit of the paper's Fig. 5).
+
+use anyhow::{Context, Result, anyhow};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use skillfield_population::FieldSpec;
+use std::path::Path;
+use std::sync::Once;
+
+fn register_fonts() {
+    static FONTS: Once = Once::new();
+    FONTS.call_once(|| {
+        // A font compiled into the binary, so pictures need no system font libraries.
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            epaint_default_fonts::UBUNTU_LIGHT,
+        );
+    });
+}
+
+/// Max projection of `act` onto dimensions `(a, b)`.
+fn project(field: &FieldSpec, act: &[f32], a: usize, b: usize) -> Vec<Vec<f32>> {
+    let shape = field.shape();
+    let mut grid = vec![vec![0f32; shape[b]]; shape[a]];
+    for (j, &v) in act.iter().enumerate() {
+        if v > 0.0 {
+            let c = field.unit_coords(j);
+            let cell = &mut grid[c[a]][c[b]];
+            *cell = cell.max(v);
+        }
+    }
+    grid
+}
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    field: &FieldSpec,
+    act: &[f32],
+    title: &str,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing: {e}");
+    root.fill(&WHITE).map_err(err)?;
+    let root = root.titled(title, ("sans-serif", 22)).map_err(err)?;
+    let dims = field.dims();
+    let max = act.iter().copied().fold(0.0, f32::max).max(1e-9);
+    if dims.len() == 1 {
+        let d = &dims[0];
+        let mut chart = ChartBuilder::on(&root)
+            .margin(20)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(d.lo..d.hi, 0f64..1.05)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc(d.name.as_str())
+            .y_desc("activation")
+            .draw()
+            .map_err(err)?;
+        let pts: Vec<(f64, f64)> = act
+            .iter()
+            .enumerate()
+            .map(|(j, &a)| (field.centre(j)[0], a as f64))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(pts.clone(), BLUE.stroke_width(2)))
+            .map_err(err)?;
+        chart
+            .draw_series(pts.iter().map(|p| Circle::new(*p, 3, BLUE.filled())))
+            .map_err(err)?;
+        root.present().map_err(err)?;
+        return Ok(());
+    }
+    let pairs: Vec<(usize, usize)> = (0..dims.len())
+        .flat_map(|a| (a + 1..dims.len()).map(move |b| (a, b)))
+        .collect();
+    let cols = if pairs.len() > 3 { 3 } else { pairs.len() };
+    let rows = pairs.len().div_ceil(cols);
+    let panels = root.split_evenly((rows, cols));
+    for (panel, &(a, b)) in panels.iter().zip(&pairs) {
+        let (da, db) = (&dims[a], &dims[b]);
+        let (sa, sb) = (da.spacing(), db.spacing());
+        let mut chart = ChartBuilder::on(panel)
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(48)
+            .build_cartesian_2d(
+                (da.lo - sa / 2.0)..(da.hi + sa / 2.0),
+                (db.lo - sb / 2.0)..(db.hi + sb / 2.0),
+            )
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc(da.name.as_str())
+            .y_desc(db.name.as_str())
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(err)?;
+        let grid = project(field, act, a, b);
+        chart
+            .draw_series(grid.iter().enumerate().flat_map(|(i, row)| {
+                row.iter().enumerate().map(move |(k, &v)| {
+                    let x = da.lo + i as f64 * sa;
+                    let y = db.lo + k as f64 * sb;
+                    let c = ViridisRGB::get_color_normalized(v as f64 / max as f64, 0.0, 1.0);
+                    Rectangle::new(
+                        [(x - sa / 2.0, y - sb / 2.0), (x + sa / 2.0, y + sb / 2.0)],
+                        c.filled(),
+                    )
+                })
+            }))
+            .map_err(err)?;
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+/// Draws `act` over `field` into `path` (PNG, or SVG for a `.svg` path).
+pub fn activation_slices(field: &FieldSpec, act: &[f32], title: &str, path: &Path) -> Result<()> {
+    register_fonts();
+    let pairs = field.ndim() * (field.ndim().saturating_sub(1)) / 2;
+    let size = match pairs {
+        0 | 1 => (800, 600),
+        2 | 3 => (1200, 450),
+        _ => (1200, 450 * pairs.div_ceil(3) as u32),
+    };
+    let svg = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("svg"));
+    // Draw to a temporary file beside the target, then rename: no partial pictures.
+    let tmp = path.with_file_name(format!(
+        ".{}.tmp-{}.{}",
+        path.file_name()
+            .map_or_else(|| "plot".into(), |n| n.to_string_lossy()),
+        std::process::id(),
+        if svg { "svg" } else { "png" }
+    ));
+    let result = if svg {
+        draw(
+            SVGBackend::new(&tmp, size).into_drawing_area(),
+            field,
+            act,
+            title,
+        )
+    } else {
+        draw(
+            BitMapBackend::new(&tmp, size).into_drawing_area(),
+            field,
+            act,
+            title,
+        )
+    };
+    match result.and_then(|()| {
+        std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
+    }) {
+        Ok(()) => Ok(()),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e.context(format!("{}: cannot draw the plot", path.display())))
+        }
+    }
+}

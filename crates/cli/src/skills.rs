@@ -1,0 +1,267 @@
+//! `skillfield train`, `inspect` and `query`: skill files offline.
+
+use crate::progress;
+use anyhow::{Context, Result, bail};
+use skillfield_population::FieldSpec;
+use skillfield_skill::{Dataset, Skill, SkillSpec, file};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Options of `skillfield train`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TrainArgs {
+    /// Skill spec (TOML, e.g. config/skills/icub_kinematics.toml).
+    #[arg(long)]
+    pub skill: PathBuf,
+    /// Training data (CSV with the columns the spec names, e.g. from `skillfield babble`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Skill file to write (written atomically).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Options of `skillfield inspect`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct InspectArgs {
+    /// Skill file.
+    pub file: PathBuf,
+}
+
+/// Options of `skillfield query`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct QueryArgs {
+    /// Skill file.
+    pub file: PathBuf,
+    /// A constrained field and its value, FIELD=v1,v2,... (repeat for several fields).
+    #[arg(long, required = true, value_parser = parse_given)]
+    pub given: Vec<(String, Vec<f64>)>,
+    /// The field to retrieve.
+    #[arg(long)]
+    pub want: String,
+    /// Draw the retrieved activation into this PNG (2-D slices through the strongest unit).
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+}
+
+/// Parses `FIELD=v1,v2,...`.
+pub fn parse_given(s: &str) -> Result<(String, Vec<f64>), String> {
+    let (name, values) = s
+        .split_once('=')
+        .ok_or_else(|| format!("`{s}`: expected FIELD=v1,v2,..."))?;
+    let name = name.trim();
+    if name.is_empty() {
+        return Err(format!("`{s}`: the field name is empty"));
+    }
+    let values: Vec<f64> = values
+        .split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("`{s}`: `{}` is not a number", v.trim()))
+                .and_then(|x| {
+                    if x.is_finite() {
+                        Ok(x)
+                    } else {
+                        Err(format!("`{s}`: {x} is not finite"))
+                    }
+                })
+        })
+        .collect::<Result<_, _>>()?;
+    Ok((name.to_string(), values))
+}
+
+/// `train`.
+pub fn train(args: &TrainArgs, out: &mut dyn Write) -> Result<()> {
+    let (spec, text) = SkillSpec::load(&args.skill)?;
+    let data = Dataset::read_csv(&args.data)?;
+    let bar = progress::bar(data.rows() as u64, "training");
+    let start = Instant::now();
+    let (skill, report) = skillfield_skill::train(
+        &spec,
+        &text,
+        &args.skill.display().to_string(),
+        &data,
+        |done, _| bar.set_position(done as u64),
+    )?;
+    bar.finish_and_clear();
+    let took = start.elapsed();
+    let bytes = file::save(&skill, &args.out)?;
+    let s = skill.net.stats();
+    writeln!(
+        out,
+        "skill `{}` trained from {}",
+        skill.meta.name,
+        data.source()
+    )?;
+    writeln!(out, "  samples            {}", report.samples)?;
+    writeln!(out, "  non-zero weights   {}", s.nnz)?;
+    writeln!(
+        out,
+        "  of all possible    {:.4} % of {}",
+        100.0 * s.fraction,
+        s.possible
+    )?;
+    writeln!(
+        out,
+        "  weight memory      {} bytes ({:.1} MB)",
+        s.total_bytes(),
+        s.total_bytes() as f64 / 1e6
+    )?;
+    writeln!(out, "  training time      {:.3} s", took.as_secs_f64())?;
+    writeln!(
+        out,
+        "  wrote              {} ({} bytes)",
+        args.out.display(),
+        bytes
+    )?;
+    Ok(())
+}
+
+fn describe_field(f: &FieldSpec, motor: bool) -> String {
+    let dims: Vec<String> = f
+        .dims()
+        .iter()
+        .map(|d| format!("{} [{:.6}, {:.6}] x{}", d.name, d.lo, d.hi, d.units))
+        .collect();
+    format!(
+        "{}{}: {} units, sigma {} grid steps, cut-off {}, hash {:016x}\n      {}",
+        f.name(),
+        if motor { " (motor)" } else { "" },
+        f.units(),
+        f.sigma(),
+        f.cutoff(),
+        f.stable_hash(),
+        dims.join("\n      ")
+    )
+}
+
+/// `inspect`.
+pub fn inspect(args: &InspectArgs, out: &mut dyn Write) -> Result<()> {
+    let start = Instant::now();
+    let skill = file::load(&args.file)?;
+    let load = start.elapsed();
+    let size = std::fs::metadata(&args.file)
+        .with_context(|| format!("{}: cannot stat", args.file.display()))?
+        .len();
+    let m = &skill.meta;
+    let s = skill.net.stats();
+    writeln!(out, "skill `{}`: {}", m.name, m.description)?;
+    writeln!(
+        out,
+        "  file         {} ({} bytes, format version {}, loaded in {:.3} s)",
+        args.file.display(),
+        size,
+        file::FORMAT_VERSION,
+        load.as_secs_f64()
+    )?;
+    writeln!(out, "  fields")?;
+    for f in skill.net.fields() {
+        writeln!(out, "    {}", describe_field(f, f.name() == m.motor))?;
+    }
+    let row = &skill.net.fields()[skill.net.options().row_field];
+    writeln!(
+        out,
+        "  weights      {} non-zero = {:.4} % of {} possible; {} bytes ({:.1} MB); rows = units of `{}`",
+        s.nnz,
+        100.0 * s.fraction,
+        s.possible,
+        s.total_bytes(),
+        s.total_bytes() as f64 / 1e6,
+        row.name()
+    )?;
+    writeln!(
+        out,
+        "  trained on   {} ({} samples, data hash {:016x}, {:.3} s)",
+        m.data_source, m.samples, m.data_hash, m.train_seconds
+    )?;
+    Ok(())
+}
+
+/// Summary of a retrieved activation: its separate regions and their decoded values.
+pub fn summarize(field: &FieldSpec, act: &[f32], out: &mut dyn Write) -> Result<()> {
+    let active = act.iter().filter(|&&a| a > 0.0).count();
+    let max = act.iter().copied().fold(0.0, f32::max);
+    let regions = field.regions(act, 0.5);
+    writeln!(
+        out,
+        "field `{}`: {} of {} units active, maximum {:.3}, {} separate region(s) above half the maximum",
+        field.name(),
+        active,
+        field.units(),
+        max,
+        regions.len()
+    )?;
+    if regions.is_empty() {
+        writeln!(out, "no solution: the query activates nothing")?;
+        return Ok(());
+    }
+    let names: Vec<&str> = field.dims().iter().map(|d| d.name.as_str()).collect();
+    writeln!(
+        out,
+        "{:>6}  {:>5}  {:>6}  decoded value (Eq. 17 over the region): {}",
+        "region",
+        "units",
+        "peak",
+        names.join(", ")
+    )?;
+    let mut order: Vec<usize> = (0..regions.len()).collect();
+    let peak = |r: &Vec<usize>| r.iter().map(|&j| act[j]).fold(0.0, f32::max);
+    order.sort_by(|a, b| peak(&regions[*b]).total_cmp(&peak(&regions[*a])));
+    for (rank, &k) in order.iter().enumerate() {
+        let r = &regions[k];
+        let mut only = vec![0f32; act.len()];
+        for &j in r {
+            only[j] = act[j];
+        }
+        let v = field.readout(&only).context("non-empty region")?;
+        let v: Vec<String> = v.iter().map(|x| format!("{x:.4}")).collect();
+        writeln!(
+            out,
+            "{:>6}  {:>5}  {:>6.3}  {}",
+            rank + 1,
+            r.len(),
+            peak(r),
+            v.join(", ")
+        )?;
+    }
+    Ok(())
+}
+
+/// `query`.
+pub fn query(args: &QueryArgs, out: &mut dyn Write) -> Result<()> {
+    let skill: Skill = file::load(&args.file)?;
+    let given: Vec<(&str, &[f64])> = args
+        .given
+        .iter()
+        .map(|(n, v)| (n.as_str(), v.as_slice()))
+        .collect();
+    if given.iter().any(|(n, _)| *n == args.want) {
+        bail!("--want {}: that field is also given", args.want);
+    }
+    let act = skill.query(&given, &args.want)?;
+    let (_, field) = skill.field(&args.want)?;
+    summarize(field, &act, out)?;
+    if let Some(path) = &args.plot {
+        let title = format!(
+            "{}: {} given {}",
+            skill.meta.name,
+            args.want,
+            args.given
+                .iter()
+                .map(|(n, v)| format!(
+                    "{n}=({})",
+                    v.iter()
+                        .map(|x| format!("{x}"))
+                        .collect::<Vec<_>>()
+                        .join(",")
+                ))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+        crate::plot::activation_slices(field, &act, &title, path)?;
+        writeln!(out, "wrote {}", path.display())?;
+    }
+    Ok(())
+}

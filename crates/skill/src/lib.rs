@@ -1,0 +1,180 @@
+//! Skills: a trained sigma-pi network plus what it was trained from.
+//!
+//! - [`SkillSpec`]: the TOML spec of a skill (fields, dataset columns, units, sigma, cut-off,
+//!   the motor field).
+//! - [`Dataset`]: numeric CSV tables (babbling output).
+//! - [`train`]: one-shot training of a skill from a spec and a dataset (Eq. 6, 20).
+//! - [`file`]: skill files, the one module that encodes skills (bincode, with magic number,
+//!   format version and checksum, written atomically).
+//!
+//! Skills learn from samples only: nothing here knows the robot's kinematics.
+
+pub mod atomic;
+pub mod dataset;
+mod error;
+pub mod file;
+pub mod spec;
+
+pub use dataset::Dataset;
+pub use error::{DataError, FileError, SkillError, SpecError};
+pub use spec::{FieldDecl, SkillSpec};
+
+use serde::{Deserialize, Serialize};
+use skillfield_population::FieldSpec;
+use skillfield_sigmapi::{Given, Layout, NetworkOptions, SigmaPi, TrainReport};
+use std::time::Instant;
+
+/// Where a skill came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkillMeta {
+    /// Skill name (from the spec).
+    pub name: String,
+    /// What it does (from the spec).
+    pub description: String,
+    /// The motor field's name.
+    pub motor: String,
+    /// Dataset columns of each field, in field order.
+    pub columns: Vec<Vec<String>>,
+    /// The spec file's text, as trained.
+    pub spec_toml: String,
+    /// Training samples used.
+    pub samples: u64,
+    /// The dataset trained on (its path as given).
+    pub data_source: String,
+    /// [`Dataset::content_hash`] of that dataset.
+    pub data_hash: u64,
+    /// Training time in seconds.
+    pub train_seconds: f64,
+}
+
+/// A trained skill.
+#[derive(Debug, Clone)]
+pub struct Skill {
+    /// Provenance.
+    pub meta: SkillMeta,
+    /// The network.
+    pub net: SigmaPi,
+}
+
+/// Trains a skill from `spec` (whose text is `spec_text`, read from `spec_file`) on `data`.
+/// `progress(done, total)` is called as samples are learned.
+pub fn train(
+    spec: &SkillSpec,
+    spec_text: &str,
+    spec_file: &str,
+    data: &Dataset,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<(Skill, TrainReport), SkillError> {
+    let fields = spec.field_specs(data, spec_file)?;
+    // Dataset column of every value of a sample, in field order.
+    let mut cols = Vec::new();
+    for f in &spec.fields {
+        for c in &f.columns {
+            cols.push(data.require_column(c)?);
+        }
+    }
+    let options = NetworkOptions {
+        row_field: spec.row_field(),
+        layout: Layout::RowsOnly,
+        threads: 0,
+    };
+    let net_err = |source| SkillError::Net {
+        skill: spec.name.clone(),
+        source,
+    };
+    let mut net = SigmaPi::new(fields, options).map_err(net_err)?;
+    let start = Instant::now();
+    let total = data.rows();
+    // Batches only to report progress: the result does not depend on them (max is exact).
+    let batch = (total / 8).max(2048);
+    let mut done = 0;
+    let mut samples: Vec<Vec<f64>> = Vec::with_capacity(batch);
+    progress(0, total);
+    while done < total {
+        let end = (done + batch).min(total);
+        samples.clear();
+        samples.extend((done..end).map(|i| {
+            let row = data.row(i);
+            cols.iter().map(|&c| row[c]).collect::<Vec<f64>>()
+        }));
+        net.train(&samples).map_err(|e| match e {
+            skillfield_sigmapi::NetError::Encode { sample, source } => {
+                net_err(skillfield_sigmapi::NetError::Encode {
+                    sample: sample + done,
+                    source,
+                })
+            }
+            other => net_err(other),
+        })?;
+        done = end;
+        progress(done, total);
+    }
+    let nnz = net.stats().nnz;
+    let report = TrainReport {
+        samples: total,
+        nnz_before: 0,
+        nnz_after: nnz,
+        updated: nnz,
+    };
+    let meta = SkillMeta {
+        name: spec.name.clone(),
+        description: spec.description.clone(),
+        motor: spec.motor.clone(),
+        columns: spec.fields.iter().map(|f| f.columns.clone()).collect(),
+        spec_toml: spec_text.to_string(),
+        samples: total as u64,
+        data_source: data.source().to_string(),
+        data_hash: data.content_hash(),
+        train_seconds: start.elapsed().as_secs_f64(),
+    };
+    Ok((Skill { meta, net }, report))
+}
+
+impl Skill {
+    /// Field `name`: its index and spec, or an error listing the fields.
+    pub fn field(&self, name: &str) -> Result<(usize, &FieldSpec), SkillError> {
+        self.net
+            .field_index(name)
+            .map(|k| (k, &self.net.fields()[k]))
+            .ok_or_else(|| SkillError::NoSuchField {
+                skill: self.meta.name.clone(),
+                field: name.to_string(),
+                have: self
+                    .net
+                    .fields()
+                    .iter()
+                    .map(|f| f.name().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
+    }
+
+    /// The motor field's spec.
+    pub fn motor(&self) -> &FieldSpec {
+        let k = self
+            .net
+            .field_index(&self.meta.motor)
+            .expect("checked when the skill was built or loaded");
+        &self.net.fields()[k]
+    }
+
+    /// Eq. 11 by field names: encodes each given value on its field and retrieves field
+    /// `want` (one activation per unit).
+    pub fn query(&self, given: &[(&str, &[f64])], want: &str) -> Result<Vec<f32>, SkillError> {
+        let mut acts = Vec::with_capacity(given.len());
+        for (name, value) in given {
+            let (k, f) = self.field(name)?;
+            let a = f.encode(value).map_err(|source| SkillError::Encode {
+                skill: self.meta.name.clone(),
+                source,
+            })?;
+            acts.push((k, a));
+        }
+        let (w, _) = self.field(want)?;
+        let g: Vec<(usize, Given<'_>)> = acts.iter().map(|(k, a)| (*k, Given::from(a))).collect();
+        self.net.query(&g, w).map_err(|source| SkillError::Net {
+            skill: self.meta.name.clone(),
+            source,
+        })
+    }
+}
