@@ -124,3 +124,57 @@ pub fn run(cmd: &mut Command, deadline: Duration) -> (ExitStatus, String, String
         String::from_utf8_lossy(&o.stderr).into_owned(),
     )
 }
+
+/// A fresh directory under the system temp dir, removed when dropped.
+pub struct TempDir {
+    path: PathBuf,
+}
+
+impl TempDir {
+    /// Creates `<tmp>/skillfield-<tag>-<pid>-<n>`.
+    pub fn new(tag: &str) -> Self {
+        static COUNTER: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let path =
+            std::env::temp_dir().join(format!("skillfield-{tag}-{}-{n}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&path);
+        std::fs::create_dir_all(&path).expect("creating a temp dir");
+        Self { path }
+    }
+
+    /// The directory.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// A path inside the directory.
+    pub fn join(&self, name: &str) -> PathBuf {
+        self.path.join(name)
+    }
+
+    /// Names of the files in the directory, sorted (to check that nothing partial is left).
+    pub fn files(&self) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(&self.path)
+            .expect("reading the temp dir")
+            .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))
+            .collect();
+        v.sort();
+        v
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.path);
+    }
+}
+
+/// A path in the repository (for config files).
+pub fn repo(path: &str) -> PathBuf {
+    workspace_root().join(path)
+}
+
+/// `../shared/` beside the checkout: read-only reference data tests may use.
+pub fn shared(path: &str) -> PathBuf {
+    workspace_root().join("..").join("shared").join(path)
+}

@@ -76,14 +76,17 @@ pub fn parse_given(s: &str) -> Result<(String, Vec<f64>), String> {
 pub fn train(args: &TrainArgs, out: &mut dyn Write) -> Result<()> {
     let (spec, text) = SkillSpec::load(&args.skill)?;
     let data = Dataset::read_csv(&args.data)?;
-    let bar = progress::bar(data.rows() as u64, "training");
+    let bar = progress::bar(0, "training");
     let start = Instant::now();
     let (skill, report) = skillfield_skill::train(
         &spec,
         &text,
         &args.skill.display().to_string(),
         &data,
-        |done, _| bar.set_position(done as u64),
+        &|done, rows| {
+            bar.set_length(rows as u64);
+            bar.set_position(done as u64);
+        },
     )?;
     bar.finish_and_clear();
     let took = start.elapsed();

@@ -389,9 +389,24 @@ impl SigmaPi {
     /// and idempotent: the same samples in any order, once or many times, give bitwise the same
     /// weights.
     pub fn train<S: AsRef<[f64]>>(&mut self, samples: &[S]) -> Result<TrainReport, NetError> {
-        let batch = train::train_batch(self, samples)?;
+        self.train_with_progress(samples, &|_, _| {})
+    }
+
+    /// [`SigmaPi::train`], calling `progress(rows_done, rows)` as rows of the weight matrix
+    /// are learned (from the training threads).
+    pub fn train_with_progress<S: AsRef<[f64]>>(
+        &mut self,
+        samples: &[S],
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<TrainReport, NetError> {
+        let batch = train::train_batch(self, samples, progress)?;
         let nnz_before = self.weights.nnz();
-        let (merged, updated) = train::merge_max(&self.weights, &batch);
+        let (merged, updated) = if nnz_before == 0 {
+            let n = batch.nnz();
+            (batch, n)
+        } else {
+            train::merge_max(&self.weights, &batch)
+        };
         self.weights = merged;
         self.rebuild_transpose();
         Ok(TrainReport {

@@ -26,6 +26,7 @@ struct ColumnActs {
 pub(crate) fn train_batch<S: AsRef<[f64]>>(
     net: &SigmaPi,
     samples: &[S],
+    progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Weights, NetError> {
     let (rows, ncols) = net.shape();
     let row_field = net.options.row_field;
@@ -110,6 +111,11 @@ pub(crate) fn train_batch<S: AsRef<[f64]>>(
         bounds.push(rows);
     }
 
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let report = |rows_done: usize| {
+        let total = done.fetch_add(rows_done, std::sync::atomic::Ordering::Relaxed) + rows_done;
+        progress(total, rows);
+    };
     let parts: Vec<(Vec<usize>, Vec<u32>, Vec<f32>)> = std::thread::scope(|scope| {
         let handles: Vec<_> = bounds
             .windows(2)
@@ -118,7 +124,8 @@ pub(crate) fn train_batch<S: AsRef<[f64]>>(
                 let bucket = &bucket;
                 let bucket_ptr = &bucket_ptr;
                 let colacts = &colacts;
-                scope.spawn(move || train_rows(lo..hi, ncols, bucket, bucket_ptr, colacts))
+                let report = &report;
+                scope.spawn(move || train_rows(lo..hi, ncols, bucket, bucket_ptr, colacts, report))
             })
             .collect();
         handles
@@ -179,6 +186,7 @@ fn train_rows(
     bucket: &[(u32, f32)],
     bucket_ptr: &[usize],
     colacts: &ColumnActs,
+    report: &(dyn Fn(usize) + Sync),
 ) -> (Vec<usize>, Vec<u32>, Vec<f32>) {
     let mut lens = Vec::with_capacity(range.len());
     let mut cols_out = Vec::new();
@@ -227,15 +235,16 @@ fn train_rows(
             list.clear();
         }
         lens.push(cols_out.len() - before);
+        if lens.len() % 256 == 0 {
+            report(256);
+        }
     }
+    report(lens.len() % 256);
     (lens, cols_out, vals_out)
 }
 
 /// Unit-wise max of two weight matrices of the same shape, and how many weights of `a` grew.
 pub(crate) fn merge_max(a: &Weights, b: &Weights) -> (Weights, usize) {
-    if a.nnz() == 0 {
-        return (b.clone(), b.nnz());
-    }
     let rows = a.rows();
     let mut indptr = Vec::with_capacity(rows + 1);
     indptr.push(0usize);

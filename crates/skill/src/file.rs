@@ -21,7 +21,7 @@ use crate::{Skill, SkillMeta};
 use serde::{Deserialize, Serialize};
 use skillfield_population::FieldSpec;
 use skillfield_sigmapi::{Layout, NetworkOptions, SigmaPi, Weights};
-use std::io::Write;
+use std::io::{Seek, SeekFrom, Write};
 use std::path::Path;
 
 /// The magic number at the start of every skill file.
@@ -30,8 +30,8 @@ pub const MAGIC: [u8; 8] = *b"SKILLFLD";
 pub const FORMAT_VERSION: u32 = 1;
 const HEADER: usize = 8 + 4 + 8 + 4;
 
-/// What a skill file holds.
-#[derive(Serialize, Deserialize)]
+/// What a skill file holds (decoding side; [`PayloadRef`] is the same layout, borrowed).
+#[derive(Deserialize)]
 struct Payload {
     meta: SkillMeta,
     fields: Vec<FieldSpec>,
@@ -45,49 +45,108 @@ struct Payload {
     data: Vec<f32>,
 }
 
+/// [`Payload`] borrowed from a skill, so writing copies no weights. serde encodes a slice
+/// exactly as a `Vec`.
+#[derive(Serialize)]
+struct PayloadRef<'a> {
+    meta: &'a SkillMeta,
+    fields: &'a [FieldSpec],
+    field_hashes: Vec<u64>,
+    row_field: u64,
+    rows: u64,
+    cols: u64,
+    indptr: Vec<u64>,
+    indices: &'a [u32],
+    data: &'a [f32],
+}
+
+impl<'a> PayloadRef<'a> {
+    fn of(skill: &'a Skill) -> Self {
+        let w = skill.net.weights();
+        let (rows, cols) = w.shape();
+        Self {
+            meta: &skill.meta,
+            fields: skill.net.fields(),
+            field_hashes: skill
+                .net
+                .fields()
+                .iter()
+                .map(FieldSpec::stable_hash)
+                .collect(),
+            row_field: skill.net.options().row_field as u64,
+            rows: rows as u64,
+            cols: cols as u64,
+            indptr: w.indptr().raw_storage().iter().map(|&p| p as u64).collect(),
+            indices: w.indices(),
+            data: w.data(),
+        }
+    }
+}
+
+/// A writer that counts and checksums what passes through it.
+struct Checksummed<W> {
+    inner: W,
+    crc: crc32fast::Hasher,
+    len: u64,
+}
+
+impl<W: Write> Write for Checksummed<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.crc.update(&buf[..n]);
+        self.len += n as u64;
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
 fn config() -> bincode::config::Configuration {
     bincode::config::standard()
 }
 
+/// Writes a skill file to `w`: a header with placeholders, the payload streamed through a
+/// checksum, then the real length and checksum over the placeholders.
+fn write_to<W: Write + Seek>(skill: &Skill, w: &mut W) -> std::io::Result<u64> {
+    let start = w.stream_position()?;
+    w.write_all(&MAGIC)?;
+    w.write_all(&FORMAT_VERSION.to_le_bytes())?;
+    w.write_all(&[0u8; 12])?;
+    let mut body = Checksummed {
+        inner: &mut *w,
+        crc: crc32fast::Hasher::new(),
+        len: 0,
+    };
+    bincode::serde::encode_into_std_write(PayloadRef::of(skill), &mut body, config())
+        .map_err(std::io::Error::other)?;
+    let (len, crc) = (body.len, body.crc.finalize());
+    w.seek(SeekFrom::Start(start + 12))?;
+    w.write_all(&len.to_le_bytes())?;
+    w.write_all(&crc.to_le_bytes())?;
+    w.seek(SeekFrom::Start(start + HEADER as u64 + len))?;
+    Ok(HEADER as u64 + len)
+}
+
 /// Encodes `skill` into the bytes of a skill file.
 pub fn to_bytes(skill: &Skill) -> Vec<u8> {
-    let w = skill.net.weights();
-    let (rows, cols) = w.shape();
-    let payload = Payload {
-        meta: skill.meta.clone(),
-        fields: skill.net.fields().to_vec(),
-        field_hashes: skill
-            .net
-            .fields()
-            .iter()
-            .map(FieldSpec::stable_hash)
-            .collect(),
-        row_field: skill.net.options().row_field as u64,
-        rows: rows as u64,
-        cols: cols as u64,
-        indptr: w.indptr().raw_storage().iter().map(|&p| p as u64).collect(),
-        indices: w.indices().to_vec(),
-        data: w.data().to_vec(),
-    };
-    let body = bincode::serde::encode_to_vec(&payload, config())
-        .expect("encoding plain data into a Vec cannot fail");
-    let mut out = Vec::with_capacity(HEADER + body.len());
-    out.extend_from_slice(&MAGIC);
-    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    out.extend_from_slice(&(body.len() as u64).to_le_bytes());
-    out.extend_from_slice(&crc32fast::hash(&body).to_le_bytes());
-    out.extend_from_slice(&body);
-    out
+    let mut cur = std::io::Cursor::new(Vec::new());
+    write_to(skill, &mut cur).expect("writing into memory cannot fail");
+    cur.into_inner()
 }
 
 /// Writes `skill` to `path` atomically; returns the file size in bytes.
 pub fn save(skill: &Skill, path: &Path) -> Result<u64, FileError> {
-    let bytes = to_bytes(skill);
-    write_atomic(path, |w| w.write_all(&bytes)).map_err(|source| FileError::Write {
+    let mut size = 0;
+    write_atomic(path, |w| {
+        size = write_to(skill, w)?;
+        Ok(())
+    })
+    .map_err(|source| FileError::Write {
         file: path.display().to_string(),
         source,
     })?;
-    Ok(bytes.len() as u64)
+    Ok(size)
 }
 
 /// Reads a skill file.

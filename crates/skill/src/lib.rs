@@ -57,13 +57,14 @@ pub struct Skill {
 }
 
 /// Trains a skill from `spec` (whose text is `spec_text`, read from `spec_file`) on `data`.
-/// `progress(done, total)` is called as samples are learned.
+/// `progress(rows_done, rows)` is called from the training threads as rows of the weight
+/// matrix are learned.
 pub fn train(
     spec: &SkillSpec,
     spec_text: &str,
     spec_file: &str,
     data: &Dataset,
-    mut progress: impl FnMut(usize, usize),
+    progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<(Skill, TrainReport), SkillError> {
     let fields = spec.field_specs(data, spec_file)?;
     // Dataset column of every value of a sample, in field order.
@@ -85,37 +86,15 @@ pub fn train(
     let mut net = SigmaPi::new(fields, options).map_err(net_err)?;
     let start = Instant::now();
     let total = data.rows();
-    // Batches only to report progress: the result does not depend on them (max is exact).
-    let batch = (total / 8).max(2048);
-    let mut done = 0;
-    let mut samples: Vec<Vec<f64>> = Vec::with_capacity(batch);
-    progress(0, total);
-    while done < total {
-        let end = (done + batch).min(total);
-        samples.clear();
-        samples.extend((done..end).map(|i| {
+    let samples: Vec<Vec<f64>> = (0..total)
+        .map(|i| {
             let row = data.row(i);
-            cols.iter().map(|&c| row[c]).collect::<Vec<f64>>()
-        }));
-        net.train(&samples).map_err(|e| match e {
-            skillfield_sigmapi::NetError::Encode { sample, source } => {
-                net_err(skillfield_sigmapi::NetError::Encode {
-                    sample: sample + done,
-                    source,
-                })
-            }
-            other => net_err(other),
-        })?;
-        done = end;
-        progress(done, total);
-    }
-    let nnz = net.stats().nnz;
-    let report = TrainReport {
-        samples: total,
-        nnz_before: 0,
-        nnz_after: nnz,
-        updated: nnz,
-    };
+            cols.iter().map(|&c| row[c]).collect()
+        })
+        .collect();
+    let report = net
+        .train_with_progress(&samples, progress)
+        .map_err(net_err)?;
     let meta = SkillMeta {
         name: spec.name.clone(),
         description: spec.description.clone(),

@@ -41,7 +41,7 @@ fn data() -> Dataset {
 
 fn trained() -> skillfield_skill::Skill {
     let spec = SkillSpec::from_toml_str(SPEC, "planar.toml").unwrap();
-    train(&spec, SPEC, "planar.toml", &data(), |_, _| {})
+    train(&spec, SPEC, "planar.toml", &data(), &|_, _| {})
         .unwrap()
         .0
 }
@@ -155,7 +155,7 @@ fn bad_specs_name_the_file_and_the_problem() {
 fn a_spec_naming_a_column_the_data_lacks_is_refused() {
     let text = SPEC.replace("\"x\", \"y\"", "\"x\", \"hand_y\"");
     let spec = SkillSpec::from_toml_str(&text, "planar.toml").unwrap();
-    let e = train(&spec, &text, "planar.toml", &data(), |_, _| {}).unwrap_err();
+    let e = train(&spec, &text, "planar.toml", &data(), &|_, _| {}).unwrap_err();
     assert!(matches!(e, SkillError::SpecVsData { .. }), "{e}");
     let msg = e.to_string();
     for part in ["planar.toml", "`hand`", "`hand_y`", "planar.csv"] {
@@ -164,7 +164,7 @@ fn a_spec_naming_a_column_the_data_lacks_is_refused() {
     // A constant column cannot give a range.
     let text = SPEC.replace("\"x\", \"y\"", "\"x\", \"unused\"");
     let spec = SkillSpec::from_toml_str(&text, "planar.toml").unwrap();
-    let e = train(&spec, &text, "planar.toml", &data(), |_, _| {}).unwrap_err();
+    let e = train(&spec, &text, "planar.toml", &data(), &|_, _| {}).unwrap_err();
     assert!(e.to_string().contains("constant"), "{e}");
 }
 
