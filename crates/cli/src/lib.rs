@@ -15,7 +15,7 @@ use std::process::ExitCode;
 
 /// Robots that learn sensorimotor skills separately and use them together.
 #[derive(Debug, Parser)]
-#[command(name = "skillfield", version, about, long_about = None)]
+#[command(name = "skillfield", version)]
 pub struct Cli {
     /// What to do.
     #[command(subcommand)]

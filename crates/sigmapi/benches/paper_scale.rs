@@ -1,7 +1,7 @@
 //! Paper-scale benchmark: a 10x10x10x10 joint field, a 42x36x41 hand field and 10^4 training
-//! samples on a 10-per-joint grid, as in the paper's Exp. 1. Until the iCub kinematics exist
-//! the samples come from a smooth synthetic 4-D -> 3-D map (a made-up 4-joint arm), so the
-//! numbers show the cost of the method at this scale, not the iCub's exact non-zero fraction.
+//! samples on a 10-per-joint grid, as in the paper's Exp. 1, on two datasets: the iCub's right
+//! arm (`config/robots/icub_right_arm.toml`, the benchmark plays the robot) and a smooth
+//! synthetic 4-D -> 3-D map (a made-up 4-joint arm).
 //!
 //! `cargo bench -p skillfield-sigmapi --bench paper_scale` prints the weight statistics
 //! first, then criterion's timings.
@@ -37,21 +37,25 @@ fn synthetic_hand(q: &[f64]) -> [f64; 3] {
     [c * p[0] + s * p[2], p[1], -s * p[0] + c * p[2]]
 }
 
-fn dataset() -> (FieldSpec, FieldSpec, Vec<[f64; 7]>) {
+/// The grid postures of `ranges`, 10 per joint, with the hand positions of `hand`.
+fn dataset(
+    ranges: [(f64, f64); 4],
+    hand: &dyn Fn(&[f64]) -> [f64; 3],
+) -> (FieldSpec, FieldSpec, Vec<[f64; 7]>) {
     let mut samples = Vec::with_capacity(10_000);
     for i in 0..10_000usize {
         let idx = [i / 1000, (i / 100) % 10, (i / 10) % 10, i % 10];
         let q: Vec<f64> = idx
             .iter()
-            .zip(RANGES)
+            .zip(ranges)
             .map(|(&k, (lo, hi))| lo + (hi - lo) * k as f64 / 9.0)
             .collect();
-        let p = synthetic_hand(&q);
+        let p = hand(&q);
         samples.push([q[0], q[1], q[2], q[3], p[0], p[1], p[2]]);
     }
     let joints = FieldSpec::new(
         "joints",
-        RANGES
+        ranges
             .iter()
             .zip(["q0", "q1", "q2", "q3"])
             .map(|(&(lo, hi), n)| Dim::new(n, lo, hi, 10))
@@ -87,8 +91,13 @@ fn network(joints: &FieldSpec, hand: &FieldSpec, layout: Layout) -> SigmaPi {
     SigmaPi::new(vec![joints.clone(), hand.clone()], options).expect("network")
 }
 
-fn paper_scale(c: &mut Criterion) {
-    let (joints, hand, samples) = dataset();
+fn paper_scale(
+    c: &mut Criterion,
+    label: &str,
+    ranges: [(f64, f64); 4],
+    arm: &dyn Fn(&[f64]) -> [f64; 3],
+) {
+    let (joints, hand, samples) = dataset(ranges, arm);
     let mut rows_only = network(&joints, &hand, Layout::RowsOnly);
     let t = Instant::now();
     rows_only.train(&samples).expect("train");
@@ -98,7 +107,7 @@ fn paper_scale(c: &mut Criterion) {
     let s = rows_only.stats();
     let sb = both.stats();
     eprintln!(
-        "paper scale (synthetic map): {} samples, {} non-zero weights of {} = {:.3} %, \
+        "paper scale ({label}): {} samples, {} non-zero weights of {} = {:.3} %, \
          CSR {:.1} MB, CSR+CSC {:.1} MB, one training run {:.2} s",
         samples.len(),
         s.nnz,
@@ -111,14 +120,14 @@ fn paper_scale(c: &mut Criterion) {
 
     // A reachable target between the grid postures, and an observed hand position nearby.
     let posture = [-0.8, 1.2, 0.5, 1.0];
-    let target = synthetic_hand(&posture);
+    let target = arm(&posture);
     let ut = hand.encode(&target).expect("encode");
     let inv = rows_only.query(&[(1, Given::from(&ut))], 0).expect("query");
     let active = inv.iter().filter(|&&a| a > 0.0).count();
-    eprintln!("inverse query: {active} joint units active for hand {target:?}");
+    eprintln!("inverse query ({label}): {active} joint units active for hand {target:?}");
     let uq = joints.encode(&posture).expect("encode");
 
-    let mut g = c.benchmark_group("sigmapi_paper_scale");
+    let mut g = c.benchmark_group(&format!("sigmapi_paper_scale_{label}"));
     g.sample_size(10);
     g.bench_function("train_10k_samples", |b| {
         b.iter(|| {
@@ -129,7 +138,7 @@ fn paper_scale(c: &mut Criterion) {
     });
     g.finish();
 
-    let mut g = c.benchmark_group("sigmapi_paper_scale_queries");
+    let mut g = c.benchmark_group(&format!("sigmapi_paper_scale_queries_{label}"));
     let mut out = vec![0f32; joints.units()];
     g.bench_function("inverse_query_hand_to_joints", |b| {
         b.iter(|| {
@@ -154,7 +163,7 @@ fn paper_scale(c: &mut Criterion) {
         })
     });
     let observed = hand
-        .encode(&synthetic_hand(&[-0.75, 1.15, 0.55, 1.05]))
+        .encode(&arm(&[-0.75, 1.15, 0.55, 1.05]))
         .expect("encode");
     let gate = joints
         .encode(&posture)
@@ -176,5 +185,22 @@ fn paper_scale(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, paper_scale);
+fn icub(c: &mut Criterion) {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/robots/icub_right_arm.toml"
+    );
+    let robot = skillfield_kinematics::Robot::load(path).expect("iCub robot file");
+    let l = robot.limits();
+    let ranges = [l[0], l[1], l[2], l[3]];
+    paper_scale(c, "icub", ranges, &|q| {
+        robot.hand_position(q).expect("posture")
+    });
+}
+
+fn synthetic(c: &mut Criterion) {
+    paper_scale(c, "synthetic", RANGES, &synthetic_hand);
+}
+
+criterion_group!(benches, icub, synthetic);
 criterion_main!(benches);
