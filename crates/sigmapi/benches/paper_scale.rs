@@ -127,7 +127,7 @@ fn paper_scale(
     eprintln!("inverse query ({label}): {active} joint units active for hand {target:?}");
     let uq = joints.encode(&posture).expect("encode");
 
-    let mut g = c.benchmark_group(&format!("sigmapi_paper_scale_{label}"));
+    let mut g = c.benchmark_group(format!("sigmapi_paper_scale_{label}"));
     g.sample_size(10);
     g.bench_function("train_10k_samples", |b| {
         b.iter(|| {
@@ -138,7 +138,7 @@ fn paper_scale(
     });
     g.finish();
 
-    let mut g = c.benchmark_group(&format!("sigmapi_paper_scale_queries_{label}"));
+    let mut g = c.benchmark_group(format!("sigmapi_paper_scale_queries_{label}"));
     let mut out = vec![0f32; joints.units()];
     g.bench_function("inverse_query_hand_to_joints", |b| {
         b.iter(|| {
