@@ -7,7 +7,9 @@
 mod demo;
 mod plot;
 mod progress;
+mod reach;
 mod robot;
+mod runtime;
 mod skills;
 
 use clap::{Parser, Subcommand};
@@ -40,12 +42,27 @@ pub enum Command {
     Inspect(skills::InspectArgs),
     /// Query a skill file offline: constrain fields, retrieve another (Eq. 11).
     Query(skills::QueryArgs),
+    /// Start a system (simulator, arbiter, skills) and run it until Ctrl-C or SIGTERM.
+    Launch(runtime::LaunchArgs),
+    /// Start, stop and list skill processes of the running system.
+    Skill(runtime::SkillArgs),
+    /// Set or clear task targets.
+    Task(runtime::TaskArgs),
+    /// Show the running system: skills, simulator state, selection.
+    Status(runtime::Ns),
+    /// Reach the targets of a CSV through the system and record the results.
+    Reach(reach::ReachArgs),
+    /// Run one process of the system in the foreground (used by launch and skill start).
+    #[command(subcommand, hide = true)]
+    Service(runtime::Service),
 }
 
 /// Entry point of the binary: parse, run, report.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    init_logging();
+    if !matches!(cli.command, Command::Service(_)) {
+        init_logging();
+    }
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -64,6 +81,25 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(args) => skills::train(&args, &mut std::io::stdout().lock()),
         Command::Inspect(args) => skills::inspect(&args, &mut std::io::stdout().lock()),
         Command::Query(args) => skills::query(&args, &mut std::io::stdout().lock()),
+        Command::Launch(args) => runtime::launch(&args, &args.ns, &mut std::io::stderr()),
+        Command::Skill(a) => runtime::skill(&a.cmd, &a.ns, &mut std::io::stdout().lock()),
+        Command::Task(a) => runtime::task(&a.cmd, &a.ns, &mut std::io::stdout().lock()),
+        Command::Status(ns) => runtime::status(&ns, &mut std::io::stdout().lock()),
+        Command::Reach(args) => reach::reach(
+            &args,
+            &args.ns,
+            &mut std::io::stdout().lock(),
+            &mut std::io::stderr(),
+        ),
+        Command::Service(s) => {
+            let role = match &s {
+                runtime::Service::Simulator(_) => "simulator",
+                runtime::Service::Arbiter(_) => "arbiter",
+                runtime::Service::Skill(_) => "skill",
+            };
+            skillfield_system::init_logging(role);
+            runtime::service(&s)
+        }
     }
 }
 

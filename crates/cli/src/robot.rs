@@ -120,29 +120,34 @@ pub fn fk(args: &FkArgs, out: &mut dyn Write) -> Result<()> {
     Ok(())
 }
 
-/// `babble`: sample postures, record joints, hand position and posture quality.
-pub fn babble(args: &BabbleArgs, log: &mut dyn Write) -> Result<()> {
-    let robot = Robot::load(&args.robot)?;
+/// Samples postures of `robot` (a grid of `grid` values per joint, limits included, or `random`
+/// uniform postures from `seed`) and records joints, hand position and posture quality.
+pub fn babble_dataset(
+    robot: &Robot,
+    grid: Option<u32>,
+    random: Option<u64>,
+    seed: u64,
+    source: &str,
+) -> Result<Dataset> {
     let limits = robot.limits();
     let dof = robot.dof();
     let mut columns: Vec<String> = robot.joint_names().iter().map(|s| s.to_string()).collect();
     columns.extend(["x", "y", "z", "quality"].map(String::from));
-    let mut data = Dataset::new(columns, args.out.display().to_string());
-
-    let total: u64 = match (args.grid, args.random) {
+    let mut data = Dataset::new(columns, source);
+    let total: u64 = match (grid, random) {
         (Some(n), _) => (n as u64)
             .checked_pow(dof as u32)
             .filter(|&t| t <= 100_000_000)
-            .with_context(|| format!("--grid {n}: {n}^{dof} postures is too many"))?,
+            .with_context(|| format!("grid {n}: {n}^{dof} postures is too many"))?,
         (None, Some(n)) => n,
-        (None, None) => bail!("give --grid N or --random N"),
+        (None, None) => bail!("give a grid size or a number of random postures"),
     };
     let bar = progress::bar(total, "babbling");
-    let mut rng = StdRng::seed_from_u64(args.seed);
+    let mut rng = StdRng::seed_from_u64(seed);
     let mut q = vec![0.0; dof];
     let mut row = Vec::with_capacity(dof + 4);
     for i in 0..total {
-        match args.grid {
+        match grid {
             Some(n) => {
                 let mut rest = i;
                 for k in (0..dof).rev() {
@@ -174,6 +179,19 @@ pub fn babble(args: &BabbleArgs, log: &mut dyn Write) -> Result<()> {
         }
     }
     bar.finish_and_clear();
+    Ok(data)
+}
+
+/// `babble`: sample postures, record joints, hand position and posture quality.
+pub fn babble(args: &BabbleArgs, log: &mut dyn Write) -> Result<()> {
+    let robot = Robot::load(&args.robot)?;
+    let data = babble_dataset(
+        &robot,
+        args.grid,
+        args.random,
+        args.seed,
+        &args.out.display().to_string(),
+    )?;
     data.write_csv_atomic(&args.out)?;
     writeln!(
         log,

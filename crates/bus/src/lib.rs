@@ -1,0 +1,719 @@
+//! The processes' bus: service names, messages, and iceoryx2 ports. This is the only crate
+//! that uses iceoryx2.
+//!
+//! Every process opens a [`Bus`] for a *namespace*. The namespace becomes the iceoryx2 file
+//! prefix (`sf_<namespace>_`), so two runs on one machine never see each other's services,
+//! shared memory or nodes. Services inside a namespace:
+//!
+//! | service | pattern | from -> to |
+//! |---|---|---|
+//! | `state` | pub/sub [`State`] + event | simulator -> skills, arbiter |
+//! | `command` | pub/sub [`Command`] | arbiter -> simulator |
+//! | `skills/<name>/response` | pub/sub `[f32]` + [`ResponseHeader`] | skill -> arbiter |
+//! | `skills/<name>/control` | event (stop) | CLI -> skill |
+//! | `skills/announce` | event (notifier created/dropped/dead) | skills -> arbiter |
+//! | `arbiter/wake` | event | skills -> arbiter |
+//! | `selection` | pub/sub `[f32]` + [`SelectionHeader`] | arbiter -> skills |
+//! | `tasks/request` | pub/sub [`Task`] | CLI -> arbiter |
+//! | `tasks` | pub/sub [`TaskTable`] (history 1) + event | arbiter -> skills, CLI |
+//! | `status` | pub/sub [`Status`] (history 1) | arbiter -> CLI |
+//!
+//! Pub/sub wakes nobody: the publishers that others wait on also notify an event service of
+//! the same name. Skills are discovered at run time: each creates a notifier on
+//! `skills/announce`, which wakes the arbiter's listener, which then lists the response
+//! services. Dead processes are noticed only when someone looks: [`Bus::sweep_dead_nodes`]
+//! (the arbiter calls it periodically) removes their resources.
+//!
+//! Signals: the bus's nodes and wait sets leave SIGINT/SIGTERM to iceoryx2's handler, which
+//! only records them; event loops return [`Wake::Stop`] and the process exits cleanly.
+
+mod messages;
+
+pub use messages::*;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+/// The iceoryx2 service flavour: inter-process, single-threaded ports.
+pub type Svc = ipc::Service;
+
+/// The default namespace, so that a user's commands meet without the flag.
+pub const DEFAULT_NAMESPACE: &str = "skillfield";
+
+/// Event ids on `skills/<name>/control`.
+pub const CONTROL_STOP: usize = 1;
+const ANNOUNCE_CREATED: usize = 252;
+const ANNOUNCE_DROPPED: usize = 253;
+const ANNOUNCE_DEAD: usize = 254;
+
+/// Errors of the bus, each saying what it was doing.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum BusError {
+    /// A namespace with characters that cannot be a file prefix.
+    #[error(
+        "namespace `{0}`: use 1 to 40 letters, digits, `-` or `_` (it becomes a file prefix)"
+    )]
+    BadNamespace(String),
+    /// A skill name that cannot be a service name.
+    #[error("skill name `{0}`: use 1 to 32 letters, digits, `-` or `_`")]
+    BadName(String),
+    /// iceoryx2 refused.
+    #[error("{what}: {message}")]
+    Ipc {
+        /// What the bus was doing.
+        what: String,
+        /// iceoryx2's error.
+        message: String,
+    },
+}
+
+fn ipc<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> BusError {
+    let what = what.into();
+    move |e| BusError::Ipc {
+        what,
+        message: format!("{e:?}"),
+    }
+}
+
+fn valid_token(s: &str, max: usize) -> bool {
+    !s.is_empty()
+        && s.len() <= max
+        && s
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+}
+
+/// Checks a skill name (it becomes part of service names and a [`Name`]).
+pub fn check_skill_name(s: &str) -> Result<(), BusError> {
+    if valid_token(s, NAME_LEN) {
+        Ok(())
+    } else {
+        Err(BusError::BadName(s.to_string()))
+    }
+}
+
+/// Wall-clock nanoseconds (for latency stamps only; all control uses monotonic time).
+pub fn now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// A process's connection to one namespace.
+pub struct Bus {
+    node: Node<Svc>,
+    config: Config,
+    namespace: String,
+}
+
+/// Why an event loop woke.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    /// A tick or an event: keep going.
+    Continue,
+    /// SIGINT or SIGTERM: shut down.
+    Stop,
+}
+
+/// The iceoryx2 configuration of a namespace: its own file prefix.
+fn namespace_config(namespace: &str) -> Result<Config, BusError> {
+    if !valid_token(namespace, 40) {
+        return Err(BusError::BadNamespace(namespace.to_string()));
+    }
+    let mut cfg = Config::default();
+    cfg.global.prefix = FileName::new(format!("sf_{namespace}_").as_bytes())
+        .map_err(|_| BusError::BadNamespace(namespace.to_string()))?;
+    Ok(cfg)
+}
+
+fn service_name(s: &str) -> Result<ServiceName, BusError> {
+    ServiceName::new(s).map_err(ipc(format!("service name `{s}`")))
+}
+
+impl Bus {
+    /// Opens namespace `namespace` as node `node_name`.
+    pub fn open(namespace: &str, node_name: &str) -> Result<Self, BusError> {
+        set_log_level_from_env_or(LogLevel::Error);
+        let config = namespace_config(namespace)?;
+        let node = NodeBuilder::new()
+            .name(&NodeName::new(node_name).map_err(ipc(format!("node name `{node_name}`")))?)
+            .config(&config)
+            .create::<Svc>()
+            .map_err(ipc(format!("opening namespace `{namespace}`")))?;
+        Ok(Self {
+            node,
+            config,
+            namespace: namespace.to_string(),
+        })
+    }
+
+    /// The namespace.
+    pub fn namespace(&self) -> &str {
+        &self.namespace
+    }
+
+    fn sized<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        name: &str,
+        history: usize,
+    ) -> Result<publish_subscribe::PortFactory<Svc, T, ()>, BusError> {
+        self.node
+            .service_builder(&service_name(name)?)
+            .publish_subscribe::<T>()
+            .max_publishers(4)
+            .max_subscribers(16)
+            .max_nodes(40)
+            .history_size(history)
+            .subscriber_max_buffer_size(history.max(4))
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(ipc(format!("service `{name}`")))
+    }
+
+    fn event(&self, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, BusError> {
+        self.node
+            .service_builder(&service_name(name)?)
+            .event()
+            .max_notifiers(64)
+            .max_listeners(16)
+            .max_nodes(80)
+            .event_id_max_value(255)
+            .notifier_created_event(EventId::new(ANNOUNCE_CREATED))
+            .notifier_dropped_event(EventId::new(ANNOUNCE_DROPPED))
+            .notifier_dead_event(EventId::new(ANNOUNCE_DEAD))
+            .open_or_create()
+            .map_err(ipc(format!("event `{name}`")))
+    }
+
+    fn slice(
+        &self,
+        name: &str,
+    ) -> Result<publish_subscribe::PortFactory<Svc, [f32], ResponseHeader>, BusError> {
+        self.node
+            .service_builder(&service_name(name)?)
+            .publish_subscribe::<[f32]>()
+            .user_header::<ResponseHeader>()
+            .max_publishers(1)
+            .max_subscribers(8)
+            .max_nodes(16)
+            .history_size(0)
+            .subscriber_max_buffer_size(4)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(ipc(format!("service `{name}`")))
+    }
+
+    fn selection_service(
+        &self,
+    ) -> Result<publish_subscribe::PortFactory<Svc, [f32], SelectionHeader>, BusError> {
+        self.node
+            .service_builder(&service_name("selection")?)
+            .publish_subscribe::<[f32]>()
+            .user_header::<SelectionHeader>()
+            .max_publishers(2)
+            .max_subscribers(32)
+            .max_nodes(40)
+            .history_size(1)
+            .subscriber_max_buffer_size(2)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(ipc("service `selection`"))
+    }
+
+    /// Simulator side of `state`.
+    pub fn state_publisher(&self) -> Result<Outbox<State>, BusError> {
+        Outbox::new(self.sized::<State>("state", 1)?, Some(self.event("state")?))
+    }
+    /// Reader of `state`.
+    pub fn state_subscriber(&self) -> Result<Inbox<State>, BusError> {
+        Inbox::new(self.sized::<State>("state", 1)?, 1)
+    }
+    /// A listener woken by every state (attach it to a [`Loop`]).
+    pub fn state_listener(&self) -> Result<Listener<Svc>, BusError> {
+        self.event("state")?
+            .listener_builder()
+            .create()
+            .map_err(ipc("listener on `state`"))
+    }
+
+    /// Arbiter side of `command`.
+    pub fn command_publisher(&self) -> Result<Outbox<Command>, BusError> {
+        Outbox::new(self.sized::<Command>("command", 0)?, None)
+    }
+    /// Simulator side of `command`.
+    pub fn command_subscriber(&self) -> Result<Inbox<Command>, BusError> {
+        Inbox::new(self.sized::<Command>("command", 0)?, 0)
+    }
+
+    /// CLI side of `tasks/request`.
+    pub fn task_request_publisher(&self) -> Result<Outbox<Task>, BusError> {
+        Outbox::new(self.sized::<Task>("tasks/request", 0)?, None)
+    }
+    /// Arbiter side of `tasks/request`.
+    pub fn task_request_subscriber(&self) -> Result<Inbox<Task>, BusError> {
+        Inbox::new(self.sized::<Task>("tasks/request", 0)?, 0)
+    }
+    /// Arbiter side of `tasks` (notifies the `tasks` event on every change).
+    pub fn task_table_publisher(&self) -> Result<Outbox<TaskTable>, BusError> {
+        Outbox::new(self.sized::<TaskTable>("tasks", 1)?, Some(self.event("tasks")?))
+    }
+    /// Reader of `tasks` (gets the current table on connect).
+    pub fn task_table_subscriber(&self) -> Result<Inbox<TaskTable>, BusError> {
+        Inbox::new(self.sized::<TaskTable>("tasks", 1)?, 1)
+    }
+    /// A listener woken when the task table changes.
+    pub fn task_listener(&self) -> Result<Listener<Svc>, BusError> {
+        self.event("tasks")?
+            .listener_builder()
+            .create()
+            .map_err(ipc("listener on `tasks`"))
+    }
+
+    /// Arbiter side of `status`.
+    pub fn status_publisher(&self) -> Result<Outbox<Status>, BusError> {
+        Outbox::new(self.sized::<Status>("status", 1)?, None)
+    }
+    /// Reader of `status` (gets the newest on connect).
+    pub fn status_subscriber(&self) -> Result<Inbox<Status>, BusError> {
+        Inbox::new(self.sized::<Status>("status", 1)?, 1)
+    }
+
+    /// Arbiter side of `selection`, for a motor field of `units` units.
+    pub fn selection_publisher(&self, units: usize) -> Result<SelectionOutbox, BusError> {
+        let svc = self.selection_service()?;
+        let publisher = svc
+            .publisher_builder()
+            .initial_max_slice_len(units)
+            .create()
+            .map_err(ipc("publisher on `selection`"))?;
+        Ok(SelectionOutbox {
+            _svc: svc,
+            publisher,
+            units,
+        })
+    }
+    /// Reader of `selection`.
+    pub fn selection_subscriber(&self) -> Result<SelectionInbox, BusError> {
+        let svc = self.selection_service()?;
+        let subscriber = svc
+            .subscriber_builder()
+            .buffer_size(2)
+            .history_request(1)
+            .create()
+            .map_err(ipc("subscriber on `selection`"))?;
+        Ok(SelectionInbox {
+            _svc: svc,
+            subscriber,
+        })
+    }
+
+    /// A skill's side: its response publisher (`units` motor units), its announce notifier
+    /// (which wakes the arbiter's discovery) and its wake notifier.
+    pub fn response_publisher(&self, skill: &str, units: usize) -> Result<ResponseOutbox, BusError> {
+        check_skill_name(skill)?;
+        let name = format!("skills/{skill}/response");
+        let svc = self.slice(&name)?;
+        let publisher = svc
+            .publisher_builder()
+            .initial_max_slice_len(units)
+            .create()
+            .map_err(ipc(format!("publisher on `{name}` (is a skill named `{skill}` already running?)")))?;
+        let wake = self
+            .event("arbiter/wake")?
+            .notifier_builder()
+            .create()
+            .map_err(ipc("notifier on `arbiter/wake`"))?;
+        let announce = self
+            .event("skills/announce")?
+            .notifier_builder()
+            .create()
+            .map_err(ipc("notifier on `skills/announce`"))?;
+        Ok(ResponseOutbox {
+            _svc: svc,
+            publisher,
+            wake,
+            _announce: announce,
+            units,
+        })
+    }
+
+    /// The arbiter's side of one skill's responses.
+    pub fn response_subscriber(&self, skill: &str) -> Result<ResponseInbox, BusError> {
+        let name = format!("skills/{skill}/response");
+        let svc = self
+            .node
+            .service_builder(&service_name(&name)?)
+            .publish_subscribe::<[f32]>()
+            .user_header::<ResponseHeader>()
+            .open()
+            .map_err(ipc(format!("opening `{name}`")))?;
+        let subscriber = svc
+            .subscriber_builder()
+            .buffer_size(4)
+            .create()
+            .map_err(ipc(format!("subscriber on `{name}`")))?;
+        Ok(ResponseInbox { svc, subscriber })
+    }
+
+    /// Names of the skills whose response services exist now.
+    pub fn list_skills(&self) -> Result<Vec<String>, BusError> {
+        let mut out = Vec::new();
+        Svc::list(&self.config, |d| {
+            let n = d.static_details.name().as_str();
+            let is_pubsub = matches!(
+                d.static_details.messaging_pattern(),
+                iceoryx2::service::static_config::messaging_pattern::MessagingPattern::PublishSubscribe(_)
+            );
+            if let Some(rest) = n.strip_prefix("skills/")
+                && let Some(skill) = rest.strip_suffix("/response")
+                && is_pubsub
+                && !out.iter().any(|s: &String| s == skill)
+            {
+                out.push(skill.to_string());
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(ipc("listing services"))?;
+        out.sort();
+        Ok(out)
+    }
+
+    /// A skill's description publisher (`skills/<name>/info`, history 1).
+    pub fn info_publisher(&self, skill: &str) -> Result<Outbox<SkillInfo>, BusError> {
+        check_skill_name(skill)?;
+        Outbox::new(self.sized::<SkillInfo>(&format!("skills/{skill}/info"), 1)?, None)
+    }
+    /// Reads skill `skill`'s description, if it is running.
+    pub fn skill_info(&self, skill: &str) -> Result<Option<SkillInfo>, BusError> {
+        check_skill_name(skill)?;
+        let name = format!("skills/{skill}/info");
+        let exists = Svc::does_exist(
+            &service_name(&name)?,
+            &self.config,
+            MessagingPattern::PublishSubscribe,
+        )
+        .map_err(ipc(format!("looking up `{name}`")))?;
+        if !exists {
+            return Ok(None);
+        }
+        let inbox = Inbox::new(self.sized::<SkillInfo>(&name, 1)?, 1)?;
+        // The history arrives once the skill updates its connections (every tick).
+        let deadline = std::time::Instant::now() + Duration::from_millis(500);
+        loop {
+            if let Some(i) = inbox.latest()? {
+                return Ok(Some(i));
+            }
+            if std::time::Instant::now() > deadline {
+                return Ok(None);
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// The arbiter's listener on `skills/announce` (wakes when skills start, stop or die).
+    pub fn announce_listener(&self) -> Result<Listener<Svc>, BusError> {
+        self.event("skills/announce")?
+            .listener_builder()
+            .create()
+            .map_err(ipc("listener on `skills/announce`"))
+    }
+    /// The arbiter's listener on `arbiter/wake` (skills notify it after each response).
+    pub fn wake_listener(&self) -> Result<Listener<Svc>, BusError> {
+        self.event("arbiter/wake")?
+            .listener_builder()
+            .create()
+            .map_err(ipc("listener on `arbiter/wake`"))
+    }
+
+    /// A skill's listener on its control service.
+    pub fn control_listener(&self, skill: &str) -> Result<Listener<Svc>, BusError> {
+        check_skill_name(skill)?;
+        let name = format!("skills/{skill}/control");
+        self.event(&name)?
+            .listener_builder()
+            .create()
+            .map_err(ipc(format!("listener on `{name}`")))
+    }
+    /// Asks skill `skill` to stop. Returns false if no such skill listens.
+    pub fn stop_skill(&self, skill: &str) -> Result<bool, BusError> {
+        check_skill_name(skill)?;
+        let name = format!("skills/{skill}/control");
+        let exists = Svc::does_exist(&service_name(&name)?, &self.config, MessagingPattern::Event)
+            .map_err(ipc(format!("looking up `{name}`")))?;
+        if !exists {
+            return Ok(false);
+        }
+        let notifier = self
+            .event(&name)?
+            .notifier_builder()
+            .create()
+            .map_err(ipc(format!("notifier on `{name}`")))?;
+        let reached = notifier
+            .notify_with_custom_event_id(EventId::new(CONTROL_STOP))
+            .map_err(ipc(format!("notifying `{name}`")))?;
+        Ok(reached > 0)
+    }
+
+    /// Removes what dead processes left in this namespace; returns how many nodes were
+    /// cleaned up. Call it periodically (the arbiter does, every 100 ms).
+    pub fn sweep_dead_nodes(&self) -> usize {
+        let mut n = 0;
+        let _ = Node::<Svc>::list(&self.config, |state| {
+            if let NodeState::Dead(view) = state
+                && view.try_remove_stale_resources().is_ok()
+            {
+                n += 1;
+            }
+            CallbackProgression::Continue
+        });
+        n
+    }
+
+    /// A wait set for this process's event loop.
+    pub fn wait_set(&self) -> Result<WaitSet<Svc>, BusError> {
+        WaitSetBuilder::new()
+            .create::<Svc>()
+            .map_err(ipc("creating a wait set"))
+    }
+}
+
+/// Runs one round of a wait set: waits for any attachment (or `timeout`), calls `on_event` for
+/// each, and reports whether to stop (SIGINT/SIGTERM).
+pub fn wait_once(
+    ws: &WaitSet<Svc>,
+    timeout: Duration,
+    mut on_event: impl FnMut(WaitSetAttachmentId<Svc>),
+) -> Result<Wake, BusError> {
+    let r = ws
+        .wait_and_process_once_with_timeout(
+            |id| {
+                on_event(id);
+                CallbackProgression::Continue
+            },
+            timeout,
+        )
+        .map_err(ipc("waiting"))?;
+    Ok(match r {
+        iceoryx2::waitset::WaitSetRunResult::TerminationRequest
+        | iceoryx2::waitset::WaitSetRunResult::Interrupt => Wake::Stop,
+        _ => Wake::Continue,
+    })
+}
+
+/// Consumes all pending notifications of a listener (so its descriptor is not ready again).
+pub fn drain(listener: &Listener<Svc>) {
+    let _ = listener.try_wait(|_| {});
+}
+
+/// A publisher of sized messages, with an optional event to notify after each send.
+pub struct Outbox<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
+    _svc: publish_subscribe::PortFactory<Svc, T, ()>,
+    publisher: Publisher<Svc, T, ()>,
+    notifier: Option<Notifier<Svc>>,
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
+    fn new(
+        svc: publish_subscribe::PortFactory<Svc, T, ()>,
+        event: Option<iceoryx2::service::port_factory::event::PortFactory<Svc>>,
+    ) -> Result<Self, BusError> {
+        let publisher = svc
+            .publisher_builder()
+            .create()
+            .map_err(ipc(format!("publisher on `{}`", svc.name())))?;
+        let notifier = match event {
+            Some(e) => Some(
+                e.notifier_builder()
+                    .create()
+                    .map_err(ipc(format!("notifier on `{}`", e.name())))?,
+            ),
+            None => None,
+        };
+        Ok(Self {
+            _svc: svc,
+            publisher,
+            notifier,
+        })
+    }
+
+    /// Sends a copy of `msg` (and notifies the event); returns the subscribers reached.
+    pub fn send(&self, msg: T) -> Result<usize, BusError> {
+        let n = self
+            .publisher
+            .send_copy(msg)
+            .map_err(ipc("sending"))?;
+        if let Some(nt) = &self.notifier {
+            nt.notify().map_err(ipc("notifying"))?;
+        }
+        Ok(n)
+    }
+
+    /// Connects subscribers that appeared since the last send and delivers the history to
+    /// them. Publishers that send rarely (the task table, skill descriptions) call this
+    /// periodically, since connections are otherwise only made when sending.
+    pub fn update_connections(&self) -> Result<(), BusError> {
+        self.publisher
+            .update_connections()
+            .map_err(ipc("updating connections"))
+    }
+
+    /// Subscribers connected now.
+    pub fn subscribers(&self) -> usize {
+        self._svc.dynamic_config().number_of_subscribers()
+    }
+}
+
+/// A subscriber of sized messages.
+pub struct Inbox<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
+    _svc: publish_subscribe::PortFactory<Svc, T, ()>,
+    subscriber: Subscriber<Svc, T, ()>,
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
+    fn new(svc: publish_subscribe::PortFactory<Svc, T, ()>, history: usize) -> Result<Self, BusError> {
+        let mut b = svc.subscriber_builder().buffer_size(history.max(4));
+        if history > 0 {
+            b = b.history_request(history);
+        }
+        let subscriber = b
+            .create()
+            .map_err(ipc(format!("subscriber on `{}`", svc.name())))?;
+        Ok(Self {
+            _svc: svc,
+            subscriber,
+        })
+    }
+
+    /// The next pending message, if any.
+    pub fn next(&self) -> Result<Option<T>, BusError> {
+        Ok(self
+            .subscriber
+            .receive()
+            .map_err(ipc("receiving"))?
+            .map(|s| *s.payload()))
+    }
+
+    /// The newest pending message (older ones are consumed), if any.
+    pub fn latest(&self) -> Result<Option<T>, BusError> {
+        let mut last = None;
+        while let Some(m) = self.next()? {
+            last = Some(m);
+        }
+        Ok(last)
+    }
+
+    /// Publishers connected now.
+    pub fn publishers(&self) -> usize {
+        self._svc.dynamic_config().number_of_publishers()
+    }
+}
+
+/// A skill's response publisher.
+pub struct ResponseOutbox {
+    _svc: publish_subscribe::PortFactory<Svc, [f32], ResponseHeader>,
+    publisher: Publisher<Svc, [f32], ResponseHeader>,
+    wake: Notifier<Svc>,
+    _announce: Notifier<Svc>,
+    units: usize,
+}
+
+impl ResponseOutbox {
+    /// Publishes a response (`activation.len()` must be the motor field's units) and wakes the
+    /// arbiter.
+    pub fn send(&self, header: &ResponseHeader, activation: &[f32]) -> Result<(), BusError> {
+        if activation.len() != self.units {
+            return Err(BusError::Ipc {
+                what: "sending a response".into(),
+                message: format!("{} values for a field of {} units", activation.len(), self.units),
+            });
+        }
+        let mut s = self
+            .publisher
+            .loan_slice_uninit(self.units)
+            .map_err(ipc("loaning a response sample"))?;
+        *s.user_header_mut() = *header;
+        let s = s.write_from_slice(activation);
+        s.send().map_err(ipc("sending a response"))?;
+        self.wake.notify().map_err(ipc("waking the arbiter"))?;
+        Ok(())
+    }
+}
+
+/// The arbiter's view of one skill's responses.
+pub struct ResponseInbox {
+    svc: publish_subscribe::PortFactory<Svc, [f32], ResponseHeader>,
+    subscriber: Subscriber<Svc, [f32], ResponseHeader>,
+}
+
+impl ResponseInbox {
+    /// Copies the newest pending response into `out` (resized) and returns its header; `None`
+    /// if nothing new arrived.
+    pub fn latest(&self, out: &mut Vec<f32>) -> Result<Option<ResponseHeader>, BusError> {
+        let mut header = None;
+        while let Some(s) = self.subscriber.receive().map_err(ipc("receiving a response"))? {
+            out.clear();
+            out.extend_from_slice(s.payload());
+            header = Some(*s.user_header());
+        }
+        Ok(header)
+    }
+
+    /// True while the skill's publisher exists (false once it stopped or was cleaned up).
+    pub fn has_publisher(&self) -> bool {
+        self.svc.dynamic_config().number_of_publishers() > 0
+    }
+}
+
+/// The arbiter's selection publisher.
+pub struct SelectionOutbox {
+    _svc: publish_subscribe::PortFactory<Svc, [f32], SelectionHeader>,
+    publisher: Publisher<Svc, [f32], SelectionHeader>,
+    units: usize,
+}
+
+impl SelectionOutbox {
+    /// Publishes the DNF output.
+    pub fn send(&self, header: &SelectionHeader, output: &[f32]) -> Result<(), BusError> {
+        if output.len() != self.units {
+            return Err(BusError::Ipc {
+                what: "sending the selection".into(),
+                message: format!("{} values for a field of {} units", output.len(), self.units),
+            });
+        }
+        let mut s = self
+            .publisher
+            .loan_slice_uninit(self.units)
+            .map_err(ipc("loaning a selection sample"))?;
+        *s.user_header_mut() = *header;
+        s.write_from_slice(output)
+            .send()
+            .map_err(ipc("sending the selection"))?;
+        Ok(())
+    }
+}
+
+/// A reader of the arbiter's selection.
+pub struct SelectionInbox {
+    _svc: publish_subscribe::PortFactory<Svc, [f32], SelectionHeader>,
+    subscriber: Subscriber<Svc, [f32], SelectionHeader>,
+}
+
+impl SelectionInbox {
+    /// Copies the newest selection into `out` and returns its header; `None` if nothing new.
+    pub fn latest(&self, out: &mut Vec<f32>) -> Result<Option<SelectionHeader>, BusError> {
+        let mut header = None;
+        while let Some(s) = self.subscriber.receive().map_err(ipc("receiving the selection"))? {
+            out.clear();
+            out.extend_from_slice(s.payload());
+            header = Some(*s.user_header());
+        }
+        Ok(header)
+    }
+}

@@ -1,0 +1,297 @@
+//! The messages the processes exchange. All are plain `#[repr(C)]` data (no pointers, no
+//! `Drop`), shared-memory safe, with a pinned iceoryx2 type name so that every binary agrees on
+//! them (`#[type_name]`; without it the name would include the crate path).
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Most joints a motor field may have (the iCub skills use 4).
+pub const MAX_DOF: usize = 8;
+/// Most values of one task (a field's dimensions).
+pub const MAX_TASK_DIMS: usize = 8;
+/// Most tasks at once.
+pub const MAX_TASKS: usize = 16;
+/// Most skills the status reports.
+pub const MAX_SKILLS: usize = 16;
+/// Bytes of a name (UTF-8, zero-padded).
+pub const NAME_LEN: usize = 32;
+
+/// A fixed-size, zero-padded UTF-8 name.
+pub type Name = [u8; NAME_LEN];
+
+/// Encodes `s` into a [`Name`]; `None` if it is longer than [`NAME_LEN`] bytes.
+pub fn name(s: &str) -> Option<Name> {
+    let b = s.as_bytes();
+    if b.len() > NAME_LEN {
+        return None;
+    }
+    let mut out = [0u8; NAME_LEN];
+    out[..b.len()].copy_from_slice(b);
+    Some(out)
+}
+
+/// Decodes a [`Name`] (up to the first zero byte).
+pub fn name_str(n: &Name) -> String {
+    let end = n.iter().position(|&b| b == 0).unwrap_or(NAME_LEN);
+    String::from_utf8_lossy(&n[..end]).into_owned()
+}
+
+/// The simulator's state, published every tick.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("skillfield::State/1")]
+#[repr(C)]
+pub struct State {
+    /// Tick counter, from 1.
+    pub seq: u64,
+    /// Simulated time since start, nanoseconds.
+    pub time_ns: u64,
+    /// Wall clock (CLOCK_REALTIME, ns) when published: for latency measurements.
+    pub sent_ns: u64,
+    /// Learned joints in use (`<= MAX_DOF`).
+    pub dof: u32,
+    /// 1 while the joints move toward a command, 0 when they hold still.
+    pub moving: u32,
+    /// Joint angles (rad), the first `dof` are valid.
+    pub joints: [f64; MAX_DOF],
+    /// Hand position (m) in the root frame.
+    pub hand: [f64; 3],
+    /// The posture-quality sensor (1 mid-range, 0 at a limit).
+    pub quality: f64,
+    /// Sequence number of the last command applied (0: none yet).
+    pub command_seq: u64,
+    /// `sent_ns` of the state that command answered (for state -> command latency).
+    pub command_state_sent_ns: u64,
+}
+
+/// A joint command from the arbiter to the simulator.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("skillfield::Command/1")]
+#[repr(C)]
+pub struct Command {
+    /// Counter, from 1.
+    pub seq: u64,
+    /// Wall clock (ns) when sent.
+    pub sent_ns: u64,
+    /// `sent_ns` of the newest state the arbiter had seen.
+    pub state_sent_ns: u64,
+    /// Joints in the command.
+    pub dof: u32,
+    /// Reserved.
+    pub _pad: u32,
+    /// Target joint angles (rad).
+    pub joints: [f64; MAX_DOF],
+}
+
+/// Flags of a [`ResponseHeader`].
+pub mod flags {
+    /// The skill has a task target and the response is its solution manifold.
+    pub const HAS_TASK: u32 = 1;
+    /// `step` holds a refinement step toward the task target.
+    pub const HAS_STEP: u32 = 2;
+}
+
+/// The user header of a skill's response. The payload is a slice of `f32`, one activation per
+/// unit of the skill's motor field.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("skillfield::ResponseHeader/1")]
+#[repr(C)]
+pub struct ResponseHeader {
+    /// The skill's name.
+    pub name: Name,
+    /// Stable id: a hash of the name.
+    pub skill_id: u64,
+    /// [`crate::stable_hash`]-style hash of the motor field spec; the arbiter refuses a skill
+    /// whose hash differs from its own motor field's.
+    pub field_hash: u64,
+    /// Counter of this skill's responses, from 1.
+    pub seq: u64,
+    /// Wall clock (ns) when sent.
+    pub sent_ns: u64,
+    /// `seq` of the state the response was computed from (0: none).
+    pub state_seq: u64,
+    /// `seq` of the arbiter selection it used (0: none).
+    pub selection_seq: u64,
+    /// Priority `a_k` of Eq. 19 (before normalisation).
+    pub priority: f32,
+    /// [`flags`].
+    pub flags: u32,
+    /// Units of the motor field (the payload length).
+    pub units: u32,
+    /// Valid entries of `step`.
+    pub step_len: u32,
+    /// The gradient contribution: a joint-space step toward the task (Eq. 18 refinement).
+    pub step: [f32; MAX_DOF],
+    /// The task error the step answers (task-field units, e.g. metres), for status.
+    pub task_error: f32,
+    /// Reserved.
+    pub _pad: u32,
+}
+
+/// The user header of the arbiter's selection; the payload is the DNF output (one `f32` per
+/// motor unit).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("skillfield::SelectionHeader/1")]
+#[repr(C)]
+pub struct SelectionHeader {
+    /// Counter, from 1.
+    pub seq: u64,
+    /// Wall clock (ns) when sent.
+    pub sent_ns: u64,
+    /// Hash of the arbiter's motor field.
+    pub field_hash: u64,
+    /// 1 when the field holds a peak (a solution), 0 at rest.
+    pub has_peak: u32,
+    /// Joints.
+    pub dof: u32,
+    /// The selected posture: the Eq. 17 readout of the DNF output (rad).
+    pub posture: [f64; MAX_DOF],
+}
+
+/// One task target: a field name and its value.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("skillfield::Task/1")]
+#[repr(C)]
+pub struct Task {
+    /// The field the target is for (e.g. `hand`, `shoulder_roll`, `quality`).
+    pub field: Name,
+    /// Valid entries of `values`.
+    pub len: u32,
+    /// 1: clear the task on this field instead of setting it.
+    pub clear: u32,
+    /// The target value.
+    pub values: [f64; MAX_TASK_DIMS],
+    /// Request id (set by the requester; echoed in [`TaskTable::last_request`]).
+    pub request: u64,
+}
+
+/// All current tasks, owned and republished by the arbiter (history 1: a skill that joins late
+/// gets the current table).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("skillfield::TaskTable/1")]
+#[repr(C)]
+pub struct TaskTable {
+    /// Counter, from 1; changes whenever a task changes.
+    pub seq: u64,
+    /// The newest request applied.
+    pub last_request: u64,
+    /// Valid entries of `tasks`.
+    pub count: u32,
+    /// Reserved.
+    pub _pad: u32,
+    /// The tasks.
+    pub tasks: [Task; MAX_TASKS],
+}
+
+impl TaskTable {
+    /// The task on field `field`, if set.
+    pub fn get(&self, field: &str) -> Option<&[f64]> {
+        self.tasks[..self.count as usize]
+            .iter()
+            .find(|t| name_str(&t.field) == field)
+            .map(|t| &t.values[..t.len as usize])
+    }
+}
+
+/// States of a skill as the arbiter sees it.
+pub mod skill_state {
+    /// Fresh response with a task: in the superposition.
+    pub const ACTIVE: u32 = 0;
+    /// Fresh, but no task target: not in the superposition.
+    pub const IDLE: u32 = 1;
+    /// No response for longer than the staleness limit.
+    pub const STALE: u32 = 2;
+    /// Motor field does not match the arbiter's (hash): refused.
+    pub const REFUSED: u32 = 3;
+}
+
+/// One skill in the arbiter's status.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("skillfield::SkillStatus/1")]
+#[repr(C)]
+pub struct SkillStatus {
+    /// Skill name.
+    pub name: Name,
+    /// Its motor field hash.
+    pub field_hash: u64,
+    /// Priority as announced.
+    pub priority: f32,
+    /// Responses per second (recent).
+    pub rate_hz: f32,
+    /// Age of the newest response (ms).
+    pub age_ms: f32,
+    /// [`skill_state`].
+    pub state: u32,
+    /// Task error the skill reports.
+    pub task_error: f32,
+    /// Reserved.
+    pub _pad: u32,
+}
+
+/// The arbiter's status, published a few times a second (history 1).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("skillfield::Status/1")]
+#[repr(C)]
+pub struct Status {
+    /// Counter, from 1.
+    pub seq: u64,
+    /// Wall clock (ns) when sent.
+    pub sent_ns: u64,
+    /// Hash of the arbiter's motor field.
+    pub field_hash: u64,
+    /// 1 when the DNF holds a peak and commands are issued.
+    pub has_solution: u32,
+    /// Valid entries of `skills`.
+    pub skill_count: u32,
+    /// Arbiter ticks per second (recent).
+    pub rate_hz: f32,
+    /// Age of the newest simulator state (ms); negative: none seen.
+    pub state_age_ms: f32,
+    /// Joints.
+    pub dof: u32,
+    /// Regime of the current priorities: 0 strict, 1 weighted.
+    pub weighted: u32,
+    /// The newest simulator state.
+    pub state: State,
+    /// The last command issued.
+    pub command: [f64; MAX_DOF],
+    /// Commands issued so far.
+    pub commands: u64,
+    /// The skills.
+    pub skills: [SkillStatus; MAX_SKILLS],
+}
+
+/// Most task fields a skill describes.
+pub const MAX_FIELDS: usize = 4;
+
+/// One task field of a skill: its name and domain (so the CLI can check targets).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("skillfield::FieldInfo/1")]
+#[repr(C)]
+pub struct FieldInfo {
+    /// Field name.
+    pub name: Name,
+    /// Dimensions.
+    pub ndim: u32,
+    /// Reserved.
+    pub _pad: u32,
+    /// Lower end of each dimension.
+    pub lo: [f64; MAX_TASK_DIMS],
+    /// Upper end of each dimension.
+    pub hi: [f64; MAX_TASK_DIMS],
+}
+
+/// What a running skill offers, published once with history 1 on `skills/<name>/info`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("skillfield::SkillInfo/1")]
+#[repr(C)]
+pub struct SkillInfo {
+    /// Skill name.
+    pub name: Name,
+    /// Motor field hash.
+    pub field_hash: u64,
+    /// Process id.
+    pub pid: u32,
+    /// Valid entries of `fields`.
+    pub field_count: u32,
+    /// Its task fields.
+    pub fields: [FieldInfo; MAX_FIELDS],
+}

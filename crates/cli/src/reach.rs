@@ -1,0 +1,203 @@
+//! `skillfield reach`: reach a list of targets through the running system and record how
+//! well each was reached.
+
+use crate::runtime::{Children, Ns, check_task, send_task, start_system, status_skills, wait_status};
+use anyhow::{Context, Result, bail};
+use skillfield_bus::Bus;
+use skillfield_skill::Dataset;
+use skillfield_skill::atomic::write_atomic;
+use skillfield_system::System;
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// Options of `skillfield reach`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReachArgs {
+    /// System file (launched for the run unless --attach).
+    #[arg(long)]
+    pub system: PathBuf,
+    /// Targets CSV: columns x,y,z (m), optionally further columns named after other skills'
+    /// task fields (e.g. shoulder_roll, quality).
+    #[arg(long)]
+    pub targets: PathBuf,
+    /// Results CSV.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Use the system already running in the namespace instead of launching one.
+    #[arg(long)]
+    pub attach: bool,
+    /// Give up on a target after this many seconds.
+    #[arg(long, default_value_t = 10.0)]
+    pub timeout: f64,
+    /// The hand has settled when it moved less than this (m) over `--settle-window`.
+    #[arg(long, default_value_t = 5e-5)]
+    pub settle: f64,
+    /// Window of the settle test (s).
+    #[arg(long, default_value_t = 0.3)]
+    pub settle_window: f64,
+    #[command(flatten)]
+    pub ns: Ns,
+}
+
+/// One reached target.
+struct Row {
+    values: Vec<f64>,
+    status: &'static str,
+}
+
+/// `reach`.
+pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write) -> Result<()> {
+    let sys = System::load(&args.system)?;
+    let targets = Dataset::read_csv(&args.targets)?;
+    let [cx, cy, cz] = ["x", "y", "z"].map(|c| targets.require_column(c));
+    let (cx, cy, cz) = (cx?, cy?, cz?);
+    let extra: Vec<(usize, String)> = targets
+        .columns()
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| !["x", "y", "z"].contains(&c.as_str()))
+        .map(|(k, c)| (k, c.clone()))
+        .collect();
+    if !(args.timeout > 0.0 && args.settle > 0.0 && args.settle_window > 0.0) {
+        bail!("--timeout, --settle and --settle-window must be > 0");
+    }
+    let bus = Bus::open(&ns.namespace, "reach")?;
+    let mut kids: Option<Children> = None;
+    if !args.attach {
+        if !bus.list_skills()?.is_empty() {
+            bail!(
+                "namespace `{}` already has a running system; use --attach or another --namespace",
+                ns.namespace
+            );
+        }
+        kids = Some(start_system(&sys, &ns.namespace, log)?);
+    }
+    let names: Vec<String> = sys.skills.iter().map(|s| s.name.clone()).collect();
+    let up = wait_status(&bus, Duration::from_secs(60), |s| {
+        s.state_age_ms >= 0.0 && {
+            let have = status_skills(s);
+            names.iter().all(|n| have.iter().any(|(h, _)| h == n))
+        }
+    })?;
+    if up.is_none() {
+        bail!(
+            "the system in namespace `{}` did not come up (simulator, arbiter and skills {}) within 60 s",
+            ns.namespace,
+            names.join(", ")
+        );
+    }
+    // Check every target before moving anything.
+    for i in 0..targets.rows() {
+        let r = targets.row(i);
+        check_task(&bus, "hand", &[r[cx], r[cy], r[cz]])
+            .with_context(|| format!("{}: row {}", args.targets.display(), i + 1))?;
+        for (k, c) in &extra {
+            check_task(&bus, c, &[r[*k]])
+                .with_context(|| format!("{}: row {}", args.targets.display(), i + 1))?;
+        }
+    }
+    let joint_names: Vec<String> = sys.motor.dims().iter().map(|d| d.name.clone()).collect();
+    let dof = joint_names.len();
+    let sub = bus.status_subscriber()?;
+    let mut rows = Vec::with_capacity(targets.rows());
+    for i in 0..targets.rows() {
+        let r = targets.row(i);
+        let target = [r[cx], r[cy], r[cz]];
+        for (k, c) in &extra {
+            send_task(&bus, c, Some(&[r[*k]]))?;
+        }
+        send_task(&bus, "hand", Some(&target))?;
+        let start = Instant::now();
+        let mut first_commands = None;
+        let mut trail: Vec<(Instant, [f64; 3])> = Vec::new();
+        let mut last_solution = start;
+        let (status, last) = loop {
+            std::thread::sleep(Duration::from_millis(10));
+            let Some(s) = sub.latest()? else {
+                if start.elapsed().as_secs_f64() > args.timeout {
+                    bail!("the arbiter stopped reporting status");
+                }
+                continue;
+            };
+            let now = Instant::now();
+            first_commands.get_or_insert(s.commands);
+            if s.has_solution != 0 {
+                last_solution = now;
+            }
+            trail.push((now, s.state.hand));
+            trail.retain(|(t, _)| now.duration_since(*t).as_secs_f64() <= args.settle_window);
+            let elapsed = now.duration_since(start).as_secs_f64();
+            let spread = trail
+                .iter()
+                .map(|(_, h)| {
+                    let d: f64 = (0..3).map(|k| (h[k] - s.state.hand[k]).powi(2)).sum();
+                    d.sqrt()
+                })
+                .fold(0.0, f64::max);
+            let window_full = elapsed > args.settle_window * 1.5;
+            if s.has_solution == 0 && now.duration_since(last_solution).as_secs_f64() > 1.0 {
+                break ("no-solution", s);
+            }
+            if window_full && s.has_solution != 0 && spread < args.settle && s.state.moving == 0
+            {
+                break ("converged", s);
+            }
+            if elapsed > args.timeout {
+                break ("timeout", s);
+            }
+        };
+        let hand = last.state.hand;
+        let err = (0..3).map(|k| (hand[k] - target[k]).powi(2)).sum::<f64>().sqrt();
+        let mut values = target.to_vec();
+        values.extend(extra.iter().map(|(k, _)| r[*k]));
+        values.extend_from_slice(&last.state.joints[..dof]);
+        values.extend_from_slice(&hand);
+        values.push(err);
+        values.push((last.commands - first_commands.unwrap_or(last.commands)) as f64);
+        values.push(start.elapsed().as_secs_f64());
+        writeln!(
+            log,
+            "target {}/{}: ({:.4}, {:.4}, {:.4}) -> error {:.2} mm, {status}",
+            i + 1,
+            targets.rows(),
+            target[0],
+            target[1],
+            target[2],
+            err * 1e3
+        )?;
+        rows.push(Row { values, status });
+    }
+    if let Some(mut k) = kids.take() {
+        k.stop_all();
+    }
+    let mut header: Vec<String> = ["target_x", "target_y", "target_z"].map(String::from).to_vec();
+    header.extend(extra.iter().map(|(_, c)| c.clone()));
+    header.extend(joint_names);
+    header.extend(
+        ["hand_x", "hand_y", "hand_z", "error_m", "cycles", "seconds", "status"].map(String::from),
+    );
+    write_atomic(&args.out, |w| {
+        writeln!(w, "{}", header.join(","))?;
+        for r in &rows {
+            let v: Vec<String> = r.values.iter().map(|x| format!("{x:?}")).collect();
+            writeln!(w, "{},{}", v.join(","), r.status)?;
+        }
+        Ok(())
+    })
+    .with_context(|| format!("{}: cannot write", args.out.display()))?;
+    let converged = rows.iter().filter(|r| r.status == "converged").count();
+    let mut errs: Vec<f64> = rows.iter().map(|r| r.values[3 + extra.len() + dof + 3]).collect();
+    errs.sort_by(f64::total_cmp);
+    let median = errs.get(errs.len() / 2).copied().unwrap_or(f64::NAN);
+    writeln!(
+        out,
+        "{} targets: {} converged, median error {:.2} mm, max {:.2} mm; wrote {}",
+        rows.len(),
+        converged,
+        median * 1e3,
+        errs.last().copied().unwrap_or(f64::NAN) * 1e3,
+        args.out.display()
+    )?;
+    Ok(())
+}

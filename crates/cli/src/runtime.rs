@@ -1,0 +1,660 @@
+//! The running system from the command line: `launch`, `skill start|stop|list`,
+//! `task set|clear`, `status`, and the hidden `service` command that runs one process.
+//!
+//! Every command takes `--namespace` (default [`DEFAULT_NAMESPACE`]): commands of one user
+//! meet without the flag, and tests and parallel runs use their own.
+
+use crate::robot::babble_dataset;
+use anyhow::{Context, Result, bail};
+use skillfield_bus::{
+    Bus, DEFAULT_NAMESPACE, MAX_TASK_DIMS, SkillInfo, Status, Task, Wake, name, name_str,
+    skill_state, wait_once,
+};
+use skillfield_kinematics::Robot;
+use skillfield_skill::{SkillSpec, file};
+use skillfield_system::{SkillEntry, System};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// `--namespace`, shared by every runtime command.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Ns {
+    /// Namespace of the running system (processes of one system share it).
+    #[arg(long, default_value = DEFAULT_NAMESPACE, global = true)]
+    pub namespace: String,
+}
+
+/// The hidden `service` command: runs one process of the system in the foreground.
+#[derive(Debug, clap::Subcommand)]
+pub enum Service {
+    /// The simulator.
+    Simulator(skillfield_simulator::Args),
+    /// The arbiter.
+    Arbiter(skillfield_arbiter::Args),
+    /// One skill.
+    Skill(skillfield_skill_service::Args),
+}
+
+/// Runs a service in this process.
+pub fn service(s: &Service) -> Result<()> {
+    match s {
+        Service::Simulator(a) => skillfield_simulator::run(a),
+        Service::Arbiter(a) => skillfield_arbiter::run(a),
+        Service::Skill(a) => skillfield_skill_service::run(a),
+    }
+}
+
+fn service_command(role: &str) -> Result<Command> {
+    let exe = std::env::current_exe().context("locating the skillfield binary")?;
+    let mut c = Command::new(exe);
+    c.arg("service").arg(role).stdin(Stdio::null());
+    Ok(c)
+}
+
+/// Where trained skills are cached: `$SKILLFIELD_CACHE`, else `.skillfield/cache`.
+pub fn cache_dir() -> PathBuf {
+    std::env::var_os("SKILLFIELD_CACHE")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(".skillfield/cache"))
+}
+
+fn fnv(bytes: &[u8], mut h: u64) -> u64 {
+    for &b in bytes {
+        h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// The skill file of a system's skill: given, or cached under a name keyed by the spec, the
+/// robot and the babbling parameters; trained (babbling the robot) when missing.
+pub fn ensure_skill(sys: &System, entry: &SkillEntry, log: &mut dyn Write) -> Result<PathBuf> {
+    if let Some(f) = &entry.file
+        && f.exists()
+    {
+        return Ok(f.clone());
+    }
+    let spec_path = entry.spec.as_ref().with_context(|| {
+        format!(
+            "{}: skill `{}`: file {} is missing and no spec is given to train it",
+            sys.file.display(),
+            entry.name,
+            entry.file.as_ref().map_or(String::new(), |f| f.display().to_string())
+        )
+    })?;
+    let (spec, text) = SkillSpec::load(spec_path)?;
+    let robot_text = std::fs::read(&sys.robot)
+        .with_context(|| format!("{}: cannot read", sys.robot.display()))?;
+    let (grid, random, seed) = match &entry.babble {
+        Some(b) if b.grid.is_some() || b.random.is_some() => (b.grid, b.random, b.seed),
+        _ => (Some(10), None, 0),
+    };
+    let key = fnv(
+        format!("{grid:?}/{random:?}/{seed}").as_bytes(),
+        fnv(&robot_text, fnv(text.as_bytes(), 0xcbf2_9ce4_8422_2325)),
+    );
+    let path = match &entry.file {
+        Some(f) => f.clone(),
+        None => cache_dir().join(format!("{}-{key:016x}.skill", spec.name)),
+    };
+    if path.exists() {
+        return Ok(path);
+    }
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create", dir.display()))?;
+    }
+    writeln!(
+        log,
+        "skill `{}`: no trained file yet; babbling {} and training {} into {}",
+        entry.name,
+        sys.robot.display(),
+        spec_path.display(),
+        path.display()
+    )?;
+    let robot = Robot::load(&sys.robot)?;
+    let data = babble_dataset(&robot, grid, random, seed, &sys.robot.display().to_string())?;
+    let bar = crate::progress::bar(0, "training");
+    let (skill, _) = skillfield_skill::train(
+        &spec,
+        &text,
+        &spec_path.display().to_string(),
+        &data,
+        &|done, rows| {
+            bar.set_length(rows as u64);
+            bar.set_position(done as u64);
+        },
+    )?;
+    bar.finish_and_clear();
+    file::save(&skill, &path)?;
+    Ok(path)
+}
+
+/// Child processes that are stopped (SIGTERM, then SIGKILL) and reaped when dropped.
+pub struct Children {
+    kids: Vec<(String, Child)>,
+}
+
+fn terminate(child: &mut Child) {
+    let pid = nix::unistd::Pid::from_raw(child.id() as i32);
+    let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
+    let deadline = Instant::now() + Duration::from_secs(3);
+    while Instant::now() < deadline {
+        if let Ok(Some(_)) = child.try_wait() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+impl Children {
+    /// Stops every child (all get SIGTERM first, so they shut down in parallel).
+    pub fn stop_all(&mut self) {
+        for (_, c) in &mut self.kids {
+            if let Ok(None) = c.try_wait() {
+                let pid = nix::unistd::Pid::from_raw(c.id() as i32);
+                let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
+            }
+        }
+        for (_, c) in &mut self.kids {
+            terminate(c);
+        }
+        self.kids.clear();
+    }
+
+    /// Children that exited since the last call: (role, exit status).
+    pub fn exited(&mut self) -> Vec<(String, String)> {
+        let mut out = Vec::new();
+        self.kids.retain_mut(|(role, c)| match c.try_wait() {
+            Ok(Some(s)) => {
+                out.push((role.clone(), s.to_string()));
+                false
+            }
+            _ => true,
+        });
+        out
+    }
+}
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        self.stop_all();
+    }
+}
+
+/// Starts the system's processes in `namespace` (simulator, arbiter, skills) as children.
+pub fn start_system(sys: &System, namespace: &str, log: &mut dyn Write) -> Result<Children> {
+    let mut files = Vec::new();
+    for entry in &sys.skills {
+        files.push(ensure_skill(sys, entry, log)?);
+    }
+    let mut kids = Children { kids: Vec::new() };
+    let mut sim = service_command("simulator")?;
+    sim.args(["--namespace", namespace, "--robot"])
+        .arg(&sys.robot)
+        .args(["--rate", &sys.rate_hz.to_string()])
+        .args(["--max-velocity", &sys.simulator.max_velocity.to_string()]);
+    if let Some(q) = &sys.simulator.initial {
+        let q: Vec<String> = q.iter().map(|v| v.to_string()).collect();
+        sim.arg("--initial").arg(q.join(","));
+    }
+    kids.kids.push(("simulator".into(), sim.spawn().context("starting the simulator")?));
+    let mut arb = service_command("arbiter")?;
+    arb.args(["--namespace", namespace, "--system"]).arg(&sys.file);
+    kids.kids.push(("arbiter".into(), arb.spawn().context("starting the arbiter")?));
+    for (entry, f) in sys.skills.iter().zip(&files) {
+        let mut c = skill_command(namespace, f, &entry.name, entry.priority)?;
+        for (field, v) in &entry.task {
+            let v: Vec<String> = v.iter().map(|x| x.to_string()).collect();
+            c.arg("--task").arg(format!("{field}={}", v.join(",")));
+        }
+        kids.kids.push((
+            format!("skill {}", entry.name),
+            c.spawn()
+                .with_context(|| format!("starting skill `{}`", entry.name))?,
+        ));
+    }
+    Ok(kids)
+}
+
+fn skill_command(namespace: &str, file: &Path, name: &str, priority: f32) -> Result<Command> {
+    let mut c = service_command("skill")?;
+    c.arg(file)
+        .args(["--namespace", namespace, "--name", name])
+        .args(["--priority", &priority.to_string()]);
+    Ok(c)
+}
+
+/// Waits until the arbiter's status satisfies `ok`, up to `timeout`.
+pub fn wait_status(
+    bus: &Bus,
+    timeout: Duration,
+    mut ok: impl FnMut(&Status) -> bool,
+) -> Result<Option<Status>> {
+    let sub = bus.status_subscriber()?;
+    let deadline = Instant::now() + timeout;
+    let mut last = None;
+    while Instant::now() < deadline {
+        if let Some(s) = sub.latest()? {
+            if ok(&s) {
+                return Ok(Some(s));
+            }
+            last = Some(s);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let _ = last;
+    Ok(None)
+}
+
+/// The skills in a status, by name.
+pub fn status_skills(s: &Status) -> Vec<(String, &skillfield_bus::SkillStatus)> {
+    s.skills[..s.skill_count as usize]
+        .iter()
+        .map(|k| (name_str(&k.name), k))
+        .collect()
+}
+
+/// Options of `skillfield launch`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct LaunchArgs {
+    /// System file (e.g. config/systems/icub_reach.toml).
+    pub system: PathBuf,
+    #[command(flatten)]
+    pub ns: Ns,
+}
+
+/// `launch`: runs the system until Ctrl-C or SIGTERM.
+pub fn launch(args: &LaunchArgs, ns: &Ns, log: &mut dyn Write) -> Result<()> {
+    let sys = System::load(&args.system)?;
+    let bus = Bus::open(&ns.namespace, "launch")?;
+    let mut kids = start_system(&sys, &ns.namespace, log)?;
+    let names: Vec<String> = sys.skills.iter().map(|s| s.name.clone()).collect();
+    let up = wait_status(&bus, Duration::from_secs(30), |s| {
+        let have = status_skills(s);
+        names.iter().all(|n| have.iter().any(|(h, _)| h == n))
+    })?;
+    match up {
+        Some(_) => writeln!(
+            log,
+            "system `{}` running in namespace `{}`: simulator, arbiter, skills {}; Ctrl-C stops it",
+            sys.name,
+            ns.namespace,
+            names.join(", ")
+        )?,
+        None => writeln!(log, "warning: not every skill joined within 30 s")?,
+    }
+    let ws = bus.wait_set()?;
+    let _tick = ws
+        .attach_interval(Duration::from_millis(100))
+        .context("attaching the tick")?;
+    let mut failed = false;
+    loop {
+        if wait_once(&ws, Duration::from_millis(200), |_| {})? == Wake::Stop {
+            break;
+        }
+        for (role, status) in kids.exited() {
+            writeln!(log, "{role} exited: {status}")?;
+            if role == "simulator" || role == "arbiter" {
+                failed = true;
+            }
+        }
+        if failed {
+            break;
+        }
+    }
+    writeln!(log, "stopping")?;
+    kids.stop_all();
+    if failed {
+        bail!("a core process died; the system was stopped");
+    }
+    Ok(())
+}
+
+/// `skill`: a subcommand and the namespace.
+#[derive(Debug, clap::Args)]
+pub struct SkillArgs {
+    /// What to do.
+    #[command(subcommand)]
+    pub cmd: SkillCmd,
+    #[command(flatten)]
+    pub ns: Ns,
+}
+
+/// `task`: a subcommand and the namespace.
+#[derive(Debug, clap::Args)]
+pub struct TaskArgs {
+    /// What to do.
+    #[command(subcommand)]
+    pub cmd: TaskCmd,
+    #[command(flatten)]
+    pub ns: Ns,
+}
+
+/// `skill` subcommands.
+#[derive(Debug, clap::Subcommand)]
+pub enum SkillCmd {
+    /// Start a skill process in the background; returns once the arbiter has taken it in.
+    Start(SkillStartArgs),
+    /// Stop a running skill.
+    Stop {
+        /// The skill's name.
+        name: String,
+    },
+    /// List the skills the arbiter sees.
+    List,
+}
+
+/// Options of `skill start`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SkillStartArgs {
+    /// Skill file.
+    pub file: PathBuf,
+    /// Priority a_k of Eq. 19.
+    #[arg(long, default_value_t = 1.0)]
+    pub priority: f32,
+    /// Name (default: the skill's own).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// A default task FIELD=v1,v2,... for this skill.
+    #[arg(long = "task", allow_hyphen_values = true)]
+    pub tasks: Vec<String>,
+    /// How long to wait for the arbiter to take the skill in (s).
+    #[arg(long, default_value_t = 20.0)]
+    pub timeout: f64,
+}
+
+fn state_name(s: u32) -> &'static str {
+    match s {
+        skill_state::ACTIVE => "active",
+        skill_state::IDLE => "idle (no task)",
+        skill_state::STALE => "stale",
+        skill_state::REFUSED => "REFUSED (motor field mismatch)",
+        _ => "?",
+    }
+}
+
+/// `skill start|stop|list`.
+pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
+    let bus = Bus::open(&ns.namespace, "cli")?;
+    match cmd {
+        SkillCmd::Start(a) => {
+            let skill = file::load(&a.file)?;
+            let name_s = a.name.clone().unwrap_or_else(|| skill.meta.name.clone());
+            skillfield_bus::check_skill_name(&name_s)?;
+            drop(skill);
+            if bus.list_skills()?.contains(&name_s) {
+                bail!("a skill named `{name_s}` is already running in namespace `{}`", ns.namespace);
+            }
+            let logs = cache_dir().join("logs");
+            std::fs::create_dir_all(&logs)
+                .with_context(|| format!("{}: cannot create", logs.display()))?;
+            let log_path = logs.join(format!("{}-{name_s}.log", ns.namespace));
+            let log_file = std::fs::File::create(&log_path)
+                .with_context(|| format!("{}: cannot create", log_path.display()))?;
+            let mut c = skill_command(&ns.namespace, &a.file, &name_s, a.priority)?;
+            for t in &a.tasks {
+                c.arg("--task").arg(t);
+            }
+            {
+                use std::os::unix::process::CommandExt;
+                c.process_group(0);
+            }
+            c.stdout(log_file.try_clone()?).stderr(log_file);
+            let mut child = c.spawn().context("starting the skill process")?;
+            let deadline = Instant::now() + Duration::from_secs_f64(a.timeout.max(0.1));
+            let sub = bus.status_subscriber()?;
+            loop {
+                if let Some(st) = child.try_wait()? {
+                    let text = std::fs::read_to_string(&log_path).unwrap_or_default();
+                    bail!(
+                        "skill `{name_s}` exited ({st}) before joining; its log ({}):\n{}",
+                        log_path.display(),
+                        text.trim_end()
+                    );
+                }
+                if let Some(s) = sub.latest()? {
+                    let skills = status_skills(&s);
+                    if let Some((_, k)) = skills.iter().find(|(n, _)| *n == name_s) {
+                        if k.state == skill_state::REFUSED {
+                            let _ = bus.stop_skill(&name_s);
+                            bail!(
+                                "the arbiter refused skill `{name_s}`: its motor field (hash {:016x}) does not match the arbiter's ({:016x}); the skill was stopped",
+                                k.field_hash,
+                                s.field_hash
+                            );
+                        }
+                        if k.age_ms < 1000.0 {
+                            writeln!(
+                                out,
+                                "skill `{name_s}` joined (pid {}, priority {}, {}); log: {}",
+                                child.id(),
+                                a.priority,
+                                state_name(k.state),
+                                log_path.display()
+                            )?;
+                            return Ok(());
+                        }
+                    }
+                }
+                if Instant::now() > deadline {
+                    let running = bus.list_skills()?.contains(&name_s);
+                    bail!(
+                        "skill `{name_s}` did not join within {} s ({}); is an arbiter running in namespace `{}`? log: {}",
+                        a.timeout,
+                        if running { "it is running" } else { "it is not running" },
+                        ns.namespace,
+                        log_path.display()
+                    );
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+        SkillCmd::Stop { name: n } => {
+            skillfield_bus::check_skill_name(n)?;
+            if !bus.stop_skill(n)? {
+                bail!("no skill named `{n}` is running in namespace `{}`", ns.namespace);
+            }
+            let deadline = Instant::now() + Duration::from_secs(5);
+            while bus.list_skills()?.contains(n) {
+                if Instant::now() > deadline {
+                    bail!("skill `{n}` was asked to stop but is still running after 5 s");
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            writeln!(out, "skill `{n}` stopped")?;
+            Ok(())
+        }
+        SkillCmd::List => {
+            let st = wait_status(&bus, Duration::from_secs(2), |_| true)?
+                .with_context(|| format!("no arbiter is running in namespace `{}`", ns.namespace))?;
+            print_skills(&st, out)
+        }
+    }
+}
+
+fn print_skills(st: &Status, out: &mut dyn Write) -> Result<()> {
+    writeln!(
+        out,
+        "{:<20} {:>8} {:>9} {:>9} {:>10}  state",
+        "skill", "priority", "rate/s", "age ms", "task err"
+    )?;
+    for (n, k) in status_skills(st) {
+        writeln!(
+            out,
+            "{n:<20} {:>8.3} {:>9.1} {:>9.1} {:>10.5}  {}",
+            k.priority,
+            k.rate_hz,
+            k.age_ms,
+            k.task_error,
+            state_name(k.state)
+        )?;
+    }
+    Ok(())
+}
+
+/// `task` subcommands.
+#[derive(Debug, clap::Subcommand)]
+pub enum TaskCmd {
+    /// Set a task target: FIELD=v1,v2,...
+    Set {
+        /// FIELD=v1,v2,...
+        #[arg(value_parser = crate::skills::parse_given, allow_hyphen_values = true)]
+        task: (String, Vec<f64>),
+    },
+    /// Clear the task on a field.
+    Clear {
+        /// The field.
+        field: String,
+    },
+}
+
+/// Running skills' descriptions.
+fn skill_infos(bus: &Bus) -> Result<Vec<SkillInfo>> {
+    let mut v = Vec::new();
+    for s in bus.list_skills()? {
+        if let Some(i) = bus.skill_info(&s)? {
+            v.push(i);
+        }
+    }
+    Ok(v)
+}
+
+/// Checks a task target against the running skills' fields.
+pub fn check_task(bus: &Bus, field: &str, values: &[f64]) -> Result<()> {
+    let infos = skill_infos(bus)?;
+    let found = infos.iter().find_map(|i| {
+        i.fields[..i.field_count as usize]
+            .iter()
+            .find(|f| name_str(&f.name) == field)
+    });
+    let Some(f) = found else {
+        let mut have: Vec<String> = infos
+            .iter()
+            .flat_map(|i| i.fields[..i.field_count as usize].iter().map(|f| name_str(&f.name)))
+            .collect();
+        have.sort();
+        have.dedup();
+        bail!(
+            "no running skill has a task field `{field}` (they have: {})",
+            if have.is_empty() { "none running".to_string() } else { have.join(", ") }
+        );
+    };
+    if values.len() != f.ndim as usize {
+        bail!("task `{field}`: {} values for a {}-D field", values.len(), f.ndim);
+    }
+    for (k, v) in values.iter().enumerate() {
+        if !v.is_finite() {
+            bail!("task `{field}`: value {k} ({v}) is not finite");
+        }
+        if *v < f.lo[k] || *v > f.hi[k] {
+            bail!(
+                "task `{field}`: value {k} ({v}) is outside the field's range [{}, {}]",
+                f.lo[k],
+                f.hi[k]
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Sends a task request to the arbiter and waits for it to be in the table.
+pub fn send_task(bus: &Bus, field: &str, values: Option<&[f64]>) -> Result<()> {
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    let request = ((std::process::id() as u64) << 32)
+        | COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let mut t = Task {
+        field: name(field).with_context(|| format!("field name `{field}` is too long"))?,
+        request,
+        ..Task::default()
+    };
+    match values {
+        Some(v) => {
+            if v.len() > MAX_TASK_DIMS {
+                bail!("task `{field}`: at most {MAX_TASK_DIMS} values");
+            }
+            t.len = v.len() as u32;
+            t.values[..v.len()].copy_from_slice(v);
+        }
+        None => t.clear = 1,
+    }
+    let out = bus.task_request_publisher()?;
+    let table = bus.task_table_subscriber()?;
+    let deadline = Instant::now() + Duration::from_secs(3);
+    let mut sent = false;
+    while Instant::now() < deadline {
+        // Resend until the arbiter is connected (connections are made lazily).
+        if !sent || out.subscribers() == 0 {
+            sent = out.send(t)? > 0;
+        }
+        while let Some(tab) = table.next()? {
+            if tab.last_request >= request && (tab.last_request >> 32) == request >> 32 {
+                return Ok(());
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    bail!("no arbiter acknowledged the task (is the system running in this namespace?)")
+}
+
+/// `task set|clear`.
+pub fn task(cmd: &TaskCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
+    let bus = Bus::open(&ns.namespace, "cli")?;
+    match cmd {
+        TaskCmd::Set { task: (field, values) } => {
+            check_task(&bus, field, values)?;
+            send_task(&bus, field, Some(values))?;
+            writeln!(out, "task `{field}` set to {values:?}")?;
+        }
+        TaskCmd::Clear { field } => {
+            send_task(&bus, field, None)?;
+            writeln!(out, "task `{field}` cleared")?;
+        }
+    }
+    Ok(())
+}
+
+/// `status`.
+pub fn status(ns: &Ns, out: &mut dyn Write) -> Result<()> {
+    let bus = Bus::open(&ns.namespace, "cli")?;
+    let st = wait_status(&bus, Duration::from_secs(2), |_| true)?
+        .with_context(|| format!("no arbiter is running in namespace `{}`", ns.namespace))?;
+    let dof = st.dof as usize;
+    writeln!(
+        out,
+        "arbiter: {:.0} ticks/s, motor field hash {:016x}, {} ({} commands so far), priorities {}",
+        st.rate_hz,
+        st.field_hash,
+        if st.has_solution != 0 { "solution: commanding" } else { "no solution: no command" },
+        st.commands,
+        if st.weighted != 0 { "weighted" } else { "strict" }
+    )?;
+    if st.state_age_ms >= 0.0 {
+        let s = &st.state;
+        writeln!(
+            out,
+            "simulator: state {} ({:.1} ms old), joints {:?}, hand ({:.4}, {:.4}, {:.4}) m, quality {:.3}, {}",
+            s.seq,
+            st.state_age_ms,
+            s.joints[..dof].iter().map(|v| (v * 1e4).round() / 1e4).collect::<Vec<_>>(),
+            s.hand[0],
+            s.hand[1],
+            s.hand[2],
+            s.quality,
+            if s.moving != 0 { "moving" } else { "still" }
+        )?;
+    } else {
+        writeln!(out, "simulator: no state seen")?;
+    }
+    if st.has_solution != 0 {
+        writeln!(
+            out,
+            "selection: command {:?}",
+            st.command[..dof].iter().map(|v| (v * 1e4).round() / 1e4).collect::<Vec<_>>()
+        )?;
+    }
+    print_skills(&st, out)
+}

@@ -1,0 +1,334 @@
+//! System files (`config/systems/*.toml`) and process set-up shared by the CLI and services.
+//!
+//! A system names the robot, the motor field every skill must share, the DNF parameters, the
+//! control rate and its skills with their priorities:
+//!
+//! ```toml
+//! name = "icub_reach"
+//! robot = "../robots/icub_right_arm.toml"   # paths are relative to this file
+//! rate_hz = 1000
+//! stale_ms = 200
+//! [motor]                 # a field declaration as in skill specs; the range is required
+//! name = "joints"
+//! columns = ["shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow"]
+//! units = [10, 10, 10, 10]
+//! sigma = 0.65
+//! cutoff = 0.01
+//! range = [[-1.667, 0.087], [0.0, 2.806], [-0.646, 1.745], [0.096, 1.850]]
+//! [dnf]
+//! preset = "selective"    # or "paper"; any DnfParams field may be overridden here
+//! [simulator]
+//! max_velocity = 1.5      # rad/s
+//! [[skill]]
+//! name = "reach"
+//! spec = "../skills/icub_kinematics.toml"
+//! priority = 1.0
+//! babble = { grid = 10 }  # training data made on first use if the skill file is missing
+//! ```
+
+use serde::Deserialize;
+use skillfield_dnf::{DnfParams, Plateau};
+use skillfield_population::{Dim, FieldSpec};
+use skillfield_skill::FieldDecl;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A system file that cannot be used; every variant names the file.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SystemError {
+    /// Cannot read the file.
+    #[error("{file}: cannot read: {source}")]
+    Read {
+        /// The file.
+        file: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Does not parse or has unknown keys (with line and column).
+    #[error("{file}: {message}")]
+    Parse {
+        /// The file.
+        file: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// Parsed but unusable.
+    #[error("{file}: {what}")]
+    Invalid {
+        /// The file.
+        file: String,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+/// DNF settings: a preset plus optional overrides of [`DnfParams`] fields.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DnfSection {
+    /// `"selective"` (default) or `"paper"`.
+    pub preset: Option<String>,
+    /// Time constant.
+    pub tau: Option<f32>,
+    /// Resting level.
+    pub h: Option<f32>,
+    /// Excitation.
+    pub w_e: Option<f32>,
+    /// Global inhibition.
+    pub w_i: Option<f32>,
+    /// Excitation width (grid units).
+    pub sigma_e: Option<f32>,
+    /// Input gain.
+    pub input_gain: Option<f32>,
+    /// Plateau threshold of Eq. 19's sigma.
+    pub plateau_threshold: Option<f32>,
+    /// Plateau ramp width.
+    pub plateau_width: Option<f32>,
+}
+
+/// Simulator settings.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulatorSection {
+    /// Joint speed limit (rad/s).
+    #[serde(default = "default_velocity")]
+    pub max_velocity: f64,
+    /// Initial posture (rad); default: the middle of the joint ranges.
+    pub initial: Option<Vec<f64>>,
+}
+
+fn default_velocity() -> f64 {
+    1.5
+}
+
+impl Default for SimulatorSection {
+    fn default() -> Self {
+        Self {
+            max_velocity: default_velocity(),
+            initial: None,
+        }
+    }
+}
+
+/// How to make training data for a skill whose file is missing.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Babble {
+    /// A grid of this many values per joint.
+    pub grid: Option<u32>,
+    /// This many random postures.
+    pub random: Option<u64>,
+    /// Seed of the random postures.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+/// One skill of a system.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SkillEntry {
+    /// Process name (unique in the system).
+    pub name: String,
+    /// Skill spec (TOML); used to train the skill when its file is missing.
+    pub spec: Option<PathBuf>,
+    /// Skill file; default: a cache file named after the spec and its training data.
+    pub file: Option<PathBuf>,
+    /// Priority `a_k` of Eq. 19.
+    pub priority: f32,
+    /// Training data for a missing skill file (default: the 10-per-joint grid).
+    pub babble: Option<Babble>,
+    /// Default task targets of this skill, by field (e.g. `quality = [1.0]`), used while no
+    /// task for that field is set.
+    #[serde(default)]
+    pub task: BTreeMap<String, Vec<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Raw {
+    name: String,
+    #[serde(default)]
+    description: String,
+    robot: PathBuf,
+    #[serde(default = "default_rate")]
+    rate_hz: f64,
+    #[serde(default = "default_stale")]
+    stale_ms: f64,
+    motor: FieldDecl,
+    #[serde(default)]
+    dnf: DnfSection,
+    #[serde(default)]
+    simulator: SimulatorSection,
+    #[serde(default, rename = "skill")]
+    skills: Vec<SkillEntry>,
+}
+
+fn default_rate() -> f64 {
+    1000.0
+}
+fn default_stale() -> f64 {
+    200.0
+}
+
+/// A loaded, checked system.
+#[derive(Debug, Clone)]
+pub struct System {
+    /// The file it came from.
+    pub file: PathBuf,
+    /// System name.
+    pub name: String,
+    /// What it is for.
+    pub description: String,
+    /// Robot file (resolved).
+    pub robot: PathBuf,
+    /// Control rate of the simulator and the arbiter (Hz).
+    pub rate_hz: f64,
+    /// A skill whose newest response is older than this drops out (ms).
+    pub stale_ms: f64,
+    /// The motor field.
+    pub motor: FieldSpec,
+    /// DNF parameters.
+    pub dnf: DnfParams,
+    /// Plateau nonlinearity of Eq. 19.
+    pub plateau: Plateau,
+    /// Simulator settings.
+    pub simulator: SimulatorSection,
+    /// Skills (paths resolved).
+    pub skills: Vec<SkillEntry>,
+}
+
+/// Builds a field spec from a declaration with explicit ranges.
+pub fn field_from_decl(d: &FieldDecl) -> Result<FieldSpec, String> {
+    let range = d
+        .range
+        .as_ref()
+        .ok_or_else(|| format!("field `{}`: a `range` per column is required here", d.name))?;
+    if range.len() != d.columns.len() || d.units.len() != d.columns.len() {
+        return Err(format!(
+            "field `{}`: columns, units and range must have the same length",
+            d.name
+        ));
+    }
+    let dims = d
+        .columns
+        .iter()
+        .zip(&d.units)
+        .zip(range)
+        .map(|((c, &u), r)| Dim::new(c.clone(), r[0], r[1], u))
+        .collect();
+    FieldSpec::new(d.name.clone(), dims, d.sigma, d.cutoff).map_err(|e| e.to_string())
+}
+
+impl System {
+    /// Loads and checks a system file.
+    pub fn load(path: &Path) -> Result<Self, SystemError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| SystemError::Read {
+            file: file.clone(),
+            source,
+        })?;
+        let raw: Raw = toml::from_str(&text).map_err(|e| SystemError::Parse {
+            file: file.clone(),
+            message: e.to_string(),
+        })?;
+        let bad = |what: String| SystemError::Invalid {
+            file: file.clone(),
+            what,
+        };
+        let dir = path.parent().unwrap_or(Path::new("."));
+        if !(raw.rate_hz.is_finite() && raw.rate_hz > 0.0 && raw.rate_hz <= 10_000.0) {
+            return Err(bad(format!("rate_hz {} must lie in (0, 10000]", raw.rate_hz)));
+        }
+        if !(raw.stale_ms.is_finite() && raw.stale_ms > 0.0) {
+            return Err(bad(format!("stale_ms {} must be > 0", raw.stale_ms)));
+        }
+        if !(raw.simulator.max_velocity.is_finite() && raw.simulator.max_velocity > 0.0) {
+            return Err(bad(format!(
+                "simulator.max_velocity {} must be > 0",
+                raw.simulator.max_velocity
+            )));
+        }
+        let motor = field_from_decl(&raw.motor).map_err(|e| bad(format!("[motor] {e}")))?;
+        let mut dnf = match raw.dnf.preset.as_deref() {
+            None | Some("selective") => DnfParams::selective(),
+            Some("paper") => DnfParams::paper(),
+            Some(other) => {
+                return Err(bad(format!(
+                    "[dnf] preset `{other}`: expected \"selective\" or \"paper\""
+                )));
+            }
+        };
+        let d = &raw.dnf;
+        for (slot, v) in [
+            (&mut dnf.tau, d.tau),
+            (&mut dnf.h, d.h),
+            (&mut dnf.w_e, d.w_e),
+            (&mut dnf.w_i, d.w_i),
+            (&mut dnf.sigma_e, d.sigma_e),
+            (&mut dnf.input_gain, d.input_gain),
+        ] {
+            if let Some(v) = v {
+                *slot = v;
+            }
+        }
+        dnf.validate().map_err(|e| bad(format!("[dnf] {e}")))?;
+        let mut plateau = Plateau::default();
+        if let Some(t) = d.plateau_threshold {
+            plateau.threshold = t;
+        }
+        if let Some(w) = d.plateau_width {
+            plateau.width = w;
+        }
+        plateau.validate().map_err(|e| bad(format!("[dnf] {e}")))?;
+        let mut skills = raw.skills;
+        for (k, s) in skills.iter().enumerate() {
+            if skills[..k].iter().any(|o| o.name == s.name) {
+                return Err(bad(format!("two skills are named `{}`", s.name)));
+            }
+            if !(s.priority.is_finite() && s.priority >= 0.0) {
+                return Err(bad(format!(
+                    "skill `{}`: priority {} must be finite and >= 0",
+                    s.name, s.priority
+                )));
+            }
+            if s.spec.is_none() && s.file.is_none() {
+                return Err(bad(format!(
+                    "skill `{}`: give `spec` (trained on first use) or `file`",
+                    s.name
+                )));
+            }
+        }
+        for s in &mut skills {
+            s.spec = s.spec.as_ref().map(|p| dir.join(p));
+            s.file = s.file.as_ref().map(|p| dir.join(p));
+        }
+        Ok(Self {
+            file: path.to_path_buf(),
+            name: raw.name,
+            description: raw.description,
+            robot: dir.join(raw.robot),
+            rate_hz: raw.rate_hz,
+            stale_ms: raw.stale_ms,
+            motor,
+            dnf,
+            plateau,
+            simulator: raw.simulator,
+            skills,
+        })
+    }
+}
+
+/// Installs the log subscriber for a process: `RUST_LOG` or `info`, on stderr, each line
+/// tagged with the process's role.
+pub fn init_logging(role: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_target(false)
+        .try_init();
+    tracing::info!(role, pid = std::process::id(), "started");
+}

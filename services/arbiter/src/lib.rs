@@ -1,0 +1,415 @@
+//! The arbiter process: combines the skills' responses and drives the joints.
+//!
+//! Each tick (default 1 kHz) it takes every live skill's newest fresh response, superposes
+//! them with their priorities (Eq. 19), steps the dynamic neural field (Eq. 12-14), reads out
+//! the selected posture (Eq. 17) and refines it with the skills' gradient contributions
+//! (Eq. 18, applied once per response while the arm has reached the command), then publishes
+//! the command and its selection. Skills are discovered while running: one that stops, dies
+//! or goes stale drops out, a new one joins, nothing restarts. With no peak in the field it
+//! issues no command and says so in its status. A skill whose motor field differs from the
+//! arbiter's (field-spec hash) is refused with a log line naming it.
+
+use anyhow::{Context, Result};
+use skillfield_bus::{
+    Bus, MAX_DOF, MAX_SKILLS, MAX_TASKS, ResponseHeader, ResponseInbox, SelectionHeader,
+    SkillStatus, State, Status, Task, TaskTable, Wake, drain, flags, name, name_str, now_ns,
+    skill_state, wait_once,
+};
+use skillfield_dnf::{Dnf, Regime, normalized_priorities, superpose};
+use skillfield_system::System;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// Options of the arbiter process.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// Namespace of the run.
+    #[arg(long, default_value = skillfield_bus::DEFAULT_NAMESPACE)]
+    pub namespace: String,
+    /// System file: motor field, DNF parameters, rate, staleness limit.
+    #[arg(long)]
+    pub system: PathBuf,
+    /// Ticks per second (default: the system's rate).
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// Gain on the skills' refinement steps.
+    #[arg(long, default_value_t = 1.0)]
+    pub gain: f64,
+    /// The arm counts as having reached the command when every joint is within this (rad).
+    #[arg(long, default_value_t = 0.002)]
+    pub settle: f64,
+}
+
+struct Slot {
+    inbox: ResponseInbox,
+    response: Vec<f32>,
+    header: Option<ResponseHeader>,
+    last_rx: Option<Instant>,
+    rate_hz: f32,
+    received: u64,
+    window_received: u64,
+    window_start: Instant,
+    refused: bool,
+    used_step_seq: u64,
+}
+
+/// Applies one task request to the table; false if the table is full.
+fn apply_task(table: &mut TaskTable, req: &Task) -> bool {
+    let n = table.count as usize;
+    let pos = table.tasks[..n].iter().position(|t| t.field == req.field);
+    match (req.clear != 0, pos) {
+        (true, Some(p)) => {
+            table.tasks.copy_within(p + 1..n, p);
+            table.count -= 1;
+        }
+        (true, None) => {}
+        (false, Some(p)) => table.tasks[p] = *req,
+        (false, None) if n < MAX_TASKS => {
+            table.tasks[n] = *req;
+            table.count += 1;
+        }
+        (false, None) => return false,
+    }
+    true
+}
+
+/// Runs the arbiter until SIGINT or SIGTERM.
+pub fn run(args: &Args) -> Result<()> {
+    let sys = System::load(&args.system)?;
+    let motor = sys.motor.clone();
+    let motor_hash = motor.stable_hash();
+    let units = motor.units();
+    let dof = motor.ndim();
+    anyhow::ensure!(dof <= MAX_DOF, "motor field has {dof} dimensions; at most {MAX_DOF}");
+    let rate = args.rate.unwrap_or(sys.rate_hz);
+    anyhow::ensure!(rate.is_finite() && rate > 0.0, "--rate must be > 0");
+    let stale = Duration::from_secs_f64(sys.stale_ms / 1e3);
+    let spacing: Vec<f64> = motor.dims().iter().map(|d| d.spacing()).collect();
+    let lo: Vec<f64> = motor.dims().iter().map(|d| d.lo).collect();
+    let hi: Vec<f64> = motor.dims().iter().map(|d| d.hi).collect();
+    let mut dnf = Dnf::new(&motor.shape(), sys.dnf)?;
+
+    let bus = Bus::open(&args.namespace, "arbiter")?;
+    let command_out = bus.command_publisher()?;
+    let selection_out = bus.selection_publisher(units)?;
+    let status_out = bus.status_publisher()?;
+    let table_out = bus.task_table_publisher()?;
+    let requests = bus.task_request_subscriber()?;
+    let state_in = bus.state_subscriber()?;
+    let announce = bus.announce_listener()?;
+    let wake = bus.wake_listener()?;
+    let ws = bus.wait_set()?;
+    let period = Duration::from_secs_f64(1.0 / rate);
+    let tick = ws.attach_interval(period).context("attaching the tick")?;
+    let on_announce = ws.attach_notification(&announce).context("attaching announce")?;
+    let on_wake = ws.attach_notification(&wake).context("attaching wake")?;
+    tracing::info!(
+        system = %sys.name,
+        motor = motor.name(),
+        units,
+        hash = format!("{motor_hash:016x}"),
+        rate,
+        "arbitrating"
+    );
+
+    let mut table = TaskTable {
+        seq: 1,
+        ..TaskTable::default()
+    };
+    table_out.send(table)?;
+    let mut slots: BTreeMap<String, Slot> = BTreeMap::new();
+    let mut state: Option<(State, Instant)> = None;
+    let mut input = vec![0f32; units];
+    let mut command: Option<Vec<f64>> = None;
+    let mut selected_ref: Option<Vec<f64>> = None;
+    let mut command_seq = 0u64;
+    let mut commands = 0u64;
+    let mut ticks = 0u64;
+    let mut window_ticks = 0u64;
+    let mut tick_rate = 0f32;
+    let mut last_tick = Instant::now();
+    let mut last_sweep = Instant::now() - Duration::from_secs(1);
+    let mut last_status = Instant::now() - Duration::from_secs(1);
+    let mut selection_seq = 0u64;
+    let mut status_seq = 0u64;
+    let mut regime = Regime::Strict;
+    let mut had_solution = false;
+    loop {
+        let mut rescan = false;
+        let mut is_tick = false;
+        if wait_once(&ws, period * 4, |id| {
+            if id.has_event_from(&on_announce) {
+                drain(&announce);
+                rescan = true;
+            }
+            if id.has_event_from(&on_wake) {
+                drain(&wake);
+            }
+            if id.has_event_from(&tick) {
+                is_tick = true;
+            }
+        })? == Wake::Stop
+        {
+            break;
+        }
+        let now = Instant::now();
+        // Housekeeping: dead-node sweep and discovery, every 100 ms or when announced.
+        if rescan || now.duration_since(last_sweep) >= Duration::from_millis(100) {
+            last_sweep = now;
+            table_out.update_connections()?;
+            let cleaned = bus.sweep_dead_nodes();
+            if cleaned > 0 {
+                tracing::info!(cleaned, "removed the resources of dead processes");
+            }
+            slots.retain(|name, s| {
+                let alive = s.inbox.has_publisher();
+                if !alive {
+                    tracing::info!(skill = %name, "skill left");
+                }
+                alive
+            });
+            for skill in bus.list_skills()? {
+                if slots.contains_key(&skill) {
+                    continue;
+                }
+                match bus.response_subscriber(&skill) {
+                    Ok(inbox) if inbox.has_publisher() => {
+                        tracing::info!(skill = %skill, "skill joined");
+                        slots.insert(
+                            skill,
+                            Slot {
+                                inbox,
+                                response: vec![0.0; units],
+                                header: None,
+                                last_rx: None,
+                                rate_hz: 0.0,
+                                received: 0,
+                                window_received: 0,
+                                window_start: Instant::now(),
+                                refused: false,
+                                used_step_seq: 0,
+                            },
+                        );
+                    }
+                    Ok(_) => {}
+                    Err(e) => tracing::debug!(skill = %skill, error = %e, "not ready yet"),
+                }
+            }
+        }
+        // Task requests.
+        let mut table_changed = false;
+        while let Some(req) = requests.next()? {
+            let ok = req.len as usize <= req.values.len()
+                && req.values[..req.len as usize].iter().all(|v| v.is_finite())
+                && !name_str(&req.field).is_empty();
+            if ok && apply_task(&mut table, &req) {
+                table.last_request = table.last_request.max(req.request);
+                table_changed = true;
+                tracing::info!(field = %name_str(&req.field), clear = req.clear, values = ?&req.values[..req.len as usize], "task");
+            } else {
+                tracing::warn!(field = %name_str(&req.field), "task request refused");
+            }
+        }
+        if table_changed {
+            table.seq += 1;
+            table_out.send(table)?;
+        }
+        if let Some(s) = state_in.latest()? {
+            state = Some((s, now));
+        }
+        // Responses.
+        for (skill, slot) in slots.iter_mut() {
+            if let Some(h) = slot.inbox.latest(&mut slot.response)? {
+                slot.received += 1;
+                let window = now.duration_since(slot.window_start).as_secs_f32();
+                if window >= 1.0 {
+                    slot.rate_hz = (slot.received - slot.window_received) as f32 / window;
+                    slot.window_received = slot.received;
+                    slot.window_start = now;
+                }
+                slot.last_rx = Some(now);
+                let mismatch = h.field_hash != motor_hash || h.units as usize != units;
+                if mismatch && !slot.refused {
+                    tracing::warn!(
+                        skill = %skill,
+                        skill_hash = format!("{:016x}", h.field_hash),
+                        arbiter_hash = format!("{motor_hash:016x}"),
+                        "refusing skill `{skill}`: its motor field does not match the arbiter's `{}`",
+                        motor.name()
+                    );
+                }
+                slot.refused = mismatch;
+                slot.header = Some(h);
+            }
+        }
+        if !is_tick {
+            continue;
+        }
+        ticks += 1;
+        // Ticks per second, counted over windows of about one second.
+        let window = now.duration_since(last_tick).as_secs_f32();
+        if window >= 1.0 {
+            tick_rate = (ticks - window_ticks) as f32 / window;
+            window_ticks = ticks;
+            last_tick = now;
+        }
+
+        // Superposition (Eq. 19) of the active skills, then one DNF step.
+        let active: Vec<&Slot> = slots
+            .values()
+            .filter(|s| {
+                !s.refused
+                    && s.last_rx.is_some_and(|t| now.duration_since(t) <= stale)
+                    && s.header.is_some_and(|h| h.flags & flags::HAS_TASK != 0)
+            })
+            .collect();
+        let responses: Vec<(f32, &[f32])> = active
+            .iter()
+            .map(|s| (s.header.map_or(0.0, |h| h.priority), s.response.as_slice()))
+            .collect();
+        if responses.is_empty() {
+            input.fill(0.0);
+        } else {
+            regime = superpose(&responses, &sys.plateau, &mut input)?;
+        }
+        dnf.step(&input)?;
+
+        let solution = !dnf.is_at_rest();
+        if solution {
+            let grid = dnf.readout_grid().context("a peak has a readout")?;
+            let selected = motor.grid_to_value(&grid);
+            let jumped = match &selected_ref {
+                Some(r) => selected
+                    .iter()
+                    .zip(r)
+                    .zip(&spacing)
+                    .any(|((a, b), s)| (a - b).abs() > 0.5 * s),
+                None => true,
+            };
+            if jumped || command.is_none() {
+                command = Some(selected.clone());
+                selected_ref = Some(selected);
+            } else if let (Some(cmd), Some((s, _))) = (command.as_mut(), state) {
+                // Refinement: each skill's step once, while the arm is at the command.
+                let settled = cmd
+                    .iter()
+                    .zip(&s.joints[..dof])
+                    .all(|(c, q)| (c - q).abs() <= args.settle);
+                if settled {
+                    let pri: Vec<f32> = active
+                        .iter()
+                        .map(|a| a.header.map_or(0.0, |h| h.priority))
+                        .collect();
+                    let norm = normalized_priorities(&pri)?;
+                    let mut applied = Vec::new();
+                    for (a, w) in active.iter().zip(norm) {
+                        if let Some(h) = a.header
+                            && h.flags & flags::HAS_STEP != 0
+                            && h.seq > a.used_step_seq
+                            && h.state_seq >= s.seq.saturating_sub(2)
+                        {
+                            for k in 0..dof.min(h.step_len as usize) {
+                                cmd[k] += args.gain * w as f64 * h.step[k] as f64;
+                            }
+                            applied.push((name_str(&h.name), h.seq));
+                        }
+                    }
+                    for (k, c) in cmd.iter_mut().enumerate() {
+                        *c = c.clamp(lo[k], hi[k]);
+                    }
+                    for (n, seq) in applied {
+                        if let Some(slot) = slots.get_mut(&n) {
+                            slot.used_step_seq = seq;
+                        }
+                    }
+                }
+            }
+            if let Some(cmd) = &command {
+                command_seq += 1;
+                commands += 1;
+                let mut c = skillfield_bus::Command {
+                    seq: command_seq,
+                    sent_ns: now_ns(),
+                    state_sent_ns: state.map_or(0, |(s, _)| s.sent_ns),
+                    dof: dof as u32,
+                    ..Default::default()
+                };
+                c.joints[..dof].copy_from_slice(cmd);
+                command_out.send(c)?;
+            }
+        } else {
+            command = None;
+            selected_ref = None;
+        }
+        if solution != had_solution {
+            if solution {
+                tracing::info!("a solution formed: commanding");
+            } else {
+                tracing::info!("no solution: no command");
+            }
+            had_solution = solution;
+        }
+        if ticks % 10 == 0 {
+            selection_seq += 1;
+            let mut h = SelectionHeader {
+                seq: selection_seq,
+                sent_ns: now_ns(),
+                field_hash: motor_hash,
+                has_peak: solution as u32,
+                dof: dof as u32,
+                ..Default::default()
+            };
+            if let Some(r) = &selected_ref {
+                h.posture[..dof].copy_from_slice(r);
+            }
+            selection_out.send(&h, dnf.output())?;
+        }
+        if now.duration_since(last_status) >= Duration::from_millis(50) {
+            last_status = now;
+            status_seq += 1;
+            let mut st = Status {
+                seq: status_seq,
+                sent_ns: now_ns(),
+                field_hash: motor_hash,
+                has_solution: solution as u32,
+                rate_hz: tick_rate,
+                state_age_ms: state.map_or(-1.0, |(_, t)| now.duration_since(t).as_secs_f32() * 1e3),
+                dof: dof as u32,
+                weighted: (regime == Regime::Weighted) as u32,
+                state: state.map(|(s, _)| s).unwrap_or_default(),
+                commands,
+                ..Default::default()
+            };
+            if let Some(c) = &command {
+                st.command[..dof].copy_from_slice(c);
+            }
+            for (k, (n, s)) in slots.iter().take(MAX_SKILLS).enumerate() {
+                let h = s.header.unwrap_or_default();
+                let age = s.last_rx.map_or(f32::INFINITY, |t| now.duration_since(t).as_secs_f32() * 1e3);
+                st.skills[k] = SkillStatus {
+                    name: name(n).unwrap_or_default(),
+                    field_hash: h.field_hash,
+                    priority: h.priority,
+                    rate_hz: s.rate_hz,
+                    age_ms: age,
+                    state: if s.refused {
+                        skill_state::REFUSED
+                    } else if age > stale.as_secs_f32() * 1e3 {
+                        skill_state::STALE
+                    } else if h.flags & flags::HAS_TASK != 0 {
+                        skill_state::ACTIVE
+                    } else {
+                        skill_state::IDLE
+                    },
+                    task_error: h.task_error,
+                    _pad: 0,
+                };
+                st.skill_count = (k + 1) as u32;
+            }
+            status_out.send(st)?;
+        }
+    }
+    tracing::info!(ticks, commands, "stopped");
+    Ok(())
+}

@@ -1,0 +1,113 @@
+//! The simulator process: the only process that knows the robot's true kinematics.
+//!
+//! Every tick (default 1 kHz) it takes the newest command, moves the joints toward it with a
+//! velocity limit, clamps them into the joint limits, and publishes the state: joints, hand
+//! position, posture quality, sequence number and time. Without commands it holds still.
+
+use anyhow::{Context, Result, bail};
+use skillfield_bus::{Bus, MAX_DOF, State, Wake, now_ns, wait_once};
+use skillfield_kinematics::Robot;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// Options of the simulator process.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// Namespace of the run (all processes of one system share it).
+    #[arg(long, default_value = skillfield_bus::DEFAULT_NAMESPACE)]
+    pub namespace: String,
+    /// Robot file (TOML).
+    #[arg(long)]
+    pub robot: PathBuf,
+    /// Ticks per second.
+    #[arg(long, default_value_t = 1000.0)]
+    pub rate: f64,
+    /// Joint speed limit (rad/s).
+    #[arg(long, default_value_t = 1.5)]
+    pub max_velocity: f64,
+    /// Initial posture, "v1,v2,..." (rad); default: the middle of the joint ranges.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub initial: Option<Vec<f64>>,
+}
+
+/// One integration step: move `q` toward `target` by at most `max_step` per joint, then clamp
+/// into the limits. Returns true if any joint moved.
+pub fn integrate(q: &mut [f64], target: &[f64], max_step: f64, limits: &[(f64, f64)]) -> bool {
+    let mut moved = false;
+    for ((v, t), (lo, hi)) in q.iter_mut().zip(target).zip(limits) {
+        let t = t.clamp(*lo, *hi);
+        let d = (t - *v).clamp(-max_step, max_step);
+        if d != 0.0 {
+            moved = true;
+        }
+        *v = (*v + d).clamp(*lo, *hi);
+    }
+    moved
+}
+
+/// Runs the simulator until SIGINT or SIGTERM.
+pub fn run(args: &Args) -> Result<()> {
+    let robot = Robot::load(&args.robot)?;
+    let dof = robot.dof();
+    if dof > MAX_DOF {
+        bail!("{}: {dof} learned joints; the bus carries at most {MAX_DOF}", args.robot.display());
+    }
+    if !(args.rate.is_finite() && args.rate > 0.0) || !(args.max_velocity > 0.0) {
+        bail!("--rate and --max-velocity must be > 0");
+    }
+    let limits = robot.limits();
+    let mut q: Vec<f64> = match &args.initial {
+        Some(v) if v.len() == dof => robot.clamp(v),
+        Some(v) => bail!("--initial: {} values, the robot has {dof} learned joints", v.len()),
+        None => limits.iter().map(|(lo, hi)| (lo + hi) / 2.0).collect(),
+    };
+    let bus = Bus::open(&args.namespace, "simulator")?;
+    let state_out = bus.state_publisher()?;
+    let commands = bus.command_subscriber()?;
+    let ws = bus.wait_set()?;
+    let period = Duration::from_secs_f64(1.0 / args.rate);
+    let _tick = ws.attach_interval(period).context("attaching the tick")?;
+    let dt = period.as_secs_f64();
+    let max_step = args.max_velocity * dt;
+    let start = Instant::now();
+    let mut target: Option<Vec<f64>> = None;
+    let mut applied = (0u64, 0u64);
+    let mut seq = 0u64;
+    tracing::info!(robot = robot.name(), dof, rate = args.rate, "simulating");
+    loop {
+        if wait_once(&ws, period * 2, |_| {})? == Wake::Stop {
+            break;
+        }
+        while let Some(c) = commands.next()? {
+            if c.dof as usize == dof && c.joints[..dof].iter().all(|v| v.is_finite()) {
+                target = Some(c.joints[..dof].to_vec());
+                applied = (c.seq, c.state_sent_ns);
+            } else {
+                tracing::warn!(seq = c.seq, dof = c.dof, "ignoring a malformed command");
+            }
+        }
+        let moving = match &target {
+            Some(t) => integrate(&mut q, t, max_step, &limits),
+            None => false,
+        };
+        let hand = robot.hand_position(&q)?;
+        seq += 1;
+        let mut s = State {
+            seq,
+            time_ns: start.elapsed().as_nanos() as u64,
+            sent_ns: 0,
+            dof: dof as u32,
+            moving: moving as u32,
+            joints: [0.0; MAX_DOF],
+            hand,
+            quality: robot.quality(&q)?,
+            command_seq: applied.0,
+            command_state_sent_ns: applied.1,
+        };
+        s.joints[..dof].copy_from_slice(&q);
+        s.sent_ns = now_ns();
+        state_out.send(s)?;
+    }
+    tracing::info!(ticks = seq, "stopped");
+    Ok(())
+}

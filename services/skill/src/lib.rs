@@ -1,0 +1,307 @@
+//! The skill process: one trained skill on the bus.
+//!
+//! It loads a skill file, subscribes to the task table (its task fields' targets), the
+//! simulator's state and its control service, and at its rate publishes its response on the
+//! motor field (the Eq. 11 solution manifold of its targets) together with its gradient
+//! contribution (a joint-space refinement step toward its target, from its network and the
+//! observed state; see `skillfield_skill::refine`), stamped with its name, priority, motor
+//! field hash and sequence numbers. It then wakes the arbiter. It never evaluates the robot's
+//! kinematics: observations come from the state.
+
+use anyhow::{Context, Result, bail};
+use skillfield_bus::{
+    Bus, MAX_DOF, MAX_FIELDS, MAX_TASK_DIMS, ResponseHeader, SkillInfo, State, TaskTable, Wake, check_skill_name, drain, flags,
+    name, now_ns, wait_once,
+};
+use skillfield_skill::refine::{self, RefineOptions};
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Options of the skill process.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// Namespace of the run.
+    #[arg(long, default_value = skillfield_bus::DEFAULT_NAMESPACE)]
+    pub namespace: String,
+    /// Skill file.
+    pub file: PathBuf,
+    /// Process name (default: the skill's name).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Priority a_k of Eq. 19.
+    #[arg(long, default_value_t = 1.0)]
+    pub priority: f32,
+    /// Responses per second.
+    #[arg(long, default_value_t = 100.0)]
+    pub rate: f64,
+    /// A default task target FIELD=v1,v2,... used while the task table has none for FIELD.
+    #[arg(long = "task", value_parser = parse_task, allow_hyphen_values = true)]
+    pub tasks: Vec<(String, Vec<f64>)>,
+    /// Publish no refinement step (the response only).
+    #[arg(long)]
+    pub no_refine: bool,
+}
+
+fn parse_task(s: &str) -> Result<(String, Vec<f64>), String> {
+    let (f, v) = s
+        .split_once('=')
+        .ok_or_else(|| format!("`{s}`: expected FIELD=v1,v2,..."))?;
+    let v: Vec<f64> = v
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|_| format!("`{s}`: `{x}` is not a number")))
+        .collect::<Result<_, _>>()?;
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(format!("`{s}`: values must be finite"));
+    }
+    Ok((f.trim().to_string(), v))
+}
+
+/// Where a task field's observed value comes from in the simulator's state.
+#[derive(Debug, Clone, Copy)]
+enum Source {
+    Joint(usize),
+    Hand(usize),
+    Quality,
+}
+
+struct TaskField {
+    index: usize,
+    name: String,
+    sources: Vec<Source>,
+    default: Option<Vec<f64>>,
+}
+
+fn observe(sources: &[Source], s: &State) -> Vec<f64> {
+    sources
+        .iter()
+        .map(|src| match *src {
+            Source::Joint(k) => s.joints[k],
+            Source::Hand(d) => s.hand[d],
+            Source::Quality => s.quality,
+        })
+        .collect()
+}
+
+/// Runs the skill until SIGINT, SIGTERM or a stop request.
+pub fn run(args: &Args) -> Result<()> {
+    let skill = skillfield_skill::file::load(&args.file)?;
+    let skill = if skill.net.fields().len() == 2 {
+        skill.with_transpose()?
+    } else {
+        skill
+    };
+    let name_s = args.name.clone().unwrap_or_else(|| skill.meta.name.clone());
+    check_skill_name(&name_s)?;
+    if !(args.priority.is_finite() && args.priority >= 0.0) {
+        bail!("--priority {} must be finite and >= 0", args.priority);
+    }
+    if !(args.rate.is_finite() && args.rate > 0.0) {
+        bail!("--rate must be > 0");
+    }
+    let motor = skill.motor().clone();
+    let (motor_index, _) = skill.field(&skill.meta.motor)?;
+    if motor.ndim() > MAX_DOF {
+        bail!("motor field `{}` has {} dimensions; at most {MAX_DOF}", motor.name(), motor.ndim());
+    }
+    let motor_cols: Vec<String> = motor.dims().iter().map(|d| d.name.clone()).collect();
+    let mut task_fields = Vec::new();
+    for (k, f) in skill.net.fields().iter().enumerate() {
+        if k == motor_index {
+            continue;
+        }
+        let mut sources = Vec::new();
+        for d in f.dims() {
+            let src = if let Some(j) = motor_cols.iter().position(|c| *c == d.name) {
+                Source::Joint(j)
+            } else {
+                match d.name.as_str() {
+                    "x" => Source::Hand(0),
+                    "y" => Source::Hand(1),
+                    "z" => Source::Hand(2),
+                    "quality" => Source::Quality,
+                    other => bail!(
+                        "{}: field `{}` reads column `{other}`, which the simulator's state does not report (joints, x, y, z, quality)",
+                        args.file.display(),
+                        f.name()
+                    ),
+                }
+            };
+            sources.push(src);
+        }
+        let default = args
+            .tasks
+            .iter()
+            .find(|(n, _)| n == f.name())
+            .map(|(_, v)| v.clone());
+        if let Some(v) = &default
+            && v.len() != f.ndim()
+        {
+            bail!("--task {}: {} values for a {}-D field", f.name(), v.len(), f.ndim());
+        }
+        task_fields.push(TaskField {
+            index: k,
+            name: f.name().to_string(),
+            sources,
+            default,
+        });
+    }
+    for (n, _) in &args.tasks {
+        if !task_fields.iter().any(|t| t.name == *n) {
+            bail!("--task {n}: the skill has no task field `{n}`");
+        }
+    }
+
+    let bus = Bus::open(&args.namespace, &format!("skill-{name_s}"))?;
+    let outbox = bus
+        .response_publisher(&name_s, motor.units())
+        .with_context(|| format!("starting skill `{name_s}`"))?;
+    let info_out = bus.info_publisher(&name_s)?;
+    let mut info = SkillInfo {
+        name: name(&name_s).context("name fits")?,
+        field_hash: motor.stable_hash(),
+        pid: std::process::id(),
+        ..SkillInfo::default()
+    };
+    for (k, t) in task_fields.iter().take(MAX_FIELDS).enumerate() {
+        let f = &skill.net.fields()[t.index];
+        let fi = &mut info.fields[k];
+        fi.name = name(f.name()).unwrap_or_default();
+        fi.ndim = f.ndim().min(MAX_TASK_DIMS) as u32;
+        for (d, dim) in f.dims().iter().take(MAX_TASK_DIMS).enumerate() {
+            fi.lo[d] = dim.lo;
+            fi.hi[d] = dim.hi;
+        }
+        info.field_count = (k + 1) as u32;
+    }
+    info_out.send(info)?;
+    let tasks_in = bus.task_table_subscriber()?;
+    let state_in = bus.state_subscriber()?;
+    let control = bus.control_listener(&name_s)?;
+    let task_wake = bus.task_listener()?;
+    let ws = bus.wait_set()?;
+    let period = Duration::from_secs_f64(1.0 / args.rate);
+    let tick = ws.attach_interval(period).context("attaching the tick")?;
+    let on_control = ws.attach_notification(&control).context("attaching control")?;
+    let on_task = ws.attach_notification(&task_wake).context("attaching tasks")?;
+    let _ = tick;
+    tracing::info!(
+        skill = %name_s,
+        file = %args.file.display(),
+        priority = args.priority,
+        motor = motor.name(),
+        units = motor.units(),
+        "running"
+    );
+
+    let opts = RefineOptions::default();
+    let mut table = TaskTable::default();
+    let mut state: Option<State> = None;
+    let mut targets: Vec<Option<Vec<f64>>> = vec![None; task_fields.len()];
+    let mut response = vec![0f32; motor.units()];
+    let mut seq = 0u64;
+    let mut header = ResponseHeader {
+        name: name(&name_s).context("name fits")?,
+        skill_id: motor.stable_hash() ^ fnv(&name_s),
+        field_hash: motor.stable_hash(),
+        priority: args.priority,
+        units: motor.units() as u32,
+        ..ResponseHeader::default()
+    };
+    loop {
+        let mut stop = false;
+        let wake = wait_once(&ws, period * 4, |id| {
+            if id.has_event_from(&on_control) {
+                stop = true;
+                drain(&control);
+            }
+            if id.has_event_from(&on_task) {
+                drain(&task_wake);
+            }
+        })?;
+        if stop || wake == Wake::Stop {
+            break;
+        }
+        info_out.update_connections()?;
+        if let Some(t) = tasks_in.latest()? {
+            table = t;
+        }
+        if let Some(s) = state_in.latest()? {
+            state = Some(s);
+        }
+        // Targets: the table's, else the default; recompute the manifold when they change.
+        let new: Vec<Option<Vec<f64>>> = task_fields
+            .iter()
+            .map(|t| table.get(&t.name).map(<[f64]>::to_vec).or_else(|| t.default.clone()))
+            .collect();
+        let usable = new
+            .iter()
+            .zip(&task_fields)
+            .all(|(v, t)| v.as_ref().is_none_or(|v| v.len() == t.sources.len()));
+        if new != targets && usable {
+            targets = new;
+            let given: Vec<(&str, &[f64])> = task_fields
+                .iter()
+                .zip(&targets)
+                .filter_map(|(t, v)| v.as_ref().map(|v| (t.name.as_str(), v.as_slice())))
+                .collect();
+            if given.is_empty() {
+                response.fill(0.0);
+            } else {
+                match skill.query(&given, skill.meta.motor.as_str()) {
+                    Ok(r) => response = r,
+                    Err(e) => {
+                        tracing::warn!(error = %e, "task refused");
+                        response.fill(0.0);
+                        targets.iter_mut().for_each(|t| *t = None);
+                    }
+                }
+            }
+        }
+        let has_task = targets.iter().any(Option::is_some);
+        header.flags = if has_task { flags::HAS_TASK } else { 0 };
+        header.step_len = 0;
+        header.step = [0.0; MAX_DOF];
+        header.task_error = 0.0;
+        header.state_seq = state.map_or(0, |s| s.seq);
+        if let (true, Some(s)) = (has_task, state) {
+            let posture = &s.joints[..motor.ndim()];
+            let mut total = vec![0.0; motor.ndim()];
+            let mut err2 = 0.0;
+            for (t, target) in task_fields.iter().zip(&targets) {
+                let Some(target) = target else { continue };
+                let observed = observe(&t.sources, &s);
+                err2 += target
+                    .iter()
+                    .zip(&observed)
+                    .map(|(a, b)| (a - b).powi(2))
+                    .sum::<f64>();
+                if !args.no_refine {
+                    let st = refine::step(&skill, t.index, target, &observed, posture, &opts)?;
+                    for (a, b) in total.iter_mut().zip(st) {
+                        *a += b;
+                    }
+                }
+            }
+            header.task_error = err2.sqrt() as f32;
+            if !args.no_refine {
+                header.flags |= flags::HAS_STEP;
+                header.step_len = motor.ndim() as u32;
+                for (k, v) in total.iter().enumerate() {
+                    header.step[k] = *v as f32;
+                }
+            }
+        }
+        seq += 1;
+        header.seq = seq;
+        header.sent_ns = now_ns();
+        outbox.send(&header, &response)?;
+    }
+    tracing::info!(skill = %name_s, responses = seq, "stopped");
+    Ok(())
+}
+
+fn fnv(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
