@@ -178,6 +178,32 @@ pub enum SkillError {
         /// Why.
         source: skillfield_population::EncodeError,
     },
+    /// A value given to [`crate::refine::step`] has the wrong length or is not finite.
+    #[error("skill `{skill}`: refine: `{argument}`: {source}")]
+    RefineInput {
+        /// The skill.
+        skill: String,
+        /// Which argument (`target`, `observed` or `posture`).
+        argument: &'static str,
+        /// Why.
+        source: skillfield_population::EncodeError,
+    },
+    /// [`crate::refine::RefineOptions`] that cannot be used.
+    #[error("refine options: {what}")]
+    RefineOptions {
+        /// What is wrong.
+        what: String,
+    },
+    /// A task field index that is out of range or names the motor field.
+    #[error("skill `{skill}`: task field {index}: {why}")]
+    TaskField {
+        /// The skill.
+        skill: String,
+        /// The index given.
+        index: usize,
+        /// Why it cannot be used.
+        why: String,
+    },
 }
 
 /// A skill file that cannot be read or written. Every variant names the file.

@@ -6,6 +6,7 @@
 //! - [`train`]: one-shot training of a skill from a spec and a dataset (Eq. 6, 20).
 //! - [`file`]: skill files, the one module that encodes skills (bincode, with magic number,
 //!   format version and checksum, written atomically).
+//! - [`refine`]: the local refinement step of a motor command (Eq. 15-18).
 //!
 //! Skills learn from samples only: nothing here knows the robot's kinematics.
 
@@ -13,6 +14,7 @@ pub mod atomic;
 pub mod dataset;
 mod error;
 pub mod file;
+pub mod refine;
 pub mod spec;
 
 pub use dataset::Dataset;

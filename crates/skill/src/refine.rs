@@ -1,0 +1,544 @@
+//! Local refinement of a motor command (Sec. III-D, Eq. 15-18).
+//!
+//! The DNF readout (Eq. 17) of a selected solution is close to, not on, the solution: with the
+//! iCub kinematics skill of the paper's Exp. 1 (a 10-per-joint grid) the hand ends about 2 cm
+//! from the target. Each control tick a skill therefore computes a joint-space [`step`] toward
+//! its task target from what it knows: its learned network and the observations (the current
+//! posture and the observed value of its task field, e.g. the hand position reported by the
+//! simulator). The arbiter adds the priority-weighted steps of all skills to its command.
+//! Nothing here evaluates the robot's true kinematics.
+//!
+//! Two methods ([`Method`]):
+//!
+//! - [`Method::Jacobian`] (default): a local linear model read from the network. The task
+//!   value is predicted at the posture and at probe postures `posture +- eps * e_i` by forward
+//!   queries (encode the posture on the motor field, Eq. 1-2; query the task field, Eq. 11;
+//!   population readout, Eq. 17). Central differences give the Jacobian `J`, and the step is
+//!   damped least squares driven by the *observed* error,
+//!   `dq = J^T (J J^T + lambda^2 I)^-1 (target - observed)`, so a bias of the network's
+//!   prediction cancels: only the local slope has to be right. Probes are kept inside the
+//!   motor field's domain (the joint limits), and joints that sit at a limit and would be
+//!   pushed out of it are frozen (removed from `J`) before the step is solved again (an
+//!   active-set step), so the remaining joints do the work.
+//! - [`Method::Eq18`]: the paper's gradient query (Eq. 18, [`SigmaPi::gradient`]):
+//!   `du = gate * (Q(u_x(x*)) - Q(u_x(x)))`, with `Q` the inverse query of the task field onto
+//!   the motor field and `gate` the encoding of the current posture on the motor field (see
+//!   [`Method::Eq18`]); the joint step is the shift of the readout it causes,
+//!   `readout(gate + eq18_gain * du) - readout(gate)` (Eq. 17).
+//!
+//! Both work in the motor field's grid coordinates (each joint divided by its unit spacing),
+//! so that joints with different ranges count alike, and in the task field's grid
+//! coordinates; the returned step is in the motor field's own units (radians for joints).
+//!
+//! A forward query needs the weights by motor unit: give a two-field skill its transposed
+//! copy with [`Skill::with_transpose`] (about 60 us per query at paper scale instead of a
+//! 40 ms scan of all weights).
+
+use crate::{Skill, SkillError};
+use skillfield_population::{EncodeError, FieldSpec, SparseActivation};
+use skillfield_sigmapi::{Given, Layout, NetworkOptions, SigmaPi};
+
+/// How [`step`] turns the task error into a joint step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    /// Damped least squares on a finite-difference Jacobian of the network's forward
+    /// prediction (module docs), driven by the observed error.
+    #[default]
+    Jacobian,
+    /// The paper's gradient query, Eq. 18. The gate is the encoding (Eq. 1-2) of the current
+    /// posture on the motor field, not the arbiter's DNF output: a skill process computes its
+    /// step from observations, and once the arm follows the command the DNF peak sits where
+    /// the posture is; the encoding is also defined when the field is at rest. The activation
+    /// change `du` is turned into a joint step by the readout shift
+    /// `readout(max(gate + eq18_gain * du, 0)) - readout(gate)` (Eq. 17).
+    Eq18,
+}
+
+/// Options of [`step`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RefineOptions {
+    /// The method (default [`Method::Jacobian`]).
+    pub method: Method,
+    /// [`Method::Jacobian`]: the finite-difference probe, in grid steps of the motor field
+    /// (default 0.75). Larger than the kinks of the max-min network's response (which is
+    /// piecewise smooth, Eq. 11), small against the curvature of the kinematics.
+    pub eps: f64,
+    /// [`Method::Jacobian`]: damping `lambda` of the least-squares step, in grid steps of the
+    /// task field (default 0.05). Only matters near singular postures.
+    pub lambda: f64,
+    /// [`Method::Jacobian`]: fraction of the least-squares step taken (default 0.7). Below 1 the
+    /// loop tolerates a Jacobian that overestimates the true slope by more than a factor 2.
+    pub jacobian_gain: f64,
+    /// [`Method::Eq18`]: gain applied to the activation change `du` before the readout
+    /// (default 10).
+    pub eq18_gain: f64,
+    /// Largest step, in grid steps of the motor field, as the Euclidean norm over the
+    /// dimensions (default 0.3). A longer step is scaled down, keeping its direction.
+    pub max_step: f64,
+    /// Keep the posture inside the motor field's domain (the joint limits the skill was
+    /// given): probes stay inside, joints at a limit that the step would push outward are
+    /// frozen, and the step is clipped so that `posture + step` stays inside (default true).
+    pub respect_limits: bool,
+}
+
+impl Default for RefineOptions {
+    /// The values measured best on the paper's Exp. 1 network (`crates/skill/tests/refine.rs`).
+    fn default() -> Self {
+        Self {
+            method: Method::Jacobian,
+            eps: 0.75,
+            lambda: 0.05,
+            jacobian_gain: 0.7,
+            eq18_gain: 10.0,
+            max_step: 0.5,
+            respect_limits: true,
+        }
+    }
+}
+
+impl RefineOptions {
+    fn check(&self) -> Result<(), SkillError> {
+        let bad = |what: String| Err(SkillError::RefineOptions { what });
+        if !(self.eps.is_finite() && self.eps > 0.0) {
+            return bad(format!("eps must be finite and > 0, not {}", self.eps));
+        }
+        if !(self.lambda.is_finite() && self.lambda >= 0.0) {
+            return bad(format!(
+                "lambda must be finite and >= 0, not {}",
+                self.lambda
+            ));
+        }
+        if !(self.jacobian_gain.is_finite() && self.jacobian_gain > 0.0) {
+            return bad(format!(
+                "jacobian_gain must be finite and > 0, not {}",
+                self.jacobian_gain
+            ));
+        }
+        if !(self.eq18_gain.is_finite() && self.eq18_gain > 0.0) {
+            return bad(format!(
+                "eq18_gain must be finite and > 0, not {}",
+                self.eq18_gain
+            ));
+        }
+        if !(self.max_step.is_finite() && self.max_step > 0.0) {
+            return bad(format!(
+                "max_step must be finite and > 0, not {}",
+                self.max_step
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Skill {
+    /// The same skill with the transposed copy of its weights ([`Layout::Both`]), so that
+    /// forward queries (motor field given) touch only the active motor units' weights: what
+    /// [`step`] with [`Method::Jacobian`] needs to be fast. Twice the weight memory. Only for
+    /// two-field skills; a skill that already has it is returned as is.
+    pub fn with_transpose(self) -> Result<Skill, SkillError> {
+        if self.net.options().layout == Layout::Both {
+            return Ok(self);
+        }
+        let options = NetworkOptions {
+            layout: Layout::Both,
+            ..self.net.options().clone()
+        };
+        let Skill { meta, net } = self;
+        let fields = net.fields().to_vec();
+        let weights = net.weights().clone();
+        drop(net);
+        let net =
+            SigmaPi::from_weights(fields, options, weights).map_err(|source| SkillError::Net {
+                skill: meta.name.clone(),
+                source,
+            })?;
+        Ok(Skill { meta, net })
+    }
+}
+
+/// A joint-space step that reduces the task error `target - observed` (Sec. III-D).
+///
+/// - `task_field`: index of the task field in the skill's network (e.g. the hand field);
+///   it must not be the motor field.
+/// - `target`: the task target `x*` on that field (e.g. the hand target, metres).
+/// - `observed`: the observed value `x` of that field (e.g. the hand position the simulator
+///   reports).
+/// - `posture`: the current posture on the motor field (the observed joint angles, radians).
+///
+/// Returns the change of the commanded posture, in the motor field's units, one value per
+/// motor dimension. It uses only the network and these observations. Near the target the step
+/// shrinks with the error and is zero at it.
+///
+/// # Errors
+/// [`SkillError::TaskField`] for a bad `task_field`; [`SkillError::RefineInput`] when
+/// `target`, `observed` or `posture` has the wrong length or a value that is not finite;
+/// [`SkillError::RefineOptions`] for invalid options; [`SkillError::Net`] if a query fails.
+pub fn step(
+    skill: &Skill,
+    task_field: usize,
+    target: &[f64],
+    observed: &[f64],
+    posture: &[f64],
+    opts: &RefineOptions,
+) -> Result<Vec<f64>, SkillError> {
+    opts.check()?;
+    let (motor_index, motor) = skill.field(&skill.meta.motor)?;
+    let fields = skill.net.fields();
+    let Some(task) = fields.get(task_field) else {
+        return Err(SkillError::TaskField {
+            skill: skill.meta.name.clone(),
+            index: task_field,
+            why: format!("the skill has {} fields", fields.len()),
+        });
+    };
+    if task_field == motor_index {
+        return Err(SkillError::TaskField {
+            skill: skill.meta.name.clone(),
+            index: task_field,
+            why: format!("`{}` is the motor field", task.name()),
+        });
+    }
+    check_value(skill, task, "target", target)?;
+    check_value(skill, task, "observed", observed)?;
+    check_value(skill, motor, "posture", posture)?;
+    let ctx = Ctx {
+        skill,
+        motor_index,
+        motor,
+        task_index: task_field,
+        task,
+    };
+    let grid_step = match opts.method {
+        Method::Jacobian => ctx.jacobian_step(target, observed, posture, opts)?,
+        Method::Eq18 => ctx.eq18_step(target, observed, posture, opts)?,
+    };
+    Ok(ctx.finish(grid_step, posture, opts))
+}
+
+fn check_value(
+    skill: &Skill,
+    field: &FieldSpec,
+    argument: &'static str,
+    value: &[f64],
+) -> Result<(), SkillError> {
+    let err = |source| SkillError::RefineInput {
+        skill: skill.meta.name.clone(),
+        argument,
+        source,
+    };
+    if value.len() != field.ndim() {
+        return Err(err(EncodeError::WrongDimension {
+            field: field.name().to_string(),
+            expected: field.ndim(),
+            got: value.len(),
+        }));
+    }
+    for (v, d) in value.iter().zip(field.dims()) {
+        if !v.is_finite() {
+            return Err(err(EncodeError::NotFinite {
+                field: field.name().to_string(),
+                dim: d.name.clone(),
+                value: *v,
+            }));
+        }
+    }
+    Ok(())
+}
+
+/// The fields a step works on.
+struct Ctx<'a> {
+    skill: &'a Skill,
+    motor_index: usize,
+    motor: &'a FieldSpec,
+    task_index: usize,
+    task: &'a FieldSpec,
+}
+
+impl Ctx<'_> {
+    fn net_err(&self, source: skillfield_sigmapi::NetError) -> SkillError {
+        SkillError::Net {
+            skill: self.skill.meta.name.clone(),
+            source,
+        }
+    }
+
+    fn encode_err(&self, source: EncodeError) -> SkillError {
+        SkillError::Encode {
+            skill: self.skill.meta.name.clone(),
+            source,
+        }
+    }
+
+    /// The network's prediction of the task value at motor grid coordinates `g`, in task grid
+    /// coordinates: encode (Eq. 1-2), forward query (Eq. 11), readout (Eq. 17). `None` when
+    /// the network has no association there.
+    fn predict(
+        &self,
+        g: &[f64],
+        enc: &mut SparseActivation,
+        out: &mut [f32],
+    ) -> Result<Option<Vec<f64>>, SkillError> {
+        let value = self.motor.grid_to_value(g);
+        self.motor
+            .encode_into(&value, enc)
+            .map_err(|e| self.encode_err(e))?;
+        if enc.is_empty() {
+            return Ok(None);
+        }
+        self.skill
+            .net
+            .query_into(
+                &[(self.motor_index, Given::from(&*enc))],
+                self.task_index,
+                out,
+            )
+            .map_err(|e| self.net_err(e))?;
+        let Some(v) = self.task.readout(out) else {
+            return Ok(None);
+        };
+        Ok(Some(self.task.value_to_grid(&v)))
+    }
+
+    /// Upper end of each motor dimension in grid coordinates (the lower end is 0).
+    fn grid_hi(&self) -> Vec<f64> {
+        self.motor
+            .dims()
+            .iter()
+            .map(|d| (d.units - 1) as f64)
+            .collect()
+    }
+
+    fn jacobian_step(
+        &self,
+        target: &[f64],
+        observed: &[f64],
+        posture: &[f64],
+        opts: &RefineOptions,
+    ) -> Result<Vec<f64>, SkillError> {
+        let n = self.motor.ndim();
+        let m = self.task.ndim();
+        let g0 = self.motor.value_to_grid(posture);
+        let hi = self.grid_hi();
+        // Task error in task grid coordinates (spacing-scaled).
+        let err: Vec<f64> = target
+            .iter()
+            .zip(observed)
+            .zip(self.task.dims())
+            .map(|((t, o), d)| (t - o) / d.spacing())
+            .collect();
+        if err.iter().all(|e| *e == 0.0) {
+            return Ok(vec![0.0; n]);
+        }
+        let mut enc = SparseActivation::default();
+        let mut out = vec![0f32; self.task.units()];
+        // Jacobian columns by central differences (one-sided where a probe would leave the
+        // domain). jac[i] is the column of motor dimension i (length m).
+        let mut jac = vec![vec![0.0; m]; n];
+        for i in 0..n {
+            let (mut lo, mut up) = (g0[i] - opts.eps, g0[i] + opts.eps);
+            if opts.respect_limits {
+                lo = lo.max(0.0);
+                up = up.min(hi[i]);
+            }
+            if up - lo < 1e-9 {
+                continue;
+            }
+            let mut gl = g0.clone();
+            gl[i] = lo;
+            let mut gu = g0.clone();
+            gu[i] = up;
+            let (Some(pl), Some(pu)) = (
+                self.predict(&gl, &mut enc, &mut out)?,
+                self.predict(&gu, &mut enc, &mut out)?,
+            ) else {
+                continue;
+            };
+            for k in 0..m {
+                jac[i][k] = (pu[k] - pl[k]) / (up - lo);
+            }
+        }
+        // Active set: freeze joints at a limit that the step pushes outward, solve again.
+        let mut free = vec![true; n];
+        let tol = 1e-6;
+        let mut dq = vec![0.0; n];
+        for _ in 0..=n {
+            dq = dls(&jac, &free, &err, opts.lambda);
+            if !opts.respect_limits {
+                break;
+            }
+            let mut changed = false;
+            for i in 0..n {
+                let at_lo = g0[i] <= tol && dq[i] < 0.0;
+                let at_hi = g0[i] >= hi[i] - tol && dq[i] > 0.0;
+                if free[i] && (at_lo || at_hi) {
+                    free[i] = false;
+                    changed = true;
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        dq.iter_mut().for_each(|v| *v *= opts.jacobian_gain);
+        Ok(dq)
+    }
+
+    fn eq18_step(
+        &self,
+        target: &[f64],
+        observed: &[f64],
+        posture: &[f64],
+        opts: &RefineOptions,
+    ) -> Result<Vec<f64>, SkillError> {
+        let n = self.motor.ndim();
+        let gate = self
+            .motor
+            .encode(posture)
+            .map_err(|e| self.encode_err(e))?
+            .to_dense(self.motor.units());
+        let t = self.task.encode(target).map_err(|e| self.encode_err(e))?;
+        let o = self.task.encode(observed).map_err(|e| self.encode_err(e))?;
+        let du = self
+            .skill
+            .net
+            .gradient(
+                self.task_index,
+                Given::from(&t),
+                Given::from(&o),
+                self.motor_index,
+                &gate,
+            )
+            .map_err(|e| self.net_err(e))?;
+        let moved: Vec<f32> = gate
+            .iter()
+            .zip(&du)
+            .map(|(g, d)| (f64::from(*g) + opts.eq18_gain * f64::from(*d)).max(0.0) as f32)
+            .collect();
+        let (Some(from), Some(to)) = (self.motor.readout(&gate), self.motor.readout(&moved)) else {
+            return Ok(vec![0.0; n]);
+        };
+        Ok(to
+            .iter()
+            .zip(&from)
+            .zip(self.motor.dims())
+            .map(|((a, b), d)| (a - b) / d.spacing())
+            .collect())
+    }
+
+    /// Limits the step (grid coordinates) in length and to the domain, and converts it to the
+    /// motor field's units.
+    fn finish(&self, mut dq: Vec<f64>, posture: &[f64], opts: &RefineOptions) -> Vec<f64> {
+        if dq.iter().any(|v| !v.is_finite()) {
+            dq.iter_mut().for_each(|v| *v = 0.0);
+        }
+        let norm = dq.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if norm > opts.max_step {
+            let s = opts.max_step / norm;
+            dq.iter_mut().for_each(|v| *v *= s);
+        }
+        let g0 = self.motor.value_to_grid(posture);
+        let hi = self.grid_hi();
+        dq.iter()
+            .zip(&g0)
+            .zip(&hi)
+            .zip(self.motor.dims())
+            .map(|(((v, g), h), d)| {
+                let v = if opts.respect_limits {
+                    // Posture itself may be slightly outside: never push further out.
+                    (g + v).clamp(g.min(0.0), g.max(*h)) - g
+                } else {
+                    *v
+                };
+                v * d.spacing()
+            })
+            .collect()
+    }
+}
+
+/// Damped least squares over the free columns of `jac` (`jac[i]` = column of dimension `i`):
+/// `dq = J^T (J J^T + lambda^2 I)^-1 err`, zero for frozen dimensions.
+fn dls(jac: &[Vec<f64>], free: &[bool], err: &[f64], lambda: f64) -> Vec<f64> {
+    let m = err.len();
+    let n = jac.len();
+    // A = J J^T + lambda^2 I (m x m).
+    let mut a = vec![vec![0.0; m]; m];
+    for (i, col) in jac.iter().enumerate() {
+        if !free[i] {
+            continue;
+        }
+        for r in 0..m {
+            for c in 0..m {
+                a[r][c] += col[r] * col[c];
+            }
+        }
+    }
+    for (r, row) in a.iter_mut().enumerate() {
+        row[r] += lambda * lambda;
+    }
+    let Some(y) = solve(a, err.to_vec()) else {
+        return vec![0.0; n];
+    };
+    jac.iter()
+        .zip(free)
+        .map(|(col, &f)| {
+            if f {
+                col.iter().zip(&y).map(|(j, v)| j * v).sum()
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// Solves `a x = b` by Gaussian elimination with partial pivoting; `None` if singular.
+fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+    let m = b.len();
+    let scale = a
+        .iter()
+        .flatten()
+        .fold(0.0f64, |s, v| s.max(v.abs()))
+        .max(f64::MIN_POSITIVE);
+    for c in 0..m {
+        let p = (c..m).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+        if a[p][c].abs() <= 1e-12 * scale {
+            return None;
+        }
+        a.swap(c, p);
+        b.swap(c, p);
+        let pivot = a[c].clone();
+        let bc = b[c];
+        for (row, br) in a.iter_mut().zip(b.iter_mut()).skip(c + 1) {
+            let f = row[c] / pivot[c];
+            if f != 0.0 {
+                for (x, p) in row[c..].iter_mut().zip(&pivot[c..]) {
+                    *x -= f * p;
+                }
+                *br -= f * bc;
+            }
+        }
+    }
+    let mut x = vec![0.0; m];
+    for r in (0..m).rev() {
+        let s: f64 = (r + 1..m).map(|k| a[r][k] * x[k]).sum();
+        x[r] = (b[r] - s) / a[r][r];
+    }
+    Some(x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn solve_and_dls_agree_with_hand_computation() {
+        let x = solve(vec![vec![2.0, 1.0], vec![1.0, 3.0]], vec![3.0, 5.0]).unwrap();
+        assert!((x[0] - 0.8).abs() < 1e-12 && (x[1] - 1.4).abs() < 1e-12);
+        assert!(solve(vec![vec![1.0, 2.0], vec![2.0, 4.0]], vec![1.0, 1.0]).is_none());
+        // J = I (2x2): DLS without damping is the error itself; a frozen column gets 0.
+        let jac = vec![vec![1.0, 0.0], vec![0.0, 1.0]];
+        let dq = dls(&jac, &[true, true], &[0.5, -0.25], 0.0);
+        assert!((dq[0] - 0.5).abs() < 1e-12 && (dq[1] + 0.25).abs() < 1e-12);
+        let dq = dls(&jac, &[true, false], &[0.5, -0.25], 0.1);
+        assert!(dq[1] == 0.0 && (dq[0] - 0.5 / 1.01).abs() < 1e-12);
+    }
+}
