@@ -30,6 +30,26 @@
 //! so that joints with different ranges count alike, and in the task field's grid
 //! coordinates; the returned step is in the motor field's own units (radians for joints).
 //!
+//! # Measured (paper's Exp. 1 network, closed loop, `crates/skill/tests/refine.rs`)
+//!
+//! 200 seeded reachable targets, start at the DNF-selected posture (hand 16.9 mm from the
+//! target, median), 60 steps, the simulator clamps into the joint limits:
+//!
+//! | method | median | p95 | max | within 1 mm | steps to 1 mm (median / max) |
+//! |---|---|---|---|---|---|
+//! | [`Method::Jacobian`], defaults | 0.000 mm | 0.000 mm | 0.08 mm | 100 % | 3 / 24 |
+//! | [`Method::Eq18`], defaults | 2.3 mm | 12 mm | 22 mm | 37 % | 23 / 60 |
+//!
+//! Why the defaults ([`RefineOptions::default`]): a probe `eps` below half a grid step sees
+//! the kinks of the max-min response and gives locally wrong slopes: with 0.1 or 0.25 some
+//! targets stall at 2 to 27 mm (what a prototype saw as stalls near the limits); 0.5 to 1 grid
+//! steps is a secant that stays right. Taking the full least-squares step (gain 1) oscillates
+//! where the slope is overestimated (near joint limits and the stretched elbow: max 12 mm);
+//! 0.7 converges everywhere at hardly more steps. Without the joint-limit handling (probes
+//! leaving the domain see a flat response; the step keeps pushing a joint into its limit) the
+//! max is 13 mm. The remaining error is at targets on the workspace border (elbow at its
+//! limit, a singular posture), where the step dithers at a few tenths of a millimetre.
+//!
 //! A forward query needs the weights by motor unit: give a two-field skill its transposed
 //! copy with [`Skill::with_transpose`] (about 60 us per query at paper scale instead of a
 //! 40 ms scan of all weights).

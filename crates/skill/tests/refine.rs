@@ -478,8 +478,10 @@ fn measure() {
     }
 }
 
+/// Lists the reaches (default options, the targets of the closed-loop test) that end more
+/// than 0.01 mm from the target, with the final posture relative to the joint ranges.
 #[test]
-#[ignore = "diagnostics"]
+#[ignore = "diagnostics: run with --ignored --nocapture"]
 fn diagnose() {
     let w = world();
     let o = RefineOptions::default();
@@ -495,14 +497,14 @@ fn diagnose() {
             q = w.robot.clamp(&next);
         }
         let e = dist(&w.robot.hand_position(&q).unwrap(), t);
-        if e > 1e-3 {
+        if e > 1e-5 {
             let rel: Vec<String> = q
                 .iter()
                 .zip(&lim)
                 .map(|(v, (lo, hi))| format!("{:.3}", (v - lo) / (hi - lo)))
                 .collect();
             println!(
-                "target {i} {t:?}: final {:.2} mm, q rel {rel:?}, errs {:?}",
+                "target {i} {t:?}: final {:.4} mm, q rel {rel:?}, errs {:?}",
                 e * 1e3,
                 errs.iter()
                     .step_by(6)
