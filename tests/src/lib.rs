@@ -178,3 +178,147 @@ pub fn repo(path: &str) -> PathBuf {
 pub fn shared(path: &str) -> PathBuf {
     workspace_root().join("..").join("shared").join(path)
 }
+
+/// A namespace unique to this test process and call, removed from `/dev/shm` when dropped
+/// (after the processes using it are gone: declare it before the [`Group`]s that use it).
+pub struct Namespace {
+    name: String,
+}
+
+impl Namespace {
+    /// `t<pid>_<tag><n>`, valid as a skillfield namespace.
+    pub fn new(tag: &str) -> Self {
+        static COUNTER: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let tag: String = tag
+            .chars()
+            .filter(|c| c.is_ascii_alphanumeric())
+            .take(16)
+            .collect();
+        Self {
+            name: format!("t{}_{tag}{n}", std::process::id()),
+        }
+    }
+
+    /// The namespace.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+impl Drop for Namespace {
+    fn drop(&mut self) {
+        let prefix = format!("sf_{}_", self.name);
+        for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+            if let Ok(rd) = std::fs::read_dir(dir) {
+                for e in rd.flatten() {
+                    if e.file_name().to_string_lossy().starts_with(&prefix) {
+                        let _ = std::fs::remove_file(e.path());
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// A process started in its own process group; the whole group gets SIGTERM, then SIGKILL,
+/// and is reaped when dropped, so no grandchild outlives the test.
+pub struct Group {
+    child: Option<Child>,
+}
+
+impl Group {
+    /// Spawns `cmd` (stdout and stderr to `log`) as the leader of a new process group.
+    pub fn spawn(cmd: &mut Command, log: &Path) -> Self {
+        use std::os::unix::process::CommandExt;
+        let f = std::fs::File::create(log).expect("creating a log file");
+        let child = cmd
+            .process_group(0)
+            .stdin(Stdio::null())
+            .stdout(f.try_clone().expect("cloning a file handle"))
+            .stderr(f)
+            .spawn()
+            .expect("spawning a process group");
+        Self { child: Some(child) }
+    }
+
+    /// The leader's pid.
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().map_or(0, Child::id)
+    }
+
+    /// True while the leader runs.
+    pub fn running(&mut self) -> bool {
+        self.child
+            .as_mut()
+            .is_some_and(|c| matches!(c.try_wait(), Ok(None)))
+    }
+
+    /// Stops the group: SIGTERM, up to `grace` for it to exit, then SIGKILL. Returns the
+    /// leader's exit status if it exited by itself within the grace period.
+    pub fn stop(&mut self, grace: Duration) -> Option<ExitStatus> {
+        let mut child = self.child.take()?;
+        let pg = nix::unistd::Pid::from_raw(child.id() as i32);
+        let _ = nix::sys::signal::killpg(pg, nix::sys::signal::Signal::SIGTERM);
+        let start = Instant::now();
+        let mut status = None;
+        while start.elapsed() < grace {
+            if let Ok(Some(s)) = child.try_wait() {
+                status = Some(s);
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = nix::sys::signal::killpg(pg, nix::sys::signal::Signal::SIGKILL);
+        if status.is_none() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+        status
+    }
+}
+
+impl Drop for Group {
+    fn drop(&mut self) {
+        self.stop(Duration::from_secs(3));
+    }
+}
+
+/// Kills process `pid` with `signal`.
+pub fn signal(pid: u32, signal: nix::sys::signal::Signal) {
+    let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), signal);
+}
+
+/// Pids of processes whose command line contains every one of `parts` (reads /proc).
+pub fn find_processes(parts: &[&str]) -> Vec<u32> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir("/proc") {
+        for e in rd.flatten() {
+            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+                continue;
+            };
+            if let Ok(cmd) = std::fs::read(e.path().join("cmdline")) {
+                let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+                if parts.iter().all(|p| cmd.contains(p)) {
+                    out.push(pid);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Polls `f` every 50 ms until it returns `Some`, or panics after `deadline` with `what`.
+pub fn wait_for<T>(deadline: Duration, what: &str, mut f: impl FnMut() -> Option<T>) -> T {
+    let start = Instant::now();
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        assert!(
+            start.elapsed() < deadline,
+            "timed out after {deadline:?} waiting for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}

@@ -57,9 +57,7 @@ const ANNOUNCE_DEAD: usize = 254;
 #[non_exhaustive]
 pub enum BusError {
     /// A namespace with characters that cannot be a file prefix.
-    #[error(
-        "namespace `{0}`: use 1 to 40 letters, digits, `-` or `_` (it becomes a file prefix)"
-    )]
+    #[error("namespace `{0}`: use 1 to 40 letters, digits, `-` or `_` (it becomes a file prefix)")]
     BadNamespace(String),
     /// A skill name that cannot be a service name.
     #[error("skill name `{0}`: use 1 to 32 letters, digits, `-` or `_`")]
@@ -85,8 +83,7 @@ fn ipc<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> BusErro
 fn valid_token(s: &str, max: usize) -> bool {
     !s.is_empty()
         && s.len() <= max
-        && s
-            .bytes()
+        && s.bytes()
             .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
 }
 
@@ -177,7 +174,10 @@ impl Bus {
             .map_err(ipc(format!("service `{name}`")))
     }
 
-    fn event(&self, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, BusError> {
+    fn event(
+        &self,
+        name: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, BusError> {
         self.node
             .service_builder(&service_name(name)?)
             .event()
@@ -262,7 +262,10 @@ impl Bus {
     }
     /// Arbiter side of `tasks` (notifies the `tasks` event on every change).
     pub fn task_table_publisher(&self) -> Result<Outbox<TaskTable>, BusError> {
-        Outbox::new(self.sized::<TaskTable>("tasks", 1)?, Some(self.event("tasks")?))
+        Outbox::new(
+            self.sized::<TaskTable>("tasks", 1)?,
+            Some(self.event("tasks")?),
+        )
     }
     /// Reader of `tasks` (gets the current table on connect).
     pub fn task_table_subscriber(&self) -> Result<Inbox<TaskTable>, BusError> {
@@ -316,7 +319,11 @@ impl Bus {
 
     /// A skill's side: its response publisher (`units` motor units), its announce notifier
     /// (which wakes the arbiter's discovery) and its wake notifier.
-    pub fn response_publisher(&self, skill: &str, units: usize) -> Result<ResponseOutbox, BusError> {
+    pub fn response_publisher(
+        &self,
+        skill: &str,
+        units: usize,
+    ) -> Result<ResponseOutbox, BusError> {
         check_skill_name(skill)?;
         let name = format!("skills/{skill}/response");
         let svc = self.slice(&name)?;
@@ -324,7 +331,9 @@ impl Bus {
             .publisher_builder()
             .initial_max_slice_len(units)
             .create()
-            .map_err(ipc(format!("publisher on `{name}` (is a skill named `{skill}` already running?)")))?;
+            .map_err(ipc(format!(
+                "publisher on `{name}` (is a skill named `{skill}` already running?)"
+            )))?;
         let wake = self
             .event("arbiter/wake")?
             .notifier_builder()
@@ -388,7 +397,10 @@ impl Bus {
     /// A skill's description publisher (`skills/<name>/info`, history 1).
     pub fn info_publisher(&self, skill: &str) -> Result<Outbox<SkillInfo>, BusError> {
         check_skill_name(skill)?;
-        Outbox::new(self.sized::<SkillInfo>(&format!("skills/{skill}/info"), 1)?, None)
+        Outbox::new(
+            self.sized::<SkillInfo>(&format!("skills/{skill}/info"), 1)?,
+            None,
+        )
     }
     /// Reads skill `skill`'s description, if it is running.
     pub fn skill_info(&self, skill: &str) -> Result<Option<SkillInfo>, BusError> {
@@ -545,10 +557,7 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
 
     /// Sends a copy of `msg` (and notifies the event); returns the subscribers reached.
     pub fn send(&self, msg: T) -> Result<usize, BusError> {
-        let n = self
-            .publisher
-            .send_copy(msg)
-            .map_err(ipc("sending"))?;
+        let n = self.publisher.send_copy(msg).map_err(ipc("sending"))?;
         if let Some(nt) = &self.notifier {
             nt.notify().map_err(ipc("notifying"))?;
         }
@@ -577,7 +586,10 @@ pub struct Inbox<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
 }
 
 impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
-    fn new(svc: publish_subscribe::PortFactory<Svc, T, ()>, history: usize) -> Result<Self, BusError> {
+    fn new(
+        svc: publish_subscribe::PortFactory<Svc, T, ()>,
+        history: usize,
+    ) -> Result<Self, BusError> {
         let mut b = svc.subscriber_builder().buffer_size(history.max(4));
         if history > 0 {
             b = b.history_request(history);
@@ -631,7 +643,11 @@ impl ResponseOutbox {
         if activation.len() != self.units {
             return Err(BusError::Ipc {
                 what: "sending a response".into(),
-                message: format!("{} values for a field of {} units", activation.len(), self.units),
+                message: format!(
+                    "{} values for a field of {} units",
+                    activation.len(),
+                    self.units
+                ),
             });
         }
         let mut s = self
@@ -657,7 +673,11 @@ impl ResponseInbox {
     /// if nothing new arrived.
     pub fn latest(&self, out: &mut Vec<f32>) -> Result<Option<ResponseHeader>, BusError> {
         let mut header = None;
-        while let Some(s) = self.subscriber.receive().map_err(ipc("receiving a response"))? {
+        while let Some(s) = self
+            .subscriber
+            .receive()
+            .map_err(ipc("receiving a response"))?
+        {
             out.clear();
             out.extend_from_slice(s.payload());
             header = Some(*s.user_header());
@@ -684,7 +704,11 @@ impl SelectionOutbox {
         if output.len() != self.units {
             return Err(BusError::Ipc {
                 what: "sending the selection".into(),
-                message: format!("{} values for a field of {} units", output.len(), self.units),
+                message: format!(
+                    "{} values for a field of {} units",
+                    output.len(),
+                    self.units
+                ),
             });
         }
         let mut s = self
@@ -709,7 +733,11 @@ impl SelectionInbox {
     /// Copies the newest selection into `out` and returns its header; `None` if nothing new.
     pub fn latest(&self, out: &mut Vec<f32>) -> Result<Option<SelectionHeader>, BusError> {
         let mut header = None;
-        while let Some(s) = self.subscriber.receive().map_err(ipc("receiving the selection"))? {
+        while let Some(s) = self
+            .subscriber
+            .receive()
+            .map_err(ipc("receiving the selection"))?
+        {
             out.clear();
             out.extend_from_slice(s.payload());
             header = Some(*s.user_header());

@@ -1,7 +1,9 @@
 //! `skillfield reach`: reach a list of targets through the running system and record how
 //! well each was reached.
 
-use crate::runtime::{Children, Ns, check_task, send_task, start_system, status_skills, wait_status};
+use crate::runtime::{
+    Children, Ns, check_task, send_task, start_system, status_skills, wait_status,
+};
 use anyhow::{Context, Result, bail};
 use skillfield_bus::Bus;
 use skillfield_skill::Dataset;
@@ -112,13 +114,23 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
         let mut first_commands = None;
         let mut trail: Vec<(Instant, [f64; 3])> = Vec::new();
         let mut last_solution = start;
+        let mut newest: Option<skillfield_bus::Status> = None;
         let (status, last) = loop {
             std::thread::sleep(Duration::from_millis(10));
-            let Some(s) = sub.latest()? else {
-                if start.elapsed().as_secs_f64() > args.timeout {
-                    bail!("the arbiter stopped reporting status");
+            let s = match sub.latest()? {
+                Some(s) => {
+                    newest = Some(s);
+                    s
                 }
-                continue;
+                None => {
+                    if start.elapsed().as_secs_f64() > args.timeout + 2.0 {
+                        match newest {
+                            Some(s) => break ("timeout", s),
+                            None => bail!("the arbiter stopped reporting status"),
+                        }
+                    }
+                    continue;
+                }
             };
             let now = Instant::now();
             first_commands.get_or_insert(s.commands);
@@ -139,8 +151,7 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
             if s.has_solution == 0 && now.duration_since(last_solution).as_secs_f64() > 1.0 {
                 break ("no-solution", s);
             }
-            if window_full && s.has_solution != 0 && spread < args.settle && s.state.moving == 0
-            {
+            if window_full && s.has_solution != 0 && spread < args.settle && s.state.moving == 0 {
                 break ("converged", s);
             }
             if elapsed > args.timeout {
@@ -148,7 +159,10 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
             }
         };
         let hand = last.state.hand;
-        let err = (0..3).map(|k| (hand[k] - target[k]).powi(2)).sum::<f64>().sqrt();
+        let err = (0..3)
+            .map(|k| (hand[k] - target[k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
         let mut values = target.to_vec();
         values.extend(extra.iter().map(|(k, _)| r[*k]));
         values.extend_from_slice(&last.state.joints[..dof]);
@@ -171,11 +185,16 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
     if let Some(mut k) = kids.take() {
         k.stop_all();
     }
-    let mut header: Vec<String> = ["target_x", "target_y", "target_z"].map(String::from).to_vec();
+    let mut header: Vec<String> = ["target_x", "target_y", "target_z"]
+        .map(String::from)
+        .to_vec();
     header.extend(extra.iter().map(|(_, c)| c.clone()));
     header.extend(joint_names);
     header.extend(
-        ["hand_x", "hand_y", "hand_z", "error_m", "cycles", "seconds", "status"].map(String::from),
+        [
+            "hand_x", "hand_y", "hand_z", "error_m", "cycles", "seconds", "status",
+        ]
+        .map(String::from),
     );
     write_atomic(&args.out, |w| {
         writeln!(w, "{}", header.join(","))?;
@@ -187,7 +206,10 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
     })
     .with_context(|| format!("{}: cannot write", args.out.display()))?;
     let converged = rows.iter().filter(|r| r.status == "converged").count();
-    let mut errs: Vec<f64> = rows.iter().map(|r| r.values[3 + extra.len() + dof + 3]).collect();
+    let mut errs: Vec<f64> = rows
+        .iter()
+        .map(|r| r.values[3 + extra.len() + dof + 3])
+        .collect();
     errs.sort_by(f64::total_cmp);
     let median = errs.get(errs.len() / 2).copied().unwrap_or(f64::NAN);
     writeln!(

@@ -238,7 +238,10 @@ impl System {
         };
         let dir = path.parent().unwrap_or(Path::new("."));
         if !(raw.rate_hz.is_finite() && raw.rate_hz > 0.0 && raw.rate_hz <= 10_000.0) {
-            return Err(bad(format!("rate_hz {} must lie in (0, 10000]", raw.rate_hz)));
+            return Err(bad(format!(
+                "rate_hz {} must lie in (0, 10000]",
+                raw.rate_hz
+            )));
         }
         if !(raw.stale_ms.is_finite() && raw.stale_ms > 0.0) {
             return Err(bad(format!("stale_ms {} must be > 0", raw.stale_ms)));

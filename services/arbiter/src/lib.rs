@@ -36,6 +36,11 @@ pub struct Args {
     /// Gain on the skills' refinement steps.
     #[arg(long, default_value_t = 1.0)]
     pub gain: f64,
+    /// The DNF selection counts as a new solution (the command restarts from its readout)
+    /// when it moves by more than this many grid steps in some joint; smaller moves are the
+    /// peak wandering on its plateau, and refinement goes on.
+    #[arg(long, default_value_t = 1.5)]
+    pub reselect: f64,
     /// The arm counts as having reached the command when every joint is within this (rad).
     #[arg(long, default_value_t = 0.002)]
     pub settle: f64,
@@ -81,7 +86,10 @@ pub fn run(args: &Args) -> Result<()> {
     let motor_hash = motor.stable_hash();
     let units = motor.units();
     let dof = motor.ndim();
-    anyhow::ensure!(dof <= MAX_DOF, "motor field has {dof} dimensions; at most {MAX_DOF}");
+    anyhow::ensure!(
+        dof <= MAX_DOF,
+        "motor field has {dof} dimensions; at most {MAX_DOF}"
+    );
     let rate = args.rate.unwrap_or(sys.rate_hz);
     anyhow::ensure!(rate.is_finite() && rate > 0.0, "--rate must be > 0");
     let stale = Duration::from_secs_f64(sys.stale_ms / 1e3);
@@ -102,7 +110,9 @@ pub fn run(args: &Args) -> Result<()> {
     let ws = bus.wait_set()?;
     let period = Duration::from_secs_f64(1.0 / rate);
     let tick = ws.attach_interval(period).context("attaching the tick")?;
-    let on_announce = ws.attach_notification(&announce).context("attaching announce")?;
+    let on_announce = ws
+        .attach_notification(&announce)
+        .context("attaching announce")?;
     let on_wake = ws.attach_notification(&wake).context("attaching wake")?;
     tracing::info!(
         system = %sys.name,
@@ -275,7 +285,9 @@ pub fn run(args: &Args) -> Result<()> {
         }
         dnf.step(&input)?;
 
-        let solution = !dnf.is_at_rest();
+        // A command needs a peak (a solution) and a live simulator (a fresh state).
+        let state_fresh = state.is_some_and(|(_, t)| now.duration_since(t) <= stale);
+        let solution = !dnf.is_at_rest() && state_fresh;
         if solution {
             let grid = dnf.readout_grid().context("a peak has a readout")?;
             let selected = motor.grid_to_value(&grid);
@@ -284,7 +296,7 @@ pub fn run(args: &Args) -> Result<()> {
                     .iter()
                     .zip(r)
                     .zip(&spacing)
-                    .any(|((a, b), s)| (a - b).abs() > 0.5 * s),
+                    .any(|((a, b), s)| (a - b).abs() > args.reselect * s),
                 None => true,
             };
             if jumped || command.is_none() {
@@ -309,8 +321,9 @@ pub fn run(args: &Args) -> Result<()> {
                             && h.seq > a.used_step_seq
                             && h.state_seq >= s.seq.saturating_sub(2)
                         {
-                            for k in 0..dof.min(h.step_len as usize) {
-                                cmd[k] += args.gain * w as f64 * h.step[k] as f64;
+                            let n = dof.min(h.step_len as usize);
+                            for (c, st) in cmd.iter_mut().zip(&h.step[..n]) {
+                                *c += args.gain * w as f64 * *st as f64;
                             }
                             applied.push((name_str(&h.name), h.seq));
                         }
@@ -345,12 +358,14 @@ pub fn run(args: &Args) -> Result<()> {
         if solution != had_solution {
             if solution {
                 tracing::info!("a solution formed: commanding");
+            } else if !state_fresh {
+                tracing::info!("no fresh simulator state: no command");
             } else {
                 tracing::info!("no solution: no command");
             }
             had_solution = solution;
         }
-        if ticks % 10 == 0 {
+        if ticks.is_multiple_of(10) {
             selection_seq += 1;
             let mut h = SelectionHeader {
                 seq: selection_seq,
@@ -374,7 +389,8 @@ pub fn run(args: &Args) -> Result<()> {
                 field_hash: motor_hash,
                 has_solution: solution as u32,
                 rate_hz: tick_rate,
-                state_age_ms: state.map_or(-1.0, |(_, t)| now.duration_since(t).as_secs_f32() * 1e3),
+                state_age_ms: state
+                    .map_or(-1.0, |(_, t)| now.duration_since(t).as_secs_f32() * 1e3),
                 dof: dof as u32,
                 weighted: (regime == Regime::Weighted) as u32,
                 state: state.map(|(s, _)| s).unwrap_or_default(),
@@ -386,7 +402,9 @@ pub fn run(args: &Args) -> Result<()> {
             }
             for (k, (n, s)) in slots.iter().take(MAX_SKILLS).enumerate() {
                 let h = s.header.unwrap_or_default();
-                let age = s.last_rx.map_or(f32::INFINITY, |t| now.duration_since(t).as_secs_f32() * 1e3);
+                let age = s
+                    .last_rx
+                    .map_or(f32::INFINITY, |t| now.duration_since(t).as_secs_f32() * 1e3);
                 st.skills[k] = SkillStatus {
                     name: name(n).unwrap_or_default(),
                     field_hash: h.field_hash,

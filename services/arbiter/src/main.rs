@@ -2,7 +2,11 @@
 use clap::Parser;
 
 #[derive(Parser)]
-#[command(name = "skillfield-arbiter", version, about = "Superposes skill responses and drives the joints")]
+#[command(
+    name = "skillfield-arbiter",
+    version,
+    about = "Superposes skill responses and drives the joints"
+)]
 struct Cli {
     #[command(flatten)]
     args: skillfield_arbiter::Args,

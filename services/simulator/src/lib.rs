@@ -50,15 +50,22 @@ pub fn run(args: &Args) -> Result<()> {
     let robot = Robot::load(&args.robot)?;
     let dof = robot.dof();
     if dof > MAX_DOF {
-        bail!("{}: {dof} learned joints; the bus carries at most {MAX_DOF}", args.robot.display());
+        bail!(
+            "{}: {dof} learned joints; the bus carries at most {MAX_DOF}",
+            args.robot.display()
+        );
     }
-    if !(args.rate.is_finite() && args.rate > 0.0) || !(args.max_velocity > 0.0) {
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    if !positive(args.rate) || !positive(args.max_velocity) {
         bail!("--rate and --max-velocity must be > 0");
     }
     let limits = robot.limits();
     let mut q: Vec<f64> = match &args.initial {
         Some(v) if v.len() == dof => robot.clamp(v),
-        Some(v) => bail!("--initial: {} values, the robot has {dof} learned joints", v.len()),
+        Some(v) => bail!(
+            "--initial: {} values, the robot has {dof} learned joints",
+            v.len()
+        ),
         None => limits.iter().map(|(lo, hi)| (lo + hi) / 2.0).collect(),
     };
     let bus = Bus::open(&args.namespace, "simulator")?;

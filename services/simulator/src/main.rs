@@ -2,7 +2,11 @@
 use clap::Parser;
 
 #[derive(Parser)]
-#[command(name = "skillfield-simulator", version, about = "The robot simulator process")]
+#[command(
+    name = "skillfield-simulator",
+    version,
+    about = "The robot simulator process"
+)]
 struct Cli {
     #[command(flatten)]
     args: skillfield_simulator::Args,

@@ -10,8 +10,8 @@
 
 use anyhow::{Context, Result, bail};
 use skillfield_bus::{
-    Bus, MAX_DOF, MAX_FIELDS, MAX_TASK_DIMS, ResponseHeader, SkillInfo, State, TaskTable, Wake, check_skill_name, drain, flags,
-    name, now_ns, wait_once,
+    Bus, MAX_DOF, MAX_FIELDS, MAX_TASK_DIMS, ResponseHeader, SkillInfo, State, TaskTable, Wake,
+    check_skill_name, drain, flags, name, now_ns, wait_once,
 };
 use skillfield_skill::refine::{self, RefineOptions};
 use std::path::PathBuf;
@@ -48,7 +48,11 @@ fn parse_task(s: &str) -> Result<(String, Vec<f64>), String> {
         .ok_or_else(|| format!("`{s}`: expected FIELD=v1,v2,..."))?;
     let v: Vec<f64> = v
         .split(',')
-        .map(|x| x.trim().parse::<f64>().map_err(|_| format!("`{s}`: `{x}` is not a number")))
+        .map(|x| {
+            x.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("`{s}`: `{x}` is not a number"))
+        })
         .collect::<Result<_, _>>()?;
     if v.iter().any(|x| !x.is_finite()) {
         return Err(format!("`{s}`: values must be finite"));
@@ -101,7 +105,11 @@ pub fn run(args: &Args) -> Result<()> {
     let motor = skill.motor().clone();
     let (motor_index, _) = skill.field(&skill.meta.motor)?;
     if motor.ndim() > MAX_DOF {
-        bail!("motor field `{}` has {} dimensions; at most {MAX_DOF}", motor.name(), motor.ndim());
+        bail!(
+            "motor field `{}` has {} dimensions; at most {MAX_DOF}",
+            motor.name(),
+            motor.ndim()
+        );
     }
     let motor_cols: Vec<String> = motor.dims().iter().map(|d| d.name.clone()).collect();
     let mut task_fields = Vec::new();
@@ -136,7 +144,12 @@ pub fn run(args: &Args) -> Result<()> {
         if let Some(v) = &default
             && v.len() != f.ndim()
         {
-            bail!("--task {}: {} values for a {}-D field", f.name(), v.len(), f.ndim());
+            bail!(
+                "--task {}: {} values for a {}-D field",
+                f.name(),
+                v.len(),
+                f.ndim()
+            );
         }
         task_fields.push(TaskField {
             index: k,
@@ -181,8 +194,12 @@ pub fn run(args: &Args) -> Result<()> {
     let ws = bus.wait_set()?;
     let period = Duration::from_secs_f64(1.0 / args.rate);
     let tick = ws.attach_interval(period).context("attaching the tick")?;
-    let on_control = ws.attach_notification(&control).context("attaching control")?;
-    let on_task = ws.attach_notification(&task_wake).context("attaching tasks")?;
+    let on_control = ws
+        .attach_notification(&control)
+        .context("attaching control")?;
+    let on_task = ws
+        .attach_notification(&task_wake)
+        .context("attaching tasks")?;
     let _ = tick;
     tracing::info!(
         skill = %name_s,
@@ -231,7 +248,12 @@ pub fn run(args: &Args) -> Result<()> {
         // Targets: the table's, else the default; recompute the manifold when they change.
         let new: Vec<Option<Vec<f64>>> = task_fields
             .iter()
-            .map(|t| table.get(&t.name).map(<[f64]>::to_vec).or_else(|| t.default.clone()))
+            .map(|t| {
+                table
+                    .get(&t.name)
+                    .map(<[f64]>::to_vec)
+                    .or_else(|| t.default.clone())
+            })
             .collect();
         let usable = new
             .iter()

@@ -2,7 +2,11 @@
 use clap::Parser;
 
 #[derive(Parser)]
-#[command(name = "skillfield-skill-service", version, about = "One trained skill on the bus")]
+#[command(
+    name = "skillfield-skill-service",
+    version,
+    about = "One trained skill on the bus"
+)]
 struct Cli {
     #[command(flatten)]
     args: skillfield_skill_service::Args,

@@ -1,0 +1,535 @@
+//! The multi-process system through the real binaries: launch, reach, skills joining and
+//! leaving at run time, crashes, mismatched skills, and refused task values.
+//!
+//! Every test uses its own namespace, a hard deadline on every wait, and guards that stop
+//! and reap every process it started. The tests run one at a time (a lock): each starts
+//! several 1 kHz processes and the machine has 2 cores.
+#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
+
+use skillfield_tests::{
+    Group, Namespace, TempDir, find_processes, repo, run, signal, skillfield, wait_for,
+};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::{Mutex, OnceLock};
+use std::time::{Duration, Instant};
+
+const DEADLINE: Duration = Duration::from_secs(60);
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// One cache of trained skills for the whole test binary.
+fn cache() -> &'static Path {
+    static DIR: OnceLock<TempDir> = OnceLock::new();
+    DIR.get_or_init(|| TempDir::new("cache")).path()
+}
+
+fn sf(args: &[&str]) -> Command {
+    let mut c = skillfield();
+    c.env("SKILLFIELD_CACHE", cache())
+        .env("RUST_LOG", "info")
+        .args(args);
+    c
+}
+
+fn ok(args: &[&str]) -> String {
+    let (status, out, err) = run(&mut sf(args), DEADLINE);
+    assert!(status.success(), "skillfield {args:?} failed:\n{err}");
+    out
+}
+
+fn fails(args: &[&str]) -> String {
+    let (status, out, err) = run(&mut sf(args), DEADLINE);
+    assert!(
+        !status.success(),
+        "skillfield {args:?} should fail; printed {out}"
+    );
+    assert!(matches!(status.code(), Some(1 | 2)), "{status}: {err}");
+    err
+}
+
+/// A system file like config/systems/icub_reach.toml with absolute paths.
+fn system(dir: &TempDir) -> PathBuf {
+    let text = std::fs::read_to_string(repo("config/systems/icub_reach.toml"))
+        .unwrap()
+        .replace(
+            "\"../robots/icub_right_arm.toml\"",
+            &format!("{:?}", repo("config/robots/icub_right_arm.toml")),
+        )
+        .replace(
+            "\"../skills/icub_kinematics.toml\"",
+            &format!("{:?}", repo("config/skills/icub_kinematics.toml")),
+        );
+    let p = dir.join("system.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// The running system of one test.
+struct Running {
+    group: Group,
+    ns: String,
+    log: PathBuf,
+}
+
+/// Launches the system and waits until the reach skill has joined.
+fn launch(ns: &Namespace, dir: &TempDir) -> Running {
+    let log = dir.join("launch.log");
+    let sys = system(dir);
+    let group = Group::spawn(
+        &mut sf(&["launch", sys.to_str().unwrap(), "--namespace", ns.name()]),
+        &log,
+    );
+    let r = Running {
+        group,
+        ns: ns.name().to_string(),
+        log,
+    };
+    wait_for(DEADLINE, "the system to come up", || {
+        let out = status_text(&r.ns)?;
+        (out.contains("reach") && out.contains("simulator: state")).then_some(())
+    });
+    r
+}
+
+fn status_text(ns: &str) -> Option<String> {
+    let (s, out, _) = run(&mut sf(&["status", "--namespace", ns]), DEADLINE);
+    s.success().then_some(out)
+}
+
+/// Joint values and hand position from `skillfield status`.
+fn state(ns: &str) -> (Vec<f64>, [f64; 3]) {
+    let out = status_text(ns).expect("status");
+    let line = out.lines().find(|l| l.starts_with("simulator:")).unwrap();
+    let joints = line
+        .split("joints [")
+        .nth(1)
+        .unwrap()
+        .split(']')
+        .next()
+        .unwrap();
+    let joints = joints
+        .split(',')
+        .map(|v| v.trim().parse().unwrap())
+        .collect();
+    let hand = line
+        .split("hand (")
+        .nth(1)
+        .unwrap()
+        .split(')')
+        .next()
+        .unwrap();
+    let h: Vec<f64> = hand.split(',').map(|v| v.trim().parse().unwrap()).collect();
+    (joints, [h[0], h[1], h[2]])
+}
+
+fn commands(ns: &str) -> u64 {
+    let out = status_text(ns).expect("status");
+    out.split('(')
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .unwrap()
+        .parse()
+        .unwrap()
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt()
+}
+
+/// Hand positions of two postures inside the limits (the test plays the robot with fk).
+fn targets() -> Vec<[f64; 3]> {
+    let out = ok(&[
+        "fk",
+        "--robot",
+        repo("config/robots/icub_right_arm.toml").to_str().unwrap(),
+        "--joints",
+        "-0.8,1.2,0.5,1.0",
+    ]);
+    let out2 = ok(&[
+        "fk",
+        "--robot",
+        repo("config/robots/icub_right_arm.toml").to_str().unwrap(),
+        "--joints",
+        "-0.5,0.6,0.9,1.3",
+    ]);
+    [out, out2]
+        .iter()
+        .map(|o| {
+            let v: Vec<f64> = o
+                .lines()
+                .nth(1)
+                .unwrap()
+                .split(',')
+                .map(|x| x.parse().unwrap())
+                .collect();
+            [v[4], v[5], v[6]]
+        })
+        .collect()
+}
+
+#[test]
+fn reach_targets_through_the_whole_loop() {
+    let _serial = serial();
+    let dir = TempDir::new("reach");
+    let ns = Namespace::new("reach");
+    let t = targets();
+    let csv = dir.join("targets.csv");
+    std::fs::write(
+        &csv,
+        format!(
+            "x,y,z\n{},{},{}\n{},{},{}\n",
+            t[0][0], t[0][1], t[0][2], t[1][0], t[1][1], t[1][2]
+        ),
+    )
+    .unwrap();
+    let out = dir.join("results.csv");
+    let sys = system(&dir);
+    ok(&[
+        "reach",
+        "--system",
+        sys.to_str().unwrap(),
+        "--targets",
+        csv.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--namespace",
+        ns.name(),
+    ]);
+    let text = std::fs::read_to_string(&out).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "target_x,target_y,target_z,shoulder_pitch,shoulder_roll,shoulder_yaw,elbow,hand_x,hand_y,hand_z,error_m,cycles,seconds,status"
+    );
+    for (k, line) in lines.enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f[13], "converged", "{line}");
+        let err: f64 = f[10].parse().unwrap();
+        // The hand the simulator reports ends within 1 mm of the target.
+        assert!(err < 1e-3, "target {k}: error {err} m");
+        let hand: Vec<f64> = f[7..10].iter().map(|v| v.parse().unwrap()).collect();
+        assert!(dist([hand[0], hand[1], hand[2]], t[k]) < 1e-3);
+        assert!(f[11].parse::<f64>().unwrap() > 0.0, "commands were issued");
+    }
+    // reach stopped every process it started.
+    assert!(find_processes(&["--namespace", ns.name()]).is_empty());
+}
+
+/// Trains a skill file from a spec on random babbling (inside the test).
+fn train(dir: &TempDir, spec: &Path, name: &str) -> PathBuf {
+    let data = dir.join(&format!("{name}.csv"));
+    let file = dir.join(&format!("{name}.skill"));
+    ok(&[
+        "babble",
+        "--robot",
+        repo("config/robots/icub_right_arm.toml").to_str().unwrap(),
+        "--grid",
+        "10",
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    ok(&[
+        "train",
+        "--skill",
+        spec.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        file.to_str().unwrap(),
+    ]);
+    file
+}
+
+fn skill_pid(start_output: &str) -> u32 {
+    start_output
+        .split("pid ")
+        .nth(1)
+        .and_then(|s| s.split(',').next())
+        .unwrap()
+        .parse()
+        .unwrap()
+}
+
+#[test]
+fn skills_join_steer_and_leave_at_run_time() {
+    let _serial = serial();
+    let dir = TempDir::new("join");
+    let ns = Namespace::new("join");
+    let mut sys = launch(&ns, &dir);
+    let t = targets()[0];
+    ok(&[
+        "task",
+        "set",
+        &format!("hand={},{},{}", t[0], t[1], t[2]),
+        "--namespace",
+        &sys.ns,
+    ]);
+    wait_for(DEADLINE, "the hand to reach the target", || {
+        (dist(state(&sys.ns).1, t) < 2e-3).then_some(())
+    });
+    let roll_before = state(&sys.ns).0[1];
+
+    // A new skill, trained inside the test, plugged in while everything runs: hold the
+    // shoulder roll well away from where it is, with a higher priority than reaching.
+    let roll_file = train(&dir, &repo("config/skills/icub_shoulder_roll.toml"), "roll");
+    let target_roll = if roll_before > 1.4 {
+        roll_before - 0.5
+    } else {
+        roll_before + 0.5
+    };
+    let out = ok(&[
+        "skill",
+        "start",
+        roll_file.to_str().unwrap(),
+        "--name",
+        "roll",
+        "--priority",
+        "2",
+        "--task",
+        &format!("shoulder_roll={target_roll}"),
+        "--namespace",
+        &sys.ns,
+    ]);
+    assert!(out.contains("skill `roll` joined"), "{out}");
+    let pid = skill_pid(&out);
+    let _kill_roll = KillOnDrop(pid);
+    let list = ok(&["skill", "list", "--namespace", &sys.ns]);
+    assert!(list.contains("roll") && list.contains("active"), "{list}");
+    // The selected posture moves toward the new task: the shoulder roll approaches its target.
+    wait_for(
+        DEADLINE,
+        "the shoulder roll to follow the new skill",
+        || {
+            let roll = state(&sys.ns).0[1];
+            ((roll - target_roll).abs() < 0.5 * (roll_before - target_roll).abs()).then_some(())
+        },
+    );
+
+    // Stop it: it drops out, reaching goes on.
+    let out = ok(&["skill", "stop", "roll", "--namespace", &sys.ns]);
+    assert!(out.contains("stopped"), "{out}");
+    wait_for(Duration::from_secs(5), "roll to leave the status", || {
+        let s = status_text(&sys.ns)?;
+        (!s.contains("roll")).then_some(())
+    });
+    assert!(
+        find_processes(&["--name", "roll", ns.name()]).is_empty(),
+        "the process exited"
+    );
+    wait_for(DEADLINE, "reaching to go on without it", || {
+        (dist(state(&sys.ns).1, t) < 2e-3).then_some(())
+    });
+    assert!(sys.group.running(), "launch still runs");
+    let status = sys.group.stop(Duration::from_secs(10));
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "launch exits cleanly on SIGTERM"
+    );
+    let log = std::fs::read_to_string(&sys.log).unwrap();
+    assert!(
+        log.contains("skill joined") && log.contains("skill left"),
+        "{log}"
+    );
+}
+
+struct KillOnDrop(u32);
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        signal(self.0, nix::sys::signal::Signal::SIGKILL);
+    }
+}
+
+#[test]
+fn a_killed_skill_drops_out_and_the_arbiter_goes_on() {
+    let _serial = serial();
+    let dir = TempDir::new("kill");
+    let ns = Namespace::new("kill");
+    let sys = launch(&ns, &dir);
+    let limits = train(
+        &dir,
+        &repo("config/skills/icub_joint_limits.toml"),
+        "limits",
+    );
+    let out = ok(&[
+        "skill",
+        "start",
+        limits.to_str().unwrap(),
+        "--name",
+        "limits",
+        "--priority",
+        "0.3",
+        "--task",
+        "quality=1",
+        "--namespace",
+        &sys.ns,
+    ]);
+    let pid = skill_pid(&out);
+    let _guard = KillOnDrop(pid);
+    assert!(status_text(&sys.ns).unwrap().contains("limits"));
+    signal(pid, nix::sys::signal::Signal::SIGKILL);
+    let killed = Instant::now();
+    wait_for(
+        Duration::from_secs(5),
+        "the killed skill to drop out",
+        || (!status_text(&sys.ns)?.contains("limits")).then_some(()),
+    );
+    eprintln!(
+        "killed skill gone from the status after {:?}",
+        killed.elapsed()
+    );
+    // The arbiter goes on with the rest: the reach skill still steers the arm.
+    let t = targets()[1];
+    ok(&[
+        "task",
+        "set",
+        &format!("hand={},{},{}", t[0], t[1], t[2]),
+        "--namespace",
+        &sys.ns,
+    ]);
+    wait_for(DEADLINE, "the hand to reach the target", || {
+        (dist(state(&sys.ns).1, t) < 2e-3).then_some(())
+    });
+    let log = std::fs::read_to_string(&sys.log).unwrap();
+    assert!(log.contains("skill left"), "{log}");
+    // Its resources were cleaned up: the name is free again (its response service allows one
+    // publisher, so a stale one would refuse the newcomer).
+    let out = ok(&[
+        "skill",
+        "start",
+        limits.to_str().unwrap(),
+        "--name",
+        "limits",
+        "--priority",
+        "0.3",
+        "--namespace",
+        &sys.ns,
+    ]);
+    let _guard2 = KillOnDrop(skill_pid(&out));
+    assert!(out.contains("skill `limits` joined"), "{out}");
+}
+
+#[test]
+fn without_the_simulator_the_arbiter_issues_no_commands() {
+    let _serial = serial();
+    let dir = TempDir::new("nosim");
+    let ns = Namespace::new("nosim");
+    let sys = launch(&ns, &dir);
+    let t = targets()[0];
+    ok(&[
+        "task",
+        "set",
+        &format!("hand={},{},{}", t[0], t[1], t[2]),
+        "--namespace",
+        &sys.ns,
+    ]);
+    wait_for(DEADLINE, "commands", || {
+        (commands(&sys.ns) > 100).then_some(())
+    });
+    let sims = find_processes(&["service", "simulator", ns.name()]);
+    assert_eq!(sims.len(), 1, "one simulator: {sims:?}");
+    signal(sims[0], nix::sys::signal::Signal::SIGKILL);
+    wait_for(
+        Duration::from_secs(5),
+        "the arbiter to stop commanding",
+        || {
+            let s = status_text(&sys.ns)?;
+            s.contains("no solution: no command").then_some(())
+        },
+    );
+    let c1 = commands(&sys.ns);
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(commands(&sys.ns), c1, "no command without a simulator");
+    let log = std::fs::read_to_string(&sys.log).unwrap();
+    assert!(
+        log.contains("simulator exited"),
+        "launch reports the dead child: {log}"
+    );
+    assert!(
+        log.contains("no fresh simulator state: no command"),
+        "{log}"
+    );
+}
+
+#[test]
+fn a_skill_with_another_motor_field_is_refused_and_the_others_go_on() {
+    let _serial = serial();
+    let dir = TempDir::new("mismatch");
+    let ns = Namespace::new("mismatch");
+    let sys = launch(&ns, &dir);
+    // The same skill, but its joint field has 9 units per joint: another motor field.
+    let spec = dir.join("odd.toml");
+    std::fs::write(
+        &spec,
+        std::fs::read_to_string(repo("config/skills/icub_shoulder_roll.toml"))
+            .unwrap()
+            .replace("units = [10, 10, 10, 10]", "units = [9, 9, 9, 9]")
+            .replace("name = \"icub_shoulder_roll\"", "name = \"odd\""),
+    )
+    .unwrap();
+    let odd = train(&dir, &spec, "odd");
+    let err = fails(&[
+        "skill",
+        "start",
+        odd.to_str().unwrap(),
+        "--task",
+        "shoulder_roll=1.0",
+        "--namespace",
+        &sys.ns,
+    ]);
+    assert!(
+        err.contains("refused skill `odd`") && err.contains("motor field"),
+        "{err}"
+    );
+    wait_for(
+        Duration::from_secs(5),
+        "the refused skill to be gone",
+        || (!status_text(&sys.ns)?.contains("odd")).then_some(()),
+    );
+    let log = std::fs::read_to_string(&sys.log).unwrap();
+    assert!(
+        log.contains("refusing skill `odd`"),
+        "the arbiter logs the refusal: {log}"
+    );
+    // The others go on.
+    let t = targets()[0];
+    ok(&[
+        "task",
+        "set",
+        &format!("hand={},{},{}", t[0], t[1], t[2]),
+        "--namespace",
+        &sys.ns,
+    ]);
+    wait_for(DEADLINE, "the hand to reach the target", || {
+        (dist(state(&sys.ns).1, t) < 2e-3).then_some(())
+    });
+}
+
+#[test]
+fn bad_task_values_are_refused_by_the_cli() {
+    let _serial = serial();
+    let dir = TempDir::new("badtask");
+    let ns = Namespace::new("badtask");
+    let sys = launch(&ns, &dir);
+    let n = sys.ns.as_str();
+    let err = fails(&["task", "set", "hand=0.1,nan,0.2", "--namespace", n]);
+    assert!(err.contains("not finite"), "{err}");
+    let err = fails(&["task", "set", "hand=5,0.1,0.2", "--namespace", n]);
+    assert!(err.contains("outside the field's range"), "{err}");
+    let err = fails(&["task", "set", "hand=0.1,0.2", "--namespace", n]);
+    assert!(err.contains("2 values for a 3-D field"), "{err}");
+    let err = fails(&["task", "set", "elbow_height=1", "--namespace", n]);
+    assert!(
+        err.contains("no running skill has a task field `elbow_height`"),
+        "{err}"
+    );
+    // Nothing reached the arbiter: no command was ever issued.
+    assert_eq!(commands(n), 0);
+    // And a namespace without a system says so.
+    let other = Namespace::new("empty");
+    let err = fails(&["status", "--namespace", other.name()]);
+    assert!(err.contains("no arbiter is running"), "{err}");
+}
