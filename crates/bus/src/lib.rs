@@ -8,7 +8,7 @@
 //! | service | pattern | from -> to |
 //! |---|---|---|
 //! | `state` | pub/sub [`State`] + event | simulator -> skills, arbiter |
-//! | `command` | pub/sub [`Command`] | arbiter -> simulator |
+//! | `command` | pub/sub [`Command`] + event | arbiter -> simulator |
 //! | `skills/<name>/response` | pub/sub `[f32]` + [`ResponseHeader`] | skill -> arbiter |
 //! | `skills/<name>/control` | event (stop) | CLI -> skill |
 //! | `skills/announce` | event (notifier created/dropped/dead) | skills -> arbiter |
@@ -243,9 +243,19 @@ impl Bus {
             .map_err(ipc("listener on `state`"))
     }
 
-    /// Arbiter side of `command`.
+    /// Arbiter side of `command` (notifies the `command` event after each).
     pub fn command_publisher(&self) -> Result<Outbox<Command>, BusError> {
-        Outbox::new(self.sized::<Command>("command", 0)?, None)
+        Outbox::new(
+            self.sized::<Command>("command", 0)?,
+            Some(self.event("command")?),
+        )
+    }
+    /// A listener woken by every command (the simulator takes commands as they arrive).
+    pub fn command_listener(&self) -> Result<Listener<Svc>, BusError> {
+        self.event("command")?
+            .listener_builder()
+            .create()
+            .map_err(ipc("listener on `command`"))
     }
     /// Simulator side of `command`.
     pub fn command_subscriber(&self) -> Result<Inbox<Command>, BusError> {
@@ -373,25 +383,7 @@ impl Bus {
 
     /// Names of the skills whose response services exist now.
     pub fn list_skills(&self) -> Result<Vec<String>, BusError> {
-        let mut out = Vec::new();
-        Svc::list(&self.config, |d| {
-            let n = d.static_details.name().as_str();
-            let is_pubsub = matches!(
-                d.static_details.messaging_pattern(),
-                iceoryx2::service::static_config::messaging_pattern::MessagingPattern::PublishSubscribe(_)
-            );
-            if let Some(rest) = n.strip_prefix("skills/")
-                && let Some(skill) = rest.strip_suffix("/response")
-                && is_pubsub
-                && !out.iter().any(|s: &String| s == skill)
-            {
-                out.push(skill.to_string());
-            }
-            CallbackProgression::Continue
-        })
-        .map_err(ipc("listing services"))?;
-        out.sort();
-        Ok(out)
+        self.housekeeper().list_skills()
     }
 
     /// A skill's description publisher (`skills/<name>/info`, history 1).
@@ -476,6 +468,58 @@ impl Bus {
     /// Removes what dead processes left in this namespace; returns how many nodes were
     /// cleaned up. Call it periodically (the arbiter does, every 100 ms).
     pub fn sweep_dead_nodes(&self) -> usize {
+        self.housekeeper().sweep_dead_nodes()
+    }
+
+    /// A handle for discovery and dead-node sweeps that can run on another thread (both only
+    /// read the namespace's directories, which can take milliseconds: off the control loop).
+    pub fn housekeeper(&self) -> Housekeeper {
+        Housekeeper {
+            config: self.config.clone(),
+        }
+    }
+
+    /// A wait set for this process's event loop.
+    pub fn wait_set(&self) -> Result<WaitSet<Svc>, BusError> {
+        WaitSetBuilder::new()
+            .create::<Svc>()
+            .map_err(ipc("creating a wait set"))
+    }
+}
+
+/// Discovery and dead-node sweeps of one namespace, usable from any thread.
+#[derive(Debug, Clone)]
+pub struct Housekeeper {
+    config: Config,
+}
+
+impl Housekeeper {
+    /// Names of the skills whose response services exist now.
+    pub fn list_skills(&self) -> Result<Vec<String>, BusError> {
+        let mut out = Vec::new();
+        Svc::list(&self.config, |d| {
+            let n = d.static_details.name().as_str();
+            let is_pubsub = matches!(
+                d.static_details.messaging_pattern(),
+                iceoryx2::service::static_config::messaging_pattern::MessagingPattern::PublishSubscribe(_)
+            );
+            if let Some(rest) = n.strip_prefix("skills/")
+                && let Some(skill) = rest.strip_suffix("/response")
+                && is_pubsub
+                && !out.iter().any(|s: &String| s == skill)
+            {
+                out.push(skill.to_string());
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(ipc("listing services"))?;
+        out.sort();
+        Ok(out)
+    }
+
+    /// Removes what dead processes left in this namespace; returns how many nodes were
+    /// cleaned up. Call it periodically (the arbiter does, every 100 ms).
+    pub fn sweep_dead_nodes(&self) -> usize {
         let mut n = 0;
         let _ = Node::<Svc>::list(&self.config, |state| {
             if let NodeState::Dead(view) = state
@@ -486,13 +530,6 @@ impl Bus {
             CallbackProgression::Continue
         });
         n
-    }
-
-    /// A wait set for this process's event loop.
-    pub fn wait_set(&self) -> Result<WaitSet<Svc>, BusError> {
-        WaitSetBuilder::new()
-            .create::<Svc>()
-            .map_err(ipc("creating a wait set"))
     }
 }
 

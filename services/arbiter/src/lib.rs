@@ -56,6 +56,7 @@ struct Slot {
     window_received: u64,
     window_start: Instant,
     refused: bool,
+    contributed: bool,
     used_step_seq: u64,
 }
 
@@ -107,9 +108,12 @@ pub fn run(args: &Args) -> Result<()> {
     let state_in = bus.state_subscriber()?;
     let announce = bus.announce_listener()?;
     let wake = bus.wake_listener()?;
+    let state_wake = bus.state_listener()?;
     let ws = bus.wait_set()?;
     let period = Duration::from_secs_f64(1.0 / rate);
-    let tick = ws.attach_interval(period).context("attaching the tick")?;
+    let on_state = ws
+        .attach_notification(&state_wake)
+        .context("attaching state")?;
     let on_announce = ws
         .attach_notification(&announce)
         .context("attaching announce")?;
@@ -123,6 +127,24 @@ pub fn run(args: &Args) -> Result<()> {
         "arbitrating"
     );
 
+    // Housekeeping off the control loop: a thread sweeps dead nodes and lists the skills every
+    // 100 ms, or at once when a skill announces itself, and sends what it found.
+    let (rescan_tx, rescan_rx) = std::sync::mpsc::channel::<()>();
+    let (found_tx, found_rx) = std::sync::mpsc::channel::<(usize, Vec<String>)>();
+    let keeper = bus.housekeeper();
+    let housekeeping = std::thread::spawn(move || {
+        while !matches!(
+            rescan_rx.recv_timeout(Duration::from_millis(100)),
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected)
+        ) {
+            while rescan_rx.try_recv().is_ok() {}
+            let cleaned = keeper.sweep_dead_nodes();
+            let listed = keeper.list_skills().unwrap_or_default();
+            if found_tx.send((cleaned, listed)).is_err() {
+                break;
+            }
+        }
+    });
     let mut table = TaskTable {
         seq: 1,
         ..TaskTable::default()
@@ -145,10 +167,24 @@ pub fn run(args: &Args) -> Result<()> {
     let mut status_seq = 0u64;
     let mut regime = Regime::Strict;
     let mut had_solution = false;
+    // A tick runs when a new state arrives (so a command answers the newest state at once),
+    // and on its own deadline when no state comes (the field still evolves and status goes on).
+    let mut next_tick = Instant::now() + period;
+    let mut last_state_event: Option<Instant> = None;
     loop {
         let mut rescan = false;
-        let mut is_tick = false;
-        if wait_once(&ws, period * 4, |id| {
+        let mut got_state = false;
+        let before = Instant::now();
+        let state_live = last_state_event.is_some_and(|t| before.duration_since(t) < period * 3);
+        // With a live simulator wait for its next state (up to one period late); without one
+        // tick on the deadline.
+        let deadline = if state_live {
+            next_tick + period
+        } else {
+            next_tick
+        };
+        let timeout = deadline.saturating_duration_since(before);
+        if wait_once(&ws, timeout, |id| {
             if id.has_event_from(&on_announce) {
                 drain(&announce);
                 rescan = true;
@@ -156,19 +192,37 @@ pub fn run(args: &Args) -> Result<()> {
             if id.has_event_from(&on_wake) {
                 drain(&wake);
             }
-            if id.has_event_from(&tick) {
-                is_tick = true;
+            if id.has_event_from(&on_state) {
+                drain(&state_wake);
+                got_state = true;
             }
         })? == Wake::Stop
         {
             break;
         }
         let now = Instant::now();
-        // Housekeeping: dead-node sweep and discovery, every 100 ms or when announced.
-        if rescan || now.duration_since(last_sweep) >= Duration::from_millis(100) {
+        if got_state {
+            last_state_event = Some(now);
+        }
+        // State-driven ticks at most at the rate; deadline ticks when the states stop.
+        let min_gap = period.mul_f64(0.5);
+        let is_tick = (got_state && now + min_gap >= next_tick) || now >= deadline;
+        if is_tick {
+            next_tick = if now > next_tick + period * 10 {
+                now + period
+            } else {
+                next_tick + period
+            };
+        }
+        if rescan {
+            let _ = rescan_tx.send(());
+        }
+        if now.duration_since(last_sweep) >= Duration::from_millis(100) {
             last_sweep = now;
             table_out.update_connections()?;
-            let cleaned = bus.sweep_dead_nodes();
+        }
+        // Results of the housekeeping thread: dead-node sweeps and discovery.
+        while let Ok((cleaned, listed)) = found_rx.try_recv() {
             if cleaned > 0 {
                 tracing::info!(cleaned, "removed the resources of dead processes");
             }
@@ -179,7 +233,7 @@ pub fn run(args: &Args) -> Result<()> {
                 }
                 alive
             });
-            for skill in bus.list_skills()? {
+            for skill in listed {
                 if slots.contains_key(&skill) {
                     continue;
                 }
@@ -198,6 +252,7 @@ pub fn run(args: &Args) -> Result<()> {
                                 window_received: 0,
                                 window_start: Instant::now(),
                                 refused: false,
+                                contributed: false,
                                 used_step_seq: 0,
                             },
                         );
@@ -250,6 +305,10 @@ pub fn run(args: &Args) -> Result<()> {
                     );
                 }
                 slot.refused = mismatch;
+                if !mismatch && !slot.contributed && h.flags & flags::HAS_TASK != 0 {
+                    slot.contributed = true;
+                    tracing::info!(skill = %skill, "skill contributes");
+                }
                 slot.header = Some(h);
             }
         }
@@ -380,7 +439,7 @@ pub fn run(args: &Args) -> Result<()> {
             }
             selection_out.send(&h, dnf.output())?;
         }
-        if now.duration_since(last_status) >= Duration::from_millis(50) {
+        if now.duration_since(last_status) >= Duration::from_millis(10) {
             last_status = now;
             status_seq += 1;
             let mut st = Status {
@@ -428,6 +487,8 @@ pub fn run(args: &Args) -> Result<()> {
             status_out.send(st)?;
         }
     }
+    drop(rescan_tx);
+    let _ = housekeeping.join();
     tracing::info!(ticks, commands, "stopped");
     Ok(())
 }

@@ -71,27 +71,64 @@ pub fn run(args: &Args) -> Result<()> {
     let bus = Bus::open(&args.namespace, "simulator")?;
     let state_out = bus.state_publisher()?;
     let commands = bus.command_subscriber()?;
+    let command_wake = bus.command_listener()?;
     let ws = bus.wait_set()?;
+    let on_command = ws
+        .attach_notification(&command_wake)
+        .context("attaching the command listener")?;
     let period = Duration::from_secs_f64(1.0 / args.rate);
-    let _tick = ws.attach_interval(period).context("attaching the tick")?;
     let dt = period.as_secs_f64();
     let max_step = args.max_velocity * dt;
     let start = Instant::now();
     let mut target: Option<Vec<f64>> = None;
     let mut applied = (0u64, 0u64);
     let mut seq = 0u64;
+    // State -> command latency: from publishing a state to receiving the command computed
+    // from it (wall clock, microseconds), for the log line at shutdown.
+    let mut latencies_us: Vec<u32> = Vec::new();
+    let mut last_command_seq = 0u64;
     tracing::info!(robot = robot.name(), dof, rate = args.rate, "simulating");
+    // Ticks on absolute deadlines, so the rate holds whatever a tick costs; commands are taken
+    // as they arrive (woken by the command event) and applied at the next tick.
+    let mut next_tick = Instant::now() + period;
     loop {
-        if wait_once(&ws, period * 2, |_| {})? == Wake::Stop {
+        let timeout = next_tick.saturating_duration_since(Instant::now());
+        let mut commanded = false;
+        if wait_once(&ws, timeout, |id| {
+            if id.has_event_from(&on_command) {
+                commanded = true;
+            }
+        })? == Wake::Stop
+        {
             break;
+        }
+        if commanded {
+            skillfield_bus::drain(&command_wake);
         }
         while let Some(c) = commands.next()? {
             if c.dof as usize == dof && c.joints[..dof].iter().all(|v| v.is_finite()) {
+                if c.seq > last_command_seq
+                    && c.state_sent_ns > 0
+                    && latencies_us.len() < 10_000_000
+                {
+                    let lat = now_ns().saturating_sub(c.state_sent_ns) / 1000;
+                    latencies_us.push(lat.min(u32::MAX as u64) as u32);
+                }
+                last_command_seq = c.seq;
                 target = Some(c.joints[..dof].to_vec());
                 applied = (c.seq, c.state_sent_ns);
             } else {
                 tracing::warn!(seq = c.seq, dof = c.dof, "ignoring a malformed command");
             }
+        }
+        let now = Instant::now();
+        if now < next_tick {
+            continue;
+        }
+        next_tick += period;
+        if now > next_tick + period * 10 {
+            // Far behind (the machine stalled): skip the missed ticks instead of bursting.
+            next_tick = now + period;
         }
         let moving = match &target {
             Some(t) => integrate(&mut q, t, max_step, &limits),
@@ -114,6 +151,18 @@ pub fn run(args: &Args) -> Result<()> {
         s.joints[..dof].copy_from_slice(&q);
         s.sent_ns = now_ns();
         state_out.send(s)?;
+    }
+    if !latencies_us.is_empty() {
+        latencies_us.sort_unstable();
+        let p = |q: f64| latencies_us[((latencies_us.len() - 1) as f64 * q).round() as usize];
+        tracing::info!(
+            commands = latencies_us.len(),
+            p50_us = p(0.5),
+            p99_us = p(0.99),
+            max_us = p(1.0),
+            seconds = start.elapsed().as_secs_f64(),
+            "state->command latency"
+        );
     }
     tracing::info!(ticks = seq, "stopped");
     Ok(())

@@ -1,0 +1,314 @@
+//! Runtime benchmark harness: the whole system with 3 skills, through the real binaries.
+//!
+//! `cargo bench -p skillfield-tests --bench runtime` launches the simulator and the arbiter
+//! (1 kHz) and three skills (reach, shoulder roll, joint limits; each publishes at its default
+//! 100 Hz), gives them tasks, and measures over a window: the achieved control rate, the
+//! state -> command latency (the simulator logs its distribution at shutdown), CPU and
+//! memory per process (/proc), how long a SIGKILLed skill takes to leave the superposition,
+//! and how long a newly started skill takes to contribute. Prints a table and writes
+//! `target/runtime-bench.csv`.
+#![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
+
+use skillfield_tests::{
+    Group, Namespace, TempDir, find_processes, repo, run, signal, skillfield, wait_for,
+};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+const WINDOW: Duration = Duration::from_secs(10);
+
+fn sf(cache: &Path, args: &[&str]) -> std::process::Command {
+    let mut c = skillfield();
+    c.env("SKILLFIELD_CACHE", cache)
+        .env("RUST_LOG", "info")
+        .args(args);
+    c
+}
+
+fn ok(cache: &Path, args: &[&str]) -> String {
+    let (s, out, err) = run(&mut sf(cache, args), Duration::from_secs(120));
+    assert!(s.success(), "skillfield {args:?}: {err}");
+    out
+}
+
+/// (utime + stime in clock ticks, RSS kB, peak RSS kB) of a process.
+fn proc_usage(pid: u32) -> Option<(u64, u64, u64)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let rest = stat.rsplit(')').next()?;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let kb = |key: &str| {
+        status
+            .lines()
+            .find(|l| l.starts_with(key))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0)
+    };
+    Some((ticks, kb("VmRSS:"), kb("VmHWM:")))
+}
+
+/// Seconds since the epoch of a tracing timestamp `2026-12-14T16:16:44.745039Z` (UTC).
+fn log_time(line: &str) -> Option<f64> {
+    let ts = line.split_whitespace().next()?;
+    let (date, time) = ts.trim_end_matches('Z').split_once('T')?;
+    let d: Vec<i64> = date
+        .split('-')
+        .map(|v| v.parse().ok())
+        .collect::<Option<_>>()?;
+    let t: Vec<f64> = time
+        .split(':')
+        .map(|v| v.parse().ok())
+        .collect::<Option<_>>()?;
+    // Days from civil (Howard Hinnant's algorithm).
+    let (y, m, dd) = (d[0] - (d[1] <= 2) as i64, d[1], d[2]);
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + dd - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146_097 + doe - 719_468;
+    Some(days as f64 * 86_400.0 + t[0] * 3600.0 + t[1] * 60.0 + t[2])
+}
+
+fn find_log(log: &str, needle: &str) -> Option<f64> {
+    log.lines().find(|l| l.contains(needle)).and_then(log_time)
+}
+
+fn now_s() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64()
+}
+
+fn main() {
+    if std::env::args().any(|a| a == "--list") {
+        return; // `cargo bench -- --list` and test discovery
+    }
+    let dir = TempDir::new("runtime-bench");
+    let cache = dir.join("cache");
+    let ns = Namespace::new("bench");
+    let sys_text = std::fs::read_to_string(repo("config/systems/icub_reach.toml"))
+        .unwrap()
+        .replace(
+            "\"../robots/icub_right_arm.toml\"",
+            &format!("{:?}", repo("config/robots/icub_right_arm.toml")),
+        )
+        .replace(
+            "\"../skills/icub_kinematics.toml\"",
+            &format!("{:?}", repo("config/skills/icub_kinematics.toml")),
+        )
+        + &format!(
+            "\n[[skill]]\nname = \"roll\"\nspec = {:?}\npriority = 0.5\n\n[[skill]]\nname = \"limits\"\nspec = {:?}\npriority = 0.2\ntask = {{ quality = [1.0] }}\n",
+            repo("config/skills/icub_shoulder_roll.toml"),
+            repo("config/skills/icub_joint_limits.toml")
+        );
+    let sys = dir.join("system.toml");
+    std::fs::write(&sys, sys_text).unwrap();
+    let log_path = dir.join("launch.log");
+    let mut group = Group::spawn(
+        &mut sf(
+            &cache,
+            &["launch", sys.to_str().unwrap(), "--namespace", ns.name()],
+        ),
+        &log_path,
+    );
+    let status = |c: &Path| {
+        let (s, out, _) = run(
+            &mut sf(c, &["status", "--namespace", ns.name()]),
+            Duration::from_secs(30),
+        );
+        s.success().then_some(out)
+    };
+    wait_for(Duration::from_secs(120), "the system", || {
+        let s = status(&cache)?;
+        (s.contains("reach") && s.contains("roll") && s.contains("limits")).then_some(())
+    });
+    ok(
+        &cache,
+        &[
+            "task",
+            "set",
+            "hand=-0.2884,0.2777,0.1888",
+            "--namespace",
+            ns.name(),
+        ],
+    );
+    ok(
+        &cache,
+        &["task", "set", "shoulder_roll=1.2", "--namespace", ns.name()],
+    );
+    std::thread::sleep(Duration::from_secs(2));
+
+    let roles: BTreeMap<&str, Vec<&str>> = BTreeMap::from([
+        ("simulator", vec!["service", "simulator", ns.name()]),
+        ("arbiter", vec!["service", "arbiter", ns.name()]),
+        (
+            "skill reach",
+            vec!["service", "skill", "--name reach", ns.name()],
+        ),
+        (
+            "skill roll",
+            vec!["service", "skill", "--name roll", ns.name()],
+        ),
+        (
+            "skill limits",
+            vec!["service", "skill", "--name limits", ns.name()],
+        ),
+    ]);
+    let pids: BTreeMap<&str, u32> = roles
+        .iter()
+        .map(|(r, parts)| (*r, *find_processes(parts).first().unwrap_or(&0)))
+        .collect();
+    let commands = |c: &Path| -> u64 {
+        let s = status(c).unwrap();
+        s.split('(')
+            .nth(1)
+            .and_then(|x| x.split_whitespace().next())
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let before: BTreeMap<&str, (u64, u64, u64)> = pids
+        .iter()
+        .map(|(r, p)| (*r, proc_usage(*p).unwrap_or_default()))
+        .collect();
+    let c0 = commands(&cache);
+    let t0 = Instant::now();
+    std::thread::sleep(WINDOW);
+    let dt = t0.elapsed().as_secs_f64();
+    let c1 = commands(&cache);
+    let after: BTreeMap<&str, (u64, u64, u64)> = pids
+        .iter()
+        .map(|(r, p)| (*r, proc_usage(*p).unwrap_or_default()))
+        .collect();
+    let hz = 100.0; // USER_HZ on Linux
+    let status_text = status(&cache).unwrap();
+
+    // A SIGKILLed skill leaving the superposition.
+    let killed_at = now_s();
+    signal(pids["skill limits"], nix::sys::signal::Signal::SIGKILL);
+    std::thread::sleep(Duration::from_millis(600));
+    // A new skill contributing.
+    let limits_file = std::fs::read_dir(&cache)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.to_string_lossy().contains("icub_joint_limits"))
+        .unwrap();
+    ok(
+        &cache,
+        &[
+            "skill",
+            "start",
+            limits_file.to_str().unwrap(),
+            "--name",
+            "limits2",
+            "--priority",
+            "0.2",
+            "--task",
+            "quality=1",
+            "--namespace",
+            ns.name(),
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let new_pid = *find_processes(&["--name limits2", ns.name()])
+        .first()
+        .unwrap_or(&0);
+    let new_usage = proc_usage(new_pid);
+    signal(new_pid, nix::sys::signal::Signal::SIGTERM);
+    std::thread::sleep(Duration::from_millis(300));
+    group.stop(Duration::from_secs(10));
+    let log = std::fs::read_to_string(&log_path).unwrap();
+    let skill_log = std::fs::read_to_string(
+        cache
+            .join("logs")
+            .join(format!("{}-limits2.log", ns.name())),
+    )
+    .unwrap_or_default();
+    let left = find_log(&log, "skill left skill=limits\n").or_else(|| {
+        log.lines()
+            .filter(|l| {
+                l.contains("skill left") && l.contains("skill=limits") && !l.contains("limits2")
+            })
+            .find_map(log_time)
+    });
+    let joined_running = find_log(&skill_log, " running ");
+    let contributes = log
+        .lines()
+        .filter(|l| l.contains("skill contributes") && l.contains("limits2"))
+        .find_map(log_time);
+    let latency = log
+        .lines()
+        .find(|l| l.contains("state->command latency"))
+        .unwrap_or("");
+    let field = |k: &str| {
+        latency
+            .split(&format!("{k}="))
+            .nth(1)
+            .and_then(|s| s.split_whitespace().next())
+            .unwrap_or("?")
+            .to_string()
+    };
+
+    let mut rows: Vec<(String, String)> = Vec::new();
+    rows.push((
+        "control rate (commands/s)".into(),
+        format!("{:.0}", (c1 - c0) as f64 / dt),
+    ));
+    rows.push((
+        "arbiter ticks/s (its status)".into(),
+        status_text
+            .split("arbiter: ")
+            .nth(1)
+            .and_then(|s| s.split(' ').next())
+            .unwrap_or("?")
+            .to_string(),
+    ));
+    rows.push(("state->command latency p50 (us)".into(), field("p50_us")));
+    rows.push(("state->command latency p99 (us)".into(), field("p99_us")));
+    rows.push(("state->command latency max (us)".into(), field("max_us")));
+    for (r, (t1, rss, hwm)) in &after {
+        let (t0, _, _) = before[r];
+        rows.push((
+            format!("{r}: CPU % / RSS MB / peak RSS MB"),
+            format!(
+                "{:.1} / {:.1} / {:.1}",
+                100.0 * (t1 - t0) as f64 / hz / dt,
+                *rss as f64 / 1024.0,
+                *hwm as f64 / 1024.0
+            ),
+        ));
+    }
+    if let Some((_, rss, hwm)) = new_usage {
+        rows.push((
+            "started skill: RSS MB / peak".into(),
+            format!("{:.1} / {:.1}", rss as f64 / 1024.0, hwm as f64 / 1024.0),
+        ));
+    }
+    rows.push((
+        "SIGKILLed skill gone from the superposition (ms)".into(),
+        left.map_or("?".into(), |t| format!("{:.0}", (t - killed_at) * 1e3)),
+    ));
+    rows.push((
+        "new skill: running -> contributing (ms)".into(),
+        match (joined_running, contributes) {
+            (Some(a), Some(b)) => format!("{:.0}", (b - a) * 1e3),
+            _ => "?".into(),
+        },
+    ));
+    println!("runtime benchmark: 3 skills, simulator and arbiter at 1 kHz, {WINDOW:?} window");
+    let mut csv = String::from("metric,value\n");
+    for (k, v) in &rows {
+        println!("  {k:<52} {v}");
+        csv.push_str(&format!("\"{k}\",{v}\n"));
+    }
+    let out = repo("target/runtime-bench.csv");
+    let _ = std::fs::create_dir_all(out.parent().unwrap());
+    let _ = std::fs::write(&out, csv);
+    println!("wrote {}", out.display());
+}
