@@ -1,7 +1,7 @@
 //! The skill process: one trained skill on the bus.
 //!
 //! It loads a skill file, subscribes to the task table (its task fields' targets), the
-//! simulator's state and its control service, and at its rate publishes its response on the
+//! simulator's state, the arbiter's selection and its control service, and at its rate publishes its response on the
 //! motor field (the Eq. 11 solution manifold of its targets) together with its gradient
 //! contribution (a joint-space refinement step toward its target, from its network and the
 //! observed state; see `skillfield_skill::refine`), stamped with its name, priority, motor
@@ -189,6 +189,9 @@ pub fn run(args: &Args) -> Result<()> {
     info_out.send(info)?;
     let tasks_in = bus.task_table_subscriber()?;
     let state_in = bus.state_subscriber()?;
+    let selection_in = bus.selection_subscriber()?;
+    let mut selection_buf = Vec::new();
+    let mut selection_seq = 0u64;
     let control = bus.control_listener(&name_s)?;
     let task_wake = bus.task_listener()?;
     let ws = bus.wait_set()?;
@@ -245,6 +248,12 @@ pub fn run(args: &Args) -> Result<()> {
         if let Some(s) = state_in.latest()? {
             state = Some(s);
         }
+        // The arbiter's selection: stamped into the response so the arbiter knows which
+        // selection a step was computed under (the refinement itself starts from the observed
+        // posture, see `skillfield_skill::refine`).
+        if let Some(h) = selection_in.latest(&mut selection_buf)? {
+            selection_seq = h.seq;
+        }
         // Targets: the table's, else the default; recompute the manifold when they change.
         let new: Vec<Option<Vec<f64>>> = task_fields
             .iter()
@@ -285,6 +294,7 @@ pub fn run(args: &Args) -> Result<()> {
         header.step = [0.0; MAX_DOF];
         header.task_error = 0.0;
         header.state_seq = state.map_or(0, |s| s.seq);
+        header.selection_seq = selection_seq;
         if let (true, Some(s)) = (has_task, state) {
             let posture = &s.joints[..motor.ndim()];
             let mut total = vec![0.0; motor.ndim()];
