@@ -322,3 +322,21 @@ pub fn wait_for<T>(deadline: Duration, what: &str, mut f: impl FnMut() -> Option
         std::thread::sleep(Duration::from_millis(50));
     }
 }
+
+/// Runs `cmd` within `deadline`, asserts that it succeeded, and returns its stdout.
+pub fn expect_success(cmd: &mut Command, deadline: Duration) -> String {
+    let what = format!("{cmd:?}");
+    let (status, out, err) = run(cmd, deadline);
+    assert!(status.success(), "{what} failed:\n{err}");
+    out
+}
+
+/// Runs `cmd` within `deadline`, asserts that it failed cleanly (exit code 1 for a failed
+/// command, 2 for arguments the parser refused; never a signal), and returns its stderr.
+pub fn expect_failure(cmd: &mut Command, deadline: Duration) -> String {
+    let what = format!("{cmd:?}");
+    let (status, out, err) = run(cmd, deadline);
+    assert!(!status.success(), "{what} should fail; printed {out}");
+    assert!(matches!(status.code(), Some(1 | 2)), "{status}: {err}");
+    err
+}

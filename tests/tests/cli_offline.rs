@@ -2,27 +2,18 @@
 //! (clear error naming the file, non-zero exit, no partial output).
 #![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
-use skillfield_tests::{TempDir, repo, run, shared, skillfield};
+use skillfield_tests::{TempDir, expect_failure, expect_success, repo, shared, skillfield};
 use std::time::Duration;
 
 const DEADLINE: Duration = Duration::from_secs(120);
 const ICUB: &str = "config/robots/icub_right_arm.toml";
 
 fn ok(args: &[&str]) -> String {
-    let (status, out, err) = run(skillfield().args(args), DEADLINE);
-    assert!(status.success(), "skillfield {args:?} failed: {err}");
-    out
+    expect_success(skillfield().args(args), DEADLINE)
 }
 
 fn fails(args: &[&str]) -> String {
-    let (status, out, err) = run(skillfield().args(args), DEADLINE);
-    assert!(
-        !status.success(),
-        "skillfield {args:?} should fail; printed {out}"
-    );
-    // 1: a failed command; 2: refused by the argument parser. Never a crash (a signal).
-    assert!(matches!(status.code(), Some(1 | 2)), "{status}: {err}");
-    err
+    expect_failure(skillfield().args(args), DEADLINE)
 }
 
 fn parse_csv(text: &str) -> (Vec<String>, Vec<Vec<f64>>) {

@@ -7,7 +7,8 @@
 #![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
 use skillfield_tests::{
-    Group, Namespace, TempDir, find_processes, repo, run, signal, skillfield, wait_for,
+    Group, Namespace, TempDir, expect_failure, expect_success, find_processes, repo, run, signal,
+    skillfield, wait_for,
 };
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -36,19 +37,11 @@ fn sf(args: &[&str]) -> Command {
 }
 
 fn ok(args: &[&str]) -> String {
-    let (status, out, err) = run(&mut sf(args), DEADLINE);
-    assert!(status.success(), "skillfield {args:?} failed:\n{err}");
-    out
+    expect_success(&mut sf(args), DEADLINE)
 }
 
 fn fails(args: &[&str]) -> String {
-    let (status, out, err) = run(&mut sf(args), DEADLINE);
-    assert!(
-        !status.success(),
-        "skillfield {args:?} should fail; printed {out}"
-    );
-    assert!(matches!(status.code(), Some(1 | 2)), "{status}: {err}");
-    err
+    expect_failure(&mut sf(args), DEADLINE)
 }
 
 /// A system file like config/systems/icub_reach.toml with absolute paths.
@@ -134,6 +127,20 @@ fn commands(ns: &str) -> u64 {
         .unwrap()
         .parse()
         .unwrap()
+}
+
+/// Sets the hand task and waits until the simulator's hand is within 2 mm of it.
+fn reach_target(ns: &str, t: [f64; 3]) {
+    ok(&[
+        "task",
+        "set",
+        &format!("hand={},{},{}", t[0], t[1], t[2]),
+        "--namespace",
+        ns,
+    ]);
+    wait_for(DEADLINE, "the hand to reach the target", || {
+        (dist(state(ns).1, t) < 2e-3).then_some(())
+    });
 }
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -261,16 +268,7 @@ fn skills_join_steer_and_leave_at_run_time() {
     let ns = Namespace::new("join");
     let mut sys = launch(&ns, &dir);
     let t = targets()[0];
-    ok(&[
-        "task",
-        "set",
-        &format!("hand={},{},{}", t[0], t[1], t[2]),
-        "--namespace",
-        &sys.ns,
-    ]);
-    wait_for(DEADLINE, "the hand to reach the target", || {
-        (dist(state(&sys.ns).1, t) < 2e-3).then_some(())
-    });
+    reach_target(&sys.ns, t);
     let roll_before = state(&sys.ns).0[1];
 
     // A new skill, trained inside the test, plugged in while everything runs: hold the
@@ -383,16 +381,7 @@ fn a_killed_skill_drops_out_and_the_arbiter_goes_on() {
     );
     // The arbiter goes on with the rest: the reach skill still steers the arm.
     let t = targets()[1];
-    ok(&[
-        "task",
-        "set",
-        &format!("hand={},{},{}", t[0], t[1], t[2]),
-        "--namespace",
-        &sys.ns,
-    ]);
-    wait_for(DEADLINE, "the hand to reach the target", || {
-        (dist(state(&sys.ns).1, t) < 2e-3).then_some(())
-    });
+    reach_target(&sys.ns, t);
     let log = std::fs::read_to_string(&sys.log).unwrap();
     assert!(log.contains("skill left"), "{log}");
     // Its resources were cleaned up: the name is free again (its response service allows one
@@ -496,16 +485,7 @@ fn a_skill_with_another_motor_field_is_refused_and_the_others_go_on() {
     );
     // The others go on.
     let t = targets()[0];
-    ok(&[
-        "task",
-        "set",
-        &format!("hand={},{},{}", t[0], t[1], t[2]),
-        "--namespace",
-        &sys.ns,
-    ]);
-    wait_for(DEADLINE, "the hand to reach the target", || {
-        (dist(state(&sys.ns).1, t) < 2e-3).then_some(())
-    });
+    reach_target(&sys.ns, t);
 }
 
 #[test]
