@@ -87,12 +87,14 @@ pub mod flags {
     pub const HAS_TASK: u32 = 1;
     /// `step` holds a refinement step toward the task target.
     pub const HAS_STEP: u32 = 2;
+    /// `jacobian` and `error` hold the skill's local model (for prioritized composition).
+    pub const HAS_MODEL: u32 = 4;
 }
 
 /// The user header of a skill's response. The payload is a slice of `f32`, one activation per
 /// unit of the skill's motor field.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("skillfield::ResponseHeader/1")]
+#[type_name("skillfield::ResponseHeader/2")]
 #[repr(C)]
 pub struct ResponseHeader {
     /// The skill's name.
@@ -122,8 +124,13 @@ pub struct ResponseHeader {
     pub step: [f32; MAX_DOF],
     /// The task error the step answers (task-field units, e.g. metres), for status.
     pub task_error: f32,
-    /// Reserved.
-    pub _pad: u32,
+    /// Task dimensions `m` of the local model.
+    pub task_dims: u32,
+    /// The local model: the `m x dof` Jacobian in grid coordinates (task-field grid steps per
+    /// motor-field grid step), `jacobian[row][joint]`; rows beyond `task_dims` unused.
+    pub jacobian: [[f32; MAX_DOF]; MAX_TASK_DIMS],
+    /// The task error in task-field grid steps (length `task_dims`).
+    pub error: [f32; MAX_TASK_DIMS],
 }
 
 /// The user header of the arbiter's selection; the payload is the DNF output (one `f32` per

@@ -235,6 +235,71 @@ pub fn step(
     Ok(ctx.finish(grid_step, posture, opts))
 }
 
+/// A skill's local linear model at a posture and its task error, both in grid coordinates
+/// (task-field grid steps per motor-field grid step; the error in task-field grid steps).
+/// An arbiter composes the models of several skills by priority: each lower task acts only in
+/// the null space of the higher ones.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LocalModel {
+    /// Task dimensions `m`.
+    pub task_dims: usize,
+    /// Motor dimensions `n`.
+    pub motor_dims: usize,
+    /// Row-major `m x n`: `jacobian[k * n + i]` is d(task k) / d(motor i).
+    pub jacobian: Vec<f64>,
+    /// `target - observed` in task grid steps (length `m`).
+    pub error: Vec<f64>,
+}
+
+/// The local model of [`Method::Jacobian`] at `posture` (arguments as for [`step`]): the
+/// finite-difference Jacobian of the network's forward prediction and the observed task error.
+///
+/// # Errors
+/// As [`step`].
+pub fn local_model(
+    skill: &Skill,
+    task_field: usize,
+    target: &[f64],
+    observed: &[f64],
+    posture: &[f64],
+    opts: &RefineOptions,
+) -> Result<LocalModel, SkillError> {
+    opts.check()?;
+    let (motor_index, motor) = skill.field(&skill.meta.motor)?;
+    let fields = skill.net.fields();
+    let Some(task) = fields.get(task_field).filter(|_| task_field != motor_index) else {
+        return Err(SkillError::TaskField {
+            skill: skill.meta.name.clone(),
+            index: task_field,
+            why: "not a task field of the skill".into(),
+        });
+    };
+    check_value(skill, task, "target", target)?;
+    check_value(skill, task, "observed", observed)?;
+    check_value(skill, motor, "posture", posture)?;
+    let ctx = Ctx {
+        skill,
+        motor_index,
+        motor,
+        task_index: task_field,
+        task,
+    };
+    let jac = ctx.jacobian(&motor.value_to_grid(posture), opts)?;
+    let (m, n) = (task.ndim(), motor.ndim());
+    let mut jacobian = vec![0.0; m * n];
+    for (i, col) in jac.iter().enumerate() {
+        for (k, v) in col.iter().enumerate() {
+            jacobian[k * n + i] = *v;
+        }
+    }
+    Ok(LocalModel {
+        task_dims: m,
+        motor_dims: n,
+        jacobian,
+        error: ctx.grid_error(target, observed),
+    })
+}
+
 fn check_value(
     skill: &Skill,
     field: &FieldSpec,
@@ -328,27 +393,13 @@ impl Ctx<'_> {
             .collect()
     }
 
-    fn jacobian_step(
-        &self,
-        target: &[f64],
-        observed: &[f64],
-        posture: &[f64],
-        opts: &RefineOptions,
-    ) -> Result<Vec<f64>, SkillError> {
+    /// The finite-difference Jacobian of the network's forward prediction at motor grid
+    /// coordinates `g0`: `jac[i]` is the column of motor dimension i (task grid steps per
+    /// motor grid step).
+    fn jacobian(&self, g0: &[f64], opts: &RefineOptions) -> Result<Vec<Vec<f64>>, SkillError> {
         let n = self.motor.ndim();
         let m = self.task.ndim();
-        let g0 = self.motor.value_to_grid(posture);
         let hi = self.grid_hi();
-        // Task error in task grid coordinates (spacing-scaled).
-        let err: Vec<f64> = target
-            .iter()
-            .zip(observed)
-            .zip(self.task.dims())
-            .map(|((t, o), d)| (t - o) / d.spacing())
-            .collect();
-        if err.iter().all(|e| *e == 0.0) {
-            return Ok(vec![0.0; n]);
-        }
         let mut enc = SparseActivation::default();
         let mut out = vec![0f32; self.task.units()];
         // Jacobian columns by central differences (one-sided where a probe would leave the
@@ -363,9 +414,9 @@ impl Ctx<'_> {
             if up - lo < 1e-9 {
                 continue;
             }
-            let mut gl = g0.clone();
+            let mut gl = g0.to_vec();
             gl[i] = lo;
-            let mut gu = g0.clone();
+            let mut gu = g0.to_vec();
             gu[i] = up;
             let (Some(pl), Some(pu)) = (
                 self.predict(&gl, &mut enc, &mut out)?,
@@ -377,6 +428,34 @@ impl Ctx<'_> {
                 jac[i][k] = (pu[k] - pl[k]) / (up - lo);
             }
         }
+        Ok(jac)
+    }
+
+    /// Task error `target - observed` in task grid coordinates (spacing-scaled).
+    fn grid_error(&self, target: &[f64], observed: &[f64]) -> Vec<f64> {
+        target
+            .iter()
+            .zip(observed)
+            .zip(self.task.dims())
+            .map(|((t, o), d)| (t - o) / d.spacing())
+            .collect()
+    }
+
+    fn jacobian_step(
+        &self,
+        target: &[f64],
+        observed: &[f64],
+        posture: &[f64],
+        opts: &RefineOptions,
+    ) -> Result<Vec<f64>, SkillError> {
+        let n = self.motor.ndim();
+        let g0 = self.motor.value_to_grid(posture);
+        let hi = self.grid_hi();
+        let err = self.grid_error(target, observed);
+        if err.iter().all(|e| *e == 0.0) {
+            return Ok(vec![0.0; n]);
+        }
+        let jac = self.jacobian(&g0, opts)?;
         // Active set: freeze joints at a limit that the step pushes outward, solve again.
         let mut free = vec![true; n];
         let tol = 1e-6;

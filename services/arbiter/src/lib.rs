@@ -9,13 +9,17 @@
 //! issues no command and says so in its status. A skill whose motor field differs from the
 //! arbiter's (field-spec hash) is refused with a log line naming it.
 
+mod compose;
+
+pub use compose::{ComposeOptions, TaskModel, compose};
+
 use anyhow::{Context, Result};
 use skillfield_bus::{
     Bus, MAX_DOF, MAX_SKILLS, MAX_TASKS, ResponseHeader, ResponseInbox, SelectionHeader,
     SkillStatus, State, Status, Task, TaskTable, Wake, drain, flags, name, name_str, now_ns,
     skill_state, wait_once,
 };
-use skillfield_dnf::{Dnf, Regime, normalized_priorities, superpose};
+use skillfield_dnf::{Dnf, Regime, superpose};
 use skillfield_system::System;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -33,8 +37,8 @@ pub struct Args {
     /// Ticks per second (default: the system's rate).
     #[arg(long)]
     pub rate: Option<f64>,
-    /// Gain on the skills' refinement steps.
-    #[arg(long, default_value_t = 1.0)]
+    /// Fraction of the composed refinement step taken per update.
+    #[arg(long, default_value_t = 0.7)]
     pub gain: f64,
     /// The DNF selection counts as a new solution (the command restarts from its readout)
     /// when it moves by more than this many grid steps in some joint; smaller moves are the
@@ -57,7 +61,6 @@ struct Slot {
     window_start: Instant,
     refused: bool,
     contributed: bool,
-    used_step_seq: u64,
 }
 
 /// Applies one task request to the table; false if the table is full.
@@ -167,6 +170,12 @@ pub fn run(args: &Args) -> Result<()> {
     let mut status_seq = 0u64;
     let mut regime = Regime::Strict;
     let mut had_solution = false;
+    let mut settled_since: Option<u64> = None;
+    let grid_hi: Vec<f64> = motor.dims().iter().map(|d| (d.units - 1) as f64).collect();
+    let compose_opts = ComposeOptions {
+        gain: args.gain,
+        ..ComposeOptions::default()
+    };
     // A tick runs when a new state arrives (so a command answers the newest state at once),
     // and on its own deadline when no state comes (the field still evolves and status goes on).
     let mut next_tick = Instant::now() + period;
@@ -253,7 +262,6 @@ pub fn run(args: &Args) -> Result<()> {
                                 window_start: Instant::now(),
                                 refused: false,
                                 contributed: false,
-                                used_step_seq: 0,
                             },
                         );
                     }
@@ -362,38 +370,48 @@ pub fn run(args: &Args) -> Result<()> {
                 command = Some(selected.clone());
                 selected_ref = Some(selected);
             } else if let (Some(cmd), Some((s, _))) = (command.as_mut(), state) {
-                // Refinement: each skill's step once, while the arm is at the command.
+                // Refinement (Eq. 18): once the arm has reached the command, compose the
+                // skills' local models, all computed at the reached posture, into one step.
                 let settled = cmd
                     .iter()
                     .zip(&s.joints[..dof])
                     .all(|(c, q)| (c - q).abs() <= args.settle);
-                if settled {
-                    let pri: Vec<f32> = active
+                if !settled {
+                    settled_since = None;
+                } else {
+                    let since = *settled_since.get_or_insert(s.seq);
+                    let with_model: Vec<&ResponseHeader> = active
                         .iter()
-                        .map(|a| a.header.map_or(0.0, |h| h.priority))
+                        .filter_map(|a| a.header.as_ref())
+                        .filter(|h| h.flags & flags::HAS_MODEL != 0 && h.task_dims > 0)
                         .collect();
-                    let norm = normalized_priorities(&pri)?;
-                    let mut applied = Vec::new();
-                    for (a, w) in active.iter().zip(norm) {
-                        if let Some(h) = a.header
-                            && h.flags & flags::HAS_STEP != 0
-                            && h.seq > a.used_step_seq
-                            && h.state_seq >= s.seq.saturating_sub(2)
-                        {
-                            let n = dof.min(h.step_len as usize);
-                            for (c, st) in cmd.iter_mut().zip(&h.step[..n]) {
-                                *c += args.gain * w as f64 * *st as f64;
-                            }
-                            applied.push((name_str(&h.name), h.seq));
+                    let fresh = with_model.iter().all(|h| h.state_seq > since);
+                    if fresh && !with_model.is_empty() {
+                        let tasks: Vec<TaskModel> = with_model
+                            .iter()
+                            .map(|h| {
+                                let m = (h.task_dims as usize).min(skillfield_bus::MAX_TASK_DIMS);
+                                TaskModel {
+                                    priority: h.priority,
+                                    jacobian: nalgebra::DMatrix::from_fn(m, dof, |r, c| {
+                                        h.jacobian[r][c] as f64
+                                    }),
+                                    error: nalgebra::DVector::from_fn(m, |r, _| h.error[r] as f64),
+                                }
+                            })
+                            .collect();
+                        let grid = motor.value_to_grid(&s.joints[..dof]);
+                        let step = compose(
+                            &tasks,
+                            &grid,
+                            &grid_hi,
+                            regime == Regime::Strict,
+                            &compose_opts,
+                        );
+                        for (k, c) in cmd.iter_mut().enumerate() {
+                            *c = (s.joints[k] + step[k] * spacing[k]).clamp(lo[k], hi[k]);
                         }
-                    }
-                    for (k, c) in cmd.iter_mut().enumerate() {
-                        *c = c.clamp(lo[k], hi[k]);
-                    }
-                    for (n, seq) in applied {
-                        if let Some(slot) = slots.get_mut(&n) {
-                            slot.used_step_seq = seq;
-                        }
+                        settled_since = None;
                     }
                 }
             }

@@ -293,12 +293,14 @@ pub fn run(args: &Args) -> Result<()> {
         header.step_len = 0;
         header.step = [0.0; MAX_DOF];
         header.task_error = 0.0;
+        header.task_dims = 0;
         header.state_seq = state.map_or(0, |s| s.seq);
         header.selection_seq = selection_seq;
         if let (true, Some(s)) = (has_task, state) {
             let posture = &s.joints[..motor.ndim()];
-            let mut total = vec![0.0; motor.ndim()];
             let mut err2 = 0.0;
+            let n = motor.ndim();
+            let mut rows = 0usize;
             for (t, target) in task_fields.iter().zip(&targets) {
                 let Some(target) = target else { continue };
                 let observed = observe(&t.sources, &s);
@@ -308,19 +310,24 @@ pub fn run(args: &Args) -> Result<()> {
                     .map(|(a, b)| (a - b).powi(2))
                     .sum::<f64>();
                 if !args.no_refine {
-                    let st = refine::step(&skill, t.index, target, &observed, posture, &opts)?;
-                    for (a, b) in total.iter_mut().zip(st) {
-                        *a += b;
+                    let model = refine::local_model(&skill, t.index, target, &observed, posture, &opts)?;
+                    if rows + model.task_dims <= MAX_TASK_DIMS {
+                        for k in 0..model.task_dims {
+                            header.error[rows + k] = model.error[k] as f32;
+                            for i in 0..n {
+                                header.jacobian[rows + k][i] = model.jacobian[k * n + i] as f32;
+                            }
+                        }
+                        rows += model.task_dims;
                     }
                 }
             }
             header.task_error = err2.sqrt() as f32;
             if !args.no_refine {
-                header.flags |= flags::HAS_STEP;
-                header.step_len = motor.ndim() as u32;
-                for (k, v) in total.iter().enumerate() {
-                    header.step[k] = *v as f32;
-                }
+                // The gradient contribution: the local model (Jacobian and error) from which
+                // the arbiter composes the skills' refinement steps by priority.
+                header.flags |= flags::HAS_MODEL;
+                header.task_dims = rows as u32;
             }
         }
         seq += 1;

@@ -1,0 +1,191 @@
+//! Composing the skills' refinement steps (their gradient contributions, Eq. 18) by priority.
+//!
+//! Each skill reports a local linear model of its task at the current posture (a Jacobian `J_k`
+//! read from its network, and the observed task error `e_k`, both in grid coordinates). The
+//! arbiter turns them into one joint-space step:
+//!
+//! - **strict** priorities (every priority exceeds the sum of the lower ones): task-priority
+//!   damped least squares. The highest task takes its step; each lower task acts only in the
+//!   null space of the higher ones: `dq += (J_k N)^+ (e_k - J_k dq)`, `N -= (J_k N)^+ (J_k N)`.
+//!   A constraint of higher priority therefore holds exactly while a lower task gets as close
+//!   as it can (the paper's "other tasks are only pursued in the null-space of that main task").
+//! - **weighted** priorities: the priority-weighted sum of each task's own damped least-squares
+//!   step: a compromise, as the superposition of Eq. 19 is in that regime.
+//!
+//! Joints at a limit of the motor field that a step would push outward are frozen and the step
+//! is solved again (an active set); the step is scaled by a gain, its length capped, and
+//! clipped to the field's domain.
+
+use nalgebra::{DMatrix, DVector};
+
+/// One skill's local model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskModel {
+    /// Priority `a_k` (normalised or not: only the order and ratios matter).
+    pub priority: f32,
+    /// `m x n` Jacobian, grid coordinates.
+    pub jacobian: DMatrix<f64>,
+    /// Task error, task grid steps (length `m`).
+    pub error: DVector<f64>,
+}
+
+/// Options of [`compose`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ComposeOptions {
+    /// Damping `lambda` of the least squares (task grid steps).
+    pub lambda: f64,
+    /// Fraction of the step taken.
+    pub gain: f64,
+    /// Longest step (Euclidean, motor grid steps).
+    pub max_step: f64,
+}
+
+impl Default for ComposeOptions {
+    /// The values measured best for the iCub skills (`crates/skill/src/refine.rs`).
+    fn default() -> Self {
+        Self {
+            lambda: 0.05,
+            gain: 0.7,
+            max_step: 0.5,
+        }
+    }
+}
+
+/// Damped pseudo-inverse `A^T (A A^T + lambda^2 I)^-1`.
+fn damped_pinv(a: &DMatrix<f64>, lambda: f64) -> DMatrix<f64> {
+    let m = a.nrows();
+    let aat = a * a.transpose() + DMatrix::identity(m, m) * (lambda * lambda);
+    match aat.try_inverse() {
+        Some(inv) => a.transpose() * inv,
+        None => DMatrix::zeros(a.ncols(), m),
+    }
+}
+
+fn solve(tasks: &[TaskModel], free: &[bool], strict: bool, lambda: f64) -> DVector<f64> {
+    let n = free.len();
+    let mask = DMatrix::from_diagonal(&DVector::from_iterator(
+        n,
+        free.iter().map(|&f| if f { 1.0 } else { 0.0 }),
+    ));
+    let mut dq = DVector::zeros(n);
+    if strict {
+        let mut null = mask.clone();
+        for t in tasks {
+            let j = &t.jacobian * &mask;
+            let a = &j * &null;
+            let pinv = damped_pinv(&a, lambda);
+            dq += &pinv * (&t.error - &j * &dq);
+            null -= &pinv * &a;
+        }
+    } else {
+        let total: f64 = tasks.iter().map(|t| t.priority.max(0.0) as f64).sum();
+        for t in tasks {
+            let w = if total > 0.0 { t.priority.max(0.0) as f64 / total } else { 0.0 };
+            let j = &t.jacobian * &mask;
+            dq += damped_pinv(&j, lambda) * &t.error * w;
+        }
+    }
+    dq
+}
+
+/// One composed step in motor grid coordinates. `posture` is the current posture in grid
+/// coordinates, `hi` the upper end of each dimension (the lower end is 0). Tasks are ordered by
+/// priority here.
+pub fn compose(
+    tasks: &[TaskModel],
+    posture: &[f64],
+    hi: &[f64],
+    strict: bool,
+    opts: &ComposeOptions,
+) -> Vec<f64> {
+    let n = posture.len();
+    if tasks.is_empty() || n == 0 {
+        return vec![0.0; n];
+    }
+    let mut ordered: Vec<&TaskModel> = tasks.iter().collect();
+    ordered.sort_by(|a, b| b.priority.total_cmp(&a.priority));
+    let ordered: Vec<TaskModel> = ordered.into_iter().cloned().collect();
+    let mut free = vec![true; n];
+    let tol = 1e-6;
+    let mut dq = DVector::zeros(n);
+    for _ in 0..=n {
+        dq = solve(&ordered, &free, strict, opts.lambda);
+        let mut changed = false;
+        for i in 0..n {
+            let pushes_out = (posture[i] <= tol && dq[i] < 0.0) || (posture[i] >= hi[i] - tol && dq[i] > 0.0);
+            if free[i] && pushes_out {
+                free[i] = false;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    dq *= opts.gain;
+    let norm = dq.norm();
+    if norm > opts.max_step {
+        dq *= opts.max_step / norm;
+    }
+    (0..n)
+        .map(|i| (posture[i] + dq[i]).clamp(0.0, hi[i]) - posture[i])
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn task(priority: f32, rows: &[&[f64]], err: &[f64]) -> TaskModel {
+        let m = rows.len();
+        let n = rows[0].len();
+        TaskModel {
+            priority,
+            jacobian: DMatrix::from_fn(m, n, |r, c| rows[r][c]),
+            error: DVector::from_column_slice(err),
+        }
+    }
+
+    const OPTS: ComposeOptions = ComposeOptions {
+        lambda: 1e-6,
+        gain: 1.0,
+        max_step: 100.0,
+    };
+
+    #[test]
+    fn strict_priority_holds_the_higher_task_exactly() {
+        // Task 1 (higher) wants q1 = +1; task 2 wants q0 + q1 = 0 (conflicts on q1).
+        let hi = [10.0, 10.0, 10.0];
+        let p = [5.0, 5.0, 5.0];
+        let t1 = task(0.6, &[&[0.0, 1.0, 0.0]], &[1.0]);
+        let t2 = task(0.4, &[&[1.0, 1.0, 0.0]], &[0.0]);
+        let dq = compose(&[t2.clone(), t1.clone()], &p, &hi, true, &OPTS);
+        assert!((dq[1] - 1.0).abs() < 1e-4, "constraint holds: {dq:?}");
+        assert!((dq[0] + dq[1]).abs() < 1e-4, "the lower task is met in the null space: {dq:?}");
+        // Weighted: a compromise, neither exact.
+        let w = compose(&[t1, t2], &p, &hi, false, &OPTS);
+        assert!((w[1] - 1.0).abs() > 0.05, "{w:?}");
+    }
+
+    #[test]
+    fn a_joint_at_its_limit_is_not_pushed_out() {
+        let hi = [10.0, 10.0];
+        let p = [0.0, 5.0];
+        let t = task(1.0, &[&[1.0, 1.0]], &[-1.0]);
+        let dq = compose(&[t], &p, &hi, true, &OPTS);
+        assert_eq!(dq[0], 0.0, "{dq:?}");
+        assert!((dq[1] + 1.0).abs() < 1e-4, "the free joint does the work: {dq:?}");
+    }
+
+    #[test]
+    fn the_step_is_capped_and_zero_at_the_target() {
+        let hi = [10.0, 10.0];
+        let p = [5.0, 5.0];
+        let far = task(1.0, &[&[1.0, 0.0]], &[4.0]);
+        let opts = ComposeOptions { max_step: 0.5, ..OPTS };
+        let dq = compose(&[far], &p, &hi, true, &opts);
+        assert!((dq[0] - 0.5).abs() < 1e-9 && dq[1] == 0.0, "{dq:?}");
+        let there = task(1.0, &[&[1.0, 0.0]], &[0.0]);
+        assert_eq!(compose(&[there], &p, &hi, true, &OPTS), vec![0.0, 0.0]);
+    }
+}
