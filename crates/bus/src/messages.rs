@@ -112,6 +112,9 @@ pub struct ResponseHeader {
     pub state_seq: u64,
     /// `seq` of the arbiter selection it used (0: none).
     pub selection_seq: u64,
+    /// Counts the changes of the skill's task targets (its response manifold): the arbiter
+    /// re-selects from scratch when a skill's targets change.
+    pub targets_seq: u64,
     /// Priority `a_k` of Eq. 19 (before normalisation).
     pub priority: f32,
     /// [`flags`].

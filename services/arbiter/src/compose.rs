@@ -73,14 +73,24 @@ fn solve(tasks: &[TaskModel], free: &[bool], strict: bool, lambda: f64) -> DVect
         for t in tasks {
             let j = &t.jacobian * &mask;
             let a = &j * &null;
-            let pinv = damped_pinv(&a, lambda);
-            dq += &pinv * (&t.error - &j * &dq);
-            null -= &pinv * &a;
+            dq += damped_pinv(&a, lambda) * (&t.error - &j * &dq);
+            // The projector uses the exact pseudo-inverse: with the damped one a little of
+            // each higher task's directions stays open, and a lower task that cannot be met
+            // pushes hard through that gap.
+            let exact = a
+                .clone()
+                .pseudo_inverse(1e-9)
+                .unwrap_or_else(|_| DMatrix::zeros(n, a.nrows()));
+            null -= &exact * &a;
         }
     } else {
         let total: f64 = tasks.iter().map(|t| t.priority.max(0.0) as f64).sum();
         for t in tasks {
-            let w = if total > 0.0 { t.priority.max(0.0) as f64 / total } else { 0.0 };
+            let w = if total > 0.0 {
+                t.priority.max(0.0) as f64 / total
+            } else {
+                0.0
+            };
             let j = &t.jacobian * &mask;
             dq += damped_pinv(&j, lambda) * &t.error * w;
         }
@@ -112,7 +122,8 @@ pub fn compose(
         dq = solve(&ordered, &free, strict, opts.lambda);
         let mut changed = false;
         for i in 0..n {
-            let pushes_out = (posture[i] <= tol && dq[i] < 0.0) || (posture[i] >= hi[i] - tol && dq[i] > 0.0);
+            let pushes_out =
+                (posture[i] <= tol && dq[i] < 0.0) || (posture[i] >= hi[i] - tol && dq[i] > 0.0);
             if free[i] && pushes_out {
                 free[i] = false;
                 changed = true;
@@ -161,10 +172,46 @@ mod tests {
         let t2 = task(0.4, &[&[1.0, 1.0, 0.0]], &[0.0]);
         let dq = compose(&[t2.clone(), t1.clone()], &p, &hi, true, &OPTS);
         assert!((dq[1] - 1.0).abs() < 1e-4, "constraint holds: {dq:?}");
-        assert!((dq[0] + dq[1]).abs() < 1e-4, "the lower task is met in the null space: {dq:?}");
+        assert!(
+            (dq[0] + dq[1]).abs() < 1e-4,
+            "the lower task is met in the null space: {dq:?}"
+        );
         // Weighted: a compromise, neither exact.
         let w = compose(&[t1, t2], &p, &hi, false, &OPTS);
         assert!((w[1] - 1.0).abs() > 0.05, "{w:?}");
+    }
+
+    #[test]
+    fn an_unreachable_lower_task_does_not_leak_into_the_higher_one() {
+        // Task 1 holds joint 1; task 2 wants far more than the other joints can give and
+        // would like to use joint 1 (logged from the iCub: reach while a roll constraint holds).
+        let hi = [9.0; 4];
+        let p = [0.7, 3.9, 8.9, 6.5];
+        let roll = task(2.0, &[&[0.0, 1.0, 0.0, 0.0]], &[0.5]);
+        let reach = task(
+            1.0,
+            &[
+                &[0.08, 0.88, 4.8, 0.25],
+                &[-0.3, -0.3, -2.5, 0.7],
+                &[-1.8, 0.14, -2.3, -0.3],
+            ],
+            &[0.8, 6.8, 1.0],
+        );
+        let dq = compose(
+            &[reach, roll],
+            &p,
+            &hi,
+            true,
+            &ComposeOptions {
+                max_step: 100.0,
+                gain: 1.0,
+                lambda: 0.05,
+            },
+        );
+        assert!(
+            (dq[1] - 0.5 / 1.0 * (1.0 / (1.0 + 0.0025))).abs() < 1e-3,
+            "joint 1 takes the constraint's step only: {dq:?}"
+        );
     }
 
     #[test]
@@ -174,7 +221,10 @@ mod tests {
         let t = task(1.0, &[&[1.0, 1.0]], &[-1.0]);
         let dq = compose(&[t], &p, &hi, true, &OPTS);
         assert_eq!(dq[0], 0.0, "{dq:?}");
-        assert!((dq[1] + 1.0).abs() < 1e-4, "the free joint does the work: {dq:?}");
+        assert!(
+            (dq[1] + 1.0).abs() < 1e-4,
+            "the free joint does the work: {dq:?}"
+        );
     }
 
     #[test]
@@ -182,7 +232,10 @@ mod tests {
         let hi = [10.0, 10.0];
         let p = [5.0, 5.0];
         let far = task(1.0, &[&[1.0, 0.0]], &[4.0]);
-        let opts = ComposeOptions { max_step: 0.5, ..OPTS };
+        let opts = ComposeOptions {
+            max_step: 0.5,
+            ..OPTS
+        };
         let dq = compose(&[far], &p, &hi, true, &opts);
         assert!((dq[0] - 0.5).abs() < 1e-9 && dq[1] == 0.0, "{dq:?}");
         let there = task(1.0, &[&[1.0, 0.0]], &[0.0]);

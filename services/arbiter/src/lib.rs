@@ -171,6 +171,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut regime = Regime::Strict;
     let mut had_solution = false;
     let mut settled_since: Option<u64> = None;
+    let mut last_signature: Vec<(u64, u64)> = Vec::new();
     let grid_hi: Vec<f64> = motor.dims().iter().map(|d| (d.units - 1) as f64).collect();
     let compose_opts = ComposeOptions {
         gain: args.gain,
@@ -341,6 +342,27 @@ pub fn run(args: &Args) -> Result<()> {
                     && s.header.is_some_and(|h| h.flags & flags::HAS_TASK != 0)
             })
             .collect();
+        // Re-select from scratch when the superposition changes discretely (a skill joins or
+        // leaves it, or a skill's targets change): an established peak would otherwise hold on
+        // against a stronger new plateau (the tuned field is strongly hysteretic). Inputs that
+        // move gradually (the same targets) keep the peak, which then follows them.
+        let mut signature: Vec<(u64, u64)> = active
+            .iter()
+            .filter_map(|s| s.header.map(|h| (h.skill_id, h.targets_seq)))
+            .collect();
+        signature.sort_unstable();
+        if signature != last_signature {
+            if !last_signature.is_empty() || !signature.is_empty() {
+                tracing::info!(
+                    skills = signature.len(),
+                    "superposition changed: re-selecting"
+                );
+            }
+            dnf.reset();
+            command = None;
+            selected_ref = None;
+            last_signature = signature;
+        }
         let responses: Vec<(f32, &[f32])> = active
             .iter()
             .map(|s| (s.header.map_or(0.0, |h| h.priority), s.response.as_slice()))
@@ -367,6 +389,7 @@ pub fn run(args: &Args) -> Result<()> {
                 None => true,
             };
             if jumped || command.is_none() {
+                tracing::debug!(?selected, "new selection: commanding its readout");
                 command = Some(selected.clone());
                 selected_ref = Some(selected);
             } else if let (Some(cmd), Some((s, _))) = (command.as_mut(), state) {
@@ -411,6 +434,7 @@ pub fn run(args: &Args) -> Result<()> {
                         for (k, c) in cmd.iter_mut().enumerate() {
                             *c = (s.joints[k] + step[k] * spacing[k]).clamp(lo[k], hi[k]);
                         }
+                        tracing::debug!(?step, ?cmd, "refinement step");
                         settled_since = None;
                     }
                 }

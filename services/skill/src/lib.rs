@@ -270,6 +270,7 @@ pub fn run(args: &Args) -> Result<()> {
             .all(|(v, t)| v.as_ref().is_none_or(|v| v.len() == t.sources.len()));
         if new != targets && usable {
             targets = new;
+            header.targets_seq += 1;
             let given: Vec<(&str, &[f64])> = task_fields
                 .iter()
                 .zip(&targets)
@@ -310,7 +311,8 @@ pub fn run(args: &Args) -> Result<()> {
                     .map(|(a, b)| (a - b).powi(2))
                     .sum::<f64>();
                 if !args.no_refine {
-                    let model = refine::local_model(&skill, t.index, target, &observed, posture, &opts)?;
+                    let model =
+                        refine::local_model(&skill, t.index, target, &observed, posture, &opts)?;
                     if rows + model.task_dims <= MAX_TASK_DIMS {
                         for k in 0..model.task_dims {
                             header.error[rows + k] = model.error[k] as f32;
