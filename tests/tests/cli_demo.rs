@@ -8,7 +8,7 @@ const DEADLINE: Duration = Duration::from_secs(120);
 
 #[test]
 fn demo_prints_both_roots_both_elbows_and_one_selection() {
-    let (status, out, err) = run(skillfield().arg("demo"), DEADLINE);
+    let (status, out, err) = run(skillfield().args(["demo", "--core"]), DEADLINE);
     assert!(status.success(), "demo failed: {err}");
     // Fig. 3: two maxima at -1 and +1.
     assert!(
@@ -36,7 +36,10 @@ fn demo_prints_both_roots_both_elbows_and_one_selection() {
 
 #[test]
 fn unreachable_target_gives_no_command() {
-    let (status, out, err) = run(skillfield().args(["demo", "--target", "5,5"]), DEADLINE);
+    let (status, out, err) = run(
+        skillfield().args(["demo", "--core", "--target", "5,5"]),
+        DEADLINE,
+    );
     assert!(status.success(), "{err}");
     assert!(
         out.contains("out of reach: no solution, no command"),
@@ -47,7 +50,10 @@ fn unreachable_target_gives_no_command() {
 #[test]
 fn bad_target_is_refused_with_a_clear_error() {
     for bad in ["nan,1", "1", "a,b", "1,2,3"] {
-        let (status, _, err) = run(skillfield().args(["demo", "--target", bad]), DEADLINE);
+        let (status, _, err) = run(
+            skillfield().args(["demo", "--core", "--target", bad]),
+            DEADLINE,
+        );
         assert!(!status.success(), "`{bad}` accepted");
         assert!(
             err.contains("--target") && err.contains(bad),

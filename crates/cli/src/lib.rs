@@ -5,6 +5,7 @@
 //! context and a non-zero exit code.
 
 mod demo;
+mod experiments;
 mod plot;
 mod progress;
 mod reach;
@@ -27,9 +28,11 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Show the model core at work: the paper's Fig. 3 query, a redundant planar arm whose
-    /// inverse query keeps both elbow solutions, and the dynamic neural field selecting one.
-    Demo(demo::DemoArgs),
+    /// The paper's experiments end to end: babble through the simulator, train the skills,
+    /// then reach random targets, Exp. 1 (shoulder-roll constraint) and Exp. 2 (joint limits)
+    /// through the running system; tables as CSV and Markdown. `--core` prints the model-core
+    /// tour instead (Fig. 3, a planar arm's two elbows, the DNF selecting one).
+    Demo(experiments::DemoArgs),
     /// Forward kinematics of a robot file: joints (CSV or one posture) in, hand position out
     /// (CSV on stdout).
     Fk(robot::FkArgs),
@@ -75,7 +78,9 @@ pub fn main() -> ExitCode {
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Demo(args) => demo::run(&args, &mut std::io::stdout().lock()),
+        Command::Demo(args) => {
+            experiments::run(&args, &mut std::io::stdout().lock(), &mut std::io::stderr())
+        }
         Command::Fk(args) => robot::fk(&args, &mut std::io::stdout().lock()),
         Command::Babble(args) => robot::babble(&args, &mut std::io::stderr().lock()),
         Command::Train(args) => skills::train(&args, &mut std::io::stdout().lock()),

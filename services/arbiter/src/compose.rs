@@ -21,8 +21,15 @@ use nalgebra::{DMatrix, DVector};
 /// One skill's local model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TaskModel {
+    /// Who reported it (the skill id): [`compose`] reports each task's increment by it.
+    pub id: u64,
     /// Priority `a_k` (normalised or not: only the order and ratios matter).
     pub priority: f32,
+    /// Scale of this task's increment (1 normally). The arbiter halves it when a lower
+    /// task's increment reverses direction from one update to the next: such a task is
+    /// oscillating about an optimum it cannot reach exactly (a posture-quality ridge), and
+    /// shrinking its steps lets it settle there.
+    pub scale: f64,
     /// `m x n` Jacobian, grid coordinates.
     pub jacobian: DMatrix<f64>,
     /// Task error, task grid steps (length `m`).
@@ -61,7 +68,23 @@ fn damped_pinv(a: &DMatrix<f64>, lambda: f64) -> DMatrix<f64> {
     }
 }
 
-fn solve(tasks: &[TaskModel], free: &[bool], strict: bool, lambda: f64) -> DVector<f64> {
+/// Caps the length of `v` at `max`.
+fn cap(mut v: DVector<f64>, max: f64) -> DVector<f64> {
+    let n = v.norm();
+    if n > max {
+        v *= max / n;
+    }
+    v
+}
+
+fn solve(
+    tasks: &[TaskModel],
+    free: &[bool],
+    strict: bool,
+    opts: &ComposeOptions,
+) -> (DVector<f64>, Vec<DVector<f64>>) {
+    let lambda = opts.lambda;
+    let mut increments = Vec::with_capacity(tasks.len());
     let n = free.len();
     let mask = DMatrix::from_diagonal(&DVector::from_iterator(
         n,
@@ -73,7 +96,14 @@ fn solve(tasks: &[TaskModel], free: &[bool], strict: bool, lambda: f64) -> DVect
         for t in tasks {
             let j = &t.jacobian * &mask;
             let a = &j * &null;
-            dq += damped_pinv(&a, lambda) * (&t.error - &j * &dq);
+            // Each task's increment is capped on its own, so that a lower task that asks for a
+            // lot does not shrink the higher task's step.
+            let inc = cap(
+                damped_pinv(&a, lambda) * (&t.error - &j * &dq) * (opts.gain * t.scale),
+                opts.max_step,
+            );
+            dq += &inc;
+            increments.push(inc);
             // The projector uses the exact pseudo-inverse: with the damped one a little of
             // each higher task's directions stays open, and a lower task that cannot be met
             // pushes hard through that gap.
@@ -92,25 +122,28 @@ fn solve(tasks: &[TaskModel], free: &[bool], strict: bool, lambda: f64) -> DVect
                 0.0
             };
             let j = &t.jacobian * &mask;
-            dq += damped_pinv(&j, lambda) * &t.error * w;
+            let inc = damped_pinv(&j, lambda) * &t.error * (w * opts.gain * t.scale);
+            dq += &inc;
+            increments.push(inc);
         }
+        dq = cap(dq, opts.max_step);
     }
-    dq
+    (dq, increments)
 }
 
-/// One composed step in motor grid coordinates. `posture` is the current posture in grid
-/// coordinates, `hi` the upper end of each dimension (the lower end is 0). Tasks are ordered by
-/// priority here.
+/// One composed step in motor grid coordinates, and each task's increment (by task id).
+/// `posture` is the current posture in grid coordinates, `hi` the upper end of each dimension
+/// (the lower end is 0). Tasks are ordered by priority here.
 pub fn compose(
     tasks: &[TaskModel],
     posture: &[f64],
     hi: &[f64],
     strict: bool,
     opts: &ComposeOptions,
-) -> Vec<f64> {
+) -> (Vec<f64>, Vec<(u64, Vec<f64>)>) {
     let n = posture.len();
     if tasks.is_empty() || n == 0 {
-        return vec![0.0; n];
+        return (vec![0.0; n], Vec::new());
     }
     let mut ordered: Vec<&TaskModel> = tasks.iter().collect();
     ordered.sort_by(|a, b| b.priority.total_cmp(&a.priority));
@@ -118,8 +151,9 @@ pub fn compose(
     let mut free = vec![true; n];
     let tol = 1e-6;
     let mut dq = DVector::zeros(n);
+    let mut increments = Vec::new();
     for _ in 0..=n {
-        dq = solve(&ordered, &free, strict, opts.lambda);
+        (dq, increments) = solve(&ordered, &free, strict, opts);
         let mut changed = false;
         for i in 0..n {
             let pushes_out =
@@ -133,14 +167,15 @@ pub fn compose(
             break;
         }
     }
-    dq *= opts.gain;
-    let norm = dq.norm();
-    if norm > opts.max_step {
-        dq *= opts.max_step / norm;
-    }
-    (0..n)
+    let step = (0..n)
         .map(|i| (posture[i] + dq[i]).clamp(0.0, hi[i]) - posture[i])
-        .collect()
+        .collect();
+    let by_task = ordered
+        .iter()
+        .zip(increments)
+        .map(|(t, inc)| (t.id, inc.iter().copied().collect()))
+        .collect();
+    (step, by_task)
 }
 
 #[cfg(test)]
@@ -151,7 +186,9 @@ mod tests {
         let m = rows.len();
         let n = rows[0].len();
         TaskModel {
+            id: priority.to_bits() as u64,
             priority,
+            scale: 1.0,
             jacobian: DMatrix::from_fn(m, n, |r, c| rows[r][c]),
             error: DVector::from_column_slice(err),
         }
@@ -170,14 +207,14 @@ mod tests {
         let p = [5.0, 5.0, 5.0];
         let t1 = task(0.6, &[&[0.0, 1.0, 0.0]], &[1.0]);
         let t2 = task(0.4, &[&[1.0, 1.0, 0.0]], &[0.0]);
-        let dq = compose(&[t2.clone(), t1.clone()], &p, &hi, true, &OPTS);
+        let (dq, _) = compose(&[t2.clone(), t1.clone()], &p, &hi, true, &OPTS);
         assert!((dq[1] - 1.0).abs() < 1e-4, "constraint holds: {dq:?}");
         assert!(
             (dq[0] + dq[1]).abs() < 1e-4,
             "the lower task is met in the null space: {dq:?}"
         );
         // Weighted: a compromise, neither exact.
-        let w = compose(&[t1, t2], &p, &hi, false, &OPTS);
+        let (w, _) = compose(&[t1, t2], &p, &hi, false, &OPTS);
         assert!((w[1] - 1.0).abs() > 0.05, "{w:?}");
     }
 
@@ -197,7 +234,7 @@ mod tests {
             ],
             &[0.8, 6.8, 1.0],
         );
-        let dq = compose(
+        let (dq, _) = compose(
             &[reach, roll],
             &p,
             &hi,
@@ -219,7 +256,7 @@ mod tests {
         let hi = [10.0, 10.0];
         let p = [0.0, 5.0];
         let t = task(1.0, &[&[1.0, 1.0]], &[-1.0]);
-        let dq = compose(&[t], &p, &hi, true, &OPTS);
+        let (dq, _) = compose(&[t], &p, &hi, true, &OPTS);
         assert_eq!(dq[0], 0.0, "{dq:?}");
         assert!(
             (dq[1] + 1.0).abs() < 1e-4,
@@ -236,9 +273,9 @@ mod tests {
             max_step: 0.5,
             ..OPTS
         };
-        let dq = compose(&[far], &p, &hi, true, &opts);
+        let (dq, _) = compose(&[far], &p, &hi, true, &opts);
         assert!((dq[0] - 0.5).abs() < 1e-9 && dq[1] == 0.0, "{dq:?}");
         let there = task(1.0, &[&[1.0, 0.0]], &[0.0]);
-        assert_eq!(compose(&[there], &p, &hi, true, &OPTS), vec![0.0, 0.0]);
+        assert_eq!(compose(&[there], &p, &hi, true, &OPTS).0, vec![0.0, 0.0]);
     }
 }

@@ -172,6 +172,8 @@ pub fn run(args: &Args) -> Result<()> {
     let mut had_solution = false;
     let mut settled_since: Option<u64> = None;
     let mut last_signature: Vec<(u64, u64)> = Vec::new();
+    // Per skill: the scale of its refinement increments and its last increment.
+    let mut scales: std::collections::HashMap<u64, (f64, Vec<f64>)> = Default::default();
     let grid_hi: Vec<f64> = motor.dims().iter().map(|d| (d.units - 1) as f64).collect();
     let compose_opts = ComposeOptions {
         gain: args.gain,
@@ -359,6 +361,7 @@ pub fn run(args: &Args) -> Result<()> {
                 );
             }
             dnf.reset();
+            scales.clear();
             command = None;
             selected_ref = None;
             last_signature = signature;
@@ -415,6 +418,8 @@ pub fn run(args: &Args) -> Result<()> {
                             .map(|h| {
                                 let m = (h.task_dims as usize).min(skillfield_bus::MAX_TASK_DIMS);
                                 TaskModel {
+                                    id: h.skill_id,
+                                    scale: scales.get(&h.skill_id).map_or(1.0, |s| s.0),
                                     priority: h.priority,
                                     jacobian: nalgebra::DMatrix::from_fn(m, dof, |r, c| {
                                         h.jacobian[r][c] as f64
@@ -424,17 +429,29 @@ pub fn run(args: &Args) -> Result<()> {
                             })
                             .collect();
                         let grid = motor.value_to_grid(&s.joints[..dof]);
-                        let step = compose(
+                        let (step, increments) = compose(
                             &tasks,
                             &grid,
                             &grid_hi,
                             regime == Regime::Strict,
                             &compose_opts,
                         );
+                        // A task whose increment reverses direction is oscillating about an
+                        // optimum: halve its steps; otherwise let them grow back.
+                        for (id, inc) in increments {
+                            let e = scales.entry(id).or_insert((1.0, Vec::new()));
+                            let dot: f64 = e.1.iter().zip(&inc).map(|(a, b)| a * b).sum();
+                            e.0 = if dot < 0.0 {
+                                e.0 * 0.5
+                            } else {
+                                (e.0 * 1.1).min(1.0)
+                            };
+                            e.1 = inc;
+                        }
                         for (k, c) in cmd.iter_mut().enumerate() {
                             *c = (s.joints[k] + step[k] * spacing[k]).clamp(lo[k], hi[k]);
                         }
-                        tracing::debug!(?step, ?cmd, "refinement step");
+
                         settled_since = None;
                     }
                 }

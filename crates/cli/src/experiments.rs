@@ -1,0 +1,542 @@
+//! `skillfield demo`: the paper's experiments end to end, on defaults compiled into the binary.
+//!
+//! 1. Babbles the 10-per-joint grid *through the simulator process* (it is the only process
+//!    that knows the kinematics): commands every grid posture and records the state.
+//! 2. Trains the three iCub skills (cached under the skill cache, keyed by spec and data).
+//! 3. Runs, through `reach` and the multi-process system:
+//!    a. random reachable targets (hand positions of seeded random postures, obtained from the
+//!    simulator) with the kinematics skill alone;
+//!    b. Exp. 1: one point in front of the robot with the shoulder-roll constraint swept;
+//!    c. Exp. 2: the targets of (a) again with the joint-limit skill added.
+//! 4. Prints the tables and writes them as CSV and Markdown into the output folder.
+
+use crate::reach::{ReachArgs, reach};
+use crate::runtime::{Ns, cache_dir};
+use anyhow::{Context, Result, bail};
+use rand::{Rng, SeedableRng, rngs::StdRng};
+use skillfield_bus::{Bus, Command as JointCommand, now_ns};
+use skillfield_skill::{Dataset, SkillSpec, file};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Stdio};
+use std::time::{Duration, Instant};
+
+const ROBOT: &str = include_str!("../../../config/robots/icub_right_arm.toml");
+const KINEMATICS: &str = include_str!("../../../config/skills/icub_kinematics.toml");
+const ROLL: &str = include_str!("../../../config/skills/icub_shoulder_roll.toml");
+const LIMITS: &str = include_str!("../../../config/skills/icub_joint_limits.toml");
+const REACH_SYSTEM: &str = include_str!("../../../config/systems/icub_reach.toml");
+const EXP1_SYSTEM: &str = include_str!("../../../config/systems/icub_exp1.toml");
+const EXP2_SYSTEM: &str = include_str!("../../../config/systems/icub_exp2.toml");
+
+/// Options of `skillfield demo`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct DemoArgs {
+    /// Folder for the tables, data and pictures.
+    #[arg(long, default_value = "skillfield-demo")]
+    pub out: PathBuf,
+    /// Random reachable targets of part (a) (and (c)).
+    #[arg(long, default_value_t = 50)]
+    pub targets: usize,
+    /// Seed of the random target postures.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Shoulder-roll values of the Exp. 1 sweep.
+    #[arg(long, default_value_t = 8)]
+    pub sweep: usize,
+    /// Give up on a target after this many seconds.
+    #[arg(long, default_value_t = 8.0)]
+    pub timeout: f64,
+    /// Only print the model-core tour (Fig. 3, the planar arm, the DNF), no processes.
+    #[arg(long)]
+    pub core: bool,
+    #[command(flatten)]
+    pub tour: crate::demo::DemoArgs,
+    #[command(flatten)]
+    pub ns: Ns,
+}
+
+/// Joint limits of the iCub robot file (the demo's own copy).
+fn limits(robot: &Path) -> Result<Vec<(f64, f64)>> {
+    Ok(skillfield_kinematics::Robot::load(robot)?.limits())
+}
+
+/// The simulator process used to babble: very fast joints, a fast tick.
+struct Babbler {
+    child: Child,
+    bus: Bus,
+}
+
+impl Babbler {
+    fn start(robot: &Path, namespace: &str) -> Result<Self> {
+        let exe = std::env::current_exe().context("locating the skillfield binary")?;
+        let child = std::process::Command::new(exe)
+            .args(["service", "simulator", "--namespace", namespace, "--robot"])
+            .arg(robot)
+            .args(["--rate", "5000", "--max-velocity", "10000"])
+            .stdin(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .context("starting the simulator")?;
+        let bus = Bus::open(namespace, "demo-babbler")?;
+        Ok(Self { child, bus })
+    }
+
+    /// Commands each posture and records what the simulator reports: joints, hand, quality.
+    fn record(&self, postures: &[Vec<f64>], names: &[String], source: &str) -> Result<Dataset> {
+        let commands = self.bus.command_publisher()?;
+        let states = self.bus.state_subscriber()?;
+        let mut columns = names.to_vec();
+        columns.extend(["x", "y", "z", "quality"].map(String::from));
+        let mut data = Dataset::new(columns, source);
+        let bar = crate::progress::bar(postures.len() as u64, "babbling");
+        let dof = names.len();
+        for (i, q) in postures.iter().enumerate() {
+            let mut c = JointCommand {
+                seq: i as u64 + 1,
+                sent_ns: now_ns(),
+                dof: dof as u32,
+                ..Default::default()
+            };
+            c.joints[..dof].copy_from_slice(q);
+            let deadline = Instant::now() + Duration::from_secs(5);
+            let mut sent_at = Instant::now() - Duration::from_secs(1);
+            loop {
+                if sent_at.elapsed() > Duration::from_millis(50) {
+                    commands.send(c)?;
+                    sent_at = Instant::now();
+                }
+                if let Some(s) = states.latest()?
+                    && s.command_seq == c.seq
+                    && s.moving == 0
+                {
+                    let mut row = s.joints[..dof].to_vec();
+                    row.extend_from_slice(&s.hand);
+                    row.push(s.quality);
+                    data.push_row(&row);
+                    break;
+                }
+                if Instant::now() > deadline {
+                    bail!("the simulator did not reach posture {i} within 5 s");
+                }
+                std::thread::sleep(Duration::from_micros(100));
+            }
+            if i % 256 == 0 {
+                bar.set_position(i as u64);
+            }
+        }
+        bar.finish_and_clear();
+        Ok(data)
+    }
+}
+
+impl Drop for Babbler {
+    fn drop(&mut self) {
+        let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
+        let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
+        let _ = self.child.wait();
+    }
+}
+
+fn grid(limits: &[(f64, f64)], n: usize) -> Vec<Vec<f64>> {
+    let dof = limits.len();
+    (0..n.pow(dof as u32))
+        .map(|i| {
+            let mut rest = i;
+            let mut q = vec![0.0; dof];
+            for k in (0..dof).rev() {
+                let idx = rest % n;
+                rest /= n;
+                let (lo, hi) = limits[k];
+                q[k] = if idx + 1 == n {
+                    hi
+                } else {
+                    lo + (hi - lo) * idx as f64 / (n - 1) as f64
+                };
+            }
+            q
+        })
+        .collect()
+}
+
+fn fnv(bytes: &[u8], mut h: u64) -> u64 {
+    for &b in bytes {
+        h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// Trains `spec_text` on `data` unless a cached file for the same spec and data exists.
+fn skill_file(
+    spec_text: &str,
+    spec_path: &Path,
+    data: &Dataset,
+    log: &mut dyn Write,
+) -> Result<PathBuf> {
+    let spec = SkillSpec::from_toml_str(spec_text, &spec_path.display().to_string())?;
+    let key = fnv(spec_text.as_bytes(), data.content_hash());
+    let path = cache_dir().join(format!("{}-demo-{key:016x}.skill", spec.name));
+    if path.exists() {
+        writeln!(log, "skill `{}`: cached {}", spec.name, path.display())?;
+        return Ok(path);
+    }
+    std::fs::create_dir_all(cache_dir())
+        .with_context(|| format!("{}: cannot create", cache_dir().display()))?;
+    let bar = crate::progress::bar(0, "training");
+    let (skill, report) = skillfield_skill::train(
+        &spec,
+        spec_text,
+        &spec_path.display().to_string(),
+        data,
+        &|done, rows| {
+            bar.set_length(rows as u64);
+            bar.set_position(done as u64);
+        },
+    )?;
+    bar.finish_and_clear();
+    file::save(&skill, &path)?;
+    let s = skill.net.stats();
+    writeln!(
+        log,
+        "skill `{}`: trained on {} samples, {} non-zero weights ({:.3} % of all possible), {:.1} MB",
+        spec.name,
+        report.samples,
+        s.nnz,
+        100.0 * s.fraction,
+        s.total_bytes() as f64 / 1e6
+    )?;
+    Ok(path)
+}
+
+/// A system file text with the robot path and the skills' files filled in.
+fn system_text(template: &str, robot: &Path, files: &[(&str, &Path)]) -> String {
+    let mut t = template.replace("\"../robots/icub_right_arm.toml\"", &format!("{robot:?}"));
+    for (spec, file) in files {
+        t = t.replace(
+            &format!("spec = \"../skills/{spec}.toml\""),
+            &format!("file = {file:?}"),
+        );
+    }
+    t
+}
+
+struct Results {
+    header: Vec<String>,
+    rows: Vec<Vec<String>>,
+}
+
+impl Results {
+    fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("{}: cannot read", path.display()))?;
+        let mut lines = text.lines();
+        let header: Vec<String> = lines
+            .next()
+            .context("empty results")?
+            .split(',')
+            .map(String::from)
+            .collect();
+        let rows = lines
+            .map(|l| l.split(',').map(String::from).collect())
+            .collect();
+        Ok(Self { header, rows })
+    }
+    fn col(&self, name: &str) -> Result<usize> {
+        self.header
+            .iter()
+            .position(|h| h == name)
+            .with_context(|| format!("results lack column `{name}`"))
+    }
+    fn num(&self, row: usize, name: &str) -> Result<f64> {
+        let c = self.col(name)?;
+        self.rows[row][c]
+            .parse()
+            .with_context(|| format!("results: `{name}` of row {row} is not a number"))
+    }
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+/// The joint-limit margin of a posture: the minimum over joints of the distance to the
+/// nearer limit as a fraction of the range (0 at a limit, 0.5 in the middle).
+fn margin(q: &[f64], limits: &[(f64, f64)]) -> f64 {
+    q.iter()
+        .zip(limits)
+        .map(|(v, (lo, hi))| ((v - lo).min(hi - v) / (hi - lo)).max(0.0))
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Runs `skillfield demo`.
+pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<()> {
+    if args.core {
+        return crate::demo::run(&args.tour, out);
+    }
+    let started = Instant::now();
+    let cfg = args.out.join("config");
+    std::fs::create_dir_all(&cfg).with_context(|| format!("{}: cannot create", cfg.display()))?;
+    // Absolute, since the system files written below name the robot and skills by path.
+    let dir = &std::fs::canonicalize(&args.out)
+        .with_context(|| format!("{}: cannot resolve", args.out.display()))?;
+    let cfg = dir.join("config");
+    let robot = cfg.join("icub_right_arm.toml");
+    std::fs::write(&robot, ROBOT).with_context(|| format!("{}: cannot write", robot.display()))?;
+    let lim = limits(&robot)?;
+    let names: Vec<String> = ["shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow"]
+        .map(String::from)
+        .to_vec();
+    let ns = &args.ns.namespace;
+
+    // 1. Babble through the simulator: the grid, the random target postures, Exp. 1's point.
+    writeln!(
+        log,
+        "babbling the 10-per-joint grid through the simulator ..."
+    )?;
+    let (data, targets, front) = {
+        let sim = Babbler::start(&robot, ns)?;
+        let data = sim.record(&grid(&lim, 10), &names, "babbled grid")?;
+        let mut rng = StdRng::seed_from_u64(args.seed);
+        let postures: Vec<Vec<f64>> = (0..args.targets)
+            .map(|_| {
+                lim.iter()
+                    .map(|(lo, hi)| rng.random_range(*lo..=*hi))
+                    .collect()
+            })
+            .collect();
+        let targets = sim.record(&postures, &names, "random target postures")?;
+        let front = sim.record(&[vec![-0.9, 0.8, 0.4, 1.3]], &names, "Exp. 1 point")?;
+        (data, targets, front)
+    };
+    data.write_csv_atomic(&dir.join("grid.csv"))?;
+
+    // 2. Train (or reuse) the three skills.
+    let kin = skill_file(KINEMATICS, &cfg.join("icub_kinematics.toml"), &data, log)?;
+    let roll = skill_file(ROLL, &cfg.join("icub_shoulder_roll.toml"), &data, log)?;
+    let joint_limits = skill_file(LIMITS, &cfg.join("icub_joint_limits.toml"), &data, log)?;
+    let files = [
+        ("icub_kinematics", kin.as_path()),
+        ("icub_shoulder_roll", roll.as_path()),
+        ("icub_joint_limits", joint_limits.as_path()),
+    ];
+    let mut systems = Vec::new();
+    for (name, text) in [
+        ("reach", REACH_SYSTEM),
+        ("exp1", EXP1_SYSTEM),
+        ("exp2", EXP2_SYSTEM),
+    ] {
+        let p = cfg.join(format!("icub_{name}.toml"));
+        std::fs::write(&p, system_text(text, &robot, &files))
+            .with_context(|| format!("{}: cannot write", p.display()))?;
+        systems.push(p);
+    }
+    let run_reach =
+        |system: &Path, targets: &Path, results: &Path, log: &mut dyn Write| -> Result<Results> {
+            let ra = ReachArgs {
+                system: system.to_path_buf(),
+                targets: targets.to_path_buf(),
+                out: results.to_path_buf(),
+                attach: false,
+                timeout: args.timeout,
+                settle: 5e-5,
+                settle_window: 0.3,
+                ns: args.ns.clone(),
+            };
+            let mut sink = Vec::new();
+            reach(&ra, &args.ns, &mut sink, log)?;
+            Results::read(results)
+        };
+
+    // 3a. Random reachable targets, kinematics alone.
+    let hand = |d: &Dataset, i: usize| -> [f64; 3] {
+        let r = d.row(i);
+        [r[4], r[5], r[6]]
+    };
+    let ta = dir.join("a_targets.csv");
+    let mut t = Dataset::new(["x", "y", "z"].map(String::from).to_vec(), "targets");
+    for i in 0..targets.rows() {
+        t.push_row(&hand(&targets, i));
+    }
+    t.write_csv_atomic(&ta)?;
+    writeln!(
+        log,
+        "(a) {} random reachable targets, kinematics skill alone",
+        targets.rows()
+    )?;
+    let a = run_reach(&systems[0], &ta, &dir.join("a_reach.csv"), log)?;
+
+    // 3b. Exp. 1: one point, the shoulder roll swept over its range.
+    let (rlo, rhi) = lim[1];
+    let p = hand(&front, 0);
+    let tb = dir.join("b_targets.csv");
+    let mut t = Dataset::new(
+        ["x", "y", "z", "shoulder_roll"].map(String::from).to_vec(),
+        "exp1",
+    );
+    for k in 0..args.sweep {
+        let r = rlo + (rhi - rlo) * (k as f64 + 0.5) / args.sweep as f64;
+        t.push_row(&[p[0], p[1], p[2], r]);
+    }
+    t.write_csv_atomic(&tb)?;
+    writeln!(log, "(b) Exp. 1: the shoulder roll swept at one point")?;
+    let b = run_reach(&systems[1], &tb, &dir.join("b_exp1.csv"), log)?;
+
+    // 3c. Exp. 2: the targets of (a) with the joint-limit skill.
+    writeln!(
+        log,
+        "(c) Exp. 2: the targets of (a) with the joint-limit skill"
+    )?;
+    let c = run_reach(&systems[2], &ta, &dir.join("c_exp2.csv"), log)?;
+
+    // 4. Tables.
+    let mut md = String::new();
+    let mut say = |s: String, out: &mut dyn Write| -> Result<()> {
+        writeln!(out, "{s}")?;
+        md.push_str(&s);
+        md.push('\n');
+        Ok(())
+    };
+    let errors = |r: &Results| -> Result<Vec<f64>> {
+        let mut e: Vec<f64> = (0..r.rows.len())
+            .map(|i| r.num(i, "error_m"))
+            .collect::<Result<_>>()?;
+        e.sort_by(f64::total_cmp);
+        Ok(e)
+    };
+    let converged = |r: &Results| -> Result<usize> {
+        let c = r.col("status")?;
+        Ok(r.rows.iter().filter(|row| row[c] == "converged").count())
+    };
+    let ea = errors(&a)?;
+    let mut cycles: Vec<f64> = (0..a.rows.len())
+        .map(|i| a.num(i, "cycles"))
+        .collect::<Result<_>>()?;
+    cycles.sort_by(f64::total_cmp);
+    say(
+        "## (a) Reaching random reachable targets (kinematics skill alone)\n".into(),
+        out,
+    )?;
+    say(
+        "| targets | median error | p95 | max | converged | cycles to converge (median) |".into(),
+        out,
+    )?;
+    say("|---|---|---|---|---|---|".into(), out)?;
+    say(
+        format!(
+            "| {} | {:.3} mm | {:.3} mm | {:.3} mm | {:.0} % | {:.0} |\n",
+            ea.len(),
+            percentile(&ea, 0.5) * 1e3,
+            percentile(&ea, 0.95) * 1e3,
+            ea.last().copied().unwrap_or(f64::NAN) * 1e3,
+            100.0 * converged(&a)? as f64 / ea.len().max(1) as f64,
+            percentile(&cycles, 0.5)
+        ),
+        out,
+    )?;
+
+    say(
+        "## (b) Exp. 1: shoulder-roll constraint (priority 0.6) over reaching (0.4)\n".into(),
+        out,
+    )?;
+    say(
+        "| step | roll target (rad) | roll reached | roll error | reach error | status |".into(),
+        out,
+    )?;
+    say("|---|---|---|---|---|---|".into(), out)?;
+    let mut first_fail = None;
+    for i in 0..b.rows.len() {
+        let target = b.num(i, "shoulder_roll")?;
+        // The final joints: the second `shoulder_roll` column (the first is the task).
+        let cols: Vec<usize> = b
+            .header
+            .iter()
+            .enumerate()
+            .filter(|(_, h)| *h == "shoulder_roll")
+            .map(|(k, _)| k)
+            .collect();
+        let reached: f64 = b.rows[i][*cols.last().context("a roll column")?]
+            .parse()
+            .context("roll")?;
+        let err = b.num(i, "error_m")?;
+        if err > 5e-3 && first_fail.is_none() {
+            first_fail = Some(i + 1);
+        }
+        say(
+            format!(
+                "| {} | {:.3} | {:.3} | {:.4} | {:.2} mm | {} |",
+                i + 1,
+                target,
+                reached,
+                (reached - target).abs(),
+                err * 1e3,
+                b.rows[i][b.col("status")?]
+            ),
+            out,
+        )?;
+    }
+    say(
+        format!(
+            "\nThe reach first fails (error > 5 mm) at step {}.\n",
+            first_fail.map_or("none".to_string(), |s| s.to_string())
+        ),
+        out,
+    )?;
+
+    let margins = |r: &Results| -> Result<Vec<f64>> {
+        (0..r.rows.len())
+            .map(|i| {
+                let q: Vec<f64> = names.iter().map(|n| r.num(i, n)).collect::<Result<_>>()?;
+                Ok(margin(&q, &lim))
+            })
+            .collect()
+    };
+    let (ma, mc) = (margins(&a)?, margins(&c)?);
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let ec = errors(&c)?;
+    say(
+        "## (c) Exp. 2: reaching (0.7) with and without the joint-limit skill (0.3)\n".into(),
+        out,
+    )?;
+    say(
+        "| skills | median reach error | p95 | mean joint-limit margin | min margin | converged |"
+            .into(),
+        out,
+    )?;
+    say("|---|---|---|---|---|---|".into(), out)?;
+    for (label, e, m, r) in [
+        ("kinematics", &ea, &ma, &a),
+        ("kinematics + joint limits", &ec, &mc, &c),
+    ] {
+        say(
+            format!(
+                "| {label} | {:.3} mm | {:.3} mm | {:.3} | {:.3} | {:.0} % |",
+                percentile(e, 0.5) * 1e3,
+                percentile(e, 0.95) * 1e3,
+                mean(m),
+                m.iter().copied().fold(f64::INFINITY, f64::min),
+                100.0 * converged(r)? as f64 / e.len().max(1) as f64
+            ),
+            out,
+        )?;
+    }
+    say(
+        format!(
+            "\nMargin ratio (with / without): {:.2}. Whole demo: {:.0} s.",
+            mean(&mc) / mean(&ma),
+            started.elapsed().as_secs_f64()
+        ),
+        out,
+    )?;
+    let mdp = dir.join("results.md");
+    skillfield_skill::atomic::write_atomic(&mdp, |w| w.write_all(md.as_bytes()))
+        .with_context(|| format!("{}: cannot write", mdp.display()))?;
+    writeln!(
+        out,
+        "\nwrote {} (and the CSV tables beside it)",
+        mdp.display()
+    )?;
+    Ok(())
+}

@@ -1,0 +1,70 @@
+//! `skillfield demo` end to end on a tiny configuration (few targets, a short sweep): it
+//! babbles through the simulator, trains, runs the three experiments through the running
+//! system, and writes its tables.
+#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
+
+use skillfield_tests::{Namespace, TempDir, expect_success, find_processes, skillfield};
+use std::time::Duration;
+
+#[test]
+fn the_demo_runs_end_to_end_and_writes_its_tables() {
+    let dir = TempDir::new("demo");
+    let ns = Namespace::new("demo");
+    let out = dir.join("out");
+    let stdout = expect_success(
+        skillfield()
+            .env("SKILLFIELD_CACHE", dir.join("cache"))
+            .args([
+                "demo",
+                "--out",
+                out.to_str().unwrap(),
+                "--targets",
+                "3",
+                "--sweep",
+                "3",
+            ])
+            .args(["--namespace", ns.name()]),
+        Duration::from_secs(600),
+    );
+    for part in ["## (a)", "## (b) Exp. 1", "## (c) Exp. 2", "Margin ratio"] {
+        assert!(stdout.contains(part), "`{part}` missing:\n{stdout}");
+    }
+    for f in [
+        "results.md",
+        "grid.csv",
+        "a_reach.csv",
+        "b_exp1.csv",
+        "c_exp2.csv",
+    ] {
+        assert!(out.join(f).exists(), "{f} not written");
+    }
+    // The babbled grid: 10^4 postures recorded from the simulator.
+    let grid = std::fs::read_to_string(out.join("grid.csv")).unwrap();
+    assert_eq!(grid.lines().count(), 10_001);
+    // (a): every random reachable target converged, within a millimetre.
+    let a = std::fs::read_to_string(out.join("a_reach.csv")).unwrap();
+    for line in a.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f[13], "converged", "{line}");
+        assert!(f[10].parse::<f64>().unwrap() < 1e-3, "{line}");
+    }
+    // (b): the lowest shoulder roll of the sweep is reachable: the constraint holds within half
+    // a grid step and the hand reaches the point.
+    let b = std::fs::read_to_string(out.join("b_exp1.csv")).unwrap();
+    let first: Vec<f64> = b
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .take(14)
+        .filter_map(|v| v.parse().ok())
+        .collect();
+    let (target_roll, roll, err) = (first[3], first[5], first[11]);
+    assert!(
+        (roll - target_roll).abs() < 0.156,
+        "roll {roll} for {target_roll}"
+    );
+    assert!(err < 5e-3, "reach error {err} at the first sweep step");
+    // Nothing left running.
+    assert!(find_processes(&["--namespace", ns.name()]).is_empty());
+}
