@@ -35,6 +35,7 @@ fn the_demo_runs_end_to_end_and_writes_its_tables() {
         "a_reach.csv",
         "b_exp1.csv",
         "c_exp2.csv",
+        "fig4_exp1_postures.png",
     ] {
         assert!(out.join(f).exists(), "{f} not written");
     }

@@ -255,6 +255,19 @@ impl Results {
     }
 }
 
+/// The reached shoulder roll of Exp. 1's row `i`: the second `shoulder_roll` column (the
+/// first is the task's target).
+fn reached_roll(b: &Results, i: usize) -> Result<f64> {
+    let col = b
+        .header
+        .iter()
+        .rposition(|h| h == "shoulder_roll")
+        .context("results lack a shoulder_roll column")?;
+    b.rows[i][col]
+        .parse()
+        .context("shoulder_roll is not a number")
+}
+
 fn percentile(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
@@ -449,17 +462,7 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
     let mut first_fail = None;
     for i in 0..b.rows.len() {
         let target = b.num(i, "shoulder_roll")?;
-        // The final joints: the second `shoulder_roll` column (the first is the task).
-        let cols: Vec<usize> = b
-            .header
-            .iter()
-            .enumerate()
-            .filter(|(_, h)| *h == "shoulder_roll")
-            .map(|(k, _)| k)
-            .collect();
-        let reached: f64 = b.rows[i][*cols.last().context("a roll column")?]
-            .parse()
-            .context("roll")?;
+        let reached = reached_roll(&b, i)?;
         let err = b.num(i, "error_m")?;
         if err > 5e-3 && first_fail.is_none() {
             first_fail = Some(i + 1);
@@ -484,6 +487,36 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
         ),
         out,
     )?;
+    // Fig. 4: the Exp. 1 postures. Drawing needs the links' positions, which only the robot
+    // model has: the picture is made here, after the run, as `fk` would (no process used it).
+    let arm = skillfield_kinematics::Robot::load(&robot)?;
+    let mut postures = Vec::new();
+    for i in 0..b.rows.len() {
+        let q: Vec<f64> = ["shoulder_pitch"]
+            .iter()
+            .map(|n| b.num(i, n))
+            .chain(std::iter::once(Ok(reached_roll(&b, i)?)))
+            .chain(["shoulder_yaw", "elbow"].iter().map(|n| b.num(i, n)))
+            .collect::<Result<_>>()?;
+        let mut points = arm.frame_origins(&q)?;
+        points.dedup_by(|x, y| (0..3).all(|k| (x[k] - y[k]).abs() < 1e-9));
+        postures.push(crate::plot::Posture {
+            points,
+            label: format!(
+                "roll {:.2} rad: error {:.1} mm",
+                b.num(i, "shoulder_roll")?,
+                b.num(i, "error_m")? * 1e3
+            ),
+        });
+    }
+    let fig4 = dir.join("fig4_exp1_postures.png");
+    crate::plot::arm_postures(
+        &postures,
+        p,
+        "Exp. 1: reaching one point while the shoulder roll is held at rising values",
+        &fig4,
+    )?;
+    writeln!(log, "wrote {}", fig4.display())?;
 
     let margins = |r: &Results| -> Result<Vec<f64>> {
         (0..r.rows.len())

@@ -169,3 +169,137 @@ pub fn activation_slices(field: &FieldSpec, act: &[f32], title: &str, path: &Pat
         }
     }
 }
+
+/// One arm posture to draw: the points its links run through, a label, and the target.
+pub struct Posture {
+    /// Frame origins from the base to the hand (m).
+    pub points: Vec<[f64; 3]>,
+    /// Legend text.
+    pub label: String,
+}
+
+/// Draws arm postures in two projections (side: x-z, front: y-z), in the spirit of the
+/// paper's Fig. 4, with the target point marked. PNG, or SVG for a `.svg` path.
+pub fn arm_postures(
+    postures: &[Posture],
+    target: [f64; 3],
+    title: &str,
+    path: &Path,
+) -> Result<()> {
+    register_fonts();
+    let svg = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("svg"));
+    let tmp = path.with_file_name(format!(
+        ".{}.tmp-{}.{}",
+        path.file_name()
+            .map_or_else(|| "plot".into(), |n| n.to_string_lossy()),
+        std::process::id(),
+        if svg { "svg" } else { "png" }
+    ));
+    let size = (1200, 620);
+    let result = if svg {
+        draw_arms(
+            SVGBackend::new(&tmp, size).into_drawing_area(),
+            postures,
+            target,
+            title,
+        )
+    } else {
+        draw_arms(
+            BitMapBackend::new(&tmp, size).into_drawing_area(),
+            postures,
+            target,
+            title,
+        )
+    };
+    match result.and_then(|()| {
+        std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
+    }) {
+        Ok(()) => Ok(()),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e.context(format!("{}: cannot draw the plot", path.display())))
+        }
+    }
+}
+
+fn draw_arms<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    postures: &[Posture],
+    target: [f64; 3],
+    title: &str,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing: {e}");
+    root.fill(&WHITE).map_err(err)?;
+    let root = root.titled(title, ("sans-serif", 22)).map_err(err)?;
+    let panels = root.split_evenly((1, 2));
+    let all: Vec<[f64; 3]> = postures
+        .iter()
+        .flat_map(|p| p.points.iter().copied())
+        .chain(std::iter::once(target))
+        .collect();
+    let span = |k: usize| {
+        let lo = all.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
+        let hi = all.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max);
+        (lo, hi)
+    };
+    for (panel, (a, b, name)) in panels.iter().zip([
+        (0usize, 2usize, "side view: x (backwards) / z (up), m"),
+        (1, 2, "front view: y (right) / z (up), m"),
+    ]) {
+        let (alo, ahi) = span(a);
+        let (blo, bhi) = span(b);
+        // Equal scales on both axes, so the links keep their lengths.
+        let half = ((ahi - alo).max(bhi - blo) / 2.0 + 0.03).max(0.05);
+        let (ac, bc) = ((alo + ahi) / 2.0, (blo + bhi) / 2.0);
+        let mut chart = ChartBuilder::on(panel)
+            .caption(name, ("sans-serif", 16))
+            .margin(14)
+            .x_label_area_size(32)
+            .y_label_area_size(44)
+            .build_cartesian_2d((ac - half)..(ac + half), (bc - half)..(bc + half))
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(err)?;
+        for (k, p) in postures.iter().enumerate() {
+            let color = Palette99::pick(k).to_rgba();
+            let pts: Vec<(f64, f64)> = p.points.iter().map(|q| (q[a], q[b])).collect();
+            let series = chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(3)))
+                .map_err(err)?;
+            if a == 0 {
+                series.label(p.label.as_str()).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(3))
+                });
+            }
+            chart
+                .draw_series(pts.iter().map(|q| Circle::new(*q, 3, color.filled())))
+                .map_err(err)?;
+        }
+        chart
+            .draw_series(std::iter::once(Cross::new(
+                (target[a], target[b]),
+                8,
+                RED.stroke_width(3),
+            )))
+            .map_err(err)?;
+        if a == 0 {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 12))
+                .draw()
+                .map_err(err)?;
+        }
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}
