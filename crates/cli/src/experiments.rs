@@ -15,7 +15,7 @@ use crate::runtime::{Ns, cache_dir};
 use anyhow::{Context, Result, bail};
 use rand::{Rng, SeedableRng, rngs::StdRng};
 use skillfield_bus::{Bus, Command as JointCommand, now_ns};
-use skillfield_skill::{Dataset, SkillSpec, file};
+use skillfield_skill::{Dataset, SkillSpec};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
@@ -159,13 +159,6 @@ fn grid(limits: &[(f64, f64)], n: usize) -> Vec<Vec<f64>> {
         .collect()
 }
 
-fn fnv(bytes: &[u8], mut h: u64) -> u64 {
-    for &b in bytes {
-        h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
-}
-
 /// Trains `spec_text` on `data` unless a cached file for the same spec and data exists.
 fn skill_file(
     spec_text: &str,
@@ -174,7 +167,7 @@ fn skill_file(
     log: &mut dyn Write,
 ) -> Result<PathBuf> {
     let spec = SkillSpec::from_toml_str(spec_text, &spec_path.display().to_string())?;
-    let key = fnv(spec_text.as_bytes(), data.content_hash());
+    let key = skillfield_skill::fnv1a(spec_text.as_bytes(), data.content_hash());
     let path = cache_dir().join(format!("{}-demo-{key:016x}.skill", spec.name));
     if path.exists() {
         writeln!(log, "skill `{}`: cached {}", spec.name, path.display())?;
@@ -182,19 +175,7 @@ fn skill_file(
     }
     std::fs::create_dir_all(cache_dir())
         .with_context(|| format!("{}: cannot create", cache_dir().display()))?;
-    let bar = crate::progress::bar(0, "training");
-    let (skill, report) = skillfield_skill::train(
-        &spec,
-        spec_text,
-        &spec_path.display().to_string(),
-        data,
-        &|done, rows| {
-            bar.set_length(rows as u64);
-            bar.set_position(done as u64);
-        },
-    )?;
-    bar.finish_and_clear();
-    file::save(&skill, &path)?;
+    let (skill, report) = crate::runtime::train_to_file(&spec, spec_text, spec_path, data, &path)?;
     let s = skill.net.stats();
     writeln!(
         log,

@@ -23,6 +23,30 @@ fn register_fonts() {
     });
 }
 
+/// Draws into a temporary file beside `path` with `draw` (given the temporary path and
+/// whether to write SVG), then renames it over `path`: no partial pictures.
+fn write_picture(path: &Path, draw: impl FnOnce(&Path, bool) -> Result<()>) -> Result<()> {
+    let svg = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("svg"));
+    let tmp = path.with_file_name(format!(
+        ".{}.tmp-{}.{}",
+        path.file_name()
+            .map_or_else(|| "plot".into(), |n| n.to_string_lossy()),
+        std::process::id(),
+        if svg { "svg" } else { "png" }
+    ));
+    match draw(&tmp, svg).and_then(|()| {
+        std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
+    }) {
+        Ok(()) => Ok(()),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e.context(format!("{}: cannot draw the plot", path.display())))
+        }
+    }
+}
+
 /// Max projection of `act` onto dimensions `(a, b)`.
 fn project(field: &FieldSpec, act: &[f32], a: usize, b: usize) -> Vec<Vec<f32>> {
     let shape = field.shape();
@@ -133,41 +157,23 @@ pub fn activation_slices(field: &FieldSpec, act: &[f32], title: &str, path: &Pat
         2 | 3 => (1200, 450),
         _ => (1200, 450 * pairs.div_ceil(3) as u32),
     };
-    let svg = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("svg"));
-    // Draw to a temporary file beside the target, then rename: no partial pictures.
-    let tmp = path.with_file_name(format!(
-        ".{}.tmp-{}.{}",
-        path.file_name()
-            .map_or_else(|| "plot".into(), |n| n.to_string_lossy()),
-        std::process::id(),
-        if svg { "svg" } else { "png" }
-    ));
-    let result = if svg {
-        draw(
-            SVGBackend::new(&tmp, size).into_drawing_area(),
-            field,
-            act,
-            title,
-        )
-    } else {
-        draw(
-            BitMapBackend::new(&tmp, size).into_drawing_area(),
-            field,
-            act,
-            title,
-        )
-    };
-    match result.and_then(|()| {
-        std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
-    }) {
-        Ok(()) => Ok(()),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(e.context(format!("{}: cannot draw the plot", path.display())))
+    write_picture(path, |tmp, svg| {
+        if svg {
+            draw(
+                SVGBackend::new(tmp, size).into_drawing_area(),
+                field,
+                act,
+                title,
+            )
+        } else {
+            draw(
+                BitMapBackend::new(tmp, size).into_drawing_area(),
+                field,
+                act,
+                title,
+            )
         }
-    }
+    })
 }
 
 /// One arm posture to draw: the points its links run through, a label, and the target.
@@ -187,41 +193,24 @@ pub fn arm_postures(
     path: &Path,
 ) -> Result<()> {
     register_fonts();
-    let svg = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("svg"));
-    let tmp = path.with_file_name(format!(
-        ".{}.tmp-{}.{}",
-        path.file_name()
-            .map_or_else(|| "plot".into(), |n| n.to_string_lossy()),
-        std::process::id(),
-        if svg { "svg" } else { "png" }
-    ));
     let size = (1200, 620);
-    let result = if svg {
-        draw_arms(
-            SVGBackend::new(&tmp, size).into_drawing_area(),
-            postures,
-            target,
-            title,
-        )
-    } else {
-        draw_arms(
-            BitMapBackend::new(&tmp, size).into_drawing_area(),
-            postures,
-            target,
-            title,
-        )
-    };
-    match result.and_then(|()| {
-        std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
-    }) {
-        Ok(()) => Ok(()),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(e.context(format!("{}: cannot draw the plot", path.display())))
+    write_picture(path, |tmp, svg| {
+        if svg {
+            draw_arms(
+                SVGBackend::new(tmp, size).into_drawing_area(),
+                postures,
+                target,
+                title,
+            )
+        } else {
+            draw_arms(
+                BitMapBackend::new(tmp, size).into_drawing_area(),
+                postures,
+                target,
+                title,
+            )
         }
-    }
+    })
 }
 
 fn draw_arms<DB: DrawingBackend>(

@@ -60,13 +60,6 @@ pub fn cache_dir() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(".skillfield/cache"))
 }
 
-fn fnv(bytes: &[u8], mut h: u64) -> u64 {
-    for &b in bytes {
-        h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
-}
-
 /// The skill file of a system's skill: given, or cached under a name keyed by the spec, the
 /// robot and the babbling parameters; trained (babbling the robot) when missing.
 pub fn ensure_skill(sys: &System, entry: &SkillEntry, log: &mut dyn Write) -> Result<PathBuf> {
@@ -93,9 +86,12 @@ pub fn ensure_skill(sys: &System, entry: &SkillEntry, log: &mut dyn Write) -> Re
         Some(b) if b.grid.is_some() || b.random.is_some() => (b.grid, b.random, b.seed),
         _ => (Some(10), None, 0),
     };
-    let key = fnv(
+    let key = skillfield_skill::fnv1a(
         format!("{grid:?}/{random:?}/{seed}").as_bytes(),
-        fnv(&robot_text, fnv(text.as_bytes(), 0xcbf2_9ce4_8422_2325)),
+        skillfield_skill::fnv1a(
+            &robot_text,
+            skillfield_skill::fnv1a(text.as_bytes(), skillfield_skill::FNV_OFFSET),
+        ),
     );
     let path = match &entry.file {
         Some(f) => f.clone(),
@@ -118,20 +114,32 @@ pub fn ensure_skill(sys: &System, entry: &SkillEntry, log: &mut dyn Write) -> Re
     )?;
     let robot = Robot::load(&sys.robot)?;
     let data = babble_dataset(&robot, grid, random, seed, &sys.robot.display().to_string())?;
+    train_to_file(&spec, &text, spec_path, &data, &path)?;
+    Ok(path)
+}
+
+/// Trains `spec` on `data` with a progress bar and saves the skill file to `path`.
+pub fn train_to_file(
+    spec: &SkillSpec,
+    text: &str,
+    spec_path: &Path,
+    data: &skillfield_skill::Dataset,
+    path: &Path,
+) -> Result<(skillfield_skill::Skill, skillfield_sigmapi::TrainReport)> {
     let bar = crate::progress::bar(0, "training");
-    let (skill, _) = skillfield_skill::train(
-        &spec,
-        &text,
+    let trained = skillfield_skill::train(
+        spec,
+        text,
         &spec_path.display().to_string(),
-        &data,
+        data,
         &|done, rows| {
             bar.set_length(rows as u64);
             bar.set_position(done as u64);
         },
     )?;
     bar.finish_and_clear();
-    file::save(&skill, &path)?;
-    Ok(path)
+    file::save(&trained.0, path)?;
+    Ok(trained)
 }
 
 /// Child processes that are stopped (SIGTERM, then SIGKILL) and reaped when dropped.

@@ -180,13 +180,8 @@ impl Dataset {
     /// A stable 64-bit content hash (FNV-1a over the columns and the values' bits): equal
     /// data gives equal hashes in every build, so a trained skill can tell its data changed.
     pub fn content_hash(&self) -> u64 {
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        let mut eat = |bytes: &[u8]| {
-            for &b in bytes {
-                h ^= b as u64;
-                h = h.wrapping_mul(0x0000_0100_0000_01b3);
-            }
-        };
+        let mut h: u64 = crate::FNV_OFFSET;
+        let mut eat = |bytes: &[u8]| h = crate::fnv1a(bytes, h);
         for c in &self.columns {
             eat(&(c.len() as u64).to_le_bytes());
             eat(c.as_bytes());

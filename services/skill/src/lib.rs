@@ -221,7 +221,8 @@ pub fn run(args: &Args) -> Result<()> {
     let mut seq = 0u64;
     let mut header = ResponseHeader {
         name: name(&name_s).context("name fits")?,
-        skill_id: motor.stable_hash() ^ fnv(&name_s),
+        skill_id: motor.stable_hash()
+            ^ skillfield_skill::fnv1a(name_s.as_bytes(), skillfield_skill::FNV_OFFSET),
         field_hash: motor.stable_hash(),
         priority: args.priority,
         units: motor.units() as u32,
@@ -339,10 +340,4 @@ pub fn run(args: &Args) -> Result<()> {
     }
     tracing::info!(skill = %name_s, responses = seq, "stopped");
     Ok(())
-}
-
-fn fnv(s: &str) -> u64 {
-    s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-    })
 }
