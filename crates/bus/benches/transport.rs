@@ -83,9 +83,11 @@ struct WireResponse {
     priority: f32,
     flags: u32,
     units: u32,
-    step_len: u32,
-    step: [f32; 8],
+    targets_seq: u64,
     task_error: f32,
+    task_dims: u32,
+    jacobian: [[f32; 8]; 8],
+    error: [f32; 8],
     activation: Vec<f32>,
 }
 

@@ -85,8 +85,6 @@ pub struct Command {
 pub mod flags {
     /// The skill has a task target and the response is its solution manifold.
     pub const HAS_TASK: u32 = 1;
-    /// `step` holds a refinement step toward the task target.
-    pub const HAS_STEP: u32 = 2;
     /// `jacobian` and `error` hold the skill's local model (for prioritized composition).
     pub const HAS_MODEL: u32 = 4;
 }
@@ -121,15 +119,12 @@ pub struct ResponseHeader {
     pub flags: u32,
     /// Units of the motor field (the payload length).
     pub units: u32,
-    /// Valid entries of `step`.
-    pub step_len: u32,
-    /// The gradient contribution: a joint-space step toward the task (Eq. 18 refinement).
-    pub step: [f32; MAX_DOF],
-    /// The task error the step answers (task-field units, e.g. metres), for status.
+    /// The task error `|target - observed|` (task-field units, e.g. metres), for status.
     pub task_error: f32,
     /// Task dimensions `m` of the local model.
     pub task_dims: u32,
-    /// The local model: the `m x dof` Jacobian in grid coordinates (task-field grid steps per
+    /// The gradient contribution (Eq. 18 refinement), as a local model from which the arbiter
+    /// composes the skills' steps by priority: the `m x dof` Jacobian in grid coordinates (task-field grid steps per
     /// motor-field grid step), `jacobian[row][joint]`; rows beyond `task_dims` unused.
     pub jacobian: [[f32; MAX_DOF]; MAX_TASK_DIMS],
     /// The task error in task-field grid steps (length `task_dims`).

@@ -3,8 +3,9 @@
 //! It loads a skill file, subscribes to the task table (its task fields' targets), the
 //! simulator's state, the arbiter's selection and its control service, and at its rate publishes its response on the
 //! motor field (the Eq. 11 solution manifold of its targets) together with its gradient
-//! contribution (a joint-space refinement step toward its target, from its network and the
-//! observed state; see `skillfield_skill::refine`), stamped with its name, priority, motor
+//! contribution (its local model at the observed posture: a Jacobian read from its network
+//! by forward queries and the observed task error, see `skillfield_skill::refine`, from which
+//! the arbiter composes the refinement step by priority), stamped with its name, priority, motor
 //! field hash and sequence numbers. It then wakes the arbiter. It never evaluates the robot's
 //! kinematics: observations come from the state.
 
@@ -37,7 +38,7 @@ pub struct Args {
     /// A default task target FIELD=v1,v2,... used while the task table has none for FIELD.
     #[arg(long = "task", value_parser = parse_task, allow_hyphen_values = true)]
     pub tasks: Vec<(String, Vec<f64>)>,
-    /// Publish no refinement step (the response only).
+    /// Publish no local model (the response only: the arbiter then does not refine for it).
     #[arg(long)]
     pub no_refine: bool,
 }
@@ -292,8 +293,6 @@ pub fn run(args: &Args) -> Result<()> {
         }
         let has_task = targets.iter().any(Option::is_some);
         header.flags = if has_task { flags::HAS_TASK } else { 0 };
-        header.step_len = 0;
-        header.step = [0.0; MAX_DOF];
         header.task_error = 0.0;
         header.task_dims = 0;
         header.state_seq = state.map_or(0, |s| s.seq);
