@@ -235,7 +235,7 @@ impl Bus {
     pub fn state_subscriber(&self) -> Result<Inbox<State>, BusError> {
         Inbox::new(self.sized::<State>("state", 1)?, 1)
     }
-    /// A listener woken by every state (attach it to a [`Loop`]).
+    /// A listener woken by every state (attach it to a wait set).
     pub fn state_listener(&self) -> Result<Listener<Svc>, BusError> {
         self.event("state")?
             .listener_builder()

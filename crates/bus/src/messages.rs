@@ -99,7 +99,7 @@ pub struct ResponseHeader {
     pub name: Name,
     /// Stable id: a hash of the name.
     pub skill_id: u64,
-    /// [`crate::stable_hash`]-style hash of the motor field spec; the arbiter refuses a skill
+    /// The stable hash (`FieldSpec::stable_hash`) of the motor field spec; the arbiter refuses a skill
     /// whose hash differs from its own motor field's.
     pub field_hash: u64,
     /// Counter of this skill's responses, from 1.

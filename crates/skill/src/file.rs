@@ -8,7 +8,7 @@
 //! | 4 | format version ([`FORMAT_VERSION`]) |
 //! | 8 | payload length in bytes |
 //! | 4 | CRC-32 of the payload |
-//! | n | payload: the bincode (standard config) encoding of [`Payload`] |
+//! | n | payload: the bincode (standard config) encoding of the payload struct (`Payload` in this module) |
 //!
 //! Files are written atomically (temporary file, then rename). Reading checks, in order: the
 //! magic, the version (a newer one is refused, naming both), the length (truncation), the

@@ -4,7 +4,7 @@
 //!   the motor field).
 //! - [`Dataset`]: numeric CSV tables (babbling output).
 //! - [`train`]: one-shot training of a skill from a spec and a dataset (Eq. 6, 20).
-//! - [`file`]: skill files, the one module that encodes skills (bincode, with magic number,
+//! - [`mod@file`]: skill files, the one module that encodes skills (bincode, with magic number,
 //!   format version and checksum, written atomically).
 //! - [`refine`]: the local refinement step of a motor command (Eq. 15-18).
 //!
