@@ -254,17 +254,14 @@ pub fn wait_status(
 ) -> Result<Option<Status>> {
     let sub = bus.status_subscriber()?;
     let deadline = Instant::now() + timeout;
-    let mut last = None;
     while Instant::now() < deadline {
-        if let Some(s) = sub.latest()? {
-            if ok(&s) {
-                return Ok(Some(s));
-            }
-            last = Some(s);
+        if let Some(s) = sub.latest()?
+            && ok(&s)
+        {
+            return Ok(Some(s));
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    let _ = last;
     Ok(None)
 }
 

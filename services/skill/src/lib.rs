@@ -197,14 +197,14 @@ pub fn run(args: &Args) -> Result<()> {
     let task_wake = bus.task_listener()?;
     let ws = bus.wait_set()?;
     let period = Duration::from_secs_f64(1.0 / args.rate);
-    let tick = ws.attach_interval(period).context("attaching the tick")?;
+    // The guard keeps the tick attached for the life of the loop.
+    let _tick = ws.attach_interval(period).context("attaching the tick")?;
     let on_control = ws
         .attach_notification(&control)
         .context("attaching control")?;
     let on_task = ws
         .attach_notification(&task_wake)
         .context("attaching tasks")?;
-    let _ = tick;
     tracing::info!(
         skill = %name_s,
         file = %args.file.display(),
