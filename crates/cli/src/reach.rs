@@ -2,7 +2,7 @@
 //! well each was reached.
 
 use crate::runtime::{
-    Children, Ns, check_task, send_task, start_system, status_skills, wait_status,
+    Children, Ns, check_task, send_task, skill_infos, start_system, status_skills, wait_status,
 };
 use anyhow::{Context, Result, bail};
 use skillfield_bus::Bus;
@@ -90,12 +90,13 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
         );
     }
     // Check every target before moving anything.
+    let infos = skill_infos(&bus)?;
     for i in 0..targets.rows() {
         let r = targets.row(i);
-        check_task(&bus, "hand", &[r[cx], r[cy], r[cz]])
+        check_task(&infos, "hand", &[r[cx], r[cy], r[cz]])
             .with_context(|| format!("{}: row {}", args.targets.display(), i + 1))?;
         for (k, c) in &extra {
-            check_task(&bus, c, &[r[*k]])
+            check_task(&infos, c, &[r[*k]])
                 .with_context(|| format!("{}: row {}", args.targets.display(), i + 1))?;
         }
     }

@@ -534,8 +534,9 @@ pub enum TaskCmd {
     },
 }
 
-/// Running skills' descriptions.
-fn skill_infos(bus: &Bus) -> Result<Vec<SkillInfo>> {
+/// Running skills' descriptions (one service listing and one read per skill: fetch them once
+/// and check every target against them).
+pub fn skill_infos(bus: &Bus) -> Result<Vec<SkillInfo>> {
     let mut v = Vec::new();
     for s in bus.list_skills()? {
         if let Some(i) = bus.skill_info(&s)? {
@@ -545,9 +546,8 @@ fn skill_infos(bus: &Bus) -> Result<Vec<SkillInfo>> {
     Ok(v)
 }
 
-/// Checks a task target against the running skills' fields.
-pub fn check_task(bus: &Bus, field: &str, values: &[f64]) -> Result<()> {
-    let infos = skill_infos(bus)?;
+/// Checks a task target against the running skills' fields (`infos`, from [`skill_infos`]).
+pub fn check_task(infos: &[SkillInfo], field: &str, values: &[f64]) -> Result<()> {
     let found = infos.iter().find_map(|i| {
         i.fields[..i.field_count as usize]
             .iter()
@@ -641,7 +641,7 @@ pub fn task(cmd: &TaskCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
         TaskCmd::Set {
             task: (field, values),
         } => {
-            check_task(&bus, field, values)?;
+            check_task(&skill_infos(&bus)?, field, values)?;
             send_task(&bus, field, Some(values))?;
             writeln!(out, "task `{field}` set to {values:?}")?;
         }

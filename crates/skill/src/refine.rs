@@ -201,33 +201,7 @@ pub fn step(
     posture: &[f64],
     opts: &RefineOptions,
 ) -> Result<Vec<f64>, SkillError> {
-    opts.check()?;
-    let (motor_index, motor) = skill.field(&skill.meta.motor)?;
-    let fields = skill.net.fields();
-    let Some(task) = fields.get(task_field) else {
-        return Err(SkillError::TaskField {
-            skill: skill.meta.name.clone(),
-            index: task_field,
-            why: format!("the skill has {} fields", fields.len()),
-        });
-    };
-    if task_field == motor_index {
-        return Err(SkillError::TaskField {
-            skill: skill.meta.name.clone(),
-            index: task_field,
-            why: format!("`{}` is the motor field", task.name()),
-        });
-    }
-    check_value(skill, task, "target", target)?;
-    check_value(skill, task, "observed", observed)?;
-    check_value(skill, motor, "posture", posture)?;
-    let ctx = Ctx {
-        skill,
-        motor_index,
-        motor,
-        task_index: task_field,
-        task,
-    };
+    let ctx = Ctx::checked(skill, task_field, target, observed, posture, opts)?;
     let grid_step = match opts.method {
         Method::Jacobian => ctx.jacobian_step(target, observed, posture, opts)?,
         Method::Eq18 => ctx.eq18_step(target, observed, posture, opts)?,
@@ -264,28 +238,9 @@ pub fn local_model(
     posture: &[f64],
     opts: &RefineOptions,
 ) -> Result<LocalModel, SkillError> {
-    opts.check()?;
-    let (motor_index, motor) = skill.field(&skill.meta.motor)?;
-    let fields = skill.net.fields();
-    let Some(task) = fields.get(task_field).filter(|_| task_field != motor_index) else {
-        return Err(SkillError::TaskField {
-            skill: skill.meta.name.clone(),
-            index: task_field,
-            why: "not a task field of the skill".into(),
-        });
-    };
-    check_value(skill, task, "target", target)?;
-    check_value(skill, task, "observed", observed)?;
-    check_value(skill, motor, "posture", posture)?;
-    let ctx = Ctx {
-        skill,
-        motor_index,
-        motor,
-        task_index: task_field,
-        task,
-    };
-    let jac = ctx.jacobian(&motor.value_to_grid(posture), opts)?;
-    let (m, n) = (task.ndim(), motor.ndim());
+    let ctx = Ctx::checked(skill, task_field, target, observed, posture, opts)?;
+    let jac = ctx.jacobian(&ctx.motor.value_to_grid(posture), opts)?;
+    let (m, n) = (ctx.task.ndim(), ctx.motor.ndim());
     let mut jacobian = vec![0.0; m * n];
     for (i, col) in jac.iter().enumerate() {
         for (k, v) in col.iter().enumerate() {
@@ -339,7 +294,46 @@ struct Ctx<'a> {
     task: &'a FieldSpec,
 }
 
-impl Ctx<'_> {
+impl<'a> Ctx<'a> {
+    /// Checks the options, the task field and the values, shared by [`step`] and
+    /// [`local_model`].
+    fn checked(
+        skill: &'a Skill,
+        task_field: usize,
+        target: &[f64],
+        observed: &[f64],
+        posture: &[f64],
+        opts: &RefineOptions,
+    ) -> Result<Self, SkillError> {
+        opts.check()?;
+        let (motor_index, motor) = skill.field(&skill.meta.motor)?;
+        let fields = skill.net.fields();
+        let Some(task) = fields.get(task_field) else {
+            return Err(SkillError::TaskField {
+                skill: skill.meta.name.clone(),
+                index: task_field,
+                why: format!("the skill has {} fields", fields.len()),
+            });
+        };
+        if task_field == motor_index {
+            return Err(SkillError::TaskField {
+                skill: skill.meta.name.clone(),
+                index: task_field,
+                why: format!("`{}` is the motor field", task.name()),
+            });
+        }
+        check_value(skill, task, "target", target)?;
+        check_value(skill, task, "observed", observed)?;
+        check_value(skill, motor, "posture", posture)?;
+        Ok(Self {
+            skill,
+            motor_index,
+            motor,
+            task_index: task_field,
+            task,
+        })
+    }
+
     fn net_err(&self, source: skillfield_sigmapi::NetError) -> SkillError {
         SkillError::Net {
             skill: self.skill.meta.name.clone(),
