@@ -1,6 +1,7 @@
 //! `skillfield demo` end to end on a tiny configuration (few targets, a short sweep): it
 //! babbles through the simulator, trains, runs the three experiments through the running
-//! system, and writes its tables.
+//! system, and writes its tables and pictures (Fig. 4's postures, Fig. 5's joint field on a
+//! 6^4 field here instead of 20^4).
 #![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
 use skillfield_tests::{Namespace, TempDir, expect_success, find_processes, skillfield};
@@ -22,11 +23,20 @@ fn the_demo_runs_end_to_end_and_writes_its_tables() {
                 "3",
                 "--sweep",
                 "3",
+                "--fig5-units",
+                "6",
             ])
             .args(["--namespace", ns.name()]),
         Duration::from_secs(600),
     );
-    for part in ["## (a)", "## (b) Exp. 1", "## (c) Exp. 2", "Margin ratio"] {
+    for part in [
+        "## (a)",
+        "## (b) Exp. 1",
+        "## (c) Exp. 2",
+        "Margin ratio",
+        "## Fig. 5",
+        "Whole demo",
+    ] {
         assert!(stdout.contains(part), "`{part}` missing:\n{stdout}");
     }
     for f in [
@@ -36,8 +46,16 @@ fn the_demo_runs_end_to_end_and_writes_its_tables() {
         "b_exp1.csv",
         "c_exp2.csv",
         "fig4_exp1_postures.png",
+        "fig5_joint_field.png",
     ] {
         assert!(out.join(f).exists(), "{f} not written");
+    }
+    for f in ["fig4_exp1_postures.png", "fig5_joint_field.png"] {
+        let bytes = std::fs::read(out.join(f)).unwrap();
+        assert!(
+            bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000,
+            "{f} is no picture"
+        );
     }
     // The babbled grid: 10^4 postures recorded from the simulator.
     let grid = std::fs::read_to_string(out.join("grid.csv")).unwrap();

@@ -361,7 +361,7 @@ fn a_killed_skill_drops_out_and_the_arbiter_goes_on() {
         "--priority",
         "0.3",
         "--task",
-        "quality=1",
+        "quality>=0.4",
         "--namespace",
         &sys.ns,
     ]);

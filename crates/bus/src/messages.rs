@@ -151,9 +151,9 @@ pub struct SelectionHeader {
     pub posture: [f64; MAX_DOF],
 }
 
-/// One task target: a field name and its value.
+/// One task target: a field name, its value and how the value constrains the field.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("skillfield::Task/1")]
+#[type_name("skillfield::Task/2")]
 #[repr(C)]
 pub struct Task {
     /// The field the target is for (e.g. `hand`, `shoulder_roll`, `quality`).
@@ -162,6 +162,10 @@ pub struct Task {
     pub len: u32,
     /// 1: clear the task on this field instead of setting it.
     pub clear: u32,
+    /// How `values` constrain the field: a [`relation`] code (0 = equal, 1 = at least).
+    pub relation: u32,
+    /// Reserved.
+    pub _pad: u32,
     /// The target value.
     pub values: [f64; MAX_TASK_DIMS],
     /// Request id (set by the requester; echoed in [`TaskTable::last_request`]).
@@ -171,7 +175,7 @@ pub struct Task {
 /// All current tasks, owned and republished by the arbiter (history 1: a skill that joins late
 /// gets the current table).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("skillfield::TaskTable/1")]
+#[type_name("skillfield::TaskTable/2")]
 #[repr(C)]
 pub struct TaskTable {
     /// Counter, from 1; changes whenever a task changes.
@@ -189,11 +193,23 @@ pub struct TaskTable {
 impl TaskTable {
     /// The task on field `field`, if set.
     pub fn get(&self, field: &str) -> Option<&[f64]> {
+        self.task(field).map(|t| &t.values[..t.len as usize])
+    }
+
+    /// The task on `field`, if any.
+    pub fn task(&self, field: &str) -> Option<&Task> {
         self.tasks[..self.count as usize]
             .iter()
             .find(|t| name_str(&t.field) == field)
-            .map(|t| &t.values[..t.len as usize])
     }
+}
+
+/// Codes of [`Task::relation`] (the skill crate's `Relation`).
+pub mod relation {
+    /// The field at the values.
+    pub const EQUAL: u32 = 0;
+    /// The field at or above the values in every dimension.
+    pub const AT_LEAST: u32 = 1;
 }
 
 /// States of a skill as the arbiter sees it.

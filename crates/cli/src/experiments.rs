@@ -47,6 +47,9 @@ pub struct DemoArgs {
     /// Give up on a target after this many seconds.
     #[arg(long, default_value_t = 8.0)]
     pub timeout: f64,
+    /// Units per joint of the Fig. 5 joint field (and of the grid babbled for it).
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(3..=24))]
+    pub fig5_units: u32,
     /// Only print the model-core tour (Fig. 3, the planar arm, the DNF), no processes.
     #[arg(long)]
     pub core: bool,
@@ -73,7 +76,7 @@ impl Babbler {
         let child = std::process::Command::new(exe)
             .args(["service", "simulator", "--namespace", namespace, "--robot"])
             .arg(robot)
-            .args(["--rate", "5000", "--max-velocity", "10000"])
+            .args(["--rate", "20000", "--max-velocity", "100000"])
             .stdin(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -90,6 +93,7 @@ impl Babbler {
         columns.extend(["x", "y", "z", "quality"].map(String::from));
         let mut data = Dataset::new(columns, source);
         let bar = crate::progress::bar(postures.len() as u64, "babbling");
+
         let dof = names.len();
         for (i, q) in postures.iter().enumerate() {
             let mut c = JointCommand {
@@ -119,7 +123,7 @@ impl Babbler {
                 if Instant::now() > deadline {
                     bail!("the simulator did not reach posture {i} within 5 s");
                 }
-                std::thread::sleep(Duration::from_micros(100));
+                std::thread::sleep(Duration::from_micros(20));
             }
             if i % 256 == 0 {
                 bar.set_position(i as u64);
@@ -290,7 +294,7 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
         log,
         "babbling the 10-per-joint grid through the simulator ..."
     )?;
-    let (data, targets, front) = {
+    let (data, targets, front, fine) = {
         let sim = Babbler::start(&robot, ns)?;
         let data = sim.record(&grid(&lim, 10), &names, "babbled grid")?;
         let mut rng = StdRng::seed_from_u64(args.seed);
@@ -303,7 +307,24 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
             .collect();
         let targets = sim.record(&postures, &names, "random target postures")?;
         let front = sim.record(&[vec![-0.9, 0.8, 0.4, 1.3]], &names, "Exp. 1 point")?;
-        (data, targets, front)
+        writeln!(
+            log,
+            "babbling the {0}-per-joint grid for Fig. 5 ({0}^4 postures) ...",
+            args.fig5_units
+        )?;
+        let t = Instant::now();
+        let fine = sim.record(
+            &grid(&lim, args.fig5_units as usize),
+            &names,
+            "babbled Fig. 5 grid",
+        )?;
+        writeln!(
+            log,
+            "babbled {} postures in {:.1} s",
+            fine.rows(),
+            t.elapsed().as_secs_f64()
+        )?;
+        (data, targets, front, fine)
     };
     data.write_csv_atomic(&dir.join("grid.csv"))?;
 
@@ -538,12 +559,73 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
     }
     say(
         format!(
-            "\nMargin ratio (with / without): {:.2}. Whole demo: {:.0} s.",
+            "\nMargin ratio (with / without): {:.2}.",
             mean(&mc) / mean(&ma),
-            started.elapsed().as_secs_f64()
         ),
         out,
     )?;
+    // Fig. 5: the joint field for the Exp. 1 point, with and without the joint-limit skill,
+    // with the priorities, plateau and quality target of the Exp. 2 system.
+    let exp2 = skillfield_system::System::load(&systems[2])?;
+    let entry = |n: &str| {
+        exp2.skills
+            .iter()
+            .find(|e| e.name == n)
+            .with_context(|| format!("{}: no skill `{n}`", systems[2].display()))
+    };
+    let (reach_e, limits_e) = (entry("reach")?, entry("limits")?);
+    let quality = limits_e
+        .targets()
+        .into_iter()
+        .find(|t| t.field == "quality")
+        .with_context(|| {
+            format!(
+                "{}: the limits skill has no quality task",
+                systems[2].display()
+            )
+        })?;
+    let fig5_path = dir.join("fig5_joint_field.png");
+    let f5 = crate::fig5::build(
+        KINEMATICS,
+        LIMITS,
+        &fine,
+        args.fig5_units as usize,
+        p,
+        &quality,
+        (reach_e.priority, limits_e.priority),
+        &exp2.plateau,
+        &fig5_path,
+    )?;
+    let sel = |q: &Option<Vec<f64>>| {
+        q.as_ref()
+            .map_or("none (the field stayed at rest)".to_string(), |q| {
+                format!(
+                    "({}), joint-limit margin {:.3}",
+                    q.iter()
+                        .map(|v| format!("{v:.2}"))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    margin(q, &lim)
+                )
+            })
+    };
+    say(
+        format!(
+            "\n## Fig. 5: the joint field ({}^4 units) for the Exp. 1 point\n\nThe kinematics network trained on the {} babbled postures near the target, the joint-limit network on all {}; task `{quality}`. Selected posture (DNF readout, rad): kinematics alone {}; with the joint-limit skill {}.",
+            f5.units,
+            f5.kinematics_samples,
+            fine.rows(),
+            sel(&f5.selected[0]),
+            sel(&f5.selected[1]),
+        ),
+        out,
+    )?;
+    writeln!(log, "wrote {}", fig5_path.display())?;
+    say(
+        format!("\nWhole demo: {:.0} s.", started.elapsed().as_secs_f64()),
+        out,
+    )?;
+
     let mdp = dir.join("results.md");
     skillfield_skill::atomic::write_atomic(&mdp, |w| w.write_all(md.as_bytes()))
         .with_context(|| format!("{}: cannot write", mdp.display()))?;

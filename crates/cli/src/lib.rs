@@ -6,6 +6,7 @@
 
 mod demo;
 mod experiments;
+mod fig5;
 mod plot;
 mod progress;
 mod reach;

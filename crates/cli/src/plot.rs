@@ -47,8 +47,9 @@ fn write_picture(path: &Path, draw: impl FnOnce(&Path, bool) -> Result<()>) -> R
     }
 }
 
-/// Max projection of `act` onto dimensions `(a, b)`.
-fn project(field: &FieldSpec, act: &[f32], a: usize, b: usize) -> Vec<Vec<f32>> {
+/// Max projection of `act` onto dimensions `(a, b)`: the maximum over the other dimensions
+/// (every solution region shows, wherever it lies in the hidden ones).
+pub(crate) fn project(field: &FieldSpec, act: &[f32], a: usize, b: usize) -> Vec<Vec<f32>> {
     let shape = field.shape();
     let mut grid = vec![vec![0f32; shape[b]]; shape[a]];
     for (j, &v) in act.iter().enumerate() {
@@ -288,6 +289,96 @@ where
                 .draw()
                 .map_err(err)?;
         }
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+/// One heat map: `cells[i][k]` is the value at unit `i` of `x` and unit `k` of `y`.
+pub struct HeatPanel {
+    /// Caption.
+    pub title: String,
+    /// Horizontal dimension.
+    pub x: skillfield_population::Dim,
+    /// Vertical dimension.
+    pub y: skillfield_population::Dim,
+    /// Values, `x.units` rows of `y.units`.
+    pub cells: Vec<Vec<f32>>,
+    /// The value drawn brightest (values are clamped to `[0, max]`).
+    pub max: f32,
+}
+
+/// Draws heat maps in rows of `cols` into `path` (PNG, or SVG for a `.svg` path).
+pub fn heat_panels(panels: &[HeatPanel], cols: usize, title: &str, path: &Path) -> Result<()> {
+    register_fonts();
+    let cols = cols.clamp(1, panels.len().max(1));
+    let rows = panels.len().div_ceil(cols).max(1);
+    let size = (380 * cols as u32, 360 * rows as u32 + 40);
+    write_picture(path, |tmp, svg| {
+        if svg {
+            draw_heat(
+                SVGBackend::new(tmp, size).into_drawing_area(),
+                panels,
+                (rows, cols),
+                title,
+            )
+        } else {
+            draw_heat(
+                BitMapBackend::new(tmp, size).into_drawing_area(),
+                panels,
+                (rows, cols),
+                title,
+            )
+        }
+    })
+}
+
+fn draw_heat<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    panels: &[HeatPanel],
+    grid: (usize, usize),
+    title: &str,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing: {e}");
+    root.fill(&WHITE).map_err(err)?;
+    let root = root.titled(title, ("sans-serif", 18)).map_err(err)?;
+    for (area, p) in root.split_evenly(grid).iter().zip(panels) {
+        let (sa, sb) = (p.x.spacing(), p.y.spacing());
+        let mut chart = ChartBuilder::on(area)
+            .caption(p.title.as_str(), ("sans-serif", 12))
+            .margin(8)
+            .x_label_area_size(32)
+            .y_label_area_size(40)
+            .build_cartesian_2d(
+                (p.x.lo - sa / 2.0)..(p.x.hi + sa / 2.0),
+                (p.y.lo - sb / 2.0)..(p.y.hi + sb / 2.0),
+            )
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc(format!("{} (rad)", p.x.name))
+            .y_desc(format!("{} (rad)", p.y.name))
+            .label_style(("sans-serif", 11))
+            .draw()
+            .map_err(err)?;
+        let max = f64::from(p.max.max(1e-9));
+        chart
+            .draw_series(p.cells.iter().enumerate().flat_map(|(i, row)| {
+                row.iter().enumerate().map(move |(k, &v)| {
+                    let x = p.x.lo + i as f64 * sa;
+                    let y = p.y.lo + k as f64 * sb;
+                    let c = ViridisRGB::get_color_normalized(f64::from(v).min(max), 0.0, max);
+                    Rectangle::new(
+                        [(x - sa / 2.0, y - sb / 2.0), (x + sa / 2.0, y + sb / 2.0)],
+                        c.filled(),
+                    )
+                })
+            }))
+            .map_err(err)?;
     }
     root.present().map_err(err)?;
     Ok(())

@@ -6,8 +6,8 @@ use crate::runtime::{
 };
 use anyhow::{Context, Result, bail};
 use skillfield_bus::Bus;
-use skillfield_skill::Dataset;
 use skillfield_skill::atomic::write_atomic;
+use skillfield_skill::{Dataset, Relation};
 use skillfield_system::System;
 use std::io::Write;
 use std::path::PathBuf;
@@ -108,9 +108,9 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
         let r = targets.row(i);
         let target = [r[cx], r[cy], r[cz]];
         for (k, c) in &extra {
-            send_task(&bus, c, Some(&[r[*k]]))?;
+            send_task(&bus, c, Some((&[r[*k]], Relation::Equal)))?;
         }
-        send_task(&bus, "hand", Some(&target))?;
+        send_task(&bus, "hand", Some((&target, Relation::Equal)))?;
         let start = Instant::now();
         let mut first_commands = None;
         let mut trail: Vec<(Instant, [f64; 3])> = Vec::new();

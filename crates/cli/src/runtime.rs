@@ -11,7 +11,7 @@ use skillfield_bus::{
     skill_state, wait_once,
 };
 use skillfield_kinematics::Robot;
-use skillfield_skill::{SkillSpec, file};
+use skillfield_skill::{Relation, SkillSpec, Target, file};
 use skillfield_system::{SkillEntry, System};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -225,9 +225,8 @@ pub fn start_system(sys: &System, namespace: &str, log: &mut dyn Write) -> Resul
     ));
     for (entry, f) in sys.skills.iter().zip(&files) {
         let mut c = skill_command(namespace, f, &entry.name, entry.priority)?;
-        for (field, v) in &entry.task {
-            let v: Vec<String> = v.iter().map(|x| x.to_string()).collect();
-            c.arg("--task").arg(format!("{field}={}", v.join(",")));
+        for t in entry.targets() {
+            c.arg("--task").arg(t.to_string());
         }
         kids.kids.push((
             format!("skill {}", entry.name),
@@ -370,9 +369,9 @@ pub struct SkillStartArgs {
     /// Name (default: the skill's own).
     #[arg(long)]
     pub name: Option<String>,
-    /// A default task FIELD=v1,v2,... for this skill.
-    #[arg(long = "task", allow_hyphen_values = true)]
-    pub tasks: Vec<String>,
+    /// A default task FIELD=v1,v2,... (or FIELD>=v1,v2,...) for this skill.
+    #[arg(long = "task", value_parser = Target::parse, allow_hyphen_values = true)]
+    pub tasks: Vec<Target>,
     /// How long to wait for the arbiter to take the skill in (s).
     #[arg(long, default_value_t = 20.0)]
     pub timeout: f64,
@@ -411,7 +410,7 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
                 .with_context(|| format!("{}: cannot create", log_path.display()))?;
             let mut c = skill_command(&ns.namespace, &a.file, &name_s, a.priority)?;
             for t in &a.tasks {
-                c.arg("--task").arg(t);
+                c.arg("--task").arg(t.to_string());
             }
             {
                 use std::os::unix::process::CommandExt;
@@ -521,11 +520,12 @@ fn print_skills(st: &Status, out: &mut dyn Write) -> Result<()> {
 /// `task` subcommands.
 #[derive(Debug, clap::Subcommand)]
 pub enum TaskCmd {
-    /// Set a task target: FIELD=v1,v2,...
+    /// Set a task target: FIELD=v1,v2,... (the field at these values) or FIELD>=v1,v2,...
+    /// (at or above them, e.g. quality>=0.4)
     Set {
-        /// FIELD=v1,v2,...
-        #[arg(value_parser = crate::skills::parse_given, allow_hyphen_values = true)]
-        task: (String, Vec<f64>),
+        /// FIELD=v1,v2,... or FIELD>=v1,v2,...
+        #[arg(value_parser = Target::parse, allow_hyphen_values = true)]
+        task: Target,
     },
     /// Clear the task on a field.
     Clear {
@@ -596,7 +596,8 @@ pub fn check_task(infos: &[SkillInfo], field: &str, values: &[f64]) -> Result<()
 }
 
 /// Sends a task request to the arbiter and waits for it to be in the table.
-pub fn send_task(bus: &Bus, field: &str, values: Option<&[f64]>) -> Result<()> {
+/// `values` is `None` to clear the task.
+pub fn send_task(bus: &Bus, field: &str, values: Option<(&[f64], Relation)>) -> Result<()> {
     static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
     let request = ((std::process::id() as u64) << 32)
         | COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -606,12 +607,13 @@ pub fn send_task(bus: &Bus, field: &str, values: Option<&[f64]>) -> Result<()> {
         ..Task::default()
     };
     match values {
-        Some(v) => {
+        Some((v, relation)) => {
             if v.len() > MAX_TASK_DIMS {
                 bail!("task `{field}`: at most {MAX_TASK_DIMS} values");
             }
             t.len = v.len() as u32;
             t.values[..v.len()].copy_from_slice(v);
+            t.relation = relation.code();
         }
         None => t.clear = 1,
     }
@@ -638,12 +640,10 @@ pub fn send_task(bus: &Bus, field: &str, values: Option<&[f64]>) -> Result<()> {
 pub fn task(cmd: &TaskCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
     let bus = Bus::open(&ns.namespace, "cli")?;
     match cmd {
-        TaskCmd::Set {
-            task: (field, values),
-        } => {
-            check_task(&skill_infos(&bus)?, field, values)?;
-            send_task(&bus, field, Some(values))?;
-            writeln!(out, "task `{field}` set to {values:?}")?;
+        TaskCmd::Set { task } => {
+            check_task(&skill_infos(&bus)?, &task.field, &task.values)?;
+            send_task(&bus, &task.field, Some((&task.values, task.relation)))?;
+            writeln!(out, "task set: {task}")?;
         }
         TaskCmd::Clear { field } => {
             send_task(&bus, field, None)?;

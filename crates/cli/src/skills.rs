@@ -3,7 +3,7 @@
 use crate::progress;
 use anyhow::{Context, Result, bail};
 use skillfield_population::FieldSpec;
-use skillfield_skill::{Dataset, Skill, SkillSpec, file};
+use skillfield_skill::{Dataset, Relation, Skill, SkillSpec, Target, file};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -34,42 +34,16 @@ pub struct InspectArgs {
 pub struct QueryArgs {
     /// Skill file.
     pub file: PathBuf,
-    /// A constrained field and its value, FIELD=v1,v2,... (repeat for several fields).
-    #[arg(long, required = true, value_parser = parse_given)]
-    pub given: Vec<(String, Vec<f64>)>,
+    /// A constrained field and its value, FIELD=v1,v2,... or FIELD>=v1,v2,... (at or above
+    /// the values); repeat for several fields.
+    #[arg(long, required = true, value_parser = Target::parse, allow_hyphen_values = true)]
+    pub given: Vec<Target>,
     /// The field to retrieve.
     #[arg(long)]
     pub want: String,
     /// Draw the retrieved activation into this PNG (2-D slices through the strongest unit).
     #[arg(long)]
     pub plot: Option<PathBuf>,
-}
-
-/// Parses `FIELD=v1,v2,...`.
-pub fn parse_given(s: &str) -> Result<(String, Vec<f64>), String> {
-    let (name, values) = s
-        .split_once('=')
-        .ok_or_else(|| format!("`{s}`: expected FIELD=v1,v2,..."))?;
-    let name = name.trim();
-    if name.is_empty() {
-        return Err(format!("`{s}`: the field name is empty"));
-    }
-    let values: Vec<f64> = values
-        .split(',')
-        .map(|v| {
-            v.trim()
-                .parse::<f64>()
-                .map_err(|_| format!("`{s}`: `{}` is not a number", v.trim()))
-                .and_then(|x| {
-                    if x.is_finite() {
-                        Ok(x)
-                    } else {
-                        Err(format!("`{s}`: {x} is not finite"))
-                    }
-                })
-        })
-        .collect::<Result<_, _>>()?;
-    Ok((name.to_string(), values))
 }
 
 /// `train`.
@@ -235,33 +209,24 @@ pub fn summarize(field: &FieldSpec, act: &[f32], out: &mut dyn Write) -> Result<
 /// `query`.
 pub fn query(args: &QueryArgs, out: &mut dyn Write) -> Result<()> {
     let skill: Skill = file::load(&args.file)?;
-    let given: Vec<(&str, &[f64])> = args
+    let given: Vec<(&str, &[f64], Relation)> = args
         .given
         .iter()
-        .map(|(n, v)| (n.as_str(), v.as_slice()))
+        .map(|t| (t.field.as_str(), t.values.as_slice(), t.relation))
         .collect();
-    if given.iter().any(|(n, _)| *n == args.want) {
+    if given.iter().any(|(n, _, _)| *n == args.want) {
         bail!("--want {}: that field is also given", args.want);
     }
-    let act = skill.query(&given, &args.want)?;
+    let act = skill.query_targets(&given, &args.want)?;
     let (_, field) = skill.field(&args.want)?;
     summarize(field, &act, out)?;
     if let Some(path) = &args.plot {
+        let given: Vec<String> = args.given.iter().map(ToString::to_string).collect();
         let title = format!(
             "{}: {} given {}",
             skill.meta.name,
             args.want,
-            args.given
-                .iter()
-                .map(|(n, v)| format!(
-                    "{n}=({})",
-                    v.iter()
-                        .map(|x| format!("{x}"))
-                        .collect::<Vec<_>>()
-                        .join(",")
-                ))
-                .collect::<Vec<_>>()
-                .join(" ")
+            given.join(" ")
         );
         crate::plot::activation_slices(field, &act, &title, path)?;
         writeln!(out, "wrote {}", path.display())?;

@@ -365,6 +365,47 @@ impl FieldSpec {
         Ok(SparseActivation::from_dense(&dense, 0.0))
     }
 
+    /// Encodes the one-sided target "at least `x`" (in every dimension): the union of the
+    /// encodings (Eq. 1-2) of every value in the box `[x, hi]`. A unit whose centre is in the
+    /// box gets 1; any other unit the Gaussian of its distance to the box, cut off as in
+    /// [`FieldSpec::encode`]. A posture-quality skill queried with "quality at least 0.4"
+    /// activates every posture whose quality is 0.4 or more, not only those near 0.4.
+    ///
+    /// # Errors
+    /// As [`FieldSpec::encode`] for a value of the wrong size or not finite.
+    pub fn encode_at_least(&self, x: &[f64]) -> Result<SparseActivation, EncodeError> {
+        self.check_value(x)?;
+        let inv2s2 = 1.0 / (2.0 * self.sigma * self.sigma);
+        // Per dimension: the 1-D factor of every unit (the box is a product of intervals, so
+        // the distance to it is separable in grid units).
+        let axes: Vec<Vec<f64>> = x
+            .iter()
+            .zip(&self.dims)
+            .map(|(v, d)| {
+                let p = (v - d.lo) / d.spacing();
+                (0..d.units)
+                    .map(|k| {
+                        let gap = (p - k as f64).max(0.0);
+                        (-gap * gap * inv2s2).exp()
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut out = SparseActivation::default();
+        for j in 0..self.units() {
+            let mut g = 1.0;
+            let mut rest = j;
+            for (k, axis) in axes.iter().enumerate() {
+                g *= axis[rest / self.strides[k]];
+                rest %= self.strides[k];
+            }
+            if g >= self.cutoff {
+                out.push_unchecked(j as u32, g as f32);
+            }
+        }
+        Ok(out)
+    }
+
     /// Encodes a manifold or mask constraint: every unit whose centre satisfies `allowed` gets
     /// activation 1, all others 0 (Section III-A: "giving a high activation value to all those
     /// units of which the receptive fields coincide with parts of the actual manifold").
@@ -501,6 +542,41 @@ mod tests {
 
     fn line(n: usize) -> FieldSpec {
         FieldSpec::new("x", vec![Dim::new("x", -2.0, 2.0, n)], 0.65, 1e-3).unwrap()
+    }
+
+    #[test]
+    fn at_least_is_the_union_of_the_encodings_above_the_value() {
+        let f = FieldSpec::new(
+            "q",
+            vec![Dim::new("a", 0.0, 1.0, 11), Dim::new("b", 0.0, 1.0, 6)],
+            0.65,
+            1e-2,
+        )
+        .unwrap();
+        let x = [0.43, 0.5];
+        let got = f.encode_at_least(&x).unwrap().to_dense(f.units());
+        // The union over a fine sampling of the box [x, hi].
+        let mut pts = Vec::new();
+        for i in 0..=200 {
+            for j in 0..=100 {
+                pts.push(vec![
+                    x[0] + (1.0 - x[0]) * i as f64 / 200.0,
+                    x[1] + (1.0 - x[1]) * j as f64 / 100.0,
+                ]);
+            }
+        }
+        let union = f
+            .encode_union(pts.iter().map(Vec::as_slice))
+            .unwrap()
+            .to_dense(f.units());
+        for (j, (a, b)) in got.iter().zip(&union).enumerate() {
+            assert!((a - b).abs() < 1e-3, "unit {j}: {a} vs {b}");
+        }
+        // Units with both centres in the box are fully on, those far below are off.
+        assert_eq!(got[f.flat_index(&[5, 3]).unwrap()], 1.0);
+        assert_eq!(got[f.flat_index(&[10, 5]).unwrap()], 1.0);
+        assert_eq!(got[f.flat_index(&[1, 4]).unwrap()], 0.0);
+        assert!(f.encode_at_least(&[f64::NAN, 0.0]).is_err());
     }
 
     #[test]

@@ -7,6 +7,7 @@
 //! - [`mod@file`]: skill files, the one module that encodes skills (bincode, with magic number,
 //!   format version and checksum, written atomically).
 //! - [`refine`]: the local refinement step of a motor command (Eq. 15-18).
+//! - [`Target`]: task targets (`FIELD=v` or `FIELD>=v`) and how they are encoded.
 //!
 //! Skills learn from samples only: nothing here knows the robot's kinematics.
 
@@ -16,10 +17,12 @@ mod error;
 pub mod file;
 pub mod refine;
 pub mod spec;
+pub mod target;
 
 pub use dataset::Dataset;
 pub use error::{DataError, FileError, SkillError, SpecError};
 pub use spec::{FieldDecl, SkillSpec};
+pub use target::{Relation, Target};
 
 use serde::{Deserialize, Serialize};
 use skillfield_population::FieldSpec;
@@ -154,10 +157,28 @@ impl Skill {
     /// Eq. 11 by field names: encodes each given value on its field and retrieves field
     /// `want` (one activation per unit).
     pub fn query(&self, given: &[(&str, &[f64])], want: &str) -> Result<Vec<f32>, SkillError> {
+        let given: Vec<(&str, &[f64], Relation)> = given
+            .iter()
+            .map(|(n, v)| (*n, *v, Relation::Equal))
+            .collect();
+        self.query_targets(&given, want)
+    }
+
+    /// [`Skill::query`] with a [`Relation`] per given field: an [`Relation::AtLeast`] target
+    /// is encoded as the union of every value at or above it.
+    pub fn query_targets(
+        &self,
+        given: &[(&str, &[f64], Relation)],
+        want: &str,
+    ) -> Result<Vec<f32>, SkillError> {
         let mut acts = Vec::with_capacity(given.len());
-        for (name, value) in given {
+        for (name, value, relation) in given {
             let (k, f) = self.field(name)?;
-            let a = f.encode(value).map_err(|source| SkillError::Encode {
+            let a = match relation {
+                Relation::Equal => f.encode(value),
+                Relation::AtLeast => f.encode_at_least(value),
+            }
+            .map_err(|source| SkillError::Encode {
                 skill: self.meta.name.clone(),
                 source,
             })?;

@@ -29,7 +29,7 @@
 use serde::Deserialize;
 use skillfield_dnf::{DnfParams, Plateau};
 use skillfield_population::{Dim, FieldSpec};
-use skillfield_skill::FieldDecl;
+use skillfield_skill::{FieldDecl, Relation, Target};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -138,10 +138,45 @@ pub struct SkillEntry {
     pub priority: f32,
     /// Training data for a missing skill file (default: the 10-per-joint grid).
     pub babble: Option<Babble>,
-    /// Default task targets of this skill, by field (e.g. `quality = [1.0]`), used while no
-    /// task for that field is set.
+    /// Default task targets of this skill, by field, used while no task for that field is
+    /// set: `quality = [1.0]` (the field at these values) or `quality = { at_least = [0.4] }`
+    /// (at or above them).
     #[serde(default)]
-    pub task: BTreeMap<String, Vec<f64>>,
+    pub task: BTreeMap<String, TaskDecl>,
+}
+
+/// A default task target in a system file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum TaskDecl {
+    /// `[v1, v2, ...]`: the field at these values.
+    Equal(Vec<f64>),
+    /// `{ at_least = [v1, v2, ...] }`: the field at or above these values.
+    AtLeast {
+        /// The lower bounds.
+        at_least: Vec<f64>,
+    },
+}
+
+impl SkillEntry {
+    /// The default task targets as [`Target`]s (field order).
+    #[must_use]
+    pub fn targets(&self) -> Vec<Target> {
+        self.task
+            .iter()
+            .map(|(field, decl)| {
+                let (values, relation) = match decl {
+                    TaskDecl::Equal(v) => (v.clone(), Relation::Equal),
+                    TaskDecl::AtLeast { at_least } => (at_least.clone(), Relation::AtLeast),
+                };
+                Target {
+                    field: field.clone(),
+                    values,
+                    relation,
+                }
+            })
+            .collect()
+    }
 }
 
 #[derive(Deserialize)]
@@ -301,6 +336,14 @@ impl System {
                     s.name
                 )));
             }
+            for t in s.targets() {
+                if t.values.is_empty() || t.values.iter().any(|v| !v.is_finite()) {
+                    return Err(bad(format!(
+                        "skill `{}`: task `{}`: the values must be finite numbers, at least one",
+                        s.name, t.field
+                    )));
+                }
+            }
         }
         for s in &mut skills {
             s.spec = s.spec.as_ref().map(|p| dir.join(p));
@@ -334,4 +377,60 @@ pub fn init_logging(role: &str) {
         .with_target(false)
         .try_init();
     tracing::info!(role, pid = std::process::id(), "started");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The Exp. 2 system with its limits task replaced by `task`, written beside a copy of
+    /// nothing else: the robot and spec paths point into the repository.
+    fn exp2_with(task: &str, tag: &str) -> Result<System, SystemError> {
+        let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let text = std::fs::read_to_string(repo.join("config/systems/icub_exp2.toml")).unwrap();
+        let configs = repo.join("config").canonicalize().unwrap();
+        let text = text
+            .replace("../robots/", &format!("{}/robots/", configs.display()))
+            .replace("../skills/", &format!("{}/skills/", configs.display()));
+        let (head, tail) = text.split_once("task = {").unwrap();
+        let tail = tail.split_once('\n').map_or("", |(_, t)| t);
+        let dir =
+            std::env::temp_dir().join(format!("skillfield-system-{}-{tag}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("exp2.toml");
+        std::fs::write(&file, format!("{head}{task}\n{tail}")).unwrap();
+        let r = System::load(&file);
+        std::fs::remove_dir_all(&dir).unwrap();
+        r
+    }
+
+    #[test]
+    fn default_tasks_parse_with_their_relation() {
+        let sys = exp2_with("task = { quality = { at_least = [0.4] } }", "ok").unwrap();
+        let limits = sys.skills.iter().find(|s| s.name == "limits").unwrap();
+        let t = &limits.targets()[0];
+        assert_eq!(
+            (t.field.as_str(), t.relation),
+            ("quality", Relation::AtLeast)
+        );
+        assert_eq!(t.to_string(), "quality>=0.4");
+        let sys = exp2_with("task = { quality = [1.0] }", "eq").unwrap();
+        let limits = sys.skills.iter().find(|s| s.name == "limits").unwrap();
+        assert_eq!(limits.targets()[0].relation, Relation::Equal);
+    }
+
+    #[test]
+    fn bad_default_tasks_are_refused_naming_the_file() {
+        for (task, says) in [
+            ("task = { quality = { at_leest = [0.4] } }", "exp2.toml"),
+            (
+                "task = { quality = [nan] }",
+                "task `quality`: the values must be finite",
+            ),
+            ("task = { quality = [] }", "at least one"),
+        ] {
+            let e = exp2_with(task, "bad").unwrap_err().to_string();
+            assert!(e.contains(says) && e.contains("exp2.toml"), "{task}: {e}");
+        }
+    }
 }

@@ -15,6 +15,7 @@ use skillfield_bus::{
     check_skill_name, drain, flags, name, now_ns, wait_once,
 };
 use skillfield_skill::refine::{self, RefineOptions};
+use skillfield_skill::{Relation, Target};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -35,30 +36,13 @@ pub struct Args {
     /// Responses per second.
     #[arg(long, default_value_t = 100.0)]
     pub rate: f64,
-    /// A default task target FIELD=v1,v2,... used while the task table has none for FIELD.
-    #[arg(long = "task", value_parser = parse_task, allow_hyphen_values = true)]
-    pub tasks: Vec<(String, Vec<f64>)>,
+    /// A default task target FIELD=v1,v2,... (or FIELD>=v1,v2,...: at least these values)
+    /// used while the task table has none for FIELD.
+    #[arg(long = "task", value_parser = Target::parse, allow_hyphen_values = true)]
+    pub tasks: Vec<Target>,
     /// Publish no local model (the response only: the arbiter then does not refine for it).
     #[arg(long)]
     pub no_refine: bool,
-}
-
-fn parse_task(s: &str) -> Result<(String, Vec<f64>), String> {
-    let (f, v) = s
-        .split_once('=')
-        .ok_or_else(|| format!("`{s}`: expected FIELD=v1,v2,..."))?;
-    let v: Vec<f64> = v
-        .split(',')
-        .map(|x| {
-            x.trim()
-                .parse::<f64>()
-                .map_err(|_| format!("`{s}`: `{x}` is not a number"))
-        })
-        .collect::<Result<_, _>>()?;
-    if v.iter().any(|x| !x.is_finite()) {
-        return Err(format!("`{s}`: values must be finite"));
-    }
-    Ok((f.trim().to_string(), v))
 }
 
 /// Where a task field's observed value comes from in the simulator's state.
@@ -73,7 +57,7 @@ struct TaskField {
     index: usize,
     name: String,
     sources: Vec<Source>,
-    default: Option<Vec<f64>>,
+    default: Option<(Vec<f64>, Relation)>,
 }
 
 fn observe(sources: &[Source], s: &State) -> Vec<f64> {
@@ -140,9 +124,9 @@ pub fn run(args: &Args) -> Result<()> {
         let default = args
             .tasks
             .iter()
-            .find(|(n, _)| n == f.name())
-            .map(|(_, v)| v.clone());
-        if let Some(v) = &default
+            .find(|t| t.field == f.name())
+            .map(|t| (t.values.clone(), t.relation));
+        if let Some((v, _)) = &default
             && v.len() != f.ndim()
         {
             bail!(
@@ -159,9 +143,9 @@ pub fn run(args: &Args) -> Result<()> {
             default,
         });
     }
-    for (n, _) in &args.tasks {
-        if !task_fields.iter().any(|t| t.name == *n) {
-            bail!("--task {n}: the skill has no task field `{n}`");
+    for t in &args.tasks {
+        if !task_fields.iter().any(|f| f.name == t.field) {
+            bail!("--task {t}: the skill has no task field `{}`", t.field);
         }
     }
 
@@ -217,7 +201,7 @@ pub fn run(args: &Args) -> Result<()> {
     let opts = RefineOptions::default();
     let mut table = TaskTable::default();
     let mut state: Option<State> = None;
-    let mut targets: Vec<Option<Vec<f64>>> = vec![None; task_fields.len()];
+    let mut targets: Vec<Option<(Vec<f64>, Relation)>> = vec![None; task_fields.len()];
     let mut response = vec![0f32; motor.units()];
     let mut seq = 0u64;
     let mut header = ResponseHeader {
@@ -257,31 +241,30 @@ pub fn run(args: &Args) -> Result<()> {
             selection_seq = h.seq;
         }
         // Targets: the table's, else the default; recompute the manifold when they change.
-        let new: Vec<Option<Vec<f64>>> = task_fields
+        let new: Vec<Option<(Vec<f64>, Relation)>> = task_fields
             .iter()
-            .map(|t| {
-                table
-                    .get(&t.name)
-                    .map(<[f64]>::to_vec)
-                    .or_else(|| t.default.clone())
+            .map(|t| match table.task(&t.name) {
+                Some(task) => Relation::from_code(task.relation)
+                    .map(|r| (task.values[..task.len as usize].to_vec(), r)),
+                None => t.default.clone(),
             })
             .collect();
         let usable = new
             .iter()
             .zip(&task_fields)
-            .all(|(v, t)| v.as_ref().is_none_or(|v| v.len() == t.sources.len()));
+            .all(|(v, t)| v.as_ref().is_none_or(|(v, _)| v.len() == t.sources.len()));
         if new != targets && usable {
             targets = new;
             header.targets_seq += 1;
-            let given: Vec<(&str, &[f64])> = task_fields
+            let given: Vec<(&str, &[f64], Relation)> = task_fields
                 .iter()
                 .zip(&targets)
-                .filter_map(|(t, v)| v.as_ref().map(|v| (t.name.as_str(), v.as_slice())))
+                .filter_map(|(t, v)| v.as_ref().map(|(v, r)| (t.name.as_str(), v.as_slice(), *r)))
                 .collect();
             if given.is_empty() {
                 response.fill(0.0);
             } else {
-                match skill.query(&given, skill.meta.motor.as_str()) {
+                match skill.query_targets(&given, skill.meta.motor.as_str()) {
                     Ok(r) => response = r,
                     Err(e) => {
                         tracing::warn!(error = %e, "task refused");
@@ -303,8 +286,13 @@ pub fn run(args: &Args) -> Result<()> {
             let n = motor.ndim();
             let mut rows = 0usize;
             for (t, target) in task_fields.iter().zip(&targets) {
-                let Some(target) = target else { continue };
+                let Some((target, relation)) = target else {
+                    continue;
+                };
                 let observed = observe(&t.sources, &s);
+                // What the refinement steers to: an at-least target already met counts as
+                // no error (its row then holds the value where it is).
+                let target = relation.steer_to(target, &observed);
                 err2 += target
                     .iter()
                     .zip(&observed)
@@ -312,7 +300,7 @@ pub fn run(args: &Args) -> Result<()> {
                     .sum::<f64>();
                 if !args.no_refine {
                     let model =
-                        refine::local_model(&skill, t.index, target, &observed, posture, &opts)?;
+                        refine::local_model(&skill, t.index, &target, &observed, posture, &opts)?;
                     if rows + model.task_dims <= MAX_TASK_DIMS {
                         for k in 0..model.task_dims {
                             header.error[rows + k] = model.error[k] as f32;
@@ -339,4 +327,16 @@ pub fn run(args: &Args) -> Result<()> {
     }
     tracing::info!(skill = %name_s, responses = seq, "stopped");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use skillfield_bus::relation;
+    use skillfield_skill::Relation;
+
+    #[test]
+    fn the_wire_codes_of_the_relations_agree() {
+        assert_eq!(Relation::Equal.code(), relation::EQUAL);
+        assert_eq!(Relation::AtLeast.code(), relation::AT_LEAST);
+    }
 }

@@ -1,0 +1,109 @@
+//! Exp. 2 at the selection (Eq. 19 superposition and the DNF, Eq. 12-14), in-process and
+//! deterministic: with the joint-limit skill the field selects postures further from the joint
+//! limits than with the kinematics skill alone, and still on the reach manifold. The skills are
+//! trained from the repository's specs on the 10-per-joint grid, with the priorities, plateau,
+//! DNF and quality task of `config/systems/icub_exp2.toml`. (The test plays the simulator: it
+//! evaluates the robot's kinematics to babble and to check the selected postures.)
+#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
+
+use skillfield_dnf::{Dnf, superpose};
+use skillfield_kinematics::Robot;
+use skillfield_skill::{Dataset, SkillSpec, train};
+use skillfield_system::System;
+use skillfield_tests::repo;
+
+fn margin(q: &[f64], limits: &[(f64, f64)]) -> f64 {
+    q.iter()
+        .zip(limits)
+        .map(|(v, (lo, hi))| ((v - lo).min(hi - v) / (hi - lo)).max(0.0))
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn the_joint_limit_skill_moves_the_selection_away_from_the_limits() {
+    let robot = Robot::load(repo("config/robots/icub_right_arm.toml")).unwrap();
+    let limits = robot.limits();
+    let mut columns: Vec<String> = robot.joint_names().iter().map(|s| s.to_string()).collect();
+    columns.extend(["x", "y", "z", "quality"].map(String::from));
+    let mut data = Dataset::new(columns, "grid");
+    let n = 10usize;
+    for i in 0..n.pow(4) {
+        let q: Vec<f64> = (0..4)
+            .map(|k| {
+                let idx = (i / n.pow(3 - k as u32)) % n;
+                let (lo, hi) = limits[k];
+                lo + (hi - lo) * idx as f64 / (n - 1) as f64
+            })
+            .collect();
+        let mut row = q.clone();
+        row.extend(robot.hand_position(&q).unwrap());
+        row.push(robot.quality(&q).unwrap());
+        data.push_row(&row);
+    }
+    let sys = System::load(&repo("config/systems/icub_exp2.toml")).unwrap();
+    let skill = |name: &str| {
+        let e = sys.skills.iter().find(|e| e.name == name).unwrap();
+        let path = e.spec.clone().unwrap();
+        let (spec, text) = SkillSpec::load(&path).unwrap();
+        let (s, _) = train(&spec, &text, "spec", &data, &|_, _| ()).unwrap();
+        (s, e.priority, e.targets())
+    };
+    let (kin, a_reach, _) = skill("reach");
+    let (lim, a_lim, tasks) = skill("limits");
+    let quality = &tasks[0];
+    let rl = lim
+        .query_targets(
+            &[(
+                quality.field.as_str(),
+                quality.values.as_slice(),
+                quality.relation,
+            )],
+            "joints",
+        )
+        .unwrap();
+    let joints = kin.motor().clone();
+    // Targets: the hands of postures spread over the joint space (a fixed low-discrepancy set).
+    let (mut without, mut with) = (Vec::new(), Vec::new());
+    for k in 0..16 {
+        let q: Vec<f64> = (0..4)
+            .map(|d| {
+                let f =
+                    ((k as f64 + 0.5) * [0.618_034, 0.754_878, 0.569_840, 0.832_462][d]).fract();
+                let (lo, hi) = limits[d];
+                lo + (hi - lo) * (0.05 + 0.9 * f)
+            })
+            .collect();
+        let hand = robot.hand_position(&q).unwrap();
+        let rk = kin.query(&[("hand", hand.as_slice())], "joints").unwrap();
+        for (responses, out) in [
+            (vec![(a_reach, rk.as_slice())], &mut without),
+            (
+                vec![(a_reach, rk.as_slice()), (a_lim, rl.as_slice())],
+                &mut with,
+            ),
+        ] {
+            let mut input = vec![0f32; joints.units()];
+            superpose(&responses, &sys.plateau, &mut input).unwrap();
+            let mut dnf = Dnf::new(&joints.shape(), sys.dnf).unwrap();
+            dnf.run_until_settled(&input, 3000, 1e-5).unwrap();
+            let sel = joints.grid_to_value(&dnf.readout_grid().expect("a peak"));
+            let reached = robot.hand_position(&sel).unwrap();
+            let err = (0..3)
+                .map(|i| (reached[i] - hand[i]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            out.push((margin(&sel, &limits), err));
+        }
+    }
+    let mean =
+        |v: &[(f64, f64)], f: fn(&(f64, f64)) -> f64| v.iter().map(f).sum::<f64>() / v.len() as f64;
+    let (m0, m1) = (mean(&without, |x| x.0), mean(&with, |x| x.0));
+    let (e0, e1) = (mean(&without, |x| x.1), mean(&with, |x| x.1));
+    eprintln!("selection margin {m0:.3} -> {m1:.3}, hand error {e0:.4} -> {e1:.4} m");
+    assert!(m1 > 1.3 * m0, "margin {m0:.3} -> {m1:.3}");
+    // Still on the reach manifold (as coarsely as the 10-unit grid resolves it).
+    assert!(
+        e1 < 0.04 && e1 < 2.0 * e0 + 0.01,
+        "hand error {e0:.4} -> {e1:.4} m"
+    );
+}
