@@ -64,7 +64,7 @@ fn the_demo_runs_end_to_end_and_writes_its_tables() {
     let a = std::fs::read_to_string(out.join("a_reach.csv")).unwrap();
     for line in a.lines().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
-        assert_eq!(f[13], "converged", "{line}");
+        assert_eq!(*f.last().unwrap(), "converged", "{line}");
         assert!(f[10].parse::<f64>().unwrap() < 1e-3, "{line}");
     }
     // (b): the lowest shoulder roll of the sweep is reachable: the constraint holds within half

@@ -210,11 +210,22 @@ fn reach_targets_through_the_whole_loop() {
     let mut lines = text.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "target_x,target_y,target_z,shoulder_pitch,shoulder_roll,shoulder_yaw,elbow,hand_x,hand_y,hand_z,error_m,cycles,seconds,status"
+        "target_x,target_y,target_z,shoulder_pitch,shoulder_roll,shoulder_yaw,elbow,hand_x,hand_y,hand_z,error_m,cycles,seconds,selected_shoulder_pitch,selected_shoulder_roll,selected_shoulder_yaw,selected_elbow,status"
     );
     for (k, line) in lines.enumerate() {
         let f: Vec<&str> = line.split(',').collect();
-        assert_eq!(f[13], "converged", "{line}");
+        assert_eq!(*f.last().unwrap(), "converged", "{line}");
+        // The DNF's selection is recorded: a posture (finite, and within 1.5 rad of the
+        // reached one in every joint: the refinement corrects the selection, it does not
+        // replace it).
+        let selected: Vec<f64> = f[13..17].iter().map(|v| v.parse().unwrap()).collect();
+        let reached: Vec<f64> = f[3..7].iter().map(|v| v.parse().unwrap()).collect();
+        for (s, r) in selected.iter().zip(&reached) {
+            assert!(
+                s.is_finite() && (s - r).abs() < 1.5,
+                "selection {selected:?}: {line}"
+            );
+        }
         let err: f64 = f[10].parse().unwrap();
         // The hand the simulator reports ends within 1 mm of the target.
         assert!(err < 1e-3, "target {k}: error {err} m");

@@ -529,6 +529,22 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
             .collect()
     };
     let (ma, mc) = (margins(&a)?, margins(&c)?);
+    // The same at the DNF's selection, before the refinement (the paper's measure: it reports
+    // the postures the field selects). Targets without a peak are left out.
+    let selected_margins = |r: &Results| -> Result<Vec<f64>> {
+        let mut v = Vec::new();
+        for i in 0..r.rows.len() {
+            let q: Vec<f64> = names
+                .iter()
+                .map(|n| r.num(i, &format!("selected_{n}")))
+                .collect::<Result<_>>()?;
+            if q.iter().all(|x| x.is_finite()) {
+                v.push(margin(&q, &lim));
+            }
+        }
+        Ok(v)
+    };
+    let (sa, sc) = (selected_margins(&a)?, selected_margins(&c)?);
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let ec = errors(&c)?;
     say(
@@ -536,22 +552,23 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
         out,
     )?;
     say(
-        "| skills | median reach error | p95 | mean joint-limit margin | min margin | converged |"
+        "| skills | median reach error | p95 | mean joint-limit margin | min margin | mean margin at the selection | converged |"
             .into(),
         out,
     )?;
-    say("|---|---|---|---|---|---|".into(), out)?;
-    for (label, e, m, r) in [
-        ("kinematics", &ea, &ma, &a),
-        ("kinematics + joint limits", &ec, &mc, &c),
+    say("|---|---|---|---|---|---|---|".into(), out)?;
+    for (label, e, m, sm, r) in [
+        ("kinematics", &ea, &ma, &sa, &a),
+        ("kinematics + joint limits", &ec, &mc, &sc, &c),
     ] {
         say(
             format!(
-                "| {label} | {:.3} mm | {:.3} mm | {:.3} | {:.3} | {:.0} % |",
+                "| {label} | {:.3} mm | {:.3} mm | {:.3} | {:.3} | {:.3} | {:.0} % |",
                 percentile(e, 0.5) * 1e3,
                 percentile(e, 0.95) * 1e3,
                 mean(m),
                 m.iter().copied().fold(f64::INFINITY, f64::min),
+                mean(sm),
                 100.0 * converged(r)? as f64 / e.len().max(1) as f64
             ),
             out,
@@ -559,8 +576,9 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
     }
     say(
         format!(
-            "\nMargin ratio (with / without): {:.2}.",
+            "\nMargin ratio (with / without): {:.2} at the reached postures, {:.2} at the DNF's selections.",
             mean(&mc) / mean(&ma),
+            mean(&sc) / mean(&sa),
         ),
         out,
     )?;

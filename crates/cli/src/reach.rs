@@ -103,6 +103,10 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
     let joint_names: Vec<String> = sys.motor.dims().iter().map(|d| d.name.clone()).collect();
     let dof = joint_names.len();
     let sub = bus.status_subscriber()?;
+    // The DNF's selection (Eq. 17 readout of its peak), recorded beside the reached posture:
+    // what the field chose before the refinement moved the arm onto the target.
+    let selections = bus.selection_subscriber()?;
+    let mut selection_buf = Vec::new();
     let mut rows = Vec::with_capacity(targets.rows());
     for i in 0..targets.rows() {
         let r = targets.row(i);
@@ -171,6 +175,12 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
         values.push(err);
         values.push((last.commands - first_commands.unwrap_or(last.commands)) as f64);
         values.push(start.elapsed().as_secs_f64());
+        match selections.latest(&mut selection_buf)? {
+            Some(h) if h.has_peak != 0 && h.dof as usize == dof => {
+                values.extend_from_slice(&h.posture[..dof]);
+            }
+            _ => values.extend(std::iter::repeat_n(f64::NAN, dof)),
+        }
         writeln!(
             log,
             "target {}/{}: ({:.4}, {:.4}, {:.4}) -> error {:.2} mm, {status}",
@@ -190,13 +200,10 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
         .map(String::from)
         .to_vec();
     header.extend(extra.iter().map(|(_, c)| c.clone()));
-    header.extend(joint_names);
-    header.extend(
-        [
-            "hand_x", "hand_y", "hand_z", "error_m", "cycles", "seconds", "status",
-        ]
-        .map(String::from),
-    );
+    header.extend(joint_names.iter().cloned());
+    header.extend(["hand_x", "hand_y", "hand_z", "error_m", "cycles", "seconds"].map(String::from));
+    header.extend(joint_names.iter().map(|j| format!("selected_{j}")));
+    header.push("status".into());
     write_atomic(&args.out, |w| {
         writeln!(w, "{}", header.join(","))?;
         for r in &rows {

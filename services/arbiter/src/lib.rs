@@ -436,6 +436,12 @@ pub fn run(args: &Args) -> Result<()> {
                             regime == Regime::Strict,
                             &compose_opts,
                         );
+                        tracing::debug!(
+                            posture = ?&s.joints[..dof],
+                            ?step,
+                            errors = ?tasks.iter().map(|t| t.error.as_slice().to_vec()).collect::<Vec<_>>(),
+                            "refinement step"
+                        );
                         // A task whose increment reverses direction is oscillating about an
                         // optimum: halve its steps; otherwise let them grow back.
                         for (id, inc) in increments {
