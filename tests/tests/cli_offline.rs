@@ -562,3 +562,79 @@ fn damaged_skill_files_are_refused_by_inspect_and_query() {
     ]);
     assert!(out.contains("field `joints`"), "{out}");
 }
+
+/// The number of active units `query` reports.
+fn active_units(out: &str) -> usize {
+    out.split(" of ")
+        .next()
+        .unwrap()
+        .rsplit(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap()
+}
+
+#[test]
+fn at_least_targets_activate_every_posture_above_the_bound() {
+    let dir = TempDir::new("at-least");
+    let grid = dir.join("grid.csv");
+    let grid_s = grid.to_str().unwrap();
+    ok(&[
+        "babble",
+        "--robot",
+        &repo(ICUB).to_string_lossy(),
+        "--grid",
+        "7",
+        "--out",
+        grid_s,
+    ]);
+    let skill = dir.join("limits.skill");
+    let skill_s = skill.to_str().unwrap();
+    ok(&[
+        "train",
+        "--skill",
+        &repo("config/skills/icub_joint_limits.toml").to_string_lossy(),
+        "--data",
+        grid_s,
+        "--out",
+        skill_s,
+    ]);
+    let query = |given: &str| ok(&["query", skill_s, "--given", given, "--want", "joints"]);
+    // Quality at least 0.4 takes in the postures near 0.4 and every better one.
+    let (near, above, top) = (
+        active_units(&query("quality=0.4")),
+        active_units(&query("quality>=0.4")),
+        active_units(&query("quality=1")),
+    );
+    assert!(above > near && above > top, "{near} / {above} / {top}");
+    assert!(
+        above < active_units(&query("quality>=0")),
+        "a bound of 0 takes everything"
+    );
+    let err = fails(&[
+        "query",
+        skill_s,
+        "--given",
+        "quality>=x",
+        "--want",
+        "joints",
+    ]);
+    assert!(err.contains("`quality>=x`: `x` is not a number"), "{err}");
+    // `reach --without` names a skill of the system.
+    let err = fails(&[
+        "reach",
+        "--system",
+        &repo("config/systems/icub_exp2.toml").to_string_lossy(),
+        "--targets",
+        grid_s,
+        "--out",
+        dir.join("r.csv").to_str().unwrap(),
+        "--without",
+        "nosuch",
+    ]);
+    assert!(
+        err.contains("--without nosuch") && err.contains("reach, limits"),
+        "{err}"
+    );
+}

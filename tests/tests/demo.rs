@@ -45,6 +45,7 @@ fn the_demo_runs_end_to_end_and_writes_its_tables() {
         "a_reach.csv",
         "b_exp1.csv",
         "c_exp2.csv",
+        "c_exp2_without_limits.csv",
         "fig4_exp1_postures.png",
         "fig5_joint_field.png",
     ] {

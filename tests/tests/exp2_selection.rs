@@ -1,6 +1,7 @@
 //! Exp. 2 at the selection (Eq. 19 superposition and the DNF, Eq. 12-14), in-process and
 //! deterministic: with the joint-limit skill the field selects postures further from the joint
-//! limits than with the kinematics skill alone, and still on the reach manifold. The skills are
+//! limits than with the kinematics skill alone, and still on the reach manifold; and the
+//! refinement's local model matches the true Jacobian. The skills are
 //! trained from the repository's specs on the 10-per-joint grid, with the priorities, plateau,
 //! DNF and quality task of `config/systems/icub_exp2.toml`. (The test plays the simulator: it
 //! evaluates the robot's kinematics to babble and to check the selected postures.)
@@ -8,6 +9,7 @@
 
 use skillfield_dnf::{Dnf, superpose};
 use skillfield_kinematics::Robot;
+use skillfield_skill::refine::{RefineOptions, local_model};
 use skillfield_skill::{Dataset, SkillSpec, train};
 use skillfield_system::System;
 use skillfield_tests::repo;
@@ -19,8 +21,8 @@ fn margin(q: &[f64], limits: &[(f64, f64)]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-#[test]
-fn the_joint_limit_skill_moves_the_selection_away_from_the_limits() {
+/// The robot and its 10-per-joint grid babbled as the simulator would (joints, hand, quality).
+fn grid_data() -> (Robot, Dataset) {
     let robot = Robot::load(repo("config/robots/icub_right_arm.toml")).unwrap();
     let limits = robot.limits();
     let mut columns: Vec<String> = robot.joint_names().iter().map(|s| s.to_string()).collect();
@@ -40,6 +42,24 @@ fn the_joint_limit_skill_moves_the_selection_away_from_the_limits() {
         row.push(robot.quality(&q).unwrap());
         data.push_row(&row);
     }
+    (robot, data)
+}
+
+/// Posture `k` of a fixed low-discrepancy set spread over the joint space (5 % from the limits).
+fn spread(k: usize, limits: &[(f64, f64)]) -> Vec<f64> {
+    (0..4)
+        .map(|d| {
+            let f = ((k as f64 + 0.5) * [0.618_034, 0.754_878, 0.569_840, 0.832_462][d]).fract();
+            let (lo, hi) = limits[d];
+            lo + (hi - lo) * (0.05 + 0.9 * f)
+        })
+        .collect()
+}
+
+#[test]
+fn the_joint_limit_skill_moves_the_selection_away_from_the_limits() {
+    let (robot, data) = grid_data();
+    let limits = robot.limits();
     let sys = System::load(&repo("config/systems/icub_exp2.toml")).unwrap();
     let skill = |name: &str| {
         let e = sys.skills.iter().find(|e| e.name == name).unwrap();
@@ -65,15 +85,7 @@ fn the_joint_limit_skill_moves_the_selection_away_from_the_limits() {
     // Targets: the hands of postures spread over the joint space (a fixed low-discrepancy set).
     let (mut without, mut with) = (Vec::new(), Vec::new());
     for k in 0..16 {
-        let q: Vec<f64> = (0..4)
-            .map(|d| {
-                let f =
-                    ((k as f64 + 0.5) * [0.618_034, 0.754_878, 0.569_840, 0.832_462][d]).fract();
-                let (lo, hi) = limits[d];
-                lo + (hi - lo) * (0.05 + 0.9 * f)
-            })
-            .collect();
-        let hand = robot.hand_position(&q).unwrap();
+        let hand = robot.hand_position(&spread(k, &limits)).unwrap();
         let rk = kin.query(&[("hand", hand.as_slice())], "joints").unwrap();
         for (responses, out) in [
             (vec![(a_reach, rk.as_slice())], &mut without),
@@ -105,5 +117,61 @@ fn the_joint_limit_skill_moves_the_selection_away_from_the_limits() {
     assert!(
         e1 < 0.04 && e1 < 2.0 * e0 + 0.01,
         "hand error {e0:.4} -> {e1:.4} m"
+    );
+}
+
+/// The kinematics skill's local model (the finite-difference Jacobian of its network's forward
+/// readout, `skillfield_skill::refine`) against the true Jacobian, both in grid coordinates,
+/// over spread postures: the refinement's long walks in Exp. 2 are not a wrong model.
+#[test]
+fn the_local_model_matches_the_true_jacobian() {
+    let (robot, data) = grid_data();
+    let limits = robot.limits();
+    let (spec, text) = SkillSpec::load(&repo("config/skills/icub_kinematics.toml")).unwrap();
+    let (kin, _) = train(&spec, &text, "spec", &data, &|_, _| ()).unwrap();
+    let kin = kin.with_transpose().unwrap();
+    let (hand_index, hand) = kin.field("hand").unwrap();
+    let hand = hand.clone();
+    let motor = kin.motor().clone();
+    let (mut cos, mut ratio) = (Vec::new(), Vec::new());
+    for k in 0..200 {
+        let q = spread(k, &limits);
+        let x = robot.hand_position(&q).unwrap();
+        let model = local_model(&kin, hand_index, &x, &x, &q, &RefineOptions::default()).unwrap();
+        let mut truth = [0.0; 12];
+        for i in 0..4 {
+            let h = 1e-6;
+            let mut qp = q.clone();
+            qp[i] += h;
+            let xp = robot.hand_position(&qp).unwrap();
+            for r in 0..3 {
+                truth[r * 4 + i] =
+                    (xp[r] - x[r]) / h * motor.dims()[i].spacing() / hand.dims()[r].spacing();
+            }
+        }
+        let dot: f64 = truth.iter().zip(&model.jacobian).map(|(a, b)| a * b).sum();
+        let (nt, nm) = (
+            truth.iter().map(|a| a * a).sum::<f64>().sqrt(),
+            model.jacobian.iter().map(|a| a * a).sum::<f64>().sqrt(),
+        );
+        cos.push(dot / (nt * nm));
+        ratio.push(nm / nt);
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let worst = cos.iter().copied().fold(1.0, f64::min);
+    eprintln!(
+        "model vs true Jacobian: cosine mean {:.3} (worst {worst:.3}), norm ratio mean {:.3}",
+        mean(&cos),
+        mean(&ratio)
+    );
+    assert!(
+        mean(&cos) > 0.98 && worst > 0.9,
+        "cosine {:.3}, worst {worst:.3}",
+        mean(&cos)
+    );
+    assert!(
+        (0.75..1.1).contains(&mean(&ratio)),
+        "norm ratio {:.3}",
+        mean(&ratio)
     );
 }

@@ -147,7 +147,9 @@ pub struct SelectionHeader {
     pub has_peak: u32,
     /// Joints.
     pub dof: u32,
-    /// The selected posture: the Eq. 17 readout of the DNF output (rad).
+    /// The selected posture (rad): the Eq. 17 readout of the DNF output once its peak had
+    /// formed, as the arbiter commanded it (re-read when the peak moves by more than the
+    /// arbiter's re-selection distance); zero before a selection.
     pub posture: [f64; MAX_DOF],
 }
 

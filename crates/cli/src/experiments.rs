@@ -7,7 +7,8 @@
 //!    a. random reachable targets (hand positions of seeded random postures, obtained from the
 //!    simulator) with the kinematics skill alone;
 //!    b. Exp. 1: one point in front of the robot with the shoulder-roll constraint swept;
-//!    c. Exp. 2: the targets of (a) again with the joint-limit skill added.
+//!    c. Exp. 2: the targets of (a) through the Exp. 2 system, with and without (`reach
+//!    --without limits`) its joint-limit skill.
 //! 4. Prints the tables and writes them as CSV and Markdown into the output folder.
 
 use crate::reach::{ReachArgs, reach};
@@ -348,22 +349,27 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
             .with_context(|| format!("{}: cannot write", p.display()))?;
         systems.push(p);
     }
-    let run_reach =
-        |system: &Path, targets: &Path, results: &Path, log: &mut dyn Write| -> Result<Results> {
-            let ra = ReachArgs {
-                system: system.to_path_buf(),
-                targets: targets.to_path_buf(),
-                out: results.to_path_buf(),
-                attach: false,
-                timeout: args.timeout,
-                settle: 5e-5,
-                settle_window: 0.3,
-                ns: args.ns.clone(),
-            };
-            let mut sink = Vec::new();
-            reach(&ra, &args.ns, &mut sink, log)?;
-            Results::read(results)
+    let run_reach = |system: &Path,
+                     without: &[&str],
+                     targets: &Path,
+                     results: &Path,
+                     log: &mut dyn Write|
+     -> Result<Results> {
+        let ra = ReachArgs {
+            system: system.to_path_buf(),
+            targets: targets.to_path_buf(),
+            out: results.to_path_buf(),
+            attach: false,
+            without: without.iter().map(|w| w.to_string()).collect(),
+            timeout: args.timeout,
+            settle: 5e-5,
+            settle_window: 0.3,
+            ns: args.ns.clone(),
         };
+        let mut sink = Vec::new();
+        reach(&ra, &args.ns, &mut sink, log)?;
+        Results::read(results)
+    };
 
     // 3a. Random reachable targets, kinematics alone.
     let hand = |d: &Dataset, i: usize| -> [f64; 3] {
@@ -381,7 +387,7 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
         "(a) {} random reachable targets, kinematics skill alone",
         targets.rows()
     )?;
-    let a = run_reach(&systems[0], &ta, &dir.join("a_reach.csv"), log)?;
+    let a = run_reach(&systems[0], &[], &ta, &dir.join("a_reach.csv"), log)?;
 
     // 3b. Exp. 1: one point, the shoulder roll swept over its range.
     let (rlo, rhi) = lim[1];
@@ -397,14 +403,26 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
     }
     t.write_csv_atomic(&tb)?;
     writeln!(log, "(b) Exp. 1: the shoulder roll swept at one point")?;
-    let b = run_reach(&systems[1], &tb, &dir.join("b_exp1.csv"), log)?;
+    let b = run_reach(&systems[1], &[], &tb, &dir.join("b_exp1.csv"), log)?;
 
     // 3c. Exp. 2: the targets of (a) with the joint-limit skill.
     writeln!(
         log,
         "(c) Exp. 2: the targets of (a) with the joint-limit skill"
     )?;
-    let c = run_reach(&systems[2], &ta, &dir.join("c_exp2.csv"), log)?;
+    let c = run_reach(&systems[2], &[], &ta, &dir.join("c_exp2.csv"), log)?;
+    // The same system without the joint-limit skill: the reach alone at the same priority.
+    writeln!(
+        log,
+        "(c) Exp. 2: the same targets without the joint-limit skill"
+    )?;
+    let c0 = run_reach(
+        &systems[2],
+        &["limits"],
+        &ta,
+        &dir.join("c_exp2_without_limits.csv"),
+        log,
+    )?;
 
     // 4. Tables.
     let mut md = String::new();
@@ -528,7 +546,7 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
             })
             .collect()
     };
-    let (ma, mc) = (margins(&a)?, margins(&c)?);
+    let (ma, mc) = (margins(&c0)?, margins(&c)?);
     // The same at the DNF's selection, before the refinement (the paper's measure: it reports
     // the postures the field selects). Targets without a peak are left out.
     let selected_margins = |r: &Results| -> Result<Vec<f64>> {
@@ -544,9 +562,9 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
         }
         Ok(v)
     };
-    let (sa, sc) = (selected_margins(&a)?, selected_margins(&c)?);
+    let (sa, sc) = (selected_margins(&c0)?, selected_margins(&c)?);
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
-    let ec = errors(&c)?;
+    let (ec0, ec) = (errors(&c0)?, errors(&c)?);
     say(
         "## (c) Exp. 2: reaching (0.7) with and without the joint-limit skill (0.3)\n".into(),
         out,
@@ -558,8 +576,8 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
     )?;
     say("|---|---|---|---|---|---|---|".into(), out)?;
     for (label, e, m, sm, r) in [
-        ("kinematics", &ea, &ma, &sa, &a),
-        ("kinematics + joint limits", &ec, &mc, &sc, &c),
+        ("kinematics alone (0.7)", &ec0, &ma, &sa, &c0),
+        ("kinematics (0.7) + joint limits (0.3)", &ec, &mc, &sc, &c),
     ] {
         say(
             format!(

@@ -29,6 +29,10 @@ pub struct ReachArgs {
     /// Use the system already running in the namespace instead of launching one.
     #[arg(long)]
     pub attach: bool,
+    /// Launch the system without this skill (by name; repeatable): the same system otherwise,
+    /// e.g. Exp. 2 without its joint-limit skill.
+    #[arg(long = "without", conflicts_with = "attach")]
+    pub without: Vec<String>,
     /// Give up on a target after this many seconds.
     #[arg(long, default_value_t = 10.0)]
     pub timeout: f64,
@@ -50,7 +54,21 @@ struct Row {
 
 /// `reach`.
 pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write) -> Result<()> {
-    let sys = System::load(&args.system)?;
+    let mut sys = System::load(&args.system)?;
+    for w in &args.without {
+        if !sys.skills.iter().any(|e| e.name == *w) {
+            bail!(
+                "--without {w}: {} has no skill `{w}` (it has: {})",
+                args.system.display(),
+                sys.skills
+                    .iter()
+                    .map(|e| e.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+        sys.skills.retain(|e| e.name != *w);
+    }
     let targets = Dataset::read_csv(&args.targets)?;
     let [cx, cy, cz] = ["x", "y", "z"].map(|c| targets.require_column(c));
     let (cx, cy, cz) = (cx?, cy?, cz?);

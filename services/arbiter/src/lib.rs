@@ -25,6 +25,14 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+/// A selection counts as formed when the DNF readout has moved by at most this (grid steps,
+/// in every joint) per tick ...
+const SETTLED_READOUT_STEP: f64 = 0.01;
+/// ... for this many ticks in a row (20 ms at 1 kHz).
+const SETTLED_TICKS: u32 = 20;
+/// A selection is commanded after this many ticks with a peak even if it still moves.
+const MAX_FORMING_TICKS: u32 = 500;
+
 /// Options of the arbiter process.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
@@ -158,6 +166,12 @@ pub fn run(args: &Args) -> Result<()> {
     let mut input = vec![0f32; units];
     let mut command: Option<Vec<f64>> = None;
     let mut selected_ref: Option<Vec<f64>> = None;
+    // The readout of the previous tick and for how many ticks it has stayed put: a selection
+    // is commanded once the peak has formed (the first readouts after the field leaves rest
+    // are the centroid of everything on the highest plateaus, not one solution).
+    let mut last_readout: Option<Vec<f64>> = None;
+    let mut still_ticks = 0u32;
+    let mut peak_ticks = 0u32;
     let mut command_seq = 0u64;
     let mut commands = 0u64;
     let mut ticks = 0u64;
@@ -364,6 +378,9 @@ pub fn run(args: &Args) -> Result<()> {
             scales.clear();
             command = None;
             selected_ref = None;
+            last_readout = None;
+            still_ticks = 0;
+            peak_ticks = 0;
             last_signature = signature;
         }
         let responses: Vec<(f32, &[f32])> = active
@@ -382,6 +399,16 @@ pub fn run(args: &Args) -> Result<()> {
         let solution = !dnf.is_at_rest() && state_fresh;
         if solution {
             let grid = dnf.readout_grid().context("a peak has a readout")?;
+            let still = last_readout.as_ref().is_some_and(|l| {
+                l.iter()
+                    .zip(&grid)
+                    .all(|(a, b)| (a - b).abs() <= SETTLED_READOUT_STEP)
+            });
+            still_ticks = if still { still_ticks + 1 } else { 0 };
+            peak_ticks += 1;
+            last_readout = Some(grid.clone());
+            // A peak that keeps wandering on a flat plateau is taken as it is after a while.
+            let formed = still_ticks >= SETTLED_TICKS || peak_ticks >= MAX_FORMING_TICKS;
             let selected = motor.grid_to_value(&grid);
             let jumped = match &selected_ref {
                 Some(r) => selected
@@ -391,7 +418,7 @@ pub fn run(args: &Args) -> Result<()> {
                     .any(|((a, b), s)| (a - b).abs() > args.reselect * s),
                 None => true,
             };
-            if jumped || command.is_none() {
+            if (jumped || command.is_none()) && formed {
                 tracing::debug!(?selected, "new selection: commanding its readout");
                 command = Some(selected.clone());
                 selected_ref = Some(selected);
@@ -478,6 +505,9 @@ pub fn run(args: &Args) -> Result<()> {
         } else {
             command = None;
             selected_ref = None;
+            last_readout = None;
+            still_ticks = 0;
+            peak_ticks = 0;
         }
         if solution != had_solution {
             if solution {
