@@ -630,6 +630,7 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
         &quality,
         (reach_e.priority, limits_e.priority),
         &exp2.plateau,
+        &exp2.dnf,
         &fig5_path,
     )?;
     let sel = |q: &Option<Vec<f64>>| {

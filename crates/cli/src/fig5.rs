@@ -72,8 +72,8 @@ fn response(spec: &SkillSpec, data: &Dataset, given: &Target) -> Result<(Vec<f32
 }
 
 /// Builds the figure: `data` babbled on a grid of `units` per joint, the hand target, the
-/// joint-limit skill's quality target, the two priorities and the plateau of the system;
-/// writes the picture to `path`.
+/// joint-limit skill's quality target, and the two priorities, the plateau and the DNF of the
+/// system; writes the picture to `path`.
 #[allow(clippy::too_many_arguments)]
 pub fn build(
     kinematics_spec: &str,
@@ -84,6 +84,7 @@ pub fn build(
     quality: &Target,
     priorities: (f32, f32),
     plateau: &Plateau,
+    dnf_params: &DnfParams,
     path: &Path,
 ) -> Result<Fig5> {
     let kspec = refined(kinematics_spec, "joints", units, data)?;
@@ -139,7 +140,7 @@ pub fn build(
     {
         let mut input = vec![0f32; joints.units()];
         superpose(&responses, plateau, &mut input)?;
-        let mut dnf = Dnf::new(&shape, DnfParams::selective())?;
+        let mut dnf = Dnf::new(&shape, *dnf_params)?;
         dnf.run_until_settled(&input, 3000, 1e-5)?;
         let out = dnf.output().to_vec();
         let q = dnf.readout_grid().map(|g| joints.grid_to_value(&g));

@@ -292,11 +292,15 @@ pub fn run(args: &Args) -> Result<()> {
         while let Some(req) = requests.next()? {
             let ok = req.len as usize <= req.values.len()
                 && req.values[..req.len as usize].iter().all(|v| v.is_finite())
+                && matches!(
+                    req.relation,
+                    skillfield_bus::relation::EQUAL | skillfield_bus::relation::AT_LEAST
+                )
                 && !name_str(&req.field).is_empty();
             if ok && apply_task(&mut table, &req) {
                 table.last_request = table.last_request.max(req.request);
                 table_changed = true;
-                tracing::info!(field = %name_str(&req.field), clear = req.clear, values = ?&req.values[..req.len as usize], "task");
+                tracing::info!(field = %name_str(&req.field), clear = req.clear, relation = req.relation, values = ?&req.values[..req.len as usize], "task");
             } else {
                 tracing::warn!(field = %name_str(&req.field), "task request refused");
             }
