@@ -340,3 +340,32 @@ pub fn expect_failure(cmd: &mut Command, deadline: Duration) -> String {
     assert!(matches!(status.code(), Some(1 | 2)), "{status}: {err}");
     err
 }
+
+/// Babbles a grid of `grid` postures per joint of the iCub's right arm into `dir/NAME.csv` and
+/// trains the skill `spec` on it into `dir/NAME.skill` (with the real binary); returns the
+/// skill file.
+pub fn babble_and_train(dir: &TempDir, spec: &Path, name: &str, grid: u32) -> PathBuf {
+    let data = dir.join(&format!("{name}.csv"));
+    let file = dir.join(&format!("{name}.skill"));
+    let deadline = Duration::from_secs(120);
+    let robot = repo("config/robots/icub_right_arm.toml");
+    expect_success(
+        skillfield()
+            .args(["babble", "--robot"])
+            .arg(&robot)
+            .args(["--grid", &grid.to_string(), "--out"])
+            .arg(&data),
+        deadline,
+    );
+    expect_success(
+        skillfield()
+            .args(["train", "--skill"])
+            .arg(spec)
+            .arg("--data")
+            .arg(&data)
+            .arg("--out")
+            .arg(&file),
+        deadline,
+    );
+    file
+}

@@ -2,7 +2,9 @@
 //! (clear error naming the file, non-zero exit, no partial output).
 #![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
-use skillfield_tests::{TempDir, expect_failure, expect_success, repo, shared, skillfield};
+use skillfield_tests::{
+    TempDir, babble_and_train, expect_failure, expect_success, repo, shared, skillfield,
+};
 use std::time::Duration;
 
 const DEADLINE: Duration = Duration::from_secs(120);
@@ -578,28 +580,15 @@ fn active_units(out: &str) -> usize {
 #[test]
 fn at_least_targets_activate_every_posture_above_the_bound() {
     let dir = TempDir::new("at-least");
-    let grid = dir.join("grid.csv");
-    let grid_s = grid.to_str().unwrap();
-    ok(&[
-        "babble",
-        "--robot",
-        &repo(ICUB).to_string_lossy(),
-        "--grid",
-        "7",
-        "--out",
-        grid_s,
-    ]);
-    let skill = dir.join("limits.skill");
+    let skill = babble_and_train(
+        &dir,
+        &repo("config/skills/icub_joint_limits.toml"),
+        "limits",
+        7,
+    );
     let skill_s = skill.to_str().unwrap();
-    ok(&[
-        "train",
-        "--skill",
-        &repo("config/skills/icub_joint_limits.toml").to_string_lossy(),
-        "--data",
-        grid_s,
-        "--out",
-        skill_s,
-    ]);
+    let grid = dir.join("limits.csv");
+    let grid_s = grid.to_str().unwrap();
     let query = |given: &str| ok(&["query", skill_s, "--given", given, "--want", "joints"]);
     // Quality at least 0.4 takes in the postures near 0.4 and every better one.
     let (near, above, top) = (

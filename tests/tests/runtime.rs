@@ -7,8 +7,8 @@
 #![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
 use skillfield_tests::{
-    Group, Namespace, TempDir, expect_failure, expect_success, find_processes, repo, run, signal,
-    skillfield, wait_for,
+    Group, Namespace, TempDir, babble_and_train, expect_failure, expect_success, find_processes,
+    repo, run, signal, skillfield, wait_for,
 };
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -237,31 +237,6 @@ fn reach_targets_through_the_whole_loop() {
     assert!(find_processes(&["--namespace", ns.name()]).is_empty());
 }
 
-/// Trains a skill file from a spec on random babbling (inside the test).
-fn train(dir: &TempDir, spec: &Path, name: &str) -> PathBuf {
-    let data = dir.join(&format!("{name}.csv"));
-    let file = dir.join(&format!("{name}.skill"));
-    ok(&[
-        "babble",
-        "--robot",
-        repo("config/robots/icub_right_arm.toml").to_str().unwrap(),
-        "--grid",
-        "10",
-        "--out",
-        data.to_str().unwrap(),
-    ]);
-    ok(&[
-        "train",
-        "--skill",
-        spec.to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-        "--out",
-        file.to_str().unwrap(),
-    ]);
-    file
-}
-
 fn skill_pid(start_output: &str) -> u32 {
     start_output
         .split("pid ")
@@ -284,7 +259,12 @@ fn skills_join_steer_and_leave_at_run_time() {
 
     // A new skill, trained inside the test, plugged in while everything runs: hold the
     // shoulder roll well away from where it is, with a higher priority than reaching.
-    let roll_file = train(&dir, &repo("config/skills/icub_shoulder_roll.toml"), "roll");
+    let roll_file = babble_and_train(
+        &dir,
+        &repo("config/skills/icub_shoulder_roll.toml"),
+        "roll",
+        10,
+    );
     let target_roll = if roll_before > 1.4 {
         roll_before - 0.5
     } else {
@@ -358,10 +338,11 @@ fn a_killed_skill_drops_out_and_the_arbiter_goes_on() {
     let dir = TempDir::new("kill");
     let ns = Namespace::new("kill");
     let sys = launch(&ns, &dir);
-    let limits = train(
+    let limits = babble_and_train(
         &dir,
         &repo("config/skills/icub_joint_limits.toml"),
         "limits",
+        10,
     );
     let out = ok(&[
         "skill",
@@ -470,7 +451,7 @@ fn a_skill_with_another_motor_field_is_refused_and_the_others_go_on() {
             .replace("name = \"icub_shoulder_roll\"", "name = \"odd\""),
     )
     .unwrap();
-    let odd = train(&dir, &spec, "odd");
+    let odd = babble_and_train(&dir, &spec, "odd", 10);
     let err = fails(&[
         "skill",
         "start",

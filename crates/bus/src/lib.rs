@@ -47,7 +47,7 @@ pub type Svc = ipc::Service;
 pub const DEFAULT_NAMESPACE: &str = "skillfield";
 
 /// Event ids on `skills/<name>/control`.
-pub const CONTROL_STOP: usize = 1;
+const CONTROL_STOP: usize = 1;
 const ANNOUNCE_CREATED: usize = 252;
 const ANNOUNCE_DROPPED: usize = 253;
 const ANNOUNCE_DEAD: usize = 254;
@@ -72,10 +72,11 @@ pub enum BusError {
     },
 }
 
-fn ipc<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> BusError {
-    let what = what.into();
+fn ipc<E: std::fmt::Debug, W: Into<String>>(what: W) -> impl FnOnce(E) -> BusError {
+    // `what` becomes a String only on error: the success path (every send and receive) must
+    // not allocate.
     move |e| BusError::Ipc {
-        what,
+        what: what.into(),
         message: format!("{e:?}"),
     }
 }
@@ -107,7 +108,6 @@ pub fn now_ns() -> u64 {
 pub struct Bus {
     node: Node<Svc>,
     config: Config,
-    namespace: String,
 }
 
 /// Why an event loop woke.
@@ -144,16 +144,7 @@ impl Bus {
             .config(&config)
             .create::<Svc>()
             .map_err(ipc(format!("opening namespace `{namespace}`")))?;
-        Ok(Self {
-            node,
-            config,
-            namespace: namespace.to_string(),
-        })
-    }
-
-    /// The namespace.
-    pub fn namespace(&self) -> &str {
-        &self.namespace
+        Ok(Self { node, config })
     }
 
     fn sized<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
@@ -465,12 +456,6 @@ impl Bus {
         Ok(reached > 0)
     }
 
-    /// Removes what dead processes left in this namespace; returns how many nodes were
-    /// cleaned up. Call it periodically (the arbiter does, every 100 ms).
-    pub fn sweep_dead_nodes(&self) -> usize {
-        self.housekeeper().sweep_dead_nodes()
-    }
-
     /// A handle for discovery and dead-node sweeps that can run on another thread (both only
     /// read the namespace's directories, which can take milliseconds: off the control loop).
     pub fn housekeeper(&self) -> Housekeeper {
@@ -656,11 +641,6 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
             last = Some(m);
         }
         Ok(last)
-    }
-
-    /// Publishers connected now.
-    pub fn publishers(&self) -> usize {
-        self._svc.dynamic_config().number_of_publishers()
     }
 }
 

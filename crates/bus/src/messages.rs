@@ -108,7 +108,8 @@ pub struct ResponseHeader {
     pub sent_ns: u64,
     /// `seq` of the state the response was computed from (0: none).
     pub state_seq: u64,
-    /// `seq` of the arbiter selection it used (0: none).
+    /// Reserved (0): was the `seq` of the arbiter selection the skill had seen, which nothing
+    /// read; kept so the message layout stays.
     pub selection_seq: u64,
     /// Counts the changes of the skill's task targets (its response manifold): the arbiter
     /// re-selects from scratch when a skill's targets change.
@@ -164,7 +165,8 @@ pub struct Task {
     pub len: u32,
     /// 1: clear the task on this field instead of setting it.
     pub clear: u32,
-    /// How `values` constrain the field: a [`relation`] code (0 = equal, 1 = at least).
+    /// How `values` constrain the field: `skillfield_skill::Relation::code` (0 = equal,
+    /// 1 = at least).
     pub relation: u32,
     /// Reserved.
     pub _pad: u32,
@@ -193,25 +195,14 @@ pub struct TaskTable {
 }
 
 impl TaskTable {
-    /// The task on field `field`, if set.
-    pub fn get(&self, field: &str) -> Option<&[f64]> {
-        self.task(field).map(|t| &t.values[..t.len as usize])
-    }
-
     /// The task on `field`, if any.
     pub fn task(&self, field: &str) -> Option<&Task> {
+        // Compared as bytes: no string per entry (skills look their fields up every update).
+        let key = name(field)?;
         self.tasks[..self.count as usize]
             .iter()
-            .find(|t| name_str(&t.field) == field)
+            .find(|t| t.field == key)
     }
-}
-
-/// Codes of [`Task::relation`] (the skill crate's `Relation`).
-pub mod relation {
-    /// The field at the values.
-    pub const EQUAL: u32 = 0;
-    /// The field at or above the values in every dimension.
-    pub const AT_LEAST: u32 = 1;
 }
 
 /// States of a skill as the arbiter sees it.

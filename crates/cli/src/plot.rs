@@ -23,6 +23,20 @@ fn register_fonts() {
     });
 }
 
+/// `picture!(path, size, draw_fn(args...))`: [`write_picture`] with `draw_fn(root, args...)`
+/// on a PNG or an SVG drawing area of `size` (one generic drawing function, two backends).
+macro_rules! picture {
+    ($path:expr, $size:expr, $draw:ident ( $($arg:expr),* $(,)? )) => {
+        write_picture($path, |tmp, svg| {
+            if svg {
+                $draw(SVGBackend::new(tmp, $size).into_drawing_area(), $($arg),*)
+            } else {
+                $draw(BitMapBackend::new(tmp, $size).into_drawing_area(), $($arg),*)
+            }
+        })
+    };
+}
+
 /// Draws into a temporary file beside `path` with `draw` (given the temporary path and
 /// whether to write SVG), then renames it over `path`: no partial pictures.
 fn write_picture(path: &Path, draw: impl FnOnce(&Path, bool) -> Result<()>) -> Result<()> {
@@ -158,23 +172,7 @@ pub fn activation_slices(field: &FieldSpec, act: &[f32], title: &str, path: &Pat
         2 | 3 => (1200, 450),
         _ => (1200, 450 * pairs.div_ceil(3) as u32),
     };
-    write_picture(path, |tmp, svg| {
-        if svg {
-            draw(
-                SVGBackend::new(tmp, size).into_drawing_area(),
-                field,
-                act,
-                title,
-            )
-        } else {
-            draw(
-                BitMapBackend::new(tmp, size).into_drawing_area(),
-                field,
-                act,
-                title,
-            )
-        }
-    })
+    picture!(path, size, draw(field, act, title))
 }
 
 /// One arm posture to draw: the points its links run through, a label, and the target.
@@ -195,23 +193,7 @@ pub fn arm_postures(
 ) -> Result<()> {
     register_fonts();
     let size = (1200, 620);
-    write_picture(path, |tmp, svg| {
-        if svg {
-            draw_arms(
-                SVGBackend::new(tmp, size).into_drawing_area(),
-                postures,
-                target,
-                title,
-            )
-        } else {
-            draw_arms(
-                BitMapBackend::new(tmp, size).into_drawing_area(),
-                postures,
-                target,
-                title,
-            )
-        }
-    })
+    picture!(path, size, draw_arms(postures, target, title))
 }
 
 fn draw_arms<DB: DrawingBackend>(
@@ -314,23 +296,7 @@ pub fn heat_panels(panels: &[HeatPanel], cols: usize, title: &str, path: &Path) 
     let cols = cols.clamp(1, panels.len().max(1));
     let rows = panels.len().div_ceil(cols).max(1);
     let size = (380 * cols as u32, 360 * rows as u32 + 40);
-    write_picture(path, |tmp, svg| {
-        if svg {
-            draw_heat(
-                SVGBackend::new(tmp, size).into_drawing_area(),
-                panels,
-                (rows, cols),
-                title,
-            )
-        } else {
-            draw_heat(
-                BitMapBackend::new(tmp, size).into_drawing_area(),
-                panels,
-                (rows, cols),
-                title,
-            )
-        }
-    })
+    picture!(path, size, draw_heat(panels, (rows, cols), title))
 }
 
 fn draw_heat<DB: DrawingBackend>(

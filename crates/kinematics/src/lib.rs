@@ -236,10 +236,21 @@ impl Robot {
     /// Frames of the chain for learned joint values `q`: the base, then the frame after every
     /// joint (the last one is the hand frame). No clamping: `q` is used as given.
     pub fn frames(&self, q: &[f64]) -> Result<Vec<Matrix4<f64>>, PostureError> {
+        let mut out = Vec::with_capacity(self.joints.len() + 1);
+        out.push(self.base);
+        self.chain(q, |t| out.push(*t))?;
+        Ok(out)
+    }
+
+    /// Walks the chain for learned joint values `q` (held joints at their values, fixed ones
+    /// at 0), calling `visit` with the transform after each joint; returns the last one.
+    fn chain(
+        &self,
+        q: &[f64],
+        mut visit: impl FnMut(&Matrix4<f64>),
+    ) -> Result<Matrix4<f64>, PostureError> {
         self.check(q)?;
         let mut t = self.base;
-        let mut out = Vec::with_capacity(self.joints.len() + 1);
-        out.push(t);
         let mut next = q.iter();
         for j in &self.joints {
             let v = match (&j.model, j.hold) {
@@ -248,9 +259,9 @@ impl Robot {
                 (_, None) => *next.next().expect("checked length"),
             };
             t *= j.transform(v);
-            out.push(t);
+            visit(&t);
         }
-        Ok(out)
+        Ok(t)
     }
 
     /// Origins of [`Robot::frames`]: the points to draw the links through.
@@ -265,17 +276,7 @@ impl Robot {
     /// Hand position (the origin of the last frame) for learned joint values `q`, in metres,
     /// in the base's root frame. No clamping.
     pub fn hand_position(&self, q: &[f64]) -> Result<[f64; 3], PostureError> {
-        self.check(q)?;
-        let mut t = self.base;
-        let mut next = q.iter();
-        for j in &self.joints {
-            let v = match (&j.model, j.hold) {
-                (JointModel::Fixed { .. }, _) => 0.0,
-                (_, Some(h)) => h,
-                (_, None) => *next.next().expect("checked length"),
-            };
-            t *= j.transform(v);
-        }
+        let t = self.chain(q, |_| ())?;
         Ok([t[(0, 3)], t[(1, 3)], t[(2, 3)]])
     }
 

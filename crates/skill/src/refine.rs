@@ -118,33 +118,20 @@ impl Default for RefineOptions {
 
 impl RefineOptions {
     fn check(&self) -> Result<(), SkillError> {
-        let bad = |what: String| Err(SkillError::RefineOptions { what });
-        if !(self.eps.is_finite() && self.eps > 0.0) {
-            return bad(format!("eps must be finite and > 0, not {}", self.eps));
-        }
-        if !(self.lambda.is_finite() && self.lambda >= 0.0) {
-            return bad(format!(
-                "lambda must be finite and >= 0, not {}",
-                self.lambda
-            ));
-        }
-        if !(self.jacobian_gain.is_finite() && self.jacobian_gain > 0.0) {
-            return bad(format!(
-                "jacobian_gain must be finite and > 0, not {}",
-                self.jacobian_gain
-            ));
-        }
-        if !(self.eq18_gain.is_finite() && self.eq18_gain > 0.0) {
-            return bad(format!(
-                "eq18_gain must be finite and > 0, not {}",
-                self.eq18_gain
-            ));
-        }
-        if !(self.max_step.is_finite() && self.max_step > 0.0) {
-            return bad(format!(
-                "max_step must be finite and > 0, not {}",
-                self.max_step
-            ));
+        // (name, value, whether 0 is allowed)
+        for (name, v, zero_ok) in [
+            ("eps", self.eps, false),
+            ("lambda", self.lambda, true),
+            ("jacobian_gain", self.jacobian_gain, false),
+            ("eq18_gain", self.eq18_gain, false),
+            ("max_step", self.max_step, false),
+        ] {
+            if !(v.is_finite() && (v > 0.0 || (zero_ok && v == 0.0))) {
+                let bound = if zero_ok { ">= 0" } else { "> 0" };
+                return Err(SkillError::RefineOptions {
+                    what: format!("{name} must be finite and {bound}, not {v}"),
+                });
+            }
         }
         Ok(())
     }

@@ -131,16 +131,18 @@ fn bad_specs_name_the_file_and_the_problem() {
             SPEC.replace("name = \"hand\"", "name = \"joints\""),
             "two fields are named `joints`",
         ),
-        (SPEC.replace("sigma = 0.65\ncutoff = 0.01\n\"#", "x"), ""),
+        (
+            SPEC.replacen("cutoff = 0.01\n", "", 1),
+            "missing field `cutoff`",
+        ),
         (format!("{SPEC}\nbogus = 1\n"), "unknown field `bogus`"),
         (
             SPEC.replace("[[field]]\nname = \"hand\"", "[field]\nname = \"hand\""),
-            "",
+            "TOML parse error",
         ),
     ];
     for (text, want) in cases {
         match SkillSpec::from_toml_str(&text, "spec.toml") {
-            Ok(_) if want.is_empty() => {}
             Ok(_) => panic!("accepted a spec with: {want}"),
             Err(e) => {
                 let msg = e.to_string();

@@ -20,6 +20,7 @@ use skillfield_bus::{
     skill_state, wait_once,
 };
 use skillfield_dnf::{Dnf, Regime, superpose};
+use skillfield_skill::Relation;
 use skillfield_system::System;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -100,7 +101,8 @@ pub fn run(args: &Args) -> Result<()> {
     let dof = motor.ndim();
     anyhow::ensure!(
         dof <= MAX_DOF,
-        "motor field has {dof} dimensions; at most {MAX_DOF}"
+        "{}: the motor field has {dof} dimensions; at most {MAX_DOF}",
+        args.system.display()
     );
     let rate = args.rate.unwrap_or(sys.rate_hz);
     anyhow::ensure!(rate.is_finite() && rate > 0.0, "--rate must be > 0");
@@ -290,19 +292,28 @@ pub fn run(args: &Args) -> Result<()> {
         // Task requests.
         let mut table_changed = false;
         while let Some(req) = requests.next()? {
-            let ok = req.len as usize <= req.values.len()
-                && req.values[..req.len as usize].iter().all(|v| v.is_finite())
-                && matches!(
-                    req.relation,
-                    skillfield_bus::relation::EQUAL | skillfield_bus::relation::AT_LEAST
-                )
-                && !name_str(&req.field).is_empty();
-            if ok && apply_task(&mut table, &req) {
-                table.last_request = table.last_request.max(req.request);
-                table_changed = true;
-                tracing::info!(field = %name_str(&req.field), clear = req.clear, relation = req.relation, values = ?&req.values[..req.len as usize], "task");
+            let refused = if req.len as usize > req.values.len() {
+                Some("more values than a task holds")
+            } else if !req.values[..req.len as usize].iter().all(|v| v.is_finite()) {
+                Some("a value is not finite")
+            } else if Relation::from_code(req.relation).is_none() {
+                Some("unknown relation code")
+            } else if name_str(&req.field).is_empty() {
+                Some("no field name")
+            } else if !apply_task(&mut table, &req) {
+                Some("the task table is full")
             } else {
-                tracing::warn!(field = %name_str(&req.field), "task request refused");
+                None
+            };
+            match refused {
+                None => {
+                    table.last_request = table.last_request.max(req.request);
+                    table_changed = true;
+                    tracing::info!(field = %name_str(&req.field), clear = req.clear, relation = req.relation, values = ?&req.values[..req.len as usize], "task");
+                }
+                Some(why) => {
+                    tracing::warn!(field = %name_str(&req.field), why, "task request refused");
+                }
             }
         }
         if table_changed {

@@ -1,7 +1,7 @@
 //! The skill process: one trained skill on the bus.
 //!
 //! It loads a skill file, subscribes to the task table (its task fields' targets), the
-//! simulator's state, the arbiter's selection and its control service, and at its rate publishes its response on the
+//! simulator's state and its control service, and at its rate publishes its response on the
 //! motor field (the Eq. 11 solution manifold of its targets) together with its gradient
 //! contribution (its local model at the observed posture: a Jacobian read from its network
 //! by forward queries and the observed task error, see `skillfield_skill::refine`, from which
@@ -69,6 +69,51 @@ fn observe(sources: &[Source], s: &State) -> Vec<f64> {
             Source::Quality => s.quality,
         })
         .collect()
+}
+
+/// Takes each task field's target from `table` (else its default) and, when they differ from
+/// `targets`, recomputes the response (Eq. 11) and counts a new target set in `header`.
+fn update_targets(
+    skill: &skillfield_skill::Skill,
+    task_fields: &[TaskField],
+    table: &TaskTable,
+    targets: &mut [Option<(Vec<f64>, Relation)>],
+    header: &mut ResponseHeader,
+    response: &mut Vec<f32>,
+) {
+    let new: Vec<Option<(Vec<f64>, Relation)>> = task_fields
+        .iter()
+        .map(|t| match table.task(&t.name) {
+            Some(task) => Relation::from_code(task.relation)
+                .map(|r| (task.values[..task.len as usize].to_vec(), r)),
+            None => t.default.clone(),
+        })
+        .collect();
+    let usable = new
+        .iter()
+        .zip(task_fields)
+        .all(|(v, t)| v.as_ref().is_none_or(|(v, _)| v.len() == t.sources.len()));
+    if new != *targets && usable {
+        targets.clone_from_slice(&new);
+        header.targets_seq += 1;
+        let given: Vec<(&str, &[f64], Relation)> = task_fields
+            .iter()
+            .zip(targets.iter())
+            .filter_map(|(t, v)| v.as_ref().map(|(v, r)| (t.name.as_str(), v.as_slice(), *r)))
+            .collect();
+        if given.is_empty() {
+            response.fill(0.0);
+        } else {
+            match skill.query_targets(&given, skill.meta.motor.as_str()) {
+                Ok(r) => *response = r,
+                Err(e) => {
+                    tracing::warn!(error = %e, "task refused");
+                    response.fill(0.0);
+                    targets.iter_mut().for_each(|t| *t = None);
+                }
+            }
+        }
+    }
 }
 
 /// Runs the skill until SIGINT, SIGTERM or a stop request.
@@ -174,9 +219,7 @@ pub fn run(args: &Args) -> Result<()> {
     info_out.send(info)?;
     let tasks_in = bus.task_table_subscriber()?;
     let state_in = bus.state_subscriber()?;
-    let selection_in = bus.selection_subscriber()?;
-    let mut selection_buf = Vec::new();
-    let mut selection_seq = 0u64;
+    let mut table_new = true;
     let control = bus.control_listener(&name_s)?;
     let task_wake = bus.task_listener()?;
     let ws = bus.wait_set()?;
@@ -230,56 +273,28 @@ pub fn run(args: &Args) -> Result<()> {
         info_out.update_connections()?;
         if let Some(t) = tasks_in.latest()? {
             table = t;
+            table_new = true;
         }
         if let Some(s) = state_in.latest()? {
             state = Some(s);
         }
-        // The arbiter's selection: stamped into the response so the arbiter knows which
-        // selection a step was computed under (the refinement itself starts from the observed
-        // posture, see `skillfield_skill::refine`).
-        if let Some(h) = selection_in.latest(&mut selection_buf)? {
-            selection_seq = h.seq;
-        }
-        // Targets: the table's, else the default; recompute the manifold when they change.
-        let new: Vec<Option<(Vec<f64>, Relation)>> = task_fields
-            .iter()
-            .map(|t| match table.task(&t.name) {
-                Some(task) => Relation::from_code(task.relation)
-                    .map(|r| (task.values[..task.len as usize].to_vec(), r)),
-                None => t.default.clone(),
-            })
-            .collect();
-        let usable = new
-            .iter()
-            .zip(&task_fields)
-            .all(|(v, t)| v.as_ref().is_none_or(|(v, _)| v.len() == t.sources.len()));
-        if new != targets && usable {
-            targets = new;
-            header.targets_seq += 1;
-            let given: Vec<(&str, &[f64], Relation)> = task_fields
-                .iter()
-                .zip(&targets)
-                .filter_map(|(t, v)| v.as_ref().map(|(v, r)| (t.name.as_str(), v.as_slice(), *r)))
-                .collect();
-            if given.is_empty() {
-                response.fill(0.0);
-            } else {
-                match skill.query_targets(&given, skill.meta.motor.as_str()) {
-                    Ok(r) => response = r,
-                    Err(e) => {
-                        tracing::warn!(error = %e, "task refused");
-                        response.fill(0.0);
-                        targets.iter_mut().for_each(|t| *t = None);
-                    }
-                }
-            }
+        // Targets: the table's, else the default; recompute the manifold when they change
+        // (looked at only when a new table came: a refused target is not retried every tick).
+        if std::mem::take(&mut table_new) {
+            update_targets(
+                &skill,
+                &task_fields,
+                &table,
+                &mut targets,
+                &mut header,
+                &mut response,
+            );
         }
         let has_task = targets.iter().any(Option::is_some);
         header.flags = if has_task { flags::HAS_TASK } else { 0 };
         header.task_error = 0.0;
         header.task_dims = 0;
         header.state_seq = state.map_or(0, |s| s.seq);
-        header.selection_seq = selection_seq;
         if let (true, Some(s)) = (has_task, state) {
             let posture = &s.joints[..motor.ndim()];
             let mut err2 = 0.0;
@@ -327,16 +342,4 @@ pub fn run(args: &Args) -> Result<()> {
     }
     tracing::info!(skill = %name_s, responses = seq, "stopped");
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use skillfield_bus::relation;
-    use skillfield_skill::Relation;
-
-    #[test]
-    fn the_wire_codes_of_the_relations_agree() {
-        assert_eq!(Relation::Equal.code(), relation::EQUAL);
-        assert_eq!(Relation::AtLeast.code(), relation::AT_LEAST);
-    }
 }
