@@ -63,6 +63,11 @@ fn the_demo_runs_end_to_end_and_writes_its_tables() {
     assert_eq!(grid.lines().count(), 10_001);
     // (a): every random reachable target converged, within a millimetre.
     let a = std::fs::read_to_string(out.join("a_reach.csv")).unwrap();
+    assert_eq!(
+        a.lines().count(),
+        1 + 3,
+        "a header and one row per target:\n{a}"
+    );
     for line in a.lines().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
         assert_eq!(*f.last().unwrap(), "converged", "{line}");

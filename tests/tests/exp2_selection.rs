@@ -14,13 +14,6 @@ use skillfield_skill::{Dataset, SkillSpec, train};
 use skillfield_system::System;
 use skillfield_tests::repo;
 
-fn margin(q: &[f64], limits: &[(f64, f64)]) -> f64 {
-    q.iter()
-        .zip(limits)
-        .map(|(v, (lo, hi))| ((v - lo).min(hi - v) / (hi - lo)).max(0.0))
-        .fold(f64::INFINITY, f64::min)
-}
-
 /// The robot and its 10-per-joint grid babbled as the simulator would (joints, hand, quality).
 fn grid_data() -> (Robot, Dataset) {
     let robot = Robot::load(repo("config/robots/icub_right_arm.toml")).unwrap();
@@ -104,7 +97,7 @@ fn the_joint_limit_skill_moves_the_selection_away_from_the_limits() {
                 .map(|i| (reached[i] - hand[i]).powi(2))
                 .sum::<f64>()
                 .sqrt();
-            out.push((margin(&sel, &limits), err));
+            out.push((robot.limit_margin(&sel).unwrap(), err));
         }
     }
     let mean =

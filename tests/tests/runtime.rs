@@ -212,7 +212,9 @@ fn reach_targets_through_the_whole_loop() {
         lines.next().unwrap(),
         "target_x,target_y,target_z,shoulder_pitch,shoulder_roll,shoulder_yaw,elbow,hand_x,hand_y,hand_z,error_m,cycles,seconds,selected_shoulder_pitch,selected_shoulder_roll,selected_shoulder_yaw,selected_elbow,status"
     );
-    for (k, line) in lines.enumerate() {
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), t.len(), "one row per target:\n{text}");
+    for (k, line) in rows.into_iter().enumerate() {
         let f: Vec<&str> = line.split(',').collect();
         assert_eq!(*f.last().unwrap(), "converged", "{line}");
         // The DNF's selection is recorded: a posture (finite, and within 1.5 rad of the

@@ -21,8 +21,8 @@
 //! Pub/sub wakes nobody: the publishers that others wait on also notify an event service of
 //! the same name. Skills are discovered at run time: each creates a notifier on
 //! `skills/announce`, which wakes the arbiter's listener, which then lists the response
-//! services. Dead processes are noticed only when someone looks: [`Bus::sweep_dead_nodes`]
-//! (the arbiter calls it periodically) removes their resources.
+//! services. Dead processes are noticed only when someone looks: [`Housekeeper::sweep_dead_nodes`]
+//! (the arbiter calls it periodically, off its control loop) removes their resources.
 //!
 //! Signals: the bus's nodes and wait sets leave SIGINT/SIGTERM to iceoryx2's handler, which
 //! only records them; event loops return [`Wake::Stop`] and the process exits cleanly.

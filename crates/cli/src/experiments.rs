@@ -61,10 +61,6 @@ pub struct DemoArgs {
 }
 
 /// Joint limits of the iCub robot file (the demo's own copy).
-fn limits(robot: &Path) -> Result<Vec<(f64, f64)>> {
-    Ok(skillfield_kinematics::Robot::load(robot)?.limits())
-}
-
 /// The simulator process used to babble: very fast joints, a fast tick.
 struct Babbler {
     child: Child,
@@ -73,12 +69,10 @@ struct Babbler {
 
 impl Babbler {
     fn start(robot: &Path, namespace: &str) -> Result<Self> {
-        let exe = std::env::current_exe().context("locating the skillfield binary")?;
-        let child = std::process::Command::new(exe)
-            .args(["service", "simulator", "--namespace", namespace, "--robot"])
+        let child = crate::runtime::service_command("simulator")?
+            .args(["--namespace", namespace, "--robot"])
             .arg(robot)
             .args(["--rate", "20000", "--max-velocity", "100000"])
-            .stdin(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
             .context("starting the simulator")?;
@@ -137,28 +131,15 @@ impl Babbler {
 
 impl Drop for Babbler {
     fn drop(&mut self) {
-        let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
-        let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
-        let _ = self.child.wait();
+        crate::runtime::terminate(&mut self.child);
     }
 }
 
 fn grid(limits: &[(f64, f64)], n: usize) -> Vec<Vec<f64>> {
-    let dof = limits.len();
-    (0..n.pow(dof as u32))
+    (0..(n as u64).pow(limits.len() as u32))
         .map(|i| {
-            let mut rest = i;
-            let mut q = vec![0.0; dof];
-            for k in (0..dof).rev() {
-                let idx = rest % n;
-                rest /= n;
-                let (lo, hi) = limits[k];
-                q[k] = if idx + 1 == n {
-                    hi
-                } else {
-                    lo + (hi - lo) * idx as f64 / (n - 1) as f64
-                };
-            }
+            let mut q = vec![0.0; limits.len()];
+            crate::robot::grid_posture(limits, n as u64, i, &mut q);
             q
         })
         .collect()
@@ -206,7 +187,9 @@ fn system_text(template: &str, robot: &Path, files: &[(&str, &Path)]) -> String 
     t
 }
 
+/// A results CSV written by `reach`, read back for the tables.
 struct Results {
+    path: PathBuf,
     header: Vec<String>,
     rows: Vec<Vec<String>>,
 }
@@ -218,26 +201,52 @@ impl Results {
         let mut lines = text.lines();
         let header: Vec<String> = lines
             .next()
-            .context("empty results")?
+            .with_context(|| format!("{}: empty", path.display()))?
             .split(',')
             .map(String::from)
             .collect();
         let rows = lines
             .map(|l| l.split(',').map(String::from).collect())
             .collect();
-        Ok(Self { header, rows })
+        Ok(Self {
+            path: path.to_path_buf(),
+            header,
+            rows,
+        })
     }
     fn col(&self, name: &str) -> Result<usize> {
         self.header
             .iter()
             .position(|h| h == name)
-            .with_context(|| format!("results lack column `{name}`"))
+            .with_context(|| format!("{}: no column `{name}`", self.path.display()))
+    }
+    /// The text of column `col` in data row `row` (line `row + 2` of the file).
+    fn cell(&self, row: usize, col: usize) -> Result<&str> {
+        self.rows[row]
+            .get(col)
+            .map(String::as_str)
+            .with_context(|| {
+                format!(
+                    "{}: line {} has no column {}",
+                    self.path.display(),
+                    row + 2,
+                    col + 1
+                )
+            })
+    }
+    fn num_at(&self, row: usize, col: usize) -> Result<f64> {
+        let v = self.cell(row, col)?;
+        v.parse().with_context(|| {
+            format!(
+                "{}: line {}: `{}` ({v}) is not a number",
+                self.path.display(),
+                row + 2,
+                self.header[col]
+            )
+        })
     }
     fn num(&self, row: usize, name: &str) -> Result<f64> {
-        let c = self.col(name)?;
-        self.rows[row][c]
-            .parse()
-            .with_context(|| format!("results: `{name}` of row {row} is not a number"))
+        self.num_at(row, self.col(name)?)
     }
 }
 
@@ -248,10 +257,8 @@ fn reached_roll(b: &Results, i: usize) -> Result<f64> {
         .header
         .iter()
         .rposition(|h| h == "shoulder_roll")
-        .context("results lack a shoulder_roll column")?;
-    b.rows[i][col]
-        .parse()
-        .context("shoulder_roll is not a number")
+        .with_context(|| format!("{}: no shoulder_roll column", b.path.display()))?;
+    b.num_at(i, col)
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -259,15 +266,6 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
         return f64::NAN;
     }
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
-}
-
-/// The joint-limit margin of a posture: the minimum over joints of the distance to the
-/// nearer limit as a fraction of the range (0 at a limit, 0.5 in the middle).
-fn margin(q: &[f64], limits: &[(f64, f64)]) -> f64 {
-    q.iter()
-        .zip(limits)
-        .map(|(v, (lo, hi))| ((v - lo).min(hi - v) / (hi - lo)).max(0.0))
-        .fold(f64::INFINITY, f64::min)
 }
 
 /// Runs `skillfield demo`.
@@ -284,7 +282,10 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
     let cfg = dir.join("config");
     let robot = cfg.join("icub_right_arm.toml");
     std::fs::write(&robot, ROBOT).with_context(|| format!("{}: cannot write", robot.display()))?;
-    let lim = limits(&robot)?;
+    // The robot model: its limits (for the grids and the margins) and, after the runs, the
+    // links' positions for Fig. 4. No process uses it.
+    let arm = skillfield_kinematics::Robot::load(&robot)?;
+    let lim = arm.limits();
     let names: Vec<String> = ["shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow"]
         .map(String::from)
         .to_vec();
@@ -441,7 +442,10 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
     };
     let converged = |r: &Results| -> Result<usize> {
         let c = r.col("status")?;
-        Ok(r.rows.iter().filter(|row| row[c] == "converged").count())
+        Ok(r.rows
+            .iter()
+            .filter(|row| row.get(c).is_some_and(|v| v == "converged"))
+            .count())
     };
     let ea = errors(&a)?;
     let mut cycles: Vec<f64> = (0..a.rows.len())
@@ -495,7 +499,7 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
                 reached,
                 (reached - target).abs(),
                 err * 1e3,
-                b.rows[i][b.col("status")?]
+                b.cell(i, b.col("status")?)?
             ),
             out,
         )?;
@@ -509,7 +513,6 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
     )?;
     // Fig. 4: the Exp. 1 postures. Drawing needs the links' positions, which only the robot
     // model has: the picture is made here, after the run, as `fk` would (no process used it).
-    let arm = skillfield_kinematics::Robot::load(&robot)?;
     let mut postures = Vec::new();
     for i in 0..b.rows.len() {
         let q: Vec<f64> = ["shoulder_pitch"]
@@ -542,7 +545,7 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
         (0..r.rows.len())
             .map(|i| {
                 let q: Vec<f64> = names.iter().map(|n| r.num(i, n)).collect::<Result<_>>()?;
-                Ok(margin(&q, &lim))
+                Ok(arm.limit_margin(&q)?)
             })
             .collect()
     };
@@ -557,7 +560,7 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
                 .map(|n| r.num(i, &format!("selected_{n}")))
                 .collect::<Result<_>>()?;
             if q.iter().all(|x| x.is_finite()) {
-                v.push(margin(&q, &lim));
+                v.push(arm.limit_margin(&q)?);
             }
         }
         Ok(v)
@@ -622,8 +625,8 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
         })?;
     let fig5_path = dir.join("fig5_joint_field.png");
     let f5 = crate::fig5::build(
-        KINEMATICS,
-        LIMITS,
+        ("config/skills/icub_kinematics.toml (built in)", KINEMATICS),
+        ("config/skills/icub_joint_limits.toml (built in)", LIMITS),
         &fine,
         args.fig5_units as usize,
         p,
@@ -642,7 +645,7 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
                         .map(|v| format!("{v:.2}"))
                         .collect::<Vec<_>>()
                         .join(", "),
-                    margin(q, &lim)
+                    arm.limit_margin(q).unwrap_or(f64::NAN)
                 )
             })
     };

@@ -34,8 +34,13 @@ pub struct Fig5 {
 
 /// A spec's fields with every dimension of `field` at `units` units, and every range that the
 /// spec leaves to the data taken from `data` (so that a subset of `data` encodes the same).
-fn refined(text: &str, field: &str, units: usize, data: &Dataset) -> Result<SkillSpec> {
-    let mut spec = SkillSpec::from_toml_str(text, "embedded spec")?;
+fn refined(
+    (file, text): (&str, &str),
+    field: &str,
+    units: usize,
+    data: &Dataset,
+) -> Result<SkillSpec> {
+    let mut spec = SkillSpec::from_toml_str(text, file)?;
     for f in &mut spec.fields {
         if f.name == field {
             f.units = vec![units; f.units.len()];
@@ -56,10 +61,16 @@ fn refined(text: &str, field: &str, units: usize, data: &Dataset) -> Result<Skil
     Ok(spec)
 }
 
-/// The response of `spec` (trained on `data`) on its motor field to `given`.
-fn response(spec: &SkillSpec, data: &Dataset, given: &Target) -> Result<(Vec<f32>, FieldSpec)> {
+/// The response of `spec` (trained on `data`; `file` names it in errors) on its motor field
+/// to `given`.
+fn response(
+    spec: &SkillSpec,
+    file: &str,
+    data: &Dataset,
+    given: &Target,
+) -> Result<(Vec<f32>, FieldSpec)> {
     let text = toml::to_string(spec).context("writing the refined spec")?;
-    let (skill, _) = skillfield_skill::train(spec, &text, "embedded spec", data, &|_, _| ())?;
+    let (skill, _) = skillfield_skill::train(spec, &text, file, data, &|_, _| ())?;
     let r = skill.query_targets(
         &[(
             given.field.as_str(),
@@ -71,13 +82,14 @@ fn response(spec: &SkillSpec, data: &Dataset, given: &Target) -> Result<(Vec<f32
     Ok((r, skill.motor().clone()))
 }
 
-/// Builds the figure: `data` babbled on a grid of `units` per joint, the hand target, the
+/// Builds the figure: the two skill specs (the name their errors give, and the text), `data`
+/// babbled on a grid of `units` per joint, the hand target, the
 /// joint-limit skill's quality target, and the two priorities, the plateau and the DNF of the
 /// system; writes the picture to `path`.
 #[allow(clippy::too_many_arguments)]
 pub fn build(
-    kinematics_spec: &str,
-    limits_spec: &str,
+    kinematics_spec: (&str, &str),
+    limits_spec: (&str, &str),
     data: &Dataset,
     units: usize,
     hand: [f64; 3],
@@ -96,7 +108,7 @@ pub fn build(
         .iter()
         .find(|f| f.name == "hand")
         .context("the kinematics spec has a `hand` field")?;
-    let hand_field = &kspec.field_specs(data, "embedded spec")?
+    let hand_field = &kspec.field_specs(data, kinematics_spec.0)?
         [kspec.field_index("hand").context("hand field")?];
     let cols: Vec<usize> = hand_decl
         .columns
@@ -123,8 +135,8 @@ pub fn build(
         values: hand.to_vec(),
         relation: Relation::Equal,
     };
-    let (rk, joints) = response(&kspec, &near, &target)?;
-    let (rl, joints_l) = response(&lspec, data, quality)?;
+    let (rk, joints) = response(&kspec, kinematics_spec.0, &near, &target)?;
+    let (rl, joints_l) = response(&lspec, limits_spec.0, data, quality)?;
     if joints.stable_hash() != joints_l.stable_hash() {
         bail!("the two refined skills have different joint fields");
     }

@@ -49,6 +49,8 @@ pub struct ReachArgs {
 /// One reached target.
 struct Row {
     values: Vec<f64>,
+    /// The hand's distance to the target (m), also among `values`.
+    error: f64,
     status: &'static str,
 }
 
@@ -209,7 +211,11 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
             target[2],
             err * 1e3
         )?;
-        rows.push(Row { values, status });
+        rows.push(Row {
+            values,
+            error: err,
+            status,
+        });
     }
     if let Some(mut k) = kids.take() {
         k.stop_all();
@@ -232,10 +238,7 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
     })
     .with_context(|| format!("{}: cannot write", args.out.display()))?;
     let converged = rows.iter().filter(|r| r.status == "converged").count();
-    let mut errs: Vec<f64> = rows
-        .iter()
-        .map(|r| r.values[3 + extra.len() + dof + 3])
-        .collect();
+    let mut errs: Vec<f64> = rows.iter().map(|r| r.error).collect();
     errs.sort_by(f64::total_cmp);
     let median = errs.get(errs.len() / 2).copied().unwrap_or(f64::NAN);
     writeln!(

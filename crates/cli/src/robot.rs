@@ -120,6 +120,22 @@ pub fn fk(args: &FkArgs, out: &mut dyn Write) -> Result<()> {
     Ok(())
 }
 
+/// Posture `i` (row-major, the last joint fastest) of the regular grid of `n` values per
+/// joint between `limits`, into `q`; the end points are the limits exactly.
+pub(crate) fn grid_posture(limits: &[(f64, f64)], n: u64, i: u64, q: &mut [f64]) {
+    let mut rest = i;
+    for k in (0..limits.len()).rev() {
+        let idx = rest % n;
+        rest /= n;
+        let (lo, hi) = limits[k];
+        q[k] = if idx + 1 == n {
+            hi
+        } else {
+            lo + (hi - lo) * idx as f64 / (n - 1) as f64
+        };
+    }
+}
+
 /// Samples postures of `robot` (a grid of `grid` values per joint, limits included, or `random`
 /// uniform postures from `seed`) and records joints, hand position and posture quality.
 pub fn babble_dataset(
@@ -148,20 +164,7 @@ pub fn babble_dataset(
     let mut row = Vec::with_capacity(dof + 4);
     for i in 0..total {
         match grid {
-            Some(n) => {
-                let mut rest = i;
-                for k in (0..dof).rev() {
-                    let idx = rest % n as u64;
-                    rest /= n as u64;
-                    let (lo, hi) = limits[k];
-                    // The end points are the limits exactly.
-                    q[k] = if idx + 1 == n as u64 {
-                        hi
-                    } else {
-                        lo + (hi - lo) * idx as f64 / (n - 1) as f64
-                    };
-                }
-            }
+            Some(n) => grid_posture(&limits, n as u64, i, &mut q),
             None => {
                 for (v, (lo, hi)) in q.iter_mut().zip(&limits) {
                     *v = rng.random_range(*lo..=*hi);

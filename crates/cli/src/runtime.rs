@@ -46,7 +46,8 @@ pub fn service(s: &Service) -> Result<()> {
     }
 }
 
-fn service_command(role: &str) -> Result<Command> {
+/// `skillfield service ROLE`: this binary running one of the processes.
+pub(crate) fn service_command(role: &str) -> Result<Command> {
     let exe = std::env::current_exe().context("locating the skillfield binary")?;
     let mut c = Command::new(exe);
     c.arg("service").arg(role).stdin(Stdio::null());
@@ -147,7 +148,8 @@ pub struct Children {
     kids: Vec<(String, Child)>,
 }
 
-fn terminate(child: &mut Child) {
+/// SIGTERM, then SIGKILL if the child has not exited within 3 s; reaps it.
+pub(crate) fn terminate(child: &mut Child) {
     let pid = nix::unistd::Pid::from_raw(child.id() as i32);
     let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
     let deadline = Instant::now() + Duration::from_secs(3);

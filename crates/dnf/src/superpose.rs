@@ -81,21 +81,7 @@ pub enum Regime {
 /// [`DnfError::InvalidPriority`] for a negative, NaN or infinite priority.
 pub fn regime(priorities: &[f32]) -> Result<Regime, DnfError> {
     check_priorities(priorities.iter().copied())?;
-    let mut sorted: Vec<f32> = priorities.iter().copied().filter(|&a| a > 0.0).collect();
-    sorted.sort_by(|a, b| b.total_cmp(a));
-    let mut lower_sum = 0.0f64;
-    let mut strict = true;
-    for &a in sorted.iter().rev() {
-        if lower_sum > 0.0 && f64::from(a) <= lower_sum {
-            strict = false;
-        }
-        lower_sum += f64::from(a);
-    }
-    Ok(if strict {
-        Regime::Strict
-    } else {
-        Regime::Weighted
-    })
+    Ok(classify(priorities.len(), |i| priorities[i]))
 }
 
 /// The priorities `a_k'` of Eq. 19 after normalisation: unchanged if they sum to <= 1,
@@ -170,26 +156,28 @@ pub fn superpose(
             *o += a * ((u - thr) * inv_w).clamp(0.0, 1.0);
         }
     }
-    // Allocation-free classification for the common small case.
-    regime_no_alloc(responses)
+    Ok(classify(responses.len(), |i| responses[i].0))
 }
 
-fn regime_no_alloc(responses: &[(f32, &[f32])]) -> Result<Regime, DnfError> {
+/// The regime of `n` priorities `priority(0..n)` (already checked), without allocating.
+fn classify(n: usize, priority: impl Fn(usize) -> f32) -> Regime {
     // For every non-zero priority, the sum of all strictly-lower-ranked priorities must be
     // smaller. Ranking ties: two equal non-zero priorities make the regime weighted.
-    for (i, &(a, _)) in responses.iter().enumerate() {
+    for i in 0..n {
+        let a = priority(i);
         if a <= 0.0 {
             continue;
         }
         let mut lower = 0.0f64;
-        for (j, &(b, _)) in responses.iter().enumerate() {
+        for j in 0..n {
+            let b = priority(j);
             if j != i && b > 0.0 && (b < a || (b == a && j > i)) {
                 lower += f64::from(b);
             }
         }
         if lower > 0.0 && f64::from(a) <= lower {
-            return Ok(Regime::Weighted);
+            return Regime::Weighted;
         }
     }
-    Ok(Regime::Strict)
+    Regime::Strict
 }

@@ -306,4 +306,15 @@ impl Robot {
             })
             .fold(1.0, f64::min))
     }
+
+    /// The joint-limit margin of a posture (the distance to the joint limits that Exp. 2
+    /// reports): the minimum over learned joints of the distance to the nearer limit as a
+    /// fraction of the range, 0 at (or beyond) a limit, 0.5 in the middle.
+    pub fn limit_margin(&self, q: &[f64]) -> Result<f64, PostureError> {
+        self.check(q)?;
+        Ok(q.iter()
+            .zip(self.limits())
+            .map(|(v, (lo, hi))| ((v - lo).min(hi - v) / (hi - lo)).max(0.0))
+            .fold(f64::INFINITY, f64::min))
+    }
 }

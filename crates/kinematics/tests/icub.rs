@@ -175,3 +175,19 @@ fn urdf_without_the_named_link_is_refused_naming_the_file_and_link() {
         "{msg}"
     );
 }
+
+#[test]
+fn the_limit_margin_is_the_worst_joints_distance_to_its_nearer_limit() {
+    let r = icub();
+    let lim = r.limits();
+    let mid: Vec<f64> = lim.iter().map(|(lo, hi)| (lo + hi) / 2.0).collect();
+    assert!((r.limit_margin(&mid).unwrap() - 0.5).abs() < 1e-12);
+    // One joint a quarter of its range from its upper limit: that joint decides.
+    let mut q = mid.clone();
+    q[2] = lim[2].1 - 0.25 * (lim[2].1 - lim[2].0);
+    assert!((r.limit_margin(&q).unwrap() - 0.25).abs() < 1e-12);
+    // At or beyond a limit: 0.
+    q[0] = lim[0].0 - 0.1;
+    assert_eq!(r.limit_margin(&q).unwrap(), 0.0);
+    assert!(r.limit_margin(&mid[..3]).is_err());
+}

@@ -48,24 +48,6 @@ pub struct SparseActivation {
 }
 
 impl SparseActivation {
-    /// Builds from (unit, activation) pairs in any order; zero activations are dropped and
-    /// repeated units keep their maximum.
-    pub fn from_pairs(pairs: impl IntoIterator<Item = (u32, f32)>) -> Self {
-        let mut v: Vec<(u32, f32)> = pairs.into_iter().filter(|p| p.1 != 0.0).collect();
-        v.sort_unstable_by_key(|p| p.0);
-        let mut out = Self::default();
-        for (i, a) in v {
-            match out.indices.last() {
-                Some(&last) if last == i => {
-                    let slot = out.values.last_mut().expect("values parallel indices");
-                    *slot = slot.max(a);
-                }
-                _ => out.push_unchecked(i, a),
-            }
-        }
-        out
-    }
-
     /// The units of `dense` whose activation exceeds `threshold`.
     pub fn from_dense(dense: &[f32], threshold: f32) -> Self {
         let mut out = Self::default();

@@ -3,17 +3,24 @@
 
 use crate::FieldSpec;
 
-const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
-const PRIME: u64 = 0x0000_0100_0000_01b3;
+/// The FNV-1a offset basis, the start value of [`fnv1a`].
+pub const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// FNV-1a (64 bit) of `bytes`, continuing from `h` (start with [`FNV_OFFSET`]): a stable hash
+/// for cache keys and ids (the same in every build, unlike `std::hash`).
+#[must_use]
+pub fn fnv1a(bytes: &[u8], mut h: u64) -> u64 {
+    for &b in bytes {
+        h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
 
 struct Fnv(u64);
 
 impl Fnv {
     fn bytes(&mut self, b: &[u8]) {
-        for &x in b {
-            self.0 ^= x as u64;
-            self.0 = self.0.wrapping_mul(PRIME);
-        }
+        self.0 = fnv1a(b, self.0);
     }
     fn u64(&mut self, v: u64) {
         self.bytes(&v.to_le_bytes());
@@ -30,7 +37,7 @@ impl Fnv {
 }
 
 pub(crate) fn field_hash(spec: &FieldSpec) -> u64 {
-    let mut h = Fnv(OFFSET);
+    let mut h = Fnv(FNV_OFFSET);
     h.str("skillfield.field-spec.v1");
     h.str(spec.name());
     h.u64(spec.ndim() as u64);

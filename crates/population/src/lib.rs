@@ -34,6 +34,7 @@ mod hash;
 
 pub use activation::{Activation, SparseActivation};
 pub use error::{EncodeError, SpecError};
+pub use hash::{FNV_OFFSET, fnv1a};
 
 use serde::{Deserialize, Serialize};
 
@@ -267,7 +268,12 @@ impl FieldSpec {
             .collect()
     }
 
-    fn check_value(&self, x: &[f64]) -> Result<(), EncodeError> {
+    /// Checks that `x` is a value of this field: one finite component per dimension.
+    ///
+    /// # Errors
+    /// [`EncodeError::WrongDimension`] or [`EncodeError::NotFinite`], naming the field (and
+    /// the dimension).
+    pub fn check_value(&self, x: &[f64]) -> Result<(), EncodeError> {
         if x.len() != self.ndim() {
             return Err(EncodeError::WrongDimension {
                 field: self.name.clone(),

@@ -519,9 +519,13 @@ impl SigmaPi {
             })
             .collect();
         let want_pos = (want != row).then(|| self.col_pos(want));
-        let unit_of = |c: usize, pos: usize| -> usize {
-            (c / self.col_strides[pos]) % self.fields[self.col_fields[pos]].units()
-        };
+        let col_units: Vec<usize> = self
+            .col_fields
+            .iter()
+            .map(|&k| self.fields[k].units())
+            .collect();
+        let unit_of =
+            |c: usize, pos: usize| -> usize { (c / self.col_strides[pos]) % col_units[pos] };
         let mut visit_row = |r: usize, ur: f32| {
             let range = self.weights.indptr().outer_inds_sz(r);
             let cols = &self.weights.indices()[range.clone()];

@@ -26,20 +26,10 @@ pub use target::{Relation, Target};
 
 use serde::{Deserialize, Serialize};
 use skillfield_population::FieldSpec;
+/// FNV-1a, re-exported for cache keys and ids (defined with the field-spec hash).
+pub use skillfield_population::{FNV_OFFSET, fnv1a};
 use skillfield_sigmapi::{Given, Layout, NetworkOptions, SigmaPi, TrainReport};
 use std::time::Instant;
-
-/// FNV-1a (64 bit) of `bytes`, continuing from `h` (start with [`FNV_OFFSET`]): a stable hash
-/// for cache keys and ids (the same in every build, unlike `std::hash`).
-pub fn fnv1a(bytes: &[u8], mut h: u64) -> u64 {
-    for &b in bytes {
-        h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
-}
-
-/// The FNV-1a offset basis, the start value of [`fnv1a`].
-pub const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
 
 /// Where a skill came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -93,7 +93,7 @@ pub struct RefineOptions {
     /// (default 10).
     pub eq18_gain: f64,
     /// Largest step, in grid steps of the motor field, as the Euclidean norm over the
-    /// dimensions (default 0.3). A longer step is scaled down, keeping its direction.
+    /// dimensions (default 0.5). A longer step is scaled down, keeping its direction.
     pub max_step: f64,
     /// Keep the posture inside the motor field's domain (the joint limits the skill was
     /// given): probes stay inside, joints at a limit that the step would push outward are
@@ -248,28 +248,13 @@ fn check_value(
     argument: &'static str,
     value: &[f64],
 ) -> Result<(), SkillError> {
-    let err = |source| SkillError::RefineInput {
-        skill: skill.meta.name.clone(),
-        argument,
-        source,
-    };
-    if value.len() != field.ndim() {
-        return Err(err(EncodeError::WrongDimension {
-            field: field.name().to_string(),
-            expected: field.ndim(),
-            got: value.len(),
-        }));
-    }
-    for (v, d) in value.iter().zip(field.dims()) {
-        if !v.is_finite() {
-            return Err(err(EncodeError::NotFinite {
-                field: field.name().to_string(),
-                dim: d.name.clone(),
-                value: *v,
-            }));
-        }
-    }
-    Ok(())
+    field
+        .check_value(value)
+        .map_err(|source| SkillError::RefineInput {
+            skill: skill.meta.name.clone(),
+            argument,
+            source,
+        })
 }
 
 /// The fields a step works on.

@@ -421,10 +421,10 @@ pub fn run(args: &Args) -> Result<()> {
             });
             still_ticks = if still { still_ticks + 1 } else { 0 };
             peak_ticks += 1;
-            last_readout = Some(grid.clone());
+            let selected = motor.grid_to_value(&grid);
+            last_readout = Some(grid);
             // A peak that keeps wandering on a flat plateau is taken as it is after a while.
             let formed = still_ticks >= SETTLED_TICKS || peak_ticks >= MAX_FORMING_TICKS;
-            let selected = motor.grid_to_value(&grid);
             let jumped = match &selected_ref {
                 Some(r) => selected
                     .iter()
