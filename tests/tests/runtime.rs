@@ -22,10 +22,32 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// One cache of trained skills for the whole test binary.
+/// One cache of trained skills (and the skills' logs) for the whole test binary, emptied
+/// when the binary starts; it lives in cargo's target directory, so no run leaves one in /tmp.
 fn cache() -> &'static Path {
-    static DIR: OnceLock<TempDir> = OnceLock::new();
-    DIR.get_or_init(|| TempDir::new("cache")).path()
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("runtime-cache");
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    })
+}
+
+/// `skill stop NAME`; if it fails, the panic shows the skill's log.
+fn stop_skill(ns: &str, name: &str) -> String {
+    let (status, out, err) = run(
+        &mut sf(&["skill", "stop", name, "--namespace", ns]),
+        DEADLINE,
+    );
+    let log = cache().join("logs").join(format!("{ns}-{name}.log"));
+    assert!(
+        status.success(),
+        "skill stop {name}: {err}\nthe skill's log ({}):\n{}",
+        log.display(),
+        std::fs::read_to_string(&log).unwrap_or_default()
+    );
+    out
 }
 
 fn sf(args: &[&str]) -> Command {
@@ -301,7 +323,7 @@ fn skills_join_steer_and_leave_at_run_time() {
     );
 
     // Stop it: it drops out, reaching goes on.
-    let out = ok(&["skill", "stop", "roll", "--namespace", &sys.ns]);
+    let out = stop_skill(&sys.ns, "roll");
     assert!(out.contains("stopped"), "{out}");
     wait_for(Duration::from_secs(5), "roll to leave the status", || {
         let s = status_text(&sys.ns)?;
@@ -393,6 +415,42 @@ fn a_killed_skill_drops_out_and_the_arbiter_goes_on() {
     ]);
     let _guard2 = KillOnDrop(skill_pid(&out));
     assert!(out.contains("skill `limits` joined"), "{out}");
+}
+
+/// iceoryx2's handler records more signals than SIGINT and SIGTERM; those others (a SIGCONT
+/// after Ctrl-Z, SIGUSR1, SIGURG) interrupt the wait but must not end a process.
+#[test]
+fn signals_other_than_sigint_and_sigterm_stop_nothing() {
+    use nix::sys::signal::Signal;
+    let _serial = serial();
+    let dir = TempDir::new("signals");
+    let ns = Namespace::new("signals");
+    let mut sys = launch(&ns, &dir);
+    let services = find_processes(&["service", ns.name()]);
+    assert_eq!(services.len(), 3, "simulator, arbiter, reach: {services:?}");
+    for _ in 0..3 {
+        for &pid in services.iter().chain([sys.group.pid()].iter()) {
+            for s in [Signal::SIGCONT, Signal::SIGUSR1, Signal::SIGURG] {
+                signal(pid, s);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(sys.group.running(), "launch still runs");
+    assert_eq!(
+        find_processes(&["service", ns.name()]),
+        services,
+        "every service still runs"
+    );
+    // And the loop still works.
+    reach_target(&sys.ns, targets()[1]);
+    let status = sys.group.stop(Duration::from_secs(10));
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "SIGTERM still stops launch cleanly"
+    );
+    assert!(find_processes(&["--namespace", ns.name()]).is_empty());
 }
 
 #[test]

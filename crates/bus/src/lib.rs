@@ -25,7 +25,8 @@
 //! (the arbiter calls it periodically, off its control loop) removes their resources.
 //!
 //! Signals: the bus's nodes and wait sets leave SIGINT/SIGTERM to iceoryx2's handler, which
-//! only records them; event loops return [`Wake::Stop`] and the process exits cleanly.
+//! only records them; event loops return [`Wake::Stop`] and the process exits cleanly. Other
+//! signals that handler records (SIGCONT, SIGTSTP, SIGURG, ...) only wake the loop.
 
 mod messages;
 
@@ -102,6 +103,18 @@ pub fn now_ns() -> u64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// What became of a request to stop a skill ([`Bus::stop_skill`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopRequest {
+    /// The skill's process got it.
+    Delivered,
+    /// No skill of that name is registered.
+    NoSuchSkill,
+    /// The skill is registered but its process does not listen: it died, and the arbiter's
+    /// dead-node sweep has not removed what it left yet.
+    NobodyListens,
 }
 
 /// A process's connection to one namespace.
@@ -436,14 +449,14 @@ impl Bus {
             .create()
             .map_err(ipc(format!("listener on `{name}`")))
     }
-    /// Asks skill `skill` to stop. Returns false if no such skill listens.
-    pub fn stop_skill(&self, skill: &str) -> Result<bool, BusError> {
+    /// Asks skill `skill` to stop.
+    pub fn stop_skill(&self, skill: &str) -> Result<StopRequest, BusError> {
         check_skill_name(skill)?;
         let name = format!("skills/{skill}/control");
         let exists = Svc::does_exist(&service_name(&name)?, &self.config, MessagingPattern::Event)
             .map_err(ipc(format!("looking up `{name}`")))?;
         if !exists {
-            return Ok(false);
+            return Ok(StopRequest::NoSuchSkill);
         }
         let notifier = self
             .event(&name)?
@@ -453,7 +466,11 @@ impl Bus {
         let reached = notifier
             .notify_with_custom_event_id(EventId::new(CONTROL_STOP))
             .map_err(ipc(format!("notifying `{name}`")))?;
-        Ok(reached > 0)
+        Ok(if reached > 0 {
+            StopRequest::Delivered
+        } else {
+            StopRequest::NobodyListens
+        })
     }
 
     /// A handle for discovery and dead-node sweeps that can run on another thread (both only
@@ -534,9 +551,12 @@ pub fn wait_once(
             timeout,
         )
         .map_err(ipc("waiting"))?;
+    // `Interrupt` only says that some signal interrupted the wait: iceoryx2 handles SIGCONT,
+    // SIGTSTP, SIGURG, SIGUSR1 and others too, and a SIGCONT (or Ctrl-Z) must not end a
+    // process. If the signal was SIGINT or SIGTERM, the next wait returns `TerminationRequest`
+    // before it sleeps, so treating an interrupt as a wake-up delays the shutdown by one tick.
     Ok(match r {
-        iceoryx2::waitset::WaitSetRunResult::TerminationRequest
-        | iceoryx2::waitset::WaitSetRunResult::Interrupt => Wake::Stop,
+        iceoryx2::waitset::WaitSetRunResult::TerminationRequest => Wake::Stop,
         _ => Wake::Continue,
     })
 }

@@ -7,8 +7,8 @@
 use crate::robot::babble_dataset;
 use anyhow::{Context, Result, bail};
 use skillfield_bus::{
-    Bus, DEFAULT_NAMESPACE, MAX_TASK_DIMS, SkillInfo, Status, Task, Wake, name, name_str,
-    skill_state, wait_once,
+    Bus, DEFAULT_NAMESPACE, MAX_TASK_DIMS, SkillInfo, Status, StopRequest, Task, Wake, name,
+    name_str, skill_state, wait_once,
 };
 use skillfield_kinematics::Robot;
 use skillfield_skill::{Relation, SkillSpec, Target, file};
@@ -389,6 +389,13 @@ fn state_name(s: u32) -> &'static str {
     }
 }
 
+/// Where `skill start` writes the log of skill `name` in `namespace`.
+fn skill_log(namespace: &str, name: &str) -> PathBuf {
+    cache_dir()
+        .join("logs")
+        .join(format!("{namespace}-{name}.log"))
+}
+
 /// `skill start|stop|list`.
 pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
     let bus = Bus::open(&ns.namespace, "cli")?;
@@ -404,10 +411,11 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
                     ns.namespace
                 );
             }
-            let logs = cache_dir().join("logs");
-            std::fs::create_dir_all(&logs)
-                .with_context(|| format!("{}: cannot create", logs.display()))?;
-            let log_path = logs.join(format!("{}-{name_s}.log", ns.namespace));
+            let log_path = skill_log(&ns.namespace, &name_s);
+            if let Some(logs) = log_path.parent() {
+                std::fs::create_dir_all(logs)
+                    .with_context(|| format!("{}: cannot create", logs.display()))?;
+            }
             let log_file = std::fs::File::create(&log_path)
                 .with_context(|| format!("{}: cannot create", log_path.display()))?;
             let mut c = skill_command(&ns.namespace, &a.file, &name_s, a.priority)?;
@@ -474,11 +482,17 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
         }
         SkillCmd::Stop { name: n } => {
             skillfield_bus::check_skill_name(n)?;
-            if !bus.stop_skill(n)? {
-                bail!(
+            match bus.stop_skill(n)? {
+                StopRequest::Delivered => {}
+                StopRequest::NoSuchSkill => bail!(
                     "no skill named `{n}` is running in namespace `{}`",
                     ns.namespace
-                );
+                ),
+                StopRequest::NobodyListens => bail!(
+                    "skill `{n}` is registered in namespace `{}` but its process does not answer: it has died (see its log, {}); the arbiter removes what it left within a second",
+                    ns.namespace,
+                    skill_log(&ns.namespace, n).display()
+                ),
             }
             let deadline = Instant::now() + Duration::from_secs(5);
             while bus.list_skills()?.contains(n) {
