@@ -112,8 +112,8 @@ pub enum StopRequest {
     Delivered,
     /// No skill of that name is registered.
     NoSuchSkill,
-    /// The skill is registered but its process does not listen: it died, and the arbiter's
-    /// dead-node sweep has not removed what it left yet.
+    /// The skill is registered but its process does not listen: it is exiting, or it died
+    /// and the arbiter's dead-node sweep has not removed what it left yet.
     NobodyListens,
 }
 
@@ -566,6 +566,19 @@ pub fn drain(listener: &Listener<Svc>) {
     let _ = listener.try_wait(|_| {});
 }
 
+/// Consumes the pending notifications of a skill's control listener
+/// ([`Bus::control_listener`]) and tells whether one of them is a stop request
+/// ([`Bus::stop_skill`]). The others are the notifier created, dropped and dead events
+/// every event service of the bus sends, which ask for nothing.
+pub fn stop_requested(control: &Listener<Svc>) -> bool {
+    let mut stop = false;
+    let _ = control.try_wait(|e| {
+        tracing::debug!(event = e.id.as_value(), "control event");
+        stop |= e.id.as_value() == CONTROL_STOP;
+    });
+    stop
+}
+
 /// A publisher of sized messages, with an optional event to notify after each send.
 pub struct Outbox<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
     _svc: publish_subscribe::PortFactory<Svc, T, ()>,
@@ -780,5 +793,65 @@ impl SelectionInbox {
             header = Some(*s.user_header());
         }
         Ok(header)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Removes what a test namespace leaves in the file system.
+    struct Cleanup(String);
+    impl Drop for Cleanup {
+        fn drop(&mut self) {
+            let prefix = format!("sf_{}_", self.0);
+            for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+                if let Ok(rd) = std::fs::read_dir(dir) {
+                    for e in rd.flatten() {
+                        if e.file_name().to_string_lossy().starts_with(&prefix) {
+                            let _ = std::fs::remove_file(e.path());
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// A notifier created on a skill's control service (as `stop_skill` creates one before
+    /// it notifies) sends the created and dropped events; they are not a stop request. The
+    /// skill process took them for one, exited before the stop itself arrived, and
+    /// `skill stop` then found nobody listening (a CI failure).
+    #[test]
+    fn only_a_stop_request_stops_a_skill() {
+        let ns = format!("busunit{}", std::process::id());
+        let _cleanup = Cleanup(ns.clone());
+        let skill_side = Bus::open(&ns, "skill-probe").unwrap();
+        let control = skill_side.control_listener("probe").unwrap();
+        assert!(!stop_requested(&control), "nothing sent yet");
+
+        let cli_side = Bus::open(&ns, "cli").unwrap();
+        let notifier = cli_side
+            .event("skills/probe/control")
+            .unwrap()
+            .notifier_builder()
+            .create()
+            .unwrap();
+        drop(notifier);
+        assert!(
+            !stop_requested(&control),
+            "a notifier created and dropped asks for nothing"
+        );
+
+        assert_eq!(
+            cli_side.stop_skill("probe").unwrap(),
+            StopRequest::Delivered
+        );
+        assert!(stop_requested(&control), "the stop request arrives");
+        assert!(!stop_requested(&control), "and is consumed");
+
+        assert_eq!(
+            cli_side.stop_skill("nobody").unwrap(),
+            StopRequest::NoSuchSkill
+        );
     }
 }

@@ -489,7 +489,7 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
                     ns.namespace
                 ),
                 StopRequest::NobodyListens => bail!(
-                    "skill `{n}` is registered in namespace `{}` but its process does not answer: it has died (see its log, {}); the arbiter removes what it left within a second",
+                    "skill `{n}` is registered in namespace `{}` but its process no longer listens: it has exited or died (see its log, {}); the arbiter removes what a dead one left within a second",
                     ns.namespace,
                     skill_log(&ns.namespace, n).display()
                 ),

@@ -12,7 +12,7 @@
 use anyhow::{Context, Result, bail};
 use skillfield_bus::{
     Bus, MAX_DOF, MAX_FIELDS, MAX_TASK_DIMS, ResponseHeader, SkillInfo, State, TaskTable, Wake,
-    check_skill_name, drain, flags, name, now_ns, wait_once,
+    check_skill_name, drain, flags, name, now_ns, stop_requested, wait_once,
 };
 use skillfield_skill::refine::{self, RefineOptions};
 use skillfield_skill::{Relation, Target};
@@ -259,15 +259,23 @@ pub fn run(args: &Args) -> Result<()> {
     loop {
         let mut stop = false;
         let wake = wait_once(&ws, period * 4, |id| {
-            if id.has_event_from(&on_control) {
+            if id.has_event_from(&on_control) && stop_requested(&control) {
                 stop = true;
-                drain(&control);
             }
             if id.has_event_from(&on_task) {
                 drain(&task_wake);
             }
         })?;
         if stop || wake == Wake::Stop {
+            tracing::info!(
+                skill = %name_s,
+                "{}",
+                if stop {
+                    "asked to stop over the bus"
+                } else {
+                    "SIGINT or SIGTERM: stopping"
+                }
+            );
             break;
         }
         info_out.update_connections()?;
