@@ -12,13 +12,16 @@ fn the_demo_runs_end_to_end_and_writes_its_tables() {
     let dir = TempDir::new("demo");
     let ns = Namespace::new("demo");
     let out = dir.join("out");
+    // As the README runs it: no cache variable (the default cache, relative to the working
+    // directory) and a relative output folder.
     let stdout = expect_success(
         skillfield()
-            .env("SKILLFIELD_CACHE", dir.join("cache"))
+            .env_remove("SKILLFIELD_CACHE")
+            .current_dir(dir.path())
             .args([
                 "demo",
                 "--out",
-                out.to_str().unwrap(),
+                "out",
                 "--targets",
                 "3",
                 "--sweep",
@@ -90,6 +93,11 @@ fn the_demo_runs_end_to_end_and_writes_its_tables() {
         "roll {roll} for {target_roll}"
     );
     assert!(err < 5e-3, "reach error {err} at the first sweep step");
+    // The trained skills were cached in the default place.
+    let cached = std::fs::read_dir(dir.join(".skillfield/cache"))
+        .unwrap()
+        .count();
+    assert!(cached >= 3, "{cached} files in the default cache");
     // Nothing left running.
     assert!(find_processes(&["--namespace", ns.name()]).is_empty());
 }

@@ -54,11 +54,14 @@ pub(crate) fn service_command(role: &str) -> Result<Command> {
     Ok(c)
 }
 
-/// Where trained skills are cached: `$SKILLFIELD_CACHE`, else `.skillfield/cache`.
+/// Where trained skills are cached: `$SKILLFIELD_CACHE`, else `.skillfield/cache`, made
+/// absolute against the working directory (cached skill files are named in the system files
+/// the demo writes, whose relative paths count from the system file's own folder).
 pub fn cache_dir() -> PathBuf {
-    std::env::var_os("SKILLFIELD_CACHE")
+    let dir = std::env::var_os("SKILLFIELD_CACHE")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(".skillfield/cache"))
+        .unwrap_or_else(|| PathBuf::from(".skillfield/cache"));
+    std::path::absolute(&dir).unwrap_or(dir)
 }
 
 /// The skill file of a system's skill: given, or cached under a name keyed by the spec, the
