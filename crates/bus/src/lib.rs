@@ -310,10 +310,13 @@ impl Bus {
             .initial_max_slice_len(units)
             .create()
             .map_err(ipc("publisher on `selection`"))?;
-        Ok(SelectionOutbox {
+        Ok(SliceOutbox {
             _svc: svc,
             publisher,
+            wake: None,
+            _announce: None,
             units,
+            what: "the selection",
         })
     }
     /// Reader of `selection`.
@@ -325,9 +328,10 @@ impl Bus {
             .history_request(1)
             .create()
             .map_err(ipc("subscriber on `selection`"))?;
-        Ok(SelectionInbox {
-            _svc: svc,
+        Ok(SliceInbox {
+            svc,
             subscriber,
+            what: "the selection",
         })
     }
 
@@ -358,12 +362,13 @@ impl Bus {
             .notifier_builder()
             .create()
             .map_err(ipc("notifier on `skills/announce`"))?;
-        Ok(ResponseOutbox {
+        Ok(SliceOutbox {
             _svc: svc,
             publisher,
-            wake,
-            _announce: announce,
+            wake: Some(wake),
+            _announce: Some(announce),
             units,
+            what: "a response",
         })
     }
 
@@ -382,7 +387,11 @@ impl Bus {
             .buffer_size(4)
             .create()
             .map_err(ipc(format!("subscriber on `{name}`")))?;
-        Ok(ResponseInbox { svc, subscriber })
+        Ok(SliceInbox {
+            svc,
+            subscriber,
+            what: "a response",
+        })
     }
 
     /// Names of the skills whose response services exist now.
@@ -677,25 +686,34 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
     }
 }
 
-/// A skill's response publisher.
-pub struct ResponseOutbox {
-    _svc: publish_subscribe::PortFactory<Svc, [f32], ResponseHeader>,
-    publisher: Publisher<Svc, [f32], ResponseHeader>,
-    wake: Notifier<Svc>,
-    _announce: Notifier<Svc>,
+/// A publisher of field-sized `[f32]` samples with a header `H` (responses, the selection),
+/// with optional notifiers: one to wake a reader after each send, one held for discovery.
+pub struct SliceOutbox<H: std::fmt::Debug + Default + ZeroCopySend + Copy + 'static> {
+    _svc: publish_subscribe::PortFactory<Svc, [f32], H>,
+    publisher: Publisher<Svc, [f32], H>,
+    wake: Option<Notifier<Svc>>,
+    _announce: Option<Notifier<Svc>>,
     units: usize,
+    /// What is sent, for error messages ("a response").
+    what: &'static str,
 }
 
-impl ResponseOutbox {
-    /// Publishes a response (`activation.len()` must be the motor field's units) and wakes the
-    /// arbiter.
-    pub fn send(&self, header: &ResponseHeader, activation: &[f32]) -> Result<(), BusError> {
-        if activation.len() != self.units {
+/// A skill's response publisher: wakes the arbiter after each send, and its announce
+/// notifier tells the arbiter's discovery that the skill exists.
+pub type ResponseOutbox = SliceOutbox<ResponseHeader>;
+/// The arbiter's selection publisher.
+pub type SelectionOutbox = SliceOutbox<SelectionHeader>;
+
+impl<H: std::fmt::Debug + Default + ZeroCopySend + Copy + 'static> SliceOutbox<H> {
+    /// Publishes one sample (`values.len()` must be the field's units) and notifies the
+    /// wake-up event, if any.
+    pub fn send(&self, header: &H, values: &[f32]) -> Result<(), BusError> {
+        if values.len() != self.units {
             return Err(BusError::Ipc {
-                what: "sending a response".into(),
+                what: format!("sending {}", self.what),
                 message: format!(
                     "{} values for a field of {} units",
-                    activation.len(),
+                    values.len(),
                     self.units
                 ),
             });
@@ -703,30 +721,40 @@ impl ResponseOutbox {
         let mut s = self
             .publisher
             .loan_slice_uninit(self.units)
-            .map_err(ipc("loaning a response sample"))?;
+            .map_err(ipc(format!("loaning a sample for {}", self.what)))?;
         *s.user_header_mut() = *header;
-        let s = s.write_from_slice(activation);
-        s.send().map_err(ipc("sending a response"))?;
-        self.wake.notify().map_err(ipc("waking the arbiter"))?;
+        s.write_from_slice(values)
+            .send()
+            .map_err(ipc(format!("sending {}", self.what)))?;
+        if let Some(w) = &self.wake {
+            w.notify()
+                .map_err(ipc(format!("waking the reader of {}", self.what)))?;
+        }
         Ok(())
     }
+}
+
+/// A reader of field-sized `[f32]` samples with a header `H`.
+pub struct SliceInbox<H: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
+    svc: publish_subscribe::PortFactory<Svc, [f32], H>,
+    subscriber: Subscriber<Svc, [f32], H>,
+    what: &'static str,
 }
 
 /// The arbiter's view of one skill's responses.
-pub struct ResponseInbox {
-    svc: publish_subscribe::PortFactory<Svc, [f32], ResponseHeader>,
-    subscriber: Subscriber<Svc, [f32], ResponseHeader>,
-}
+pub type ResponseInbox = SliceInbox<ResponseHeader>;
+/// A reader of the arbiter's selection.
+pub type SelectionInbox = SliceInbox<SelectionHeader>;
 
-impl ResponseInbox {
-    /// Copies the newest pending response into `out` (resized) and returns its header; `None`
+impl<H: std::fmt::Debug + ZeroCopySend + Copy + 'static> SliceInbox<H> {
+    /// Copies the newest pending sample into `out` (resized) and returns its header; `None`
     /// if nothing new arrived.
-    pub fn latest(&self, out: &mut Vec<f32>) -> Result<Option<ResponseHeader>, BusError> {
+    pub fn latest(&self, out: &mut Vec<f32>) -> Result<Option<H>, BusError> {
         let mut header = None;
         while let Some(s) = self
             .subscriber
             .receive()
-            .map_err(ipc("receiving a response"))?
+            .map_err(ipc(format!("receiving {}", self.what)))?
         {
             out.clear();
             out.extend_from_slice(s.payload());
@@ -735,64 +763,10 @@ impl ResponseInbox {
         Ok(header)
     }
 
-    /// True while the skill's publisher exists (false once it stopped or was cleaned up).
+    /// True while the service has a publisher (for a skill's responses: false once the skill
+    /// stopped or was cleaned up).
     pub fn has_publisher(&self) -> bool {
         self.svc.dynamic_config().number_of_publishers() > 0
-    }
-}
-
-/// The arbiter's selection publisher.
-pub struct SelectionOutbox {
-    _svc: publish_subscribe::PortFactory<Svc, [f32], SelectionHeader>,
-    publisher: Publisher<Svc, [f32], SelectionHeader>,
-    units: usize,
-}
-
-impl SelectionOutbox {
-    /// Publishes the DNF output.
-    pub fn send(&self, header: &SelectionHeader, output: &[f32]) -> Result<(), BusError> {
-        if output.len() != self.units {
-            return Err(BusError::Ipc {
-                what: "sending the selection".into(),
-                message: format!(
-                    "{} values for a field of {} units",
-                    output.len(),
-                    self.units
-                ),
-            });
-        }
-        let mut s = self
-            .publisher
-            .loan_slice_uninit(self.units)
-            .map_err(ipc("loaning a selection sample"))?;
-        *s.user_header_mut() = *header;
-        s.write_from_slice(output)
-            .send()
-            .map_err(ipc("sending the selection"))?;
-        Ok(())
-    }
-}
-
-/// A reader of the arbiter's selection.
-pub struct SelectionInbox {
-    _svc: publish_subscribe::PortFactory<Svc, [f32], SelectionHeader>,
-    subscriber: Subscriber<Svc, [f32], SelectionHeader>,
-}
-
-impl SelectionInbox {
-    /// Copies the newest selection into `out` and returns its header; `None` if nothing new.
-    pub fn latest(&self, out: &mut Vec<f32>) -> Result<Option<SelectionHeader>, BusError> {
-        let mut header = None;
-        while let Some(s) = self
-            .subscriber
-            .receive()
-            .map_err(ipc("receiving the selection"))?
-        {
-            out.clear();
-            out.extend_from_slice(s.payload());
-            header = Some(*s.user_header());
-        }
-        Ok(header)
     }
 }
 
