@@ -10,8 +10,10 @@
 //! arbiter's (field-spec hash) is refused with a log line naming it.
 
 mod compose;
+mod refiner;
 
 pub use compose::{ComposeOptions, TaskModel, compose};
+use refiner::Refiner;
 
 use anyhow::{Context, Result};
 use skillfield_bus::{
@@ -108,8 +110,6 @@ pub fn run(args: &Args) -> Result<()> {
     anyhow::ensure!(rate.is_finite() && rate > 0.0, "--rate must be > 0");
     let stale = Duration::from_secs_f64(sys.stale_ms / 1e3);
     let spacing: Vec<f64> = motor.dims().iter().map(|d| d.spacing()).collect();
-    let lo: Vec<f64> = motor.dims().iter().map(|d| d.lo).collect();
-    let hi: Vec<f64> = motor.dims().iter().map(|d| d.hi).collect();
     let mut dnf = Dnf::new(&motor.shape(), sys.dnf)?;
 
     let bus = Bus::open(&args.namespace, "arbiter")?;
@@ -186,15 +186,15 @@ pub fn run(args: &Args) -> Result<()> {
     let mut status_seq = 0u64;
     let mut regime = Regime::Strict;
     let mut had_solution = false;
-    let mut settled_since: Option<u64> = None;
     let mut last_signature: Vec<(u64, u64)> = Vec::new();
-    // Per skill: the scale of its refinement increments and its last increment.
-    let mut scales: std::collections::HashMap<u64, (f64, Vec<f64>)> = Default::default();
-    let grid_hi: Vec<f64> = motor.dims().iter().map(|d| (d.units - 1) as f64).collect();
-    let compose_opts = ComposeOptions {
-        gain: args.gain,
-        ..ComposeOptions::default()
-    };
+    let mut refiner = Refiner::new(
+        &motor,
+        ComposeOptions {
+            gain: args.gain,
+            ..ComposeOptions::default()
+        },
+        args.settle,
+    );
     // A tick runs when a new state arrives (so a command answers the newest state at once),
     // and on its own deadline when no state comes (the field still evolves and status goes on).
     let mut next_tick = Instant::now() + period;
@@ -390,7 +390,7 @@ pub fn run(args: &Args) -> Result<()> {
                 );
             }
             dnf.reset();
-            scales.clear();
+            refiner.reset();
             command = None;
             selected_ref = None;
             last_readout = None;
@@ -438,71 +438,12 @@ pub fn run(args: &Args) -> Result<()> {
                 command = Some(selected.clone());
                 selected_ref = Some(selected);
             } else if let (Some(cmd), Some((s, _))) = (command.as_mut(), state) {
-                // Refinement (Eq. 18): once the arm has reached the command, compose the
-                // skills' local models, all computed at the reached posture, into one step.
-                let settled = cmd
-                    .iter()
-                    .zip(&s.joints[..dof])
-                    .all(|(c, q)| (c - q).abs() <= args.settle);
-                if !settled {
-                    settled_since = None;
-                } else {
-                    let since = *settled_since.get_or_insert(s.seq);
-                    let with_model: Vec<&ResponseHeader> = active
-                        .iter()
-                        .filter_map(|a| a.header.as_ref())
-                        .filter(|h| h.flags & flags::HAS_MODEL != 0 && h.task_dims > 0)
-                        .collect();
-                    let fresh = with_model.iter().all(|h| h.state_seq > since);
-                    if fresh && !with_model.is_empty() {
-                        let tasks: Vec<TaskModel> = with_model
-                            .iter()
-                            .map(|h| {
-                                let m = (h.task_dims as usize).min(skillfield_bus::MAX_TASK_DIMS);
-                                TaskModel {
-                                    id: h.skill_id,
-                                    scale: scales.get(&h.skill_id).map_or(1.0, |s| s.0),
-                                    priority: h.priority,
-                                    jacobian: nalgebra::DMatrix::from_fn(m, dof, |r, c| {
-                                        h.jacobian[r][c] as f64
-                                    }),
-                                    error: nalgebra::DVector::from_fn(m, |r, _| h.error[r] as f64),
-                                }
-                            })
-                            .collect();
-                        let grid = motor.value_to_grid(&s.joints[..dof]);
-                        let (step, increments) = compose(
-                            &tasks,
-                            &grid,
-                            &grid_hi,
-                            regime == Regime::Strict,
-                            &compose_opts,
-                        );
-                        tracing::debug!(
-                            posture = ?&s.joints[..dof],
-                            ?step,
-                            errors = ?tasks.iter().map(|t| t.error.as_slice().to_vec()).collect::<Vec<_>>(),
-                            "refinement step"
-                        );
-                        // A task whose increment reverses direction is oscillating about an
-                        // optimum: halve its steps; otherwise let them grow back.
-                        for (id, inc) in increments {
-                            let e = scales.entry(id).or_insert((1.0, Vec::new()));
-                            let dot: f64 = e.1.iter().zip(&inc).map(|(a, b)| a * b).sum();
-                            e.0 = if dot < 0.0 {
-                                e.0 * 0.5
-                            } else {
-                                (e.0 * 1.1).min(1.0)
-                            };
-                            e.1 = inc;
-                        }
-                        for (k, c) in cmd.iter_mut().enumerate() {
-                            *c = (s.joints[k] + step[k] * spacing[k]).clamp(lo[k], hi[k]);
-                        }
-
-                        settled_since = None;
-                    }
-                }
+                refiner.tick(
+                    cmd,
+                    &s,
+                    active.iter().filter_map(|a| a.header.as_ref()),
+                    regime == Regime::Strict,
+                );
             }
             if let Some(cmd) = &command {
                 command_seq += 1;
