@@ -3,8 +3,9 @@
 //! limits than with the kinematics skill alone, and still on the reach manifold; and the
 //! refinement's local model matches the true Jacobian. The skills are
 //! trained from the repository's specs on the 10-per-joint grid, with the priorities, plateau,
-//! DNF and quality task of `config/systems/icub_exp2.toml`. (The test plays the simulator: it
-//! evaluates the robot's kinematics to babble and to check the selected postures.)
+//! DNF and quality task of `config/systems/icub_exp2.toml`; the grid comes from
+//! `skillfield babble`. (The test plays the simulator where it checks the selected postures:
+//! it evaluates the robot's kinematics.)
 #![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
 use skillfield_dnf::{Dnf, superpose};
@@ -12,30 +13,26 @@ use skillfield_kinematics::Robot;
 use skillfield_skill::refine::{RefineOptions, local_model};
 use skillfield_skill::{Dataset, SkillSpec, train};
 use skillfield_system::System;
-use skillfield_tests::repo;
+use skillfield_tests::{TempDir, expect_success, repo, skillfield};
+use std::time::Duration;
 
-/// The robot and its 10-per-joint grid babbled as the simulator would (joints, hand, quality).
+/// The robot and its 10-per-joint grid (joints, hand, quality) from `skillfield babble`.
 fn grid_data() -> (Robot, Dataset) {
-    let robot = Robot::load(repo("config/robots/icub_right_arm.toml")).unwrap();
-    let limits = robot.limits();
-    let mut columns: Vec<String> = robot.joint_names().iter().map(|s| s.to_string()).collect();
-    columns.extend(["x", "y", "z", "quality"].map(String::from));
-    let mut data = Dataset::new(columns, "grid");
-    let n = 10usize;
-    for i in 0..n.pow(4) {
-        let q: Vec<f64> = (0..4)
-            .map(|k| {
-                let idx = (i / n.pow(3 - k as u32)) % n;
-                let (lo, hi) = limits[k];
-                lo + (hi - lo) * idx as f64 / (n - 1) as f64
-            })
-            .collect();
-        let mut row = q.clone();
-        row.extend(robot.hand_position(&q).unwrap());
-        row.push(robot.quality(&q).unwrap());
-        data.push_row(&row);
-    }
-    (robot, data)
+    let robot_file = repo("config/robots/icub_right_arm.toml");
+    let dir = TempDir::new("exp2-grid");
+    let csv = dir.join("grid.csv");
+    expect_success(
+        skillfield()
+            .args(["babble", "--robot"])
+            .arg(&robot_file)
+            .args(["--grid", "10", "--out"])
+            .arg(&csv),
+        Duration::from_secs(120),
+    );
+    (
+        Robot::load(&robot_file).unwrap(),
+        Dataset::read_csv(&csv).unwrap(),
+    )
 }
 
 /// Posture `k` of a fixed low-discrepancy set spread over the joint space (5 % from the limits).
@@ -64,16 +61,7 @@ fn the_joint_limit_skill_moves_the_selection_away_from_the_limits() {
     let (kin, a_reach, _) = skill("reach");
     let (lim, a_lim, tasks) = skill("limits");
     let quality = &tasks[0];
-    let rl = lim
-        .query_targets(
-            &[(
-                quality.field.as_str(),
-                quality.values.as_slice(),
-                quality.relation,
-            )],
-            "joints",
-        )
-        .unwrap();
+    let rl = lim.query_targets(&[quality.as_given()], "joints").unwrap();
     let joints = kin.motor().clone();
     // Targets: the hands of postures spread over the joint space (a fixed low-discrepancy set).
     let (mut without, mut with) = (Vec::new(), Vec::new());

@@ -34,18 +34,18 @@ fn cache() -> &'static Path {
     })
 }
 
-/// `skill stop NAME`; if it fails, the panic shows the skill's log.
-fn stop_skill(ns: &str, name: &str) -> String {
+/// `skill stop NAME`; if it fails, the panic shows the skill's log (the path `skill start`
+/// printed).
+fn stop_skill(ns: &str, name: &str, log: &Path) -> String {
     let (status, out, err) = run(
         &mut sf(&["skill", "stop", name, "--namespace", ns]),
         DEADLINE,
     );
-    let log = cache().join("logs").join(format!("{ns}-{name}.log"));
     assert!(
         status.success(),
         "skill stop {name}: {err}\nthe skill's log ({}):\n{}",
         log.display(),
-        std::fs::read_to_string(&log).unwrap_or_default()
+        std::fs::read_to_string(log).unwrap_or_default()
     );
     out
 }
@@ -261,6 +261,11 @@ fn reach_targets_through_the_whole_loop() {
     assert!(find_processes(&["--namespace", ns.name()]).is_empty());
 }
 
+/// The log file `skill start` names in its output ("...; log: PATH").
+fn skill_log(start_output: &str) -> PathBuf {
+    PathBuf::from(start_output.rsplit("log: ").next().unwrap().trim())
+}
+
 fn skill_pid(start_output: &str) -> u32 {
     start_output
         .split("pid ")
@@ -309,6 +314,7 @@ fn skills_join_steer_and_leave_at_run_time() {
     ]);
     assert!(out.contains("skill `roll` joined"), "{out}");
     let pid = skill_pid(&out);
+    let roll_log = skill_log(&out);
     let _kill_roll = KillOnDrop(pid);
     let list = ok(&["skill", "list", "--namespace", &sys.ns]);
     assert!(list.contains("roll") && list.contains("active"), "{list}");
@@ -323,7 +329,7 @@ fn skills_join_steer_and_leave_at_run_time() {
     );
 
     // Stop it: it drops out, reaching goes on.
-    let out = stop_skill(&sys.ns, "roll");
+    let out = stop_skill(&sys.ns, "roll", &roll_log);
     assert!(out.contains("stopped"), "{out}");
     wait_for(Duration::from_secs(5), "roll to leave the status", || {
         let s = status_text(&sys.ns)?;

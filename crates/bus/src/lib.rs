@@ -73,6 +73,18 @@ pub enum BusError {
     },
 }
 
+/// [`ipc`] for "`doing` `what`" (e.g. "sending" "a response"), both static: the message is
+/// put together only on error.
+fn ipc_doing<E: std::fmt::Debug>(
+    doing: &'static str,
+    what: &'static str,
+) -> impl FnOnce(E) -> BusError {
+    move |e| BusError::Ipc {
+        what: format!("{doing} {what}"),
+        message: format!("{e:?}"),
+    }
+}
+
 fn ipc<E: std::fmt::Debug, W: Into<String>>(what: W) -> impl FnOnce(E) -> BusError {
     // `what` becomes a String only on error: the success path (every send and receive) must
     // not allocate.
@@ -721,14 +733,14 @@ impl<H: std::fmt::Debug + Default + ZeroCopySend + Copy + 'static> SliceOutbox<H
         let mut s = self
             .publisher
             .loan_slice_uninit(self.units)
-            .map_err(ipc(format!("loaning a sample for {}", self.what)))?;
+            .map_err(ipc_doing("loaning a sample for", self.what))?;
         *s.user_header_mut() = *header;
         s.write_from_slice(values)
             .send()
-            .map_err(ipc(format!("sending {}", self.what)))?;
+            .map_err(ipc_doing("sending", self.what))?;
         if let Some(w) = &self.wake {
             w.notify()
-                .map_err(ipc(format!("waking the reader of {}", self.what)))?;
+                .map_err(ipc_doing("waking the reader of", self.what))?;
         }
         Ok(())
     }
@@ -754,7 +766,7 @@ impl<H: std::fmt::Debug + ZeroCopySend + Copy + 'static> SliceInbox<H> {
         while let Some(s) = self
             .subscriber
             .receive()
-            .map_err(ipc(format!("receiving {}", self.what)))?
+            .map_err(ipc_doing("receiving", self.what))?
         {
             out.clear();
             out.extend_from_slice(s.payload());

@@ -60,7 +60,6 @@ pub struct DemoArgs {
     pub ns: Ns,
 }
 
-/// Joint limits of the iCub robot file (the demo's own copy).
 /// The simulator process used to babble: very fast joints, a fast tick.
 struct Babbler {
     child: Child,
@@ -88,7 +87,6 @@ impl Babbler {
         columns.extend(["x", "y", "z", "quality"].map(String::from));
         let mut data = Dataset::new(columns, source);
         let bar = crate::progress::bar(postures.len() as u64, "babbling");
-
         let dof = names.len();
         for (i, q) in postures.iter().enumerate() {
             let mut c = JointCommand {
@@ -541,23 +539,16 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
     )?;
     writeln!(log, "wrote {}", fig4.display())?;
 
-    let margins = |r: &Results| -> Result<Vec<f64>> {
-        (0..r.rows.len())
-            .map(|i| {
-                let q: Vec<f64> = names.iter().map(|n| r.num(i, n)).collect::<Result<_>>()?;
-                Ok(arm.limit_margin(&q)?)
-            })
-            .collect()
-    };
-    let (ma, mc) = (margins(&c0)?, margins(&c)?);
-    // The same at the DNF's selection, before the refinement (the paper's measure: it reports
-    // the postures the field selects). Targets without a peak are left out.
-    let selected_margins = |r: &Results| -> Result<Vec<f64>> {
+    // The margins of the postures in the columns `{prefix}{joint}`: the reached ones
+    // (prefix "") and the DNF's selections before the refinement ("selected_": the paper's
+    // measure, it reports the postures the field selects). Rows without a posture (no peak:
+    // NaN) are left out.
+    let margins = |r: &Results, prefix: &str| -> Result<Vec<f64>> {
         let mut v = Vec::new();
         for i in 0..r.rows.len() {
             let q: Vec<f64> = names
                 .iter()
-                .map(|n| r.num(i, &format!("selected_{n}")))
+                .map(|n| r.num(i, &format!("{prefix}{n}")))
                 .collect::<Result<_>>()?;
             if q.iter().all(|x| x.is_finite()) {
                 v.push(arm.limit_margin(&q)?);
@@ -565,7 +556,8 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
         }
         Ok(v)
     };
-    let (sa, sc) = (selected_margins(&c0)?, selected_margins(&c)?);
+    let (ma, mc) = (margins(&c0, "")?, margins(&c, "")?);
+    let (sa, sc) = (margins(&c0, "selected_")?, margins(&c, "selected_")?);
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let (ec0, ec) = (errors(&c0)?, errors(&c)?);
     say(

@@ -71,14 +71,7 @@ fn response(
 ) -> Result<(Vec<f32>, FieldSpec)> {
     let text = toml::to_string(spec).context("writing the refined spec")?;
     let (skill, _) = skillfield_skill::train(spec, &text, file, data, &|_, _| ())?;
-    let r = skill.query_targets(
-        &[(
-            given.field.as_str(),
-            given.values.as_slice(),
-            given.relation,
-        )],
-        &spec.motor,
-    )?;
+    let r = skill.query_targets(&[given.as_given()], &spec.motor)?;
     Ok((r, skill.motor().clone()))
 }
 
@@ -167,6 +160,8 @@ pub fn build(
                     title: format!("{label}: {what}"),
                     x: joints.dims()[a].clone(),
                     y: joints.dims()[b].clone(),
+                    x_label: format!("{} (rad)", joints.dims()[a].name),
+                    y_label: format!("{} (rad)", joints.dims()[b].name),
                     cells: project(&joints, values, a, b),
                     max: 1.0,
                 });

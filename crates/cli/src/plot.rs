@@ -76,7 +76,8 @@ pub(crate) fn project(field: &FieldSpec, act: &[f32], a: usize, b: usize) -> Vec
     grid
 }
 
-fn draw<DB: DrawingBackend>(
+/// A 1-D field's activation as a curve.
+fn draw_curve<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     field: &FieldSpec,
     act: &[f32],
@@ -88,77 +89,30 @@ where
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing: {e}");
     root.fill(&WHITE).map_err(err)?;
     let root = root.titled(title, ("sans-serif", 22)).map_err(err)?;
-    let dims = field.dims();
-    let max = act.iter().copied().fold(0.0, f32::max).max(1e-9);
-    if dims.len() == 1 {
-        let d = &dims[0];
-        let mut chart = ChartBuilder::on(&root)
-            .margin(20)
-            .x_label_area_size(40)
-            .y_label_area_size(50)
-            .build_cartesian_2d(d.lo..d.hi, 0f64..1.05)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc(d.name.as_str())
-            .y_desc("activation")
-            .draw()
-            .map_err(err)?;
-        let pts: Vec<(f64, f64)> = act
-            .iter()
-            .enumerate()
-            .map(|(j, &a)| (field.centre(j)[0], a as f64))
-            .collect();
-        chart
-            .draw_series(LineSeries::new(pts.clone(), BLUE.stroke_width(2)))
-            .map_err(err)?;
-        chart
-            .draw_series(pts.iter().map(|p| Circle::new(*p, 3, BLUE.filled())))
-            .map_err(err)?;
-        root.present().map_err(err)?;
-        return Ok(());
-    }
-    let pairs: Vec<(usize, usize)> = (0..dims.len())
-        .flat_map(|a| (a + 1..dims.len()).map(move |b| (a, b)))
+    let d = &field.dims()[0];
+    let mut chart = ChartBuilder::on(&root)
+        .margin(20)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(d.lo..d.hi, 0f64..1.05)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(d.name.as_str())
+        .y_desc("activation")
+        .draw()
+        .map_err(err)?;
+    let pts: Vec<(f64, f64)> = act
+        .iter()
+        .enumerate()
+        .map(|(j, &a)| (field.centre(j)[0], a as f64))
         .collect();
-    let cols = if pairs.len() > 3 { 3 } else { pairs.len() };
-    let rows = pairs.len().div_ceil(cols);
-    let panels = root.split_evenly((rows, cols));
-    for (panel, &(a, b)) in panels.iter().zip(&pairs) {
-        let (da, db) = (&dims[a], &dims[b]);
-        let (sa, sb) = (da.spacing(), db.spacing());
-        let mut chart = ChartBuilder::on(panel)
-            .margin(12)
-            .x_label_area_size(36)
-            .y_label_area_size(48)
-            .build_cartesian_2d(
-                (da.lo - sa / 2.0)..(da.hi + sa / 2.0),
-                (db.lo - sb / 2.0)..(db.hi + sb / 2.0),
-            )
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc(da.name.as_str())
-            .y_desc(db.name.as_str())
-            .label_style(("sans-serif", 12))
-            .draw()
-            .map_err(err)?;
-        let grid = project(field, act, a, b);
-        chart
-            .draw_series(grid.iter().enumerate().flat_map(|(i, row)| {
-                row.iter().enumerate().map(move |(k, &v)| {
-                    let x = da.lo + i as f64 * sa;
-                    let y = db.lo + k as f64 * sb;
-                    let c = ViridisRGB::get_color_normalized(v as f64 / max as f64, 0.0, 1.0);
-                    Rectangle::new(
-                        [(x - sa / 2.0, y - sb / 2.0), (x + sa / 2.0, y + sb / 2.0)],
-                        c.filled(),
-                    )
-                })
-            }))
-            .map_err(err)?;
-    }
+    chart
+        .draw_series(LineSeries::new(pts.clone(), BLUE.stroke_width(2)))
+        .map_err(err)?;
+    chart
+        .draw_series(pts.iter().map(|p| Circle::new(*p, 3, BLUE.filled())))
+        .map_err(err)?;
     root.present().map_err(err)?;
     Ok(())
 }
@@ -166,13 +120,31 @@ where
 /// Draws `act` over `field` into `path` (PNG, or SVG for a `.svg` path).
 pub fn activation_slices(field: &FieldSpec, act: &[f32], title: &str, path: &Path) -> Result<()> {
     register_fonts();
-    let pairs = field.ndim() * (field.ndim().saturating_sub(1)) / 2;
-    let size = match pairs {
-        0 | 1 => (800, 600),
-        2 | 3 => (1200, 450),
-        _ => (1200, 450 * pairs.div_ceil(3) as u32),
+    let dims = field.dims();
+    if dims.len() == 1 {
+        return picture!(path, (800, 600), draw_curve(field, act, title));
+    }
+    let max = act.iter().copied().fold(0.0, f32::max);
+    let panels: Vec<HeatPanel> = (0..dims.len())
+        .flat_map(|a| (a + 1..dims.len()).map(move |b| (a, b)))
+        .map(|(a, b)| HeatPanel {
+            title: format!("{} x {}", dims[a].name, dims[b].name),
+            x: dims[a].clone(),
+            y: dims[b].clone(),
+            x_label: dims[a].name.clone(),
+            y_label: dims[b].name.clone(),
+            cells: project(field, act, a, b),
+            max,
+        })
+        .collect();
+    let cols = panels.len().min(3);
+    let rows = panels.len().div_ceil(cols);
+    let size = if panels.len() == 1 {
+        (800, 600)
+    } else {
+        (1200, 450 * rows as u32)
     };
-    picture!(path, size, draw(field, act, title))
+    picture!(path, size, draw_heat(&panels, (rows, cols), title))
 }
 
 /// One arm posture to draw: the points its links run through, a label, and the target.
@@ -284,6 +256,10 @@ pub struct HeatPanel {
     pub x: skillfield_population::Dim,
     /// Vertical dimension.
     pub y: skillfield_population::Dim,
+    /// Axis labels.
+    pub x_label: String,
+    /// See `x_label`.
+    pub y_label: String,
     /// Values, `x.units` rows of `y.units`.
     pub cells: Vec<Vec<f32>>,
     /// The value drawn brightest (values are clamped to `[0, max]`).
@@ -326,8 +302,8 @@ where
         chart
             .configure_mesh()
             .disable_mesh()
-            .x_desc(format!("{} (rad)", p.x.name))
-            .y_desc(format!("{} (rad)", p.y.name))
+            .x_desc(p.x_label.as_str())
+            .y_desc(p.y_label.as_str())
             .label_style(("sans-serif", 11))
             .draw()
             .map_err(err)?;

@@ -209,11 +209,7 @@ pub fn summarize(field: &FieldSpec, act: &[f32], out: &mut dyn Write) -> Result<
 /// `query`.
 pub fn query(args: &QueryArgs, out: &mut dyn Write) -> Result<()> {
     let skill: Skill = file::load(&args.file)?;
-    let given: Vec<(&str, &[f64], Relation)> = args
-        .given
-        .iter()
-        .map(|t| (t.field.as_str(), t.values.as_slice(), t.relation))
-        .collect();
+    let given: Vec<(&str, &[f64], Relation)> = args.given.iter().map(Target::as_given).collect();
     if given.iter().any(|(n, _, _)| *n == args.want) {
         bail!("--want {}: that field is also given", args.want);
     }

@@ -328,28 +328,7 @@ impl FieldSpec {
             }
             axes.push(axis);
         }
-        // Odometer over the per-axis lists, dimension 0 outermost: flat indices come out sorted.
-        let mut pos = vec![0usize; axes.len()];
-        'outer: loop {
-            let mut g = 1.0;
-            let mut flat = 0;
-            for (k, axis) in axes.iter().enumerate() {
-                let (unit, gk) = axis[pos[k]];
-                g *= gk;
-                flat += unit * self.strides[k];
-            }
-            if g >= self.cutoff {
-                out.push_unchecked(flat as u32, g as f32);
-            }
-            for k in (0..axes.len()).rev() {
-                pos[k] += 1;
-                if pos[k] < axes[k].len() {
-                    continue 'outer;
-                }
-                pos[k] = 0;
-            }
-            break;
-        }
+        self.push_products(&axes, out);
         Ok(())
     }
 
@@ -382,9 +361,9 @@ impl FieldSpec {
     pub fn encode_at_least(&self, x: &[f64]) -> Result<SparseActivation, EncodeError> {
         self.check_value(x)?;
         let inv2s2 = 1.0 / (2.0 * self.sigma * self.sigma);
-        // Per dimension: the 1-D factor of every unit (the box is a product of intervals, so
-        // the distance to it is separable in grid units).
-        let axes: Vec<Vec<f64>> = x
+        // Per dimension: the 1-D factor of every unit at or above the cut-off (the box is a
+        // product of intervals, so the distance to it is separable in grid units).
+        let axes: Vec<Vec<(usize, f64)>> = x
             .iter()
             .zip(&self.dims)
             .map(|(v, d)| {
@@ -392,24 +371,46 @@ impl FieldSpec {
                 (0..d.units)
                     .map(|k| {
                         let gap = (p - k as f64).max(0.0);
-                        (-gap * gap * inv2s2).exp()
+                        (k, (-gap * gap * inv2s2).exp())
                     })
+                    .filter(|&(_, g)| g >= self.cutoff)
                     .collect()
             })
             .collect();
         let mut out = SparseActivation::default();
-        for j in 0..self.units() {
+        self.push_products(&axes, &mut out);
+        Ok(out)
+    }
+
+    /// Appends to `out` every unit whose product of per-dimension factors (`axes[k]`: the
+    /// units of dimension `k` with their factor) is at or above the cut-off. An odometer over
+    /// the lists, dimension 0 outermost, so flat indices come out sorted; nothing if a list is
+    /// empty.
+    fn push_products(&self, axes: &[Vec<(usize, f64)>], out: &mut SparseActivation) {
+        if axes.iter().any(Vec::is_empty) {
+            return;
+        }
+        let mut pos = vec![0usize; axes.len()];
+        'outer: loop {
             let mut g = 1.0;
-            let mut rest = j;
+            let mut flat = 0;
             for (k, axis) in axes.iter().enumerate() {
-                g *= axis[rest / self.strides[k]];
-                rest %= self.strides[k];
+                let (unit, gk) = axis[pos[k]];
+                g *= gk;
+                flat += unit * self.strides[k];
             }
             if g >= self.cutoff {
-                out.push_unchecked(j as u32, g as f32);
+                out.push_unchecked(flat as u32, g as f32);
             }
+            for k in (0..axes.len()).rev() {
+                pos[k] += 1;
+                if pos[k] < axes[k].len() {
+                    continue 'outer;
+                }
+                pos[k] = 0;
+            }
+            break;
         }
-        Ok(out)
     }
 
     /// Encodes a manifold or mask constraint: every unit whose centre satisfies `allowed` gets

@@ -75,6 +75,12 @@ pub struct Target {
 }
 
 impl Target {
+    /// The target as one entry of [`crate::Skill::query_targets`]'s `given`.
+    #[must_use]
+    pub fn as_given(&self) -> (&str, &[f64], Relation) {
+        (self.field.as_str(), self.values.as_slice(), self.relation)
+    }
+
     /// Parses `FIELD=v1,v2,...` or `FIELD>=v1,v2,...`; the message names the text and what
     /// is wrong with it.
     ///

@@ -36,6 +36,36 @@ const SETTLED_TICKS: u32 = 20;
 /// A selection is commanded after this many ticks with a peak even if it still moves.
 const MAX_FORMING_TICKS: u32 = 500;
 
+/// Whether the DNF's peak has formed: a selection is commanded only then (the first readouts
+/// after the field leaves rest are the centroid of everything on the highest plateaus, not
+/// one solution).
+#[derive(Default)]
+struct Forming {
+    /// The previous tick's readout (grid coordinates).
+    last: Option<Vec<f64>>,
+    /// Ticks in a row the readout has stayed put.
+    still: u32,
+    /// Ticks with a peak.
+    ticks: u32,
+}
+
+impl Forming {
+    /// Takes this tick's readout (grid coordinates); true once the readout has stayed put
+    /// for [`SETTLED_TICKS`], or after [`MAX_FORMING_TICKS`] with a peak (a peak that keeps
+    /// wandering on a flat plateau is taken as it is).
+    fn formed(&mut self, readout: Vec<f64>) -> bool {
+        let still = self.last.as_ref().is_some_and(|l| {
+            l.iter()
+                .zip(&readout)
+                .all(|(a, b)| (a - b).abs() <= SETTLED_READOUT_STEP)
+        });
+        self.still = if still { self.still + 1 } else { 0 };
+        self.ticks += 1;
+        self.last = Some(readout);
+        self.still >= SETTLED_TICKS || self.ticks >= MAX_FORMING_TICKS
+    }
+}
+
 /// Options of the arbiter process.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
@@ -168,12 +198,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut input = vec![0f32; units];
     let mut command: Option<Vec<f64>> = None;
     let mut selected_ref: Option<Vec<f64>> = None;
-    // The readout of the previous tick and for how many ticks it has stayed put: a selection
-    // is commanded once the peak has formed (the first readouts after the field leaves rest
-    // are the centroid of everything on the highest plateaus, not one solution).
-    let mut last_readout: Option<Vec<f64>> = None;
-    let mut still_ticks = 0u32;
-    let mut peak_ticks = 0u32;
+    let mut forming = Forming::default();
     let mut command_seq = 0u64;
     let mut commands = 0u64;
     let mut ticks = 0u64;
@@ -393,9 +418,7 @@ pub fn run(args: &Args) -> Result<()> {
             refiner.reset();
             command = None;
             selected_ref = None;
-            last_readout = None;
-            still_ticks = 0;
-            peak_ticks = 0;
+            forming = Forming::default();
             last_signature = signature;
         }
         let responses: Vec<(f32, &[f32])> = active
@@ -414,17 +437,8 @@ pub fn run(args: &Args) -> Result<()> {
         let solution = !dnf.is_at_rest() && state_fresh;
         if solution {
             let grid = dnf.readout_grid().context("a peak has a readout")?;
-            let still = last_readout.as_ref().is_some_and(|l| {
-                l.iter()
-                    .zip(&grid)
-                    .all(|(a, b)| (a - b).abs() <= SETTLED_READOUT_STEP)
-            });
-            still_ticks = if still { still_ticks + 1 } else { 0 };
-            peak_ticks += 1;
             let selected = motor.grid_to_value(&grid);
-            last_readout = Some(grid);
-            // A peak that keeps wandering on a flat plateau is taken as it is after a while.
-            let formed = still_ticks >= SETTLED_TICKS || peak_ticks >= MAX_FORMING_TICKS;
+            let formed = forming.formed(grid);
             let jumped = match &selected_ref {
                 Some(r) => selected
                     .iter()
@@ -461,9 +475,7 @@ pub fn run(args: &Args) -> Result<()> {
         } else {
             command = None;
             selected_ref = None;
-            last_readout = None;
-            still_ticks = 0;
-            peak_ticks = 0;
+            forming = Forming::default();
         }
         if solution != had_solution {
             if solution {

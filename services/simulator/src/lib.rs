@@ -92,9 +92,9 @@ pub fn run(args: &Args) -> Result<()> {
     // as they arrive (woken by the command event) and applied at the next tick.
     let mut next_tick = Instant::now() + period;
     // The wait set's timed wait does not resolve periods below a millisecond (measured: a
-    // babbling posture took 1.7 ms through a 20 kHz simulator, 0.12 ms with this sleep). Faster than 1 kHz (babbling), the tick sleeps
-    // on the clock and then takes whatever arrived; at 1 kHz and below the wait set wakes on
-    // each command as it arrives.
+    // babbling posture took 1.7 ms through a 20 kHz simulator, 0.12 ms with this sleep).
+    // Faster than 1 kHz (babbling), the tick sleeps on the clock and then takes whatever
+    // arrived; at 1 kHz and below the wait set wakes on each command as it arrives.
     let fine = period < Duration::from_millis(1);
     loop {
         let mut timeout = next_tick.saturating_duration_since(Instant::now());
