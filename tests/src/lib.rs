@@ -174,11 +174,6 @@ pub fn repo(path: &str) -> PathBuf {
     workspace_root().join(path)
 }
 
-/// `../shared/` beside the checkout: read-only reference data tests may use.
-pub fn shared(path: &str) -> PathBuf {
-    workspace_root().join("..").join("shared").join(path)
-}
-
 /// A namespace unique to this test process and call, removed from `/dev/shm` when dropped
 /// (after the processes using it are gone: declare it before the [`Group`]s that use it).
 pub struct Namespace {

@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
 use skillfield_tests::{
-    TempDir, babble_and_train, expect_failure, expect_success, repo, shared, skillfield,
+    TempDir, babble_and_train, expect_failure, expect_success, repo, skillfield,
 };
 use std::time::Duration;
 
@@ -27,7 +27,7 @@ fn parse_csv(text: &str) -> (Vec<String>, Vec<Vec<f64>>) {
     (header, rows)
 }
 
-/// Check values of ../shared/data/icub_right_arm_v1.toml (no clamping).
+/// Check values of tests/data/icub_right_arm_v1.toml (no clamping).
 #[test]
 fn fk_reproduces_the_check_values_from_flags_and_from_csv() {
     let robot = repo(ICUB);
@@ -145,7 +145,7 @@ fn a_urdf_robot_without_the_named_link_is_refused() {
         &robot,
         format!(
             "name = \"arm\"\nconvention = \"urdf\"\nurdf = \"{}\"\nroot = \"root_link\"\ntip = \"l_hand_missing\"\nlearned = [{{ joint = \"r_elbow\" }}]\n",
-            shared("urdf/iCubGenova03.urdf").display()
+            repo("config/robots/urdf/iCubGenova03.urdf").display()
         ),
     )
     .unwrap();

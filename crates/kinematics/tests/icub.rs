@@ -9,9 +9,18 @@ fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-/// `../shared/` beside the checkout (the project's own config must not depend on it; tests may).
-fn shared() -> PathBuf {
-    workspace().join("../shared")
+/// iKin's table, limits, workspace box and check values as transcribed from icub-main
+/// (`tests/data/icub_right_arm_v1.toml`; its README names the source).
+fn reference() -> toml::Table {
+    let path = workspace().join("tests/data/icub_right_arm_v1.toml");
+    toml::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
+}
+
+/// A 3-vector of floats at `table.key` of the reference file.
+fn vec3(r: &toml::Table, table: &str, key: &str) -> [f64; 3] {
+    let v = r[table][key].as_array().unwrap();
+    assert_eq!(v.len(), 3, "{table}.{key}");
+    [0, 1, 2].map(|k| v[k].as_float().unwrap())
 }
 
 fn icub() -> Robot {
@@ -30,18 +39,15 @@ fn learned_joints_and_limits_are_ikins() {
         ["shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow"]
     );
     assert_eq!(arm.joints().len(), 10);
-    let shared: toml::Table = toml::from_str(
-        &std::fs::read_to_string(shared().join("data/icub_right_arm_v1.toml")).unwrap(),
-    )
-    .unwrap();
-    let lo = shared["project"]["learned_lower"].as_array().unwrap();
-    let hi = shared["project"]["learned_upper"].as_array().unwrap();
+    let reference = reference();
+    let lo = reference["project"]["learned_lower"].as_array().unwrap();
+    let hi = reference["project"]["learned_upper"].as_array().unwrap();
     for (k, (min, max)) in arm.limits().into_iter().enumerate() {
         assert_eq!(min, lo[k].as_float().unwrap());
         assert_eq!(max, hi[k].as_float().unwrap());
     }
     // Every link's DH numbers are copied exactly.
-    let links = shared["link"].as_array().unwrap();
+    let links = reference["link"].as_array().unwrap();
     for (j, l) in arm.joints().iter().zip(links) {
         assert_eq!(j.name, l["name"].as_str().unwrap());
         match &j.model {
@@ -64,25 +70,20 @@ fn learned_joints_and_limits_are_ikins() {
 fn hand_positions_match_the_check_values() {
     let arm = icub();
     // Zero posture, no clamping.
+    let r = reference();
     let p = arm.hand_position(&[0.0; 4]).unwrap();
-    assert!(
-        close(p, [-0.010816596766, 0.094116077867, -0.17678], 1e-9),
-        "{p:?}"
-    );
+    let want = vec3(&r, "zero_posture", "hand_position_raw");
+    assert!(close(p, want, 1e-9), "{p:?} against {want:?}");
     // Elbow 90.5 deg, the others 0.
     let p = arm
         .hand_position(&[0.0, 0.0, 0.0, 90.5f64.to_radians()])
         .unwrap();
-    assert!(
-        close(p, [-0.225739887, 0.094116078, 0.009764133], 1e-9),
-        "{p:?}"
-    );
+    let want = vec3(&r, "check_values", "elbow_90_5_deg_hand_position");
+    assert!(close(p, want, 1e-9), "{p:?} against {want:?}");
     // iKin clamps the elbow into its range: the clamped zero posture.
     let p = arm.hand_position(&arm.clamp(&[0.0; 4])).unwrap();
-    assert!(
-        close(p, [-0.030035635144, 0.094116077867, -0.177297846722], 1e-9),
-        "{p:?}"
-    );
+    let want = vec3(&r, "zero_posture", "hand_position_iKin_clamped");
+    assert!(close(p, want, 1e-9), "{p:?} against {want:?}");
 }
 
 #[test]
@@ -104,14 +105,19 @@ fn the_10_per_joint_grid_spans_the_published_workspace_box() {
             hi[d] = hi[d].max(p[d]);
         }
     }
-    assert!(close(lo, [-0.364049, -0.143958, -0.178133], 1e-6), "{lo:?}");
-    assert!(close(hi, [0.310058, 0.4635, 0.519772], 1e-6), "{hi:?}");
+    let r = reference();
+    let (want_lo, want_hi) = (
+        vec3(&r, "workspace", "v1_0_min"),
+        vec3(&r, "workspace", "v1_0_max"),
+    );
+    assert!(close(lo, want_lo, 1e-6), "{lo:?} against {want_lo:?}");
+    assert!(close(hi, want_hi, 1e-6), "{hi:?} against {want_hi:?}");
 }
 
 fn urdf_robot(tip: &str) -> Result<Robot, RobotError> {
     let dir = std::env::temp_dir().join(format!("skillfield-urdf-{}-{tip}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let urdf = shared().join("urdf/iCubGenova03.urdf");
+    let urdf = workspace().join("config/robots/urdf/iCubGenova03.urdf");
     let file = dir.join("icub_urdf.toml");
     std::fs::write(
         &file,
@@ -141,7 +147,7 @@ learned = [
 #[test]
 fn urdf_chain_agrees_with_the_dh_table_within_0_2_mm() {
     let dh = icub();
-    let urdf = urdf_robot("r_hand_dh_frame").unwrap();
+    let urdf = Robot::load(workspace().join("config/robots/icub_right_arm_urdf.toml")).unwrap();
     assert_eq!(urdf.joint_names()[..], dh.joint_names()[..]);
     let lim = dh.limits();
     let n = 6;
