@@ -19,8 +19,8 @@
 //! writes it as CSV to `$CARGO_TARGET_DIR/transport-bench.csv` (default: the workspace's
 //! `target/`), and every measured message to `transport-bench-raw.csv` next to it.
 //!
-//! [`ResponseOutbox::send`]: skillfield_bus::ResponseOutbox::send
-//! [`ResponseInbox::latest`]: skillfield_bus::ResponseInbox::latest
+//! [`ResponseOutbox::send`]: skillfield_bus::SliceOutbox::send
+//! [`ResponseInbox::latest`]: skillfield_bus::SliceInbox::latest
 
 use serde::{Deserialize, Serialize};
 use skillfield_bus::{Bus, ResponseHeader, Wake, drain, now_ns, wait_once};
@@ -217,8 +217,8 @@ fn child_iceoryx2(
     deadline: Instant,
 ) -> Res<Received> {
     let bus = Bus::open(namespace, &format!("bench-sub-{size}"))?;
-    let inbox = bus.response_subscriber(&skill_name(size))?;
-    let wake = bus.wake_listener()?;
+    let inbox = bus.slice_subscriber_of::<ResponseHeader>(&skill_name(size))?;
+    let wake = bus.waker::<ResponseHeader>()?;
     let ws = bus.wait_set()?;
     let on_wake = ws
         .attach_notification(&wake)
@@ -482,7 +482,7 @@ fn run_case(
         Transport::Iceoryx2 => {
             let bus = Bus::open(namespace, &format!("bench-pub-{size}"))?;
             // The service exists before the child opens it.
-            let outbox = bus.response_publisher(&skill_name(size), size)?;
+            let outbox = bus.slice_publisher_of::<ResponseHeader>(&skill_name(size), size)?;
             let mut child = ChildGuard::spawn(transport, size, namespace, warmup, count)?;
             child.expect("READY", HANDSHAKE)?;
             paced(total, |seq| {

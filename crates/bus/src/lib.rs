@@ -1,98 +1,59 @@
-//! The processes' bus: service names, messages, and iceoryx2 ports. This is the only crate
+//! The processes' bus: namespaces, topics, messages and iceoryx2 ports. This is the only crate
 //! that uses iceoryx2.
 //!
 //! Every process opens a [`Bus`] for a *namespace*. The namespace becomes the iceoryx2 file
 //! prefix (`sf_<namespace>_`), so two runs on one machine never see each other's services,
-//! shared memory or nodes. Services inside a namespace:
+//! shared memory or nodes. The topics and event services inside a namespace are declared in
+//! [`topics`], one declaration each (message type, service name, QoS, wake-up event, who
+//! sends and who reads); the ports are generic over the message type:
 //!
-//! | service | pattern | from -> to |
-//! |---|---|---|
-//! | `state` | pub/sub [`State`] + event | simulator -> skills, arbiter |
-//! | `command` | pub/sub [`Command`] + event | arbiter -> simulator |
-//! | `skills/<name>/response` | pub/sub `[f32]` + [`ResponseHeader`] | skill -> arbiter |
-//! | `skills/<name>/control` | event (stop) | CLI -> skill |
-//! | `skills/announce` | event (notifier created/dropped/dead) | skills -> arbiter |
-//! | `arbiter/wake` | event | skills -> arbiter |
-//! | `selection` | pub/sub `[f32]` + [`SelectionHeader`] | arbiter -> skills |
-//! | `tasks/request` | pub/sub [`Task`] | CLI -> arbiter |
-//! | `tasks` | pub/sub [`TaskTable`] (history 1) + event | arbiter -> skills, CLI |
-//! | `status` | pub/sub [`Status`] (history 1) | arbiter -> CLI |
+//! ```no_run
+//! use skillfield_bus::{Bus, State};
+//! let bus = Bus::open("demo", "probe")?;
+//! let states = bus.subscriber::<State>()?;   // `state`, with its QoS and history
+//! let woken = bus.waker::<State>()?;         // the event the simulator notifies per state
+//! for t in bus.topics()? {
+//!     println!("{} ({})", t.service, t.topic.type_name);
+//! }
+//! # Ok::<(), skillfield_bus::BusError>(())
+//! ```
 //!
-//! Pub/sub wakes nobody: the publishers that others wait on also notify an event service of
-//! the same name. Skills are discovered at run time: each creates a notifier on
+//! Pub/sub wakes nobody: a publisher whose topic declares a wake-up event notifies it after
+//! each message. Skills are discovered at run time: each holds a notifier on
 //! `skills/announce`, which wakes the arbiter's listener, which then lists the response
-//! services. Dead processes are noticed only when someone looks: [`Housekeeper::sweep_dead_nodes`]
-//! (the arbiter calls it periodically, off its control loop) removes their resources.
+//! services. Dead processes are noticed only when someone looks:
+//! [`Housekeeper::sweep_dead_nodes`] (the arbiter calls it periodically, off its control loop)
+//! removes their resources.
 //!
 //! Signals: the bus's nodes and wait sets leave SIGINT/SIGTERM to iceoryx2's handler, which
 //! only records them; event loops return [`Wake::Stop`] and the process exits cleanly. Other
 //! signals that handler records (SIGCONT, SIGTSTP, SIGURG, ...) only wake the loop.
 
+mod error;
 mod messages;
+mod ports;
+pub mod topics;
 
+pub use error::{BusError, IpcError};
 pub use messages::*;
+pub use ports::{Inbox, Outbox, SliceInbox, SliceOutbox};
+pub use topics::{EventDecl, Message, Notification, Shape, SliceHeader, Topic, TopicDecl};
 
+use error::{ipc, ipc_at};
 use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::publish_subscribe;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as Pattern;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 /// The iceoryx2 service flavour: inter-process, single-threaded ports.
 pub type Svc = ipc::Service;
 
+/// An event listener of the bus (attach it to a [`Bus::wait_set`]).
+pub type EventListener = Listener<Svc>;
+
 /// The default namespace, so that a user's commands meet without the flag.
 pub const DEFAULT_NAMESPACE: &str = "skillfield";
-
-/// Event ids on `skills/<name>/control`.
-const CONTROL_STOP: usize = 1;
-const ANNOUNCE_CREATED: usize = 252;
-const ANNOUNCE_DROPPED: usize = 253;
-const ANNOUNCE_DEAD: usize = 254;
-
-/// Errors of the bus, each saying what it was doing.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum BusError {
-    /// A namespace with characters that cannot be a file prefix.
-    #[error("namespace `{0}`: use 1 to 40 letters, digits, `-` or `_` (it becomes a file prefix)")]
-    BadNamespace(String),
-    /// A skill name that cannot be a service name.
-    #[error("skill name `{0}`: use 1 to 32 letters, digits, `-` or `_`")]
-    BadName(String),
-    /// iceoryx2 refused.
-    #[error("{what}: {message}")]
-    Ipc {
-        /// What the bus was doing.
-        what: String,
-        /// iceoryx2's error.
-        message: String,
-    },
-}
-
-/// [`ipc`] for "`doing` `what`" (e.g. "sending" "a response"), both static: the message is
-/// put together only on error.
-fn ipc_doing<E: std::fmt::Debug>(
-    doing: &'static str,
-    what: &'static str,
-) -> impl FnOnce(E) -> BusError {
-    move |e| BusError::Ipc {
-        what: format!("{doing} {what}"),
-        message: format!("{e:?}"),
-    }
-}
-
-fn ipc<E: std::fmt::Debug, W: Into<String>>(what: W) -> impl FnOnce(E) -> BusError {
-    // `what` becomes a String only on error: the success path (every send and receive) must
-    // not allocate.
-    move |e| BusError::Ipc {
-        what: what.into(),
-        message: format!("{e:?}"),
-    }
-}
 
 fn valid_token(s: &str, max: usize) -> bool {
     !s.is_empty()
@@ -129,12 +90,6 @@ pub enum StopRequest {
     NobodyListens,
 }
 
-/// A process's connection to one namespace.
-pub struct Bus {
-    node: Node<Svc>,
-    config: Config,
-}
-
 /// Why an event loop woke.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Wake {
@@ -142,6 +97,28 @@ pub enum Wake {
     Continue,
     /// SIGINT or SIGTERM: shut down.
     Stop,
+}
+
+/// A topic that exists in a namespace now ([`Bus::topics`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LiveTopic {
+    /// Its declaration.
+    pub topic: &'static TopicDecl,
+    /// The service name.
+    pub service: String,
+    /// The skill, for a per-skill topic.
+    pub skill: Option<String>,
+    /// The message type name the service was created with (the declaration's, unless a
+    /// process of another build created it).
+    pub type_name: String,
+    /// Processes that have it open.
+    pub nodes: usize,
+}
+
+/// A process's connection to one namespace.
+pub struct Bus {
+    node: Node<Svc>,
+    config: Config,
 }
 
 /// The iceoryx2 configuration of a namespace: its own file prefix.
@@ -156,7 +133,7 @@ fn namespace_config(namespace: &str) -> Result<Config, BusError> {
 }
 
 fn service_name(s: &str) -> Result<ServiceName, BusError> {
-    ServiceName::new(s).map_err(ipc(format!("service name `{s}`")))
+    ServiceName::new(s).map_err(ipc_at("naming service", s))
 }
 
 impl Bus {
@@ -165,245 +142,197 @@ impl Bus {
         set_log_level_from_env_or(LogLevel::Error);
         let config = namespace_config(namespace)?;
         let node = NodeBuilder::new()
-            .name(&NodeName::new(node_name).map_err(ipc(format!("node name `{node_name}`")))?)
+            .name(&NodeName::new(node_name).map_err(ipc_at("naming node", node_name))?)
             .config(&config)
             .create::<Svc>()
-            .map_err(ipc(format!("opening namespace `{namespace}`")))?;
+            .map_err(ipc_at("opening namespace", namespace))?;
         Ok(Self { node, config })
     }
 
-    fn sized<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    /// The service of topic `T` (for `skill`), created with its QoS if it does not exist.
+    fn message_service<T: Message>(
         &self,
-        name: &str,
-        history: usize,
+        skill: Option<&str>,
     ) -> Result<publish_subscribe::PortFactory<Svc, T, ()>, BusError> {
+        let t = T::TOPIC;
+        let name = t.service(skill)?;
         self.node
-            .service_builder(&service_name(name)?)
+            .service_builder(&service_name(&name)?)
             .publish_subscribe::<T>()
-            .max_publishers(4)
-            .max_subscribers(16)
-            .max_nodes(40)
-            .history_size(history)
-            .subscriber_max_buffer_size(history.max(4))
+            .max_publishers(t.qos.max_publishers)
+            .max_subscribers(t.qos.max_subscribers)
+            .max_nodes(t.max_nodes())
+            .history_size(t.qos.history)
+            .subscriber_max_buffer_size(t.qos.buffer)
             .enable_safe_overflow(true)
             .open_or_create()
-            .map_err(ipc(format!("service `{name}`")))
+            .map_err(ipc_at("opening topic", &name))
     }
 
-    fn event(
+    /// The service of slice topic `H` (for `skill`), created with its QoS if it does not
+    /// exist (`create`), else only opened.
+    fn slice_service<H: SliceHeader>(
         &self,
-        name: &str,
-    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, BusError> {
-        self.node
-            .service_builder(&service_name(name)?)
-            .event()
-            .max_notifiers(64)
-            .max_listeners(16)
-            .max_nodes(80)
-            .event_id_max_value(255)
-            .notifier_created_event(EventId::new(ANNOUNCE_CREATED))
-            .notifier_dropped_event(EventId::new(ANNOUNCE_DROPPED))
-            .notifier_dead_event(EventId::new(ANNOUNCE_DEAD))
-            .open_or_create()
-            .map_err(ipc(format!("event `{name}`")))
-    }
-
-    fn slice(
-        &self,
-        name: &str,
-    ) -> Result<publish_subscribe::PortFactory<Svc, [f32], ResponseHeader>, BusError> {
-        self.node
-            .service_builder(&service_name(name)?)
-            .publish_subscribe::<[f32]>()
-            .user_header::<ResponseHeader>()
-            .max_publishers(1)
-            .max_subscribers(8)
-            .max_nodes(16)
-            .history_size(0)
-            .subscriber_max_buffer_size(4)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(ipc(format!("service `{name}`")))
-    }
-
-    fn selection_service(
-        &self,
-    ) -> Result<publish_subscribe::PortFactory<Svc, [f32], SelectionHeader>, BusError> {
-        self.node
-            .service_builder(&service_name("selection")?)
-            .publish_subscribe::<[f32]>()
-            .user_header::<SelectionHeader>()
-            .max_publishers(2)
-            .max_subscribers(32)
-            .max_nodes(40)
-            .history_size(1)
-            .subscriber_max_buffer_size(2)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(ipc("service `selection`"))
-    }
-
-    /// Simulator side of `state`.
-    pub fn state_publisher(&self) -> Result<Outbox<State>, BusError> {
-        Outbox::new(self.sized::<State>("state", 1)?, Some(self.event("state")?))
-    }
-    /// Reader of `state`.
-    pub fn state_subscriber(&self) -> Result<Inbox<State>, BusError> {
-        Inbox::new(self.sized::<State>("state", 1)?, 1)
-    }
-    /// A listener woken by every state (attach it to a wait set).
-    pub fn state_listener(&self) -> Result<Listener<Svc>, BusError> {
-        self.event("state")?
-            .listener_builder()
-            .create()
-            .map_err(ipc("listener on `state`"))
-    }
-
-    /// Arbiter side of `command` (notifies the `command` event after each).
-    pub fn command_publisher(&self) -> Result<Outbox<Command>, BusError> {
-        Outbox::new(
-            self.sized::<Command>("command", 0)?,
-            Some(self.event("command")?),
-        )
-    }
-    /// A listener woken by every command (the simulator takes commands as they arrive).
-    pub fn command_listener(&self) -> Result<Listener<Svc>, BusError> {
-        self.event("command")?
-            .listener_builder()
-            .create()
-            .map_err(ipc("listener on `command`"))
-    }
-    /// Simulator side of `command`.
-    pub fn command_subscriber(&self) -> Result<Inbox<Command>, BusError> {
-        Inbox::new(self.sized::<Command>("command", 0)?, 0)
-    }
-
-    /// CLI side of `tasks/request`.
-    pub fn task_request_publisher(&self) -> Result<Outbox<Task>, BusError> {
-        Outbox::new(self.sized::<Task>("tasks/request", 0)?, None)
-    }
-    /// Arbiter side of `tasks/request`.
-    pub fn task_request_subscriber(&self) -> Result<Inbox<Task>, BusError> {
-        Inbox::new(self.sized::<Task>("tasks/request", 0)?, 0)
-    }
-    /// Arbiter side of `tasks` (notifies the `tasks` event on every change).
-    pub fn task_table_publisher(&self) -> Result<Outbox<TaskTable>, BusError> {
-        Outbox::new(
-            self.sized::<TaskTable>("tasks", 1)?,
-            Some(self.event("tasks")?),
-        )
-    }
-    /// Reader of `tasks` (gets the current table on connect).
-    pub fn task_table_subscriber(&self) -> Result<Inbox<TaskTable>, BusError> {
-        Inbox::new(self.sized::<TaskTable>("tasks", 1)?, 1)
-    }
-    /// A listener woken when the task table changes.
-    pub fn task_listener(&self) -> Result<Listener<Svc>, BusError> {
-        self.event("tasks")?
-            .listener_builder()
-            .create()
-            .map_err(ipc("listener on `tasks`"))
-    }
-
-    /// Arbiter side of `status`.
-    pub fn status_publisher(&self) -> Result<Outbox<Status>, BusError> {
-        Outbox::new(self.sized::<Status>("status", 1)?, None)
-    }
-    /// Reader of `status` (gets the newest on connect).
-    pub fn status_subscriber(&self) -> Result<Inbox<Status>, BusError> {
-        Inbox::new(self.sized::<Status>("status", 1)?, 1)
-    }
-
-    /// Arbiter side of `selection`, for a motor field of `units` units.
-    pub fn selection_publisher(&self, units: usize) -> Result<SelectionOutbox, BusError> {
-        let svc = self.selection_service()?;
-        let publisher = svc
-            .publisher_builder()
-            .initial_max_slice_len(units)
-            .create()
-            .map_err(ipc("publisher on `selection`"))?;
-        Ok(SliceOutbox {
-            _svc: svc,
-            publisher,
-            wake: None,
-            _announce: None,
-            units,
-            what: "the selection",
-        })
-    }
-    /// Reader of `selection`.
-    pub fn selection_subscriber(&self) -> Result<SelectionInbox, BusError> {
-        let svc = self.selection_service()?;
-        let subscriber = svc
-            .subscriber_builder()
-            .buffer_size(2)
-            .history_request(1)
-            .create()
-            .map_err(ipc("subscriber on `selection`"))?;
-        Ok(SliceInbox {
-            svc,
-            subscriber,
-            what: "the selection",
-        })
-    }
-
-    /// A skill's side: its response publisher (`units` motor units), its announce notifier
-    /// (which wakes the arbiter's discovery) and its wake notifier.
-    pub fn response_publisher(
-        &self,
-        skill: &str,
-        units: usize,
-    ) -> Result<ResponseOutbox, BusError> {
-        check_skill_name(skill)?;
-        let name = format!("skills/{skill}/response");
-        let svc = self.slice(&name)?;
-        let publisher = svc
-            .publisher_builder()
-            .initial_max_slice_len(units)
-            .create()
-            .map_err(ipc(format!(
-                "publisher on `{name}` (is a skill named `{skill}` already running?)"
-            )))?;
-        let wake = self
-            .event("arbiter/wake")?
-            .notifier_builder()
-            .create()
-            .map_err(ipc("notifier on `arbiter/wake`"))?;
-        let announce = self
-            .event("skills/announce")?
-            .notifier_builder()
-            .create()
-            .map_err(ipc("notifier on `skills/announce`"))?;
-        Ok(SliceOutbox {
-            _svc: svc,
-            publisher,
-            wake: Some(wake),
-            _announce: Some(announce),
-            units,
-            what: "a response",
-        })
-    }
-
-    /// The arbiter's side of one skill's responses.
-    pub fn response_subscriber(&self, skill: &str) -> Result<ResponseInbox, BusError> {
-        let name = format!("skills/{skill}/response");
-        let svc = self
+        skill: Option<&str>,
+        create: bool,
+    ) -> Result<publish_subscribe::PortFactory<Svc, [f32], H>, BusError> {
+        let t = H::TOPIC;
+        let name = t.service(skill)?;
+        let builder = self
             .node
             .service_builder(&service_name(&name)?)
             .publish_subscribe::<[f32]>()
-            .user_header::<ResponseHeader>()
-            .open()
-            .map_err(ipc(format!("opening `{name}`")))?;
-        let subscriber = svc
-            .subscriber_builder()
-            .buffer_size(4)
+            .user_header::<H>();
+        if create {
+            builder
+                .max_publishers(t.qos.max_publishers)
+                .max_subscribers(t.qos.max_subscribers)
+                .max_nodes(t.max_nodes())
+                .history_size(t.qos.history)
+                .subscriber_max_buffer_size(t.qos.buffer)
+                .enable_safe_overflow(true)
+                .open_or_create()
+                .map_err(ipc_at("opening topic", &name))
+        } else {
+            builder.open().map_err(ipc_at("opening topic", &name))
+        }
+    }
+
+    /// Event service `e` (for `skill`), created if it does not exist.
+    fn event_service(
+        &self,
+        e: &EventDecl,
+        skill: Option<&str>,
+    ) -> Result<event::PortFactory<Svc>, BusError> {
+        let name = e.service(skill)?;
+        self.node
+            .service_builder(&service_name(&name)?)
+            .event()
+            .max_notifiers(e.max_notifiers)
+            .max_listeners(e.max_listeners)
+            .max_nodes(e.max_nodes())
+            .event_id_max_value(topics::ID_MAX)
+            .notifier_created_event(EventId::new(topics::ID_CREATED))
+            .notifier_dropped_event(EventId::new(topics::ID_DROPPED))
+            .notifier_dead_event(EventId::new(topics::ID_DEAD))
+            .open_or_create()
+            .map_err(ipc_at("opening event", &name))
+    }
+
+    fn notifiers(
+        &self,
+        t: &TopicDecl,
+    ) -> Result<(Option<ports::Wakeup>, Option<ports::Wakeup>), BusError> {
+        let make = |e: Option<&'static EventDecl>| -> Result<Option<ports::Wakeup>, BusError> {
+            e.map(|e| {
+                let svc = self.event_service(e, None)?;
+                let notifier = svc
+                    .notifier_builder()
+                    .create()
+                    .map_err(ipc_at("notifying", e.pattern))?;
+                Ok(ports::Wakeup::new(svc, notifier))
+            })
+            .transpose()
+        };
+        Ok((make(t.wakes)?, make(t.announces)?))
+    }
+
+    fn make_publisher<T: Message>(&self, skill: Option<&str>) -> Result<Outbox<T>, BusError> {
+        let svc = self.message_service::<T>(skill)?;
+        let (wake, announce) = self.notifiers(T::TOPIC)?;
+        Outbox::new(svc, wake, announce)
+    }
+
+    fn make_subscriber<T: Message>(&self, skill: Option<&str>) -> Result<Inbox<T>, BusError> {
+        Inbox::new(self.message_service::<T>(skill)?, T::TOPIC.qos)
+    }
+
+    /// A publisher of namespace-wide topic `T` (it notifies the topic's wake-up event after
+    /// each message).
+    pub fn publisher<T: Message>(&self) -> Result<Outbox<T>, BusError> {
+        self.make_publisher(None)
+    }
+    /// A publisher of skill `skill`'s topic `T`.
+    pub fn publisher_of<T: Message>(&self, skill: &str) -> Result<Outbox<T>, BusError> {
+        self.make_publisher(Some(skill))
+    }
+    /// A subscriber of namespace-wide topic `T` (with the topic's history on connect).
+    pub fn subscriber<T: Message>(&self) -> Result<Inbox<T>, BusError> {
+        self.make_subscriber(None)
+    }
+    /// A subscriber of skill `skill`'s topic `T`.
+    pub fn subscriber_of<T: Message>(&self, skill: &str) -> Result<Inbox<T>, BusError> {
+        self.make_subscriber(Some(skill))
+    }
+
+    fn make_slice_publisher<H: SliceHeader>(
+        &self,
+        skill: Option<&str>,
+        units: usize,
+    ) -> Result<SliceOutbox<H>, BusError> {
+        let svc = self.slice_service::<H>(skill, true)?;
+        let (wake, announce) = self.notifiers(H::TOPIC)?;
+        SliceOutbox::new(svc, units, wake, announce)
+    }
+
+    /// A publisher of namespace-wide slice topic `H`, for a field of `units` units.
+    pub fn slice_publisher<H: SliceHeader>(
+        &self,
+        units: usize,
+    ) -> Result<SliceOutbox<H>, BusError> {
+        self.make_slice_publisher(None, units)
+    }
+    /// A publisher of skill `skill`'s slice topic `H` (at most one per skill: a second one
+    /// fails with an error saying so).
+    pub fn slice_publisher_of<H: SliceHeader>(
+        &self,
+        skill: &str,
+        units: usize,
+    ) -> Result<SliceOutbox<H>, BusError> {
+        self.make_slice_publisher(Some(skill), units)
+    }
+    /// A subscriber of namespace-wide slice topic `H`.
+    pub fn slice_subscriber<H: SliceHeader>(&self) -> Result<SliceInbox<H>, BusError> {
+        SliceInbox::new(self.slice_service::<H>(None, true)?, H::TOPIC.qos)
+    }
+    /// A subscriber of skill `skill`'s slice topic `H`; it does not create the service: an
+    /// error for which [`BusError::is_missing`] holds if the skill has not published it.
+    pub fn slice_subscriber_of<H: SliceHeader>(
+        &self,
+        skill: &str,
+    ) -> Result<SliceInbox<H>, BusError> {
+        SliceInbox::new(self.slice_service::<H>(Some(skill), false)?, H::TOPIC.qos)
+    }
+
+    /// A listener woken after each message of topic `T` (its declared wake-up event).
+    pub fn waker<T: Topic>(&self) -> Result<EventListener, BusError> {
+        let e = T::TOPIC.wakes.ok_or(BusError::Scope {
+            topic: T::TOPIC.pattern,
+            per_skill: T::TOPIC.per_skill(),
+        })?;
+        self.listener(e)
+    }
+
+    /// A listener on namespace-wide event service `e`.
+    pub fn listener(&self, e: &EventDecl) -> Result<EventListener, BusError> {
+        self.make_listener(e, None)
+    }
+    /// A listener on skill `skill`'s event service `e`.
+    pub fn listener_of(&self, e: &EventDecl, skill: &str) -> Result<EventListener, BusError> {
+        self.make_listener(e, Some(skill))
+    }
+
+    fn make_listener(&self, e: &EventDecl, skill: Option<&str>) -> Result<EventListener, BusError> {
+        self.event_service(e, skill)?
+            .listener_builder()
             .create()
-            .map_err(ipc(format!("subscriber on `{name}`")))?;
-        Ok(SliceInbox {
-            svc,
-            subscriber,
-            what: "a response",
-        })
+            .map_err(ipc_at("listening on", e.pattern))
+    }
+
+    /// Whether a service of `pattern` exists now.
+    fn exists(&self, name: &str, pattern: MessagingPattern) -> Result<bool, BusError> {
+        Svc::does_exist(&service_name(name)?, &self.config, pattern)
+            .map_err(ipc_at("looking up", name))
     }
 
     /// Names of the skills whose response services exist now.
@@ -411,28 +340,18 @@ impl Bus {
         self.housekeeper().list_skills()
     }
 
-    /// A skill's description publisher (`skills/<name>/info`, history 1).
-    pub fn info_publisher(&self, skill: &str) -> Result<Outbox<SkillInfo>, BusError> {
-        check_skill_name(skill)?;
-        Outbox::new(
-            self.sized::<SkillInfo>(&format!("skills/{skill}/info"), 1)?,
-            None,
-        )
+    /// Every topic of this namespace that exists now, with its skill and type.
+    pub fn topics(&self) -> Result<Vec<LiveTopic>, BusError> {
+        self.housekeeper().topics()
     }
+
     /// Reads skill `skill`'s description, if it is running.
     pub fn skill_info(&self, skill: &str) -> Result<Option<SkillInfo>, BusError> {
-        check_skill_name(skill)?;
-        let name = format!("skills/{skill}/info");
-        let exists = Svc::does_exist(
-            &service_name(&name)?,
-            &self.config,
-            MessagingPattern::PublishSubscribe,
-        )
-        .map_err(ipc(format!("looking up `{name}`")))?;
-        if !exists {
+        let name = topics::SKILL_INFO.service(Some(skill))?;
+        if !self.exists(&name, MessagingPattern::PublishSubscribe)? {
             return Ok(None);
         }
-        let inbox = Inbox::new(self.sized::<SkillInfo>(&name, 1)?, 1)?;
+        let inbox = self.subscriber_of::<SkillInfo>(skill)?;
         // The history arrives once the skill updates its connections (every tick).
         let deadline = std::time::Instant::now() + Duration::from_millis(500);
         loop {
@@ -446,47 +365,20 @@ impl Bus {
         }
     }
 
-    /// The arbiter's listener on `skills/announce` (wakes when skills start, stop or die).
-    pub fn announce_listener(&self) -> Result<Listener<Svc>, BusError> {
-        self.event("skills/announce")?
-            .listener_builder()
-            .create()
-            .map_err(ipc("listener on `skills/announce`"))
-    }
-    /// The arbiter's listener on `arbiter/wake` (skills notify it after each response).
-    pub fn wake_listener(&self) -> Result<Listener<Svc>, BusError> {
-        self.event("arbiter/wake")?
-            .listener_builder()
-            .create()
-            .map_err(ipc("listener on `arbiter/wake`"))
-    }
-
-    /// A skill's listener on its control service.
-    pub fn control_listener(&self, skill: &str) -> Result<Listener<Svc>, BusError> {
-        check_skill_name(skill)?;
-        let name = format!("skills/{skill}/control");
-        self.event(&name)?
-            .listener_builder()
-            .create()
-            .map_err(ipc(format!("listener on `{name}`")))
-    }
     /// Asks skill `skill` to stop.
     pub fn stop_skill(&self, skill: &str) -> Result<StopRequest, BusError> {
-        check_skill_name(skill)?;
-        let name = format!("skills/{skill}/control");
-        let exists = Svc::does_exist(&service_name(&name)?, &self.config, MessagingPattern::Event)
-            .map_err(ipc(format!("looking up `{name}`")))?;
-        if !exists {
+        let name = topics::CONTROL.service(Some(skill))?;
+        if !self.exists(&name, MessagingPattern::Event)? {
             return Ok(StopRequest::NoSuchSkill);
         }
         let notifier = self
-            .event(&name)?
+            .event_service(&topics::CONTROL, Some(skill))?
             .notifier_builder()
             .create()
-            .map_err(ipc(format!("notifier on `{name}`")))?;
+            .map_err(ipc_at("notifying", &name))?;
         let reached = notifier
-            .notify_with_custom_event_id(EventId::new(CONTROL_STOP))
-            .map_err(ipc(format!("notifying `{name}`")))?;
+            .notify_with_custom_event_id(Notification::Stop.into())
+            .map_err(ipc_at("notifying", &name))?;
         Ok(if reached > 0 {
             StopRequest::Delivered
         } else {
@@ -517,21 +409,47 @@ pub struct Housekeeper {
 }
 
 impl Housekeeper {
+    /// Every topic of this namespace that exists now.
+    pub fn topics(&self) -> Result<Vec<LiveTopic>, BusError> {
+        let mut out: Vec<LiveTopic> = Vec::new();
+        Svc::list(&self.config, |d| {
+            let service = d.static_details.name().as_str();
+            if let Pattern::PublishSubscribe(ps) = d.static_details.messaging_pattern()
+                && let Some((topic, skill)) = topics::topic_of(service)
+            {
+                let types = ps.message_type_details();
+                let type_name = match topic.shape {
+                    Shape::Message => types.payload.type_name(),
+                    Shape::Slice => types.user_header.type_name(),
+                }
+                .to_string();
+                out.push(LiveTopic {
+                    topic,
+                    service: service.to_string(),
+                    skill,
+                    type_name,
+                    nodes: d.dynamic_details.as_ref().map_or(0, |x| x.nodes.len()),
+                });
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(ipc("listing services"))?;
+        out.sort_by(|a, b| a.service.cmp(&b.service));
+        Ok(out)
+    }
+
     /// Names of the skills whose response services exist now.
     pub fn list_skills(&self) -> Result<Vec<String>, BusError> {
-        let mut out = Vec::new();
+        let mut out: Vec<String> = Vec::new();
         Svc::list(&self.config, |d| {
-            let n = d.static_details.name().as_str();
-            let is_pubsub = matches!(
+            let service = d.static_details.name().as_str();
+            if matches!(
                 d.static_details.messaging_pattern(),
-                iceoryx2::service::static_config::messaging_pattern::MessagingPattern::PublishSubscribe(_)
-            );
-            if let Some(rest) = n.strip_prefix("skills/")
-                && let Some(skill) = rest.strip_suffix("/response")
-                && is_pubsub
-                && !out.iter().any(|s: &String| s == skill)
+                Pattern::PublishSubscribe(_)
+            ) && let Some(Some(skill)) = topics::RESPONSE.instance_of(service)
+                && !out.contains(&skill)
             {
-                out.push(skill.to_string());
+                out.push(skill);
             }
             CallbackProgression::Continue
         })
@@ -583,203 +501,27 @@ pub fn wait_once(
 }
 
 /// Consumes all pending notifications of a listener (so its descriptor is not ready again).
-pub fn drain(listener: &Listener<Svc>) {
+pub fn drain(listener: &EventListener) {
     let _ = listener.try_wait(|_| {});
 }
 
-/// Consumes the pending notifications of a skill's control listener
-/// ([`Bus::control_listener`]) and tells whether one of them is a stop request
-/// ([`Bus::stop_skill`]). The others are the notifier created, dropped and dead events
-/// every event service of the bus sends, which ask for nothing.
-pub fn stop_requested(control: &Listener<Svc>) -> bool {
-    let mut stop = false;
-    let _ = control.try_wait(|e| {
-        tracing::debug!(event = e.id.as_value(), "control event");
-        stop |= e.id.as_value() == CONTROL_STOP;
+/// Consumes the pending notifications of a listener and tells whether one of them is `n`.
+/// On a skill's control listener the others are the notifier created, dropped and dead
+/// events every event service of the bus sends, which ask for nothing.
+pub fn drain_for(listener: &EventListener, n: Notification) -> bool {
+    let mut seen = false;
+    let _ = listener.try_wait(|e| {
+        let got = Notification::from(e.id);
+        tracing::debug!(?got, "event");
+        seen |= got == n;
     });
-    stop
+    seen
 }
 
-/// A publisher of sized messages, with an optional event to notify after each send.
-pub struct Outbox<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
-    _svc: publish_subscribe::PortFactory<Svc, T, ()>,
-    publisher: Publisher<Svc, T, ()>,
-    notifier: Option<Notifier<Svc>>,
-}
-
-impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
-    fn new(
-        svc: publish_subscribe::PortFactory<Svc, T, ()>,
-        event: Option<iceoryx2::service::port_factory::event::PortFactory<Svc>>,
-    ) -> Result<Self, BusError> {
-        let publisher = svc
-            .publisher_builder()
-            .create()
-            .map_err(ipc(format!("publisher on `{}`", svc.name())))?;
-        let notifier = match event {
-            Some(e) => Some(
-                e.notifier_builder()
-                    .create()
-                    .map_err(ipc(format!("notifier on `{}`", e.name())))?,
-            ),
-            None => None,
-        };
-        Ok(Self {
-            _svc: svc,
-            publisher,
-            notifier,
-        })
-    }
-
-    /// Sends a copy of `msg` (and notifies the event); returns the subscribers reached.
-    pub fn send(&self, msg: T) -> Result<usize, BusError> {
-        let n = self.publisher.send_copy(msg).map_err(ipc("sending"))?;
-        if let Some(nt) = &self.notifier {
-            nt.notify().map_err(ipc("notifying"))?;
-        }
-        Ok(n)
-    }
-
-    /// Connects subscribers that appeared since the last send and delivers the history to
-    /// them. Publishers that send rarely (the task table, skill descriptions) call this
-    /// periodically, since connections are otherwise only made when sending.
-    pub fn update_connections(&self) -> Result<(), BusError> {
-        self.publisher
-            .update_connections()
-            .map_err(ipc("updating connections"))
-    }
-
-    /// Subscribers connected now.
-    pub fn subscribers(&self) -> usize {
-        self._svc.dynamic_config().number_of_subscribers()
-    }
-}
-
-/// A subscriber of sized messages.
-pub struct Inbox<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
-    _svc: publish_subscribe::PortFactory<Svc, T, ()>,
-    subscriber: Subscriber<Svc, T, ()>,
-}
-
-impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
-    fn new(
-        svc: publish_subscribe::PortFactory<Svc, T, ()>,
-        history: usize,
-    ) -> Result<Self, BusError> {
-        let mut b = svc.subscriber_builder().buffer_size(history.max(4));
-        if history > 0 {
-            b = b.history_request(history);
-        }
-        let subscriber = b
-            .create()
-            .map_err(ipc(format!("subscriber on `{}`", svc.name())))?;
-        Ok(Self {
-            _svc: svc,
-            subscriber,
-        })
-    }
-
-    /// The next pending message, if any.
-    pub fn next(&self) -> Result<Option<T>, BusError> {
-        Ok(self
-            .subscriber
-            .receive()
-            .map_err(ipc("receiving"))?
-            .map(|s| *s.payload()))
-    }
-
-    /// The newest pending message (older ones are consumed), if any.
-    pub fn latest(&self) -> Result<Option<T>, BusError> {
-        let mut last = None;
-        while let Some(m) = self.next()? {
-            last = Some(m);
-        }
-        Ok(last)
-    }
-}
-
-/// A publisher of field-sized `[f32]` samples with a header `H` (responses, the selection),
-/// with optional notifiers: one to wake a reader after each send, one held for discovery.
-pub struct SliceOutbox<H: std::fmt::Debug + Default + ZeroCopySend + Copy + 'static> {
-    _svc: publish_subscribe::PortFactory<Svc, [f32], H>,
-    publisher: Publisher<Svc, [f32], H>,
-    wake: Option<Notifier<Svc>>,
-    _announce: Option<Notifier<Svc>>,
-    units: usize,
-    /// What is sent, for error messages ("a response").
-    what: &'static str,
-}
-
-/// A skill's response publisher: wakes the arbiter after each send, and its announce
-/// notifier tells the arbiter's discovery that the skill exists.
-pub type ResponseOutbox = SliceOutbox<ResponseHeader>;
-/// The arbiter's selection publisher.
-pub type SelectionOutbox = SliceOutbox<SelectionHeader>;
-
-impl<H: std::fmt::Debug + Default + ZeroCopySend + Copy + 'static> SliceOutbox<H> {
-    /// Publishes one sample (`values.len()` must be the field's units) and notifies the
-    /// wake-up event, if any.
-    pub fn send(&self, header: &H, values: &[f32]) -> Result<(), BusError> {
-        if values.len() != self.units {
-            return Err(BusError::Ipc {
-                what: format!("sending {}", self.what),
-                message: format!(
-                    "{} values for a field of {} units",
-                    values.len(),
-                    self.units
-                ),
-            });
-        }
-        let mut s = self
-            .publisher
-            .loan_slice_uninit(self.units)
-            .map_err(ipc_doing("loaning a sample for", self.what))?;
-        *s.user_header_mut() = *header;
-        s.write_from_slice(values)
-            .send()
-            .map_err(ipc_doing("sending", self.what))?;
-        if let Some(w) = &self.wake {
-            w.notify()
-                .map_err(ipc_doing("waking the reader of", self.what))?;
-        }
-        Ok(())
-    }
-}
-
-/// A reader of field-sized `[f32]` samples with a header `H`.
-pub struct SliceInbox<H: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
-    svc: publish_subscribe::PortFactory<Svc, [f32], H>,
-    subscriber: Subscriber<Svc, [f32], H>,
-    what: &'static str,
-}
-
-/// The arbiter's view of one skill's responses.
-pub type ResponseInbox = SliceInbox<ResponseHeader>;
-/// A reader of the arbiter's selection.
-pub type SelectionInbox = SliceInbox<SelectionHeader>;
-
-impl<H: std::fmt::Debug + ZeroCopySend + Copy + 'static> SliceInbox<H> {
-    /// Copies the newest pending sample into `out` (resized) and returns its header; `None`
-    /// if nothing new arrived.
-    pub fn latest(&self, out: &mut Vec<f32>) -> Result<Option<H>, BusError> {
-        let mut header = None;
-        while let Some(s) = self
-            .subscriber
-            .receive()
-            .map_err(ipc_doing("receiving", self.what))?
-        {
-            out.clear();
-            out.extend_from_slice(s.payload());
-            header = Some(*s.user_header());
-        }
-        Ok(header)
-    }
-
-    /// True while the service has a publisher (for a skill's responses: false once the skill
-    /// stopped or was cleaned up).
-    pub fn has_publisher(&self) -> bool {
-        self.svc.dynamic_config().number_of_publishers() > 0
-    }
+/// Whether the pending notifications of a skill's control listener hold a stop request
+/// ([`Bus::stop_skill`]); consumes them.
+pub fn stop_requested(control: &EventListener) -> bool {
+    drain_for(control, Notification::Stop)
 }
 
 #[cfg(test)]
@@ -812,12 +554,12 @@ mod tests {
         let ns = format!("busunit{}", std::process::id());
         let _cleanup = Cleanup(ns.clone());
         let skill_side = Bus::open(&ns, "skill-probe").unwrap();
-        let control = skill_side.control_listener("probe").unwrap();
+        let control = skill_side.listener_of(&topics::CONTROL, "probe").unwrap();
         assert!(!stop_requested(&control), "nothing sent yet");
 
         let cli_side = Bus::open(&ns, "cli").unwrap();
         let notifier = cli_side
-            .event("skills/probe/control")
+            .event_service(&topics::CONTROL, Some("probe"))
             .unwrap()
             .notifier_builder()
             .create()
@@ -839,5 +581,108 @@ mod tests {
             cli_side.stop_skill("nobody").unwrap(),
             StopRequest::NoSuchSkill
         );
+    }
+
+    /// Every declared topic can be created, is listed by `topics()` with the declared type
+    /// name and skill, and carries its messages; a reader of a skill's slice topic that does
+    /// not exist gets an error that says so (typed, not a string).
+    #[test]
+    fn every_topic_is_listed_with_its_declared_type_and_carries_messages() {
+        let ns = format!("bustopics{}", std::process::id());
+        let _cleanup = Cleanup(ns.clone());
+        let bus = Bus::open(&ns, "probe").unwrap();
+        let missing = bus.slice_subscriber_of::<ResponseHeader>("probe").err();
+        assert!(
+            missing.as_ref().is_some_and(BusError::is_missing),
+            "{missing:?}"
+        );
+
+        let state_out = bus.publisher::<State>().unwrap();
+        let state_in = bus.subscriber::<State>().unwrap();
+        let woken = bus.waker::<State>().unwrap();
+        let _command = bus.publisher::<Command>().unwrap();
+        let _request = bus.publisher::<Task>().unwrap();
+        let _table = bus.publisher::<TaskTable>().unwrap();
+        let _status = bus.publisher::<Status>().unwrap();
+        let _info = bus.publisher_of::<SkillInfo>("probe").unwrap();
+        let _selection = bus.slice_publisher::<SelectionHeader>(3).unwrap();
+        let response = bus
+            .slice_publisher_of::<ResponseHeader>("probe", 3)
+            .unwrap();
+        let responses = bus.slice_subscriber_of::<ResponseHeader>("probe").unwrap();
+        assert!(
+            bus.slice_publisher_of::<ResponseHeader>("probe", 3)
+                .is_err(),
+            "a second publisher of one skill's response"
+        );
+
+        let live = bus.topics().unwrap();
+        for t in topics::TOPICS {
+            let l = live
+                .iter()
+                .find(|l| l.topic == *t)
+                .unwrap_or_else(|| panic!("{} not listed", t.pattern));
+            assert_eq!(l.type_name, t.type_name, "{}", t.pattern);
+            assert_eq!(l.skill.as_deref(), t.per_skill().then_some("probe"));
+            assert!(l.nodes >= 1);
+        }
+        assert_eq!(live.len(), topics::TOPICS.len());
+        assert_eq!(bus.list_skills().unwrap(), ["probe"]);
+
+        let s = State {
+            seq: 7,
+            moving: true.into(),
+            ..State::default()
+        };
+        state_out.send(s).unwrap();
+        assert_eq!(state_in.latest().unwrap(), Some(s));
+        assert!(drain_for(&woken, Notification::Wake), "the state woke");
+
+        let h = ResponseHeader {
+            seq: 3,
+            flags: ResponseFlags::new(true, false),
+            ..ResponseHeader::default()
+        };
+        let e = response.send(&h, &[1.0, 2.0]).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                BusError::Length {
+                    got: 2,
+                    units: 3,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        response.send(&h, &[1.0, 2.0, 3.0]).unwrap();
+        let got = responses
+            .latest_with(|h, v| (*h, v.to_vec()))
+            .unwrap()
+            .unwrap();
+        assert_eq!(got, (h, vec![1.0, 2.0, 3.0]));
+        assert!(got.0.flags.has_task() && !got.0.flags.has_model());
+    }
+
+    #[test]
+    fn typed_codes_round_trip_and_unknown_codes_are_none() {
+        for s in [
+            SkillState::Active,
+            SkillState::Idle,
+            SkillState::Stale,
+            SkillState::Refused,
+        ] {
+            assert_eq!(SkillStateCode::from(s).get(), Some(s));
+        }
+        for r in [Relation::Equal, Relation::AtLeast] {
+            assert_eq!(RelationCode::from(r).get(), Some(r));
+        }
+        let t = Task::default();
+        assert_eq!(t.relation.get(), Some(Relation::Equal));
+        assert!(!t.clear.get());
+        let f = ResponseFlags::new(false, true);
+        assert!(!f.has_task() && f.has_model());
+        assert_eq!(SkillStateCode(9).get(), None);
+        assert_eq!(RelationCode(2).get(), None);
     }
 }

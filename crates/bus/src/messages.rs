@@ -3,6 +3,7 @@
 //! them (`#[type_name]`; without it the name would include the crate path).
 
 use iceoryx2::prelude::ZeroCopySend;
+pub use skillfield_population::Relation;
 
 /// Most joints a motor field may have (the iCub skills use 4).
 pub const MAX_DOF: usize = 8;
@@ -10,7 +11,8 @@ pub const MAX_DOF: usize = 8;
 pub const MAX_TASK_DIMS: usize = 8;
 /// Most tasks at once.
 pub const MAX_TASKS: usize = 16;
-/// Most skills the status reports.
+/// Most skills a namespace runs at once: every service is sized for them, the status lists
+/// them all, and a skill beyond them is refused with an error naming this limit.
 pub const MAX_SKILLS: usize = 16;
 /// Bytes of a name (UTF-8, zero-padded).
 pub const NAME_LEN: usize = 32;
@@ -35,6 +37,128 @@ pub fn name_str(n: &Name) -> String {
     String::from_utf8_lossy(&n[..end]).into_owned()
 }
 
+/// A yes/no on the wire (a `u32`: 0 or 1).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub struct Flag(u32);
+
+impl Flag {
+    /// The flag's value (any non-zero wire value counts as yes).
+    pub fn get(self) -> bool {
+        self.0 != 0
+    }
+}
+
+impl From<bool> for Flag {
+    fn from(b: bool) -> Self {
+        Self(b as u32)
+    }
+}
+
+/// What a [`ResponseHeader`] carries besides the response.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub struct ResponseFlags(u32);
+
+impl ResponseFlags {
+    const TASK: u32 = 1;
+    const MODEL: u32 = 4;
+
+    /// `task`: the skill has a task target and the response is its solution manifold;
+    /// `model`: `jacobian` and `error` hold the skill's local model (for the prioritised
+    /// composition of the refinement).
+    pub fn new(task: bool, model: bool) -> Self {
+        Self(if task { Self::TASK } else { 0 } | if model { Self::MODEL } else { 0 })
+    }
+    /// The skill has a task target.
+    pub fn has_task(self) -> bool {
+        self.0 & Self::TASK != 0
+    }
+    /// The header holds the skill's local model.
+    pub fn has_model(self) -> bool {
+        self.0 & Self::MODEL != 0
+    }
+}
+
+/// A skill as the arbiter sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SkillState {
+    /// Fresh response with a task: in the superposition.
+    Active,
+    /// Fresh, but no task target: not in the superposition.
+    Idle,
+    /// No response for longer than the staleness limit.
+    Stale,
+    /// Its motor field does not match the arbiter's (hash): refused.
+    Refused,
+}
+
+impl SkillState {
+    /// How the CLI names it.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::Active => "active",
+            Self::Idle => "idle (no task)",
+            Self::Stale => "stale",
+            Self::Refused => "REFUSED (motor field mismatch)",
+        }
+    }
+}
+
+/// A [`SkillState`] on the wire.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub struct SkillStateCode(pub(crate) u32);
+
+impl SkillStateCode {
+    /// The state; `None` for a code this build does not know.
+    pub fn get(self) -> Option<SkillState> {
+        Some(match self.0 {
+            0 => SkillState::Active,
+            1 => SkillState::Idle,
+            2 => SkillState::Stale,
+            3 => SkillState::Refused,
+            _ => return None,
+        })
+    }
+}
+
+impl From<SkillState> for SkillStateCode {
+    fn from(s: SkillState) -> Self {
+        Self(match s {
+            SkillState::Active => 0,
+            SkillState::Idle => 1,
+            SkillState::Stale => 2,
+            SkillState::Refused => 3,
+        })
+    }
+}
+
+/// A [`Relation`] on the wire.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub struct RelationCode(pub(crate) u32);
+
+impl RelationCode {
+    /// The relation; `None` for a code this build does not know.
+    pub fn get(self) -> Option<Relation> {
+        match self.0 {
+            0 => Some(Relation::Equal),
+            1 => Some(Relation::AtLeast),
+            _ => None,
+        }
+    }
+}
+
+impl From<Relation> for RelationCode {
+    fn from(r: Relation) -> Self {
+        Self(match r {
+            Relation::Equal => 0,
+            Relation::AtLeast => 1,
+        })
+    }
+}
+
 /// The simulator's state, published every tick.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("skillfield::State/1")]
@@ -48,8 +172,8 @@ pub struct State {
     pub sent_ns: u64,
     /// Learned joints in use (`<= MAX_DOF`).
     pub dof: u32,
-    /// 1 while the joints move toward a command, 0 when they hold still.
-    pub moving: u32,
+    /// Whether the joints move toward a command (else they hold still).
+    pub moving: Flag,
     /// Joint angles (rad), the first `dof` are valid.
     pub joints: [f64; MAX_DOF],
     /// Hand position (m) in the root frame.
@@ -81,14 +205,6 @@ pub struct Command {
     pub joints: [f64; MAX_DOF],
 }
 
-/// Flags of a [`ResponseHeader`].
-pub mod flags {
-    /// The skill has a task target and the response is its solution manifold.
-    pub const HAS_TASK: u32 = 1;
-    /// `jacobian` and `error` hold the skill's local model (for prioritized composition).
-    pub const HAS_MODEL: u32 = 4;
-}
-
 /// The user header of a skill's response. The payload is a slice of `f32`, one activation per
 /// unit of the skill's motor field.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -116,8 +232,8 @@ pub struct ResponseHeader {
     pub targets_seq: u64,
     /// Priority `a_k` of Eq. 19 (before normalisation).
     pub priority: f32,
-    /// [`flags`].
-    pub flags: u32,
+    /// What the header carries.
+    pub flags: ResponseFlags,
     /// Units of the motor field (the payload length).
     pub units: u32,
     /// The task error `|target - observed|` (task-field units, e.g. metres), for status.
@@ -144,8 +260,8 @@ pub struct SelectionHeader {
     pub sent_ns: u64,
     /// Hash of the arbiter's motor field.
     pub field_hash: u64,
-    /// 1 when the field holds a peak (a solution), 0 at rest.
-    pub has_peak: u32,
+    /// Whether the field holds a peak (a solution); else it is at rest.
+    pub has_peak: Flag,
     /// Joints.
     pub dof: u32,
     /// The selected posture (rad): the Eq. 17 readout of the DNF output once its peak had
@@ -163,11 +279,10 @@ pub struct Task {
     pub field: Name,
     /// Valid entries of `values`.
     pub len: u32,
-    /// 1: clear the task on this field instead of setting it.
-    pub clear: u32,
-    /// How `values` constrain the field: `skillfield_skill::Relation::code` (0 = equal,
-    /// 1 = at least).
-    pub relation: u32,
+    /// Clear the task on this field instead of setting it.
+    pub clear: Flag,
+    /// How `values` constrain the field.
+    pub relation: RelationCode,
     /// Reserved.
     pub _pad: u32,
     /// The target value.
@@ -205,18 +320,6 @@ impl TaskTable {
     }
 }
 
-/// States of a skill as the arbiter sees it.
-pub mod skill_state {
-    /// Fresh response with a task: in the superposition.
-    pub const ACTIVE: u32 = 0;
-    /// Fresh, but no task target: not in the superposition.
-    pub const IDLE: u32 = 1;
-    /// No response for longer than the staleness limit.
-    pub const STALE: u32 = 2;
-    /// Motor field does not match the arbiter's (hash): refused.
-    pub const REFUSED: u32 = 3;
-}
-
 /// One skill in the arbiter's status.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("skillfield::SkillStatus/1")]
@@ -232,8 +335,8 @@ pub struct SkillStatus {
     pub rate_hz: f32,
     /// Age of the newest response (ms).
     pub age_ms: f32,
-    /// [`skill_state`].
-    pub state: u32,
+    /// Its state.
+    pub state: SkillStateCode,
     /// Task error the skill reports.
     pub task_error: f32,
     /// Reserved.
@@ -251,8 +354,8 @@ pub struct Status {
     pub sent_ns: u64,
     /// Hash of the arbiter's motor field.
     pub field_hash: u64,
-    /// 1 when the DNF holds a peak and commands are issued.
-    pub has_solution: u32,
+    /// Whether the DNF holds a peak and commands are issued.
+    pub has_solution: Flag,
     /// Valid entries of `skills`.
     pub skill_count: u32,
     /// Arbiter ticks per second (recent).
@@ -261,8 +364,8 @@ pub struct Status {
     pub state_age_ms: f32,
     /// Joints.
     pub dof: u32,
-    /// Regime of the current priorities: 0 strict, 1 weighted.
-    pub weighted: u32,
+    /// Whether the current priorities are in the weighted regime (else strict, Eq. 19).
+    pub weighted: Flag,
     /// The newest simulator state.
     pub state: State,
     /// The last command issued.

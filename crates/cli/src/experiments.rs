@@ -81,8 +81,8 @@ impl Babbler {
 
     /// Commands each posture and records what the simulator reports: joints, hand, quality.
     fn record(&self, postures: &[Vec<f64>], names: &[String], source: &str) -> Result<Dataset> {
-        let commands = self.bus.command_publisher()?;
-        let states = self.bus.state_subscriber()?;
+        let commands = self.bus.publisher::<JointCommand>()?;
+        let states = self.bus.subscriber::<skillfield_bus::State>()?;
         let mut columns = names.to_vec();
         columns.extend(["x", "y", "z", "quality"].map(String::from));
         let mut data = Dataset::new(columns, source);
@@ -105,7 +105,7 @@ impl Babbler {
                 }
                 if let Some(s) = states.latest()?
                     && s.command_seq == c.seq
-                    && s.moving == 0
+                    && !s.moving.get()
                 {
                     let mut row = s.joints[..dof].to_vec();
                     row.extend_from_slice(&s.hand);

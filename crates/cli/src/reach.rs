@@ -122,10 +122,10 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
     }
     let joint_names: Vec<String> = sys.motor.dims().iter().map(|d| d.name.clone()).collect();
     let dof = joint_names.len();
-    let sub = bus.status_subscriber()?;
+    let sub = bus.subscriber::<skillfield_bus::Status>()?;
     // The DNF's selection (Eq. 17 readout of its peak), recorded beside the reached posture:
     // what the field chose before the refinement moved the arm onto the target.
-    let selections = bus.selection_subscriber()?;
+    let selections = bus.slice_subscriber::<skillfield_bus::SelectionHeader>()?;
     let mut selection_buf = Vec::new();
     let mut rows = Vec::with_capacity(targets.rows());
     for i in 0..targets.rows() {
@@ -159,7 +159,7 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
             };
             let now = Instant::now();
             first_commands.get_or_insert(s.commands);
-            if s.has_solution != 0 {
+            if s.has_solution.get() {
                 last_solution = now;
             }
             trail.push((now, s.state.hand));
@@ -173,10 +173,11 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
                 })
                 .fold(0.0, f64::max);
             let window_full = elapsed > args.settle_window * 1.5;
-            if s.has_solution == 0 && now.duration_since(last_solution).as_secs_f64() > 1.0 {
+            if !s.has_solution.get() && now.duration_since(last_solution).as_secs_f64() > 1.0 {
                 break ("no-solution", s);
             }
-            if window_full && s.has_solution != 0 && spread < args.settle && s.state.moving == 0 {
+            if window_full && s.has_solution.get() && spread < args.settle && !s.state.moving.get()
+            {
                 break ("converged", s);
             }
             if elapsed > args.timeout {
@@ -196,7 +197,7 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
         values.push((last.commands - first_commands.unwrap_or(last.commands)) as f64);
         values.push(start.elapsed().as_secs_f64());
         match selections.latest(&mut selection_buf)? {
-            Some(h) if h.has_peak != 0 && h.dof as usize == dof => {
+            Some(h) if h.has_peak.get() && h.dof as usize == dof => {
                 values.extend_from_slice(&h.posture[..dof]);
             }
             _ => values.extend(std::iter::repeat_n(f64::NAN, dof)),

@@ -7,8 +7,8 @@
 use crate::robot::babble_dataset;
 use anyhow::{Context, Result, bail};
 use skillfield_bus::{
-    Bus, DEFAULT_NAMESPACE, MAX_TASK_DIMS, SkillInfo, Status, StopRequest, Task, Wake, name,
-    name_str, skill_state, wait_once,
+    Bus, DEFAULT_NAMESPACE, MAX_TASK_DIMS, SkillInfo, SkillState, Status, StopRequest, Task,
+    TaskTable, Wake, name, name_str, wait_once,
 };
 use skillfield_kinematics::Robot;
 use skillfield_skill::{Relation, SkillSpec, Target, file};
@@ -256,7 +256,7 @@ pub fn wait_status(
     timeout: Duration,
     mut ok: impl FnMut(&Status) -> bool,
 ) -> Result<Option<Status>> {
-    let sub = bus.status_subscriber()?;
+    let sub = bus.subscriber::<Status>()?;
     let deadline = Instant::now() + timeout;
     while Instant::now() < deadline {
         if let Some(s) = sub.latest()?
@@ -382,14 +382,9 @@ pub struct SkillStartArgs {
     pub timeout: f64,
 }
 
-fn state_name(s: u32) -> &'static str {
-    match s {
-        skill_state::ACTIVE => "active",
-        skill_state::IDLE => "idle (no task)",
-        skill_state::STALE => "stale",
-        skill_state::REFUSED => "REFUSED (motor field mismatch)",
-        _ => "?",
-    }
+fn state_name(s: skillfield_bus::SkillStateCode) -> &'static str {
+    s.get()
+        .map_or("? (unknown state code)", SkillState::describe)
 }
 
 /// Where `skill start` writes the log of skill `name` in `namespace`.
@@ -432,7 +427,7 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
             c.stdout(log_file.try_clone()?).stderr(log_file);
             let mut child = c.spawn().context("starting the skill process")?;
             let deadline = Instant::now() + Duration::from_secs_f64(a.timeout.max(0.1));
-            let sub = bus.status_subscriber()?;
+            let sub = bus.subscriber::<Status>()?;
             loop {
                 if let Some(st) = child.try_wait()? {
                     let text = std::fs::read_to_string(&log_path).unwrap_or_default();
@@ -445,7 +440,7 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
                 if let Some(s) = sub.latest()? {
                     let skills = status_skills(&s);
                     if let Some((_, k)) = skills.iter().find(|(n, _)| *n == name_s) {
-                        if k.state == skill_state::REFUSED {
+                        if k.state.get() == Some(SkillState::Refused) {
                             let _ = bus.stop_skill(&name_s);
                             bail!(
                                 "the arbiter refused skill `{name_s}`: its motor field (hash {:016x}) does not match the arbiter's ({:016x}); the skill was stopped",
@@ -632,12 +627,12 @@ pub fn send_task(bus: &Bus, field: &str, values: Option<(&[f64], Relation)>) -> 
             }
             t.len = v.len() as u32;
             t.values[..v.len()].copy_from_slice(v);
-            t.relation = relation.code();
+            t.relation = relation.into();
         }
-        None => t.clear = 1,
+        None => t.clear = true.into(),
     }
-    let out = bus.task_request_publisher()?;
-    let table = bus.task_table_subscriber()?;
+    let out = bus.publisher::<Task>()?;
+    let table = bus.subscriber::<TaskTable>()?;
     let deadline = Instant::now() + Duration::from_secs(3);
     let mut sent = false;
     while Instant::now() < deadline {
@@ -683,13 +678,13 @@ pub fn status(ns: &Ns, out: &mut dyn Write) -> Result<()> {
         "arbiter: {:.0} ticks/s, motor field hash {:016x}, {} ({} commands so far), priorities {}",
         st.rate_hz,
         st.field_hash,
-        if st.has_solution != 0 {
+        if st.has_solution.get() {
             "solution: commanding"
         } else {
             "no solution: no command"
         },
         st.commands,
-        if st.weighted != 0 {
+        if st.weighted.get() {
             "weighted"
         } else {
             "strict"
@@ -710,12 +705,12 @@ pub fn status(ns: &Ns, out: &mut dyn Write) -> Result<()> {
             s.hand[1],
             s.hand[2],
             s.quality,
-            if s.moving != 0 { "moving" } else { "still" }
+            if s.moving.get() { "moving" } else { "still" }
         )?;
     } else {
         writeln!(out, "simulator: no state seen")?;
     }
-    if st.has_solution != 0 {
+    if st.has_solution.get() {
         writeln!(
             out,
             "selection: command {:?}",

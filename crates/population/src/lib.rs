@@ -31,10 +31,12 @@
 mod activation;
 mod error;
 mod hash;
+mod relation;
 
 pub use activation::{Activation, SparseActivation};
 pub use error::{EncodeError, SpecError};
 pub use hash::{FNV_OFFSET, fnv1a};
+pub use relation::Relation;
 
 use serde::{Deserialize, Serialize};
 

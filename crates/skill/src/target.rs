@@ -7,61 +7,7 @@
 
 use std::fmt;
 
-/// How a target constrains its field.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Relation {
-    /// The field at the given value (Eq. 1-2: one encoded value).
-    #[default]
-    Equal,
-    /// The field at or above the given value in every dimension: the union of the encodings
-    /// of every value in the box `[value, hi]` (see `FieldSpec::encode_at_least`).
-    AtLeast,
-}
-
-impl Relation {
-    /// The wire code (the bus's task messages carry it as a `u32`).
-    #[must_use]
-    pub fn code(self) -> u32 {
-        match self {
-            Self::Equal => 0,
-            Self::AtLeast => 1,
-        }
-    }
-
-    /// The relation of a wire code, `None` for an unknown one.
-    #[must_use]
-    pub fn from_code(code: u32) -> Option<Self> {
-        match code {
-            0 => Some(Self::Equal),
-            1 => Some(Self::AtLeast),
-            _ => None,
-        }
-    }
-
-    /// The operator as written: `=` or `>=`.
-    #[must_use]
-    pub fn symbol(self) -> &'static str {
-        match self {
-            Self::Equal => "=",
-            Self::AtLeast => ">=",
-        }
-    }
-
-    /// The value a refinement step steers to from `observed`: the target itself for
-    /// [`Relation::Equal`]; for [`Relation::AtLeast`] the observed value raised to the target
-    /// where it is below (so a target already met asks for no motion).
-    #[must_use]
-    pub fn steer_to(self, target: &[f64], observed: &[f64]) -> Vec<f64> {
-        match self {
-            Self::Equal => target.to_vec(),
-            Self::AtLeast => target
-                .iter()
-                .zip(observed)
-                .map(|(t, o)| t.max(*o))
-                .collect(),
-        }
-    }
-}
+pub use skillfield_population::Relation;
 
 /// A target on one field.
 #[derive(Debug, Clone, PartialEq)]
@@ -150,10 +96,6 @@ mod tests {
             ("quality", Relation::AtLeast)
         );
         assert_eq!(q.to_string(), "quality>=0.4");
-        for code in [0, 1] {
-            assert_eq!(Relation::from_code(code).unwrap().code(), code);
-        }
-        assert_eq!(Relation::from_code(2), None);
     }
 
     #[test]
@@ -169,12 +111,5 @@ mod tests {
             let e = Target::parse(s).unwrap_err();
             assert!(e.contains(says), "{s}: {e}");
         }
-    }
-
-    #[test]
-    fn at_least_steers_only_where_the_target_is_not_met() {
-        let r = Relation::AtLeast;
-        assert_eq!(r.steer_to(&[0.4, 0.4], &[0.2, 0.7]), vec![0.4, 0.7]);
-        assert_eq!(Relation::Equal.steer_to(&[0.4], &[0.7]), vec![0.4]);
     }
 }

@@ -3,7 +3,7 @@
 //! ([`crate::compose()`]) that moves the command.
 
 use crate::compose::{ComposeOptions, TaskModel, compose};
-use skillfield_bus::{MAX_TASK_DIMS, ResponseHeader, State, flags};
+use skillfield_bus::{MAX_TASK_DIMS, ResponseHeader, State};
 use skillfield_population::FieldSpec;
 use std::collections::HashMap;
 
@@ -68,7 +68,7 @@ impl Refiner {
         }
         let since = *self.settled_since.get_or_insert(s.seq);
         let with_model: Vec<&ResponseHeader> = headers
-            .filter(|h| h.flags & flags::HAS_MODEL != 0 && h.task_dims > 0)
+            .filter(|h| h.flags.has_model() && h.task_dims > 0)
             .collect();
         let fresh = with_model.iter().all(|h| h.state_seq > since);
         if !fresh || with_model.is_empty() {

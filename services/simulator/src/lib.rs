@@ -5,7 +5,7 @@
 //! position, posture quality, sequence number and time. Without commands it holds still.
 
 use anyhow::{Context, Result, bail};
-use skillfield_bus::{Bus, MAX_DOF, State, Wake, now_ns, wait_once};
+use skillfield_bus::{Bus, Command, MAX_DOF, State, Wake, now_ns, wait_once};
 use skillfield_kinematics::Robot;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -69,9 +69,9 @@ pub fn run(args: &Args) -> Result<()> {
         None => limits.iter().map(|(lo, hi)| (lo + hi) / 2.0).collect(),
     };
     let bus = Bus::open(&args.namespace, "simulator")?;
-    let state_out = bus.state_publisher()?;
-    let commands = bus.command_subscriber()?;
-    let command_wake = bus.command_listener()?;
+    let state_out = bus.publisher::<State>()?;
+    let commands = bus.subscriber::<Command>()?;
+    let command_wake = bus.waker::<Command>()?;
     let ws = bus.wait_set()?;
     let on_command = ws
         .attach_notification(&command_wake)
@@ -150,7 +150,7 @@ pub fn run(args: &Args) -> Result<()> {
             time_ns: start.elapsed().as_nanos() as u64,
             sent_ns: 0,
             dof: dof as u32,
-            moving: moving as u32,
+            moving: moving.into(),
             joints: [0.0; MAX_DOF],
             hand,
             quality: robot.quality(&q)?,

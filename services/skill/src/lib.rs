@@ -11,11 +11,12 @@
 
 use anyhow::{Context, Result, bail};
 use skillfield_bus::{
-    Bus, MAX_DOF, MAX_FIELDS, MAX_TASK_DIMS, ResponseHeader, SkillInfo, State, TaskTable, Wake,
-    check_skill_name, drain, flags, name, now_ns, stop_requested, wait_once,
+    Bus, MAX_DOF, MAX_FIELDS, MAX_SKILLS, MAX_TASK_DIMS, ResponseFlags, ResponseHeader, SkillInfo,
+    State, TaskTable, Wake, check_skill_name, drain, name, now_ns, stop_requested, topics,
+    wait_once,
 };
 use skillfield_skill::refine::{self, RefineOptions};
-use skillfield_skill::{Relation, Target};
+use skillfield_skill::{Relation, Skill, Target};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -84,7 +85,9 @@ fn update_targets(
     let new: Vec<Option<(Vec<f64>, Relation)>> = task_fields
         .iter()
         .map(|t| match table.task(&t.name) {
-            Some(task) => Relation::from_code(task.relation)
+            Some(task) => task
+                .relation
+                .get()
                 .map(|r| (task.values[..task.len as usize].to_vec(), r)),
             None => t.default.clone(),
         })
@@ -116,6 +119,247 @@ fn update_targets(
     }
 }
 
+/// A skill on the bus, without the bus: its network, its task fields, its targets and its
+/// response. The process loop ([`run`]) hands it the task table and the states as they
+/// arrive and publishes what [`SkillNode::on_tick`] returns; the tests script them.
+pub struct SkillNode {
+    skill: Skill,
+    name: String,
+    task_fields: Vec<TaskField>,
+    no_refine: bool,
+    opts: RefineOptions,
+    table: TaskTable,
+    table_new: bool,
+    state: Option<State>,
+    targets: Vec<Option<(Vec<f64>, Relation)>>,
+    response: Vec<f32>,
+    header: ResponseHeader,
+}
+
+impl SkillNode {
+    /// Skill `skill` under `name` at `priority`, with default targets `defaults` (used while
+    /// the task table has none for their field); `no_refine`: publish no local model.
+    /// `origin` names the skill file in errors.
+    pub fn new(
+        skill: Skill,
+        name_s: &str,
+        priority: f32,
+        defaults: &[Target],
+        no_refine: bool,
+        origin: &str,
+    ) -> Result<Self> {
+        check_skill_name(name_s)?;
+        if !(priority.is_finite() && priority >= 0.0) {
+            bail!("--priority {priority} must be finite and >= 0");
+        }
+        let motor = skill.motor().clone();
+        let (motor_index, _) = skill.field(&skill.meta.motor)?;
+        if motor.ndim() > MAX_DOF {
+            bail!(
+                "motor field `{}` has {} dimensions; at most {MAX_DOF}",
+                motor.name(),
+                motor.ndim()
+            );
+        }
+        let motor_cols: Vec<String> = motor.dims().iter().map(|d| d.name.clone()).collect();
+        let mut task_fields = Vec::new();
+        for (k, f) in skill.net.fields().iter().enumerate() {
+            if k == motor_index {
+                continue;
+            }
+            let mut sources = Vec::new();
+            for d in f.dims() {
+                let src = if let Some(j) = motor_cols.iter().position(|c| *c == d.name) {
+                    Source::Joint(j)
+                } else {
+                    match d.name.as_str() {
+                        "x" => Source::Hand(0),
+                        "y" => Source::Hand(1),
+                        "z" => Source::Hand(2),
+                        "quality" => Source::Quality,
+                        other => bail!(
+                            "{origin}: field `{}` reads column `{other}`, which the simulator's state does not report (joints, x, y, z, quality)",
+                            f.name()
+                        ),
+                    }
+                };
+                sources.push(src);
+            }
+            let default = defaults
+                .iter()
+                .find(|t| t.field == f.name())
+                .map(|t| (t.values.clone(), t.relation));
+            if let Some((v, _)) = &default
+                && v.len() != f.ndim()
+            {
+                bail!(
+                    "--task {}: {} values for a {}-D field",
+                    f.name(),
+                    v.len(),
+                    f.ndim()
+                );
+            }
+            task_fields.push(TaskField {
+                index: k,
+                name: f.name().to_string(),
+                sources,
+                default,
+            });
+        }
+        for t in defaults {
+            if !task_fields.iter().any(|f| f.name == t.field) {
+                bail!("--task {t}: the skill has no task field `{}`", t.field);
+            }
+        }
+        let header = ResponseHeader {
+            name: name(name_s).context("name fits")?,
+            skill_id: motor.stable_hash()
+                ^ skillfield_skill::fnv1a(name_s.as_bytes(), skillfield_skill::FNV_OFFSET),
+            field_hash: motor.stable_hash(),
+            priority,
+            units: motor.units() as u32,
+            ..ResponseHeader::default()
+        };
+        Ok(Self {
+            name: name_s.to_string(),
+            targets: vec![None; task_fields.len()],
+            response: vec![0f32; motor.units()],
+            task_fields,
+            no_refine,
+            opts: RefineOptions::default(),
+            table: TaskTable::default(),
+            table_new: true,
+            state: None,
+            header,
+            skill,
+        })
+    }
+
+    /// The skill's name on the bus.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Units of its motor field.
+    pub fn units(&self) -> usize {
+        self.response.len()
+    }
+
+    /// Its description: task fields and their domains, motor field hash, pid.
+    pub fn info(&self) -> Result<SkillInfo> {
+        let mut info = SkillInfo {
+            name: name(&self.name).context("name fits")?,
+            field_hash: self.header.field_hash,
+            pid: std::process::id(),
+            ..SkillInfo::default()
+        };
+        for (k, t) in self.task_fields.iter().take(MAX_FIELDS).enumerate() {
+            let f = &self.skill.net.fields()[t.index];
+            let fi = &mut info.fields[k];
+            fi.name = name(f.name()).unwrap_or_default();
+            fi.ndim = f.ndim().min(MAX_TASK_DIMS) as u32;
+            for (d, dim) in f.dims().iter().take(MAX_TASK_DIMS).enumerate() {
+                fi.lo[d] = dim.lo;
+                fi.hi[d] = dim.hi;
+            }
+            info.field_count = (k + 1) as u32;
+        }
+        Ok(info)
+    }
+
+    /// A new task table.
+    pub fn on_tasks(&mut self, table: TaskTable) {
+        self.table = table;
+        self.table_new = true;
+    }
+
+    /// A new simulator state.
+    pub fn on_state(&mut self, s: State) {
+        self.state = Some(s);
+    }
+
+    /// The current targets by task field (`None`: no target).
+    pub fn targets(&self) -> impl Iterator<Item = (&str, Option<&(Vec<f64>, Relation)>)> {
+        self.task_fields
+            .iter()
+            .zip(&self.targets)
+            .map(|(f, t)| (f.name.as_str(), t.as_ref()))
+    }
+
+    /// One response: the targets from the newest table (else the defaults; the solution
+    /// manifold, Eq. 11, is recomputed only when they change), and with a state the task
+    /// error and the local model at the observed posture (the gradient contribution).
+    pub fn on_tick(&mut self) -> Result<(&ResponseHeader, &[f32])> {
+        // Targets are looked at only when a new table came: a refused target is not retried
+        // every tick.
+        if std::mem::take(&mut self.table_new) {
+            update_targets(
+                &self.skill,
+                &self.task_fields,
+                &self.table,
+                &mut self.targets,
+                &mut self.header,
+                &mut self.response,
+            );
+        }
+        let has_task = self.targets.iter().any(Option::is_some);
+        let header = &mut self.header;
+        header.flags = ResponseFlags::new(has_task, false);
+        header.task_error = 0.0;
+        header.task_dims = 0;
+        header.state_seq = self.state.map_or(0, |s| s.seq);
+        if let (true, Some(s)) = (has_task, self.state) {
+            let n = self.skill.motor().ndim();
+            let posture = &s.joints[..n];
+            let mut err2 = 0.0;
+            let mut rows = 0usize;
+            for (t, target) in self.task_fields.iter().zip(&self.targets) {
+                let Some((target, relation)) = target else {
+                    continue;
+                };
+                let observed = observe(&t.sources, &s);
+                // What the refinement steers to: an at-least target already met counts as
+                // no error (its row then holds the value where it is).
+                let target = relation.steer_to(target, &observed);
+                err2 += target
+                    .iter()
+                    .zip(&observed)
+                    .map(|(a, b)| (a - b).powi(2))
+                    .sum::<f64>();
+                if !self.no_refine {
+                    let model = refine::local_model(
+                        &self.skill,
+                        t.index,
+                        &target,
+                        &observed,
+                        posture,
+                        &self.opts,
+                    )?;
+                    if rows + model.task_dims <= MAX_TASK_DIMS {
+                        for k in 0..model.task_dims {
+                            header.error[rows + k] = model.error[k] as f32;
+                            for i in 0..n {
+                                header.jacobian[rows + k][i] = model.jacobian[k * n + i] as f32;
+                            }
+                        }
+                        rows += model.task_dims;
+                    }
+                }
+            }
+            header.task_error = err2.sqrt() as f32;
+            if !self.no_refine {
+                // The gradient contribution: the local model (Jacobian and error) from which
+                // the arbiter composes the skills' refinement steps by priority.
+                header.flags = ResponseFlags::new(true, true);
+                header.task_dims = rows as u32;
+            }
+        }
+        header.seq += 1;
+        header.sent_ns = now_ns();
+        Ok((&self.header, &self.response))
+    }
+}
+
 /// Runs the skill until SIGINT, SIGTERM or a stop request.
 pub fn run(args: &Args) -> Result<()> {
     let skill = skillfield_skill::file::load(&args.file)?;
@@ -124,104 +368,49 @@ pub fn run(args: &Args) -> Result<()> {
     } else {
         skill
     };
-    let name_s = args.name.clone().unwrap_or_else(|| skill.meta.name.clone());
-    check_skill_name(&name_s)?;
-    if !(args.priority.is_finite() && args.priority >= 0.0) {
-        bail!("--priority {} must be finite and >= 0", args.priority);
-    }
     if !(args.rate.is_finite() && args.rate > 0.0) {
         bail!("--rate must be > 0");
     }
-    let motor = skill.motor().clone();
-    let (motor_index, _) = skill.field(&skill.meta.motor)?;
-    if motor.ndim() > MAX_DOF {
-        bail!(
-            "motor field `{}` has {} dimensions; at most {MAX_DOF}",
-            motor.name(),
-            motor.ndim()
-        );
-    }
-    let motor_cols: Vec<String> = motor.dims().iter().map(|d| d.name.clone()).collect();
-    let mut task_fields = Vec::new();
-    for (k, f) in skill.net.fields().iter().enumerate() {
-        if k == motor_index {
-            continue;
-        }
-        let mut sources = Vec::new();
-        for d in f.dims() {
-            let src = if let Some(j) = motor_cols.iter().position(|c| *c == d.name) {
-                Source::Joint(j)
-            } else {
-                match d.name.as_str() {
-                    "x" => Source::Hand(0),
-                    "y" => Source::Hand(1),
-                    "z" => Source::Hand(2),
-                    "quality" => Source::Quality,
-                    other => bail!(
-                        "{}: field `{}` reads column `{other}`, which the simulator's state does not report (joints, x, y, z, quality)",
-                        args.file.display(),
-                        f.name()
-                    ),
-                }
-            };
-            sources.push(src);
-        }
-        let default = args
-            .tasks
-            .iter()
-            .find(|t| t.field == f.name())
-            .map(|t| (t.values.clone(), t.relation));
-        if let Some((v, _)) = &default
-            && v.len() != f.ndim()
-        {
-            bail!(
-                "--task {}: {} values for a {}-D field",
-                f.name(),
-                v.len(),
-                f.ndim()
-            );
-        }
-        task_fields.push(TaskField {
-            index: k,
-            name: f.name().to_string(),
-            sources,
-            default,
-        });
-    }
-    for t in &args.tasks {
-        if !task_fields.iter().any(|f| f.name == t.field) {
-            bail!("--task {t}: the skill has no task field `{}`", t.field);
-        }
-    }
+    let name_s = args.name.clone().unwrap_or_else(|| skill.meta.name.clone());
+    let origin = args.file.display().to_string();
+    let mut node = SkillNode::new(
+        skill,
+        &name_s,
+        args.priority,
+        &args.tasks,
+        args.no_refine,
+        &origin,
+    )?;
 
     let bus = Bus::open(&args.namespace, &format!("skill-{name_s}"))?;
-    let outbox = bus
-        .response_publisher(&name_s, motor.units())
-        .with_context(|| format!("starting skill `{name_s}`"))?;
-    let info_out = bus.info_publisher(&name_s)?;
-    let mut info = SkillInfo {
-        name: name(&name_s).context("name fits")?,
-        field_hash: motor.stable_hash(),
-        pid: std::process::id(),
-        ..SkillInfo::default()
-    };
-    for (k, t) in task_fields.iter().take(MAX_FIELDS).enumerate() {
-        let f = &skill.net.fields()[t.index];
-        let fi = &mut info.fields[k];
-        fi.name = name(f.name()).unwrap_or_default();
-        fi.ndim = f.ndim().min(MAX_TASK_DIMS) as u32;
-        for (d, dim) in f.dims().iter().take(MAX_TASK_DIMS).enumerate() {
-            fi.lo[d] = dim.lo;
-            fi.hi[d] = dim.hi;
-        }
-        info.field_count = (k + 1) as u32;
+    let running = bus.list_skills()?;
+    if running.len() >= MAX_SKILLS && !running.contains(&name_s) {
+        bail!(
+            "namespace `{}` already runs {} skills, the most it can hold (MAX_SKILLS = {MAX_SKILLS}); stop one first",
+            args.namespace,
+            running.len()
+        );
     }
-    info_out.send(info)?;
-    let tasks_in = bus.task_table_subscriber()?;
-    let state_in = bus.state_subscriber()?;
-    let mut table_new = true;
-    let control = bus.control_listener(&name_s)?;
-    let task_wake = bus.task_listener()?;
+    let outbox = bus
+        .slice_publisher_of::<ResponseHeader>(&name_s, node.units())
+        .with_context(|| {
+            format!("starting skill `{name_s}` (is a skill of that name already running?)")
+        })?;
+    let info_out = bus.publisher_of::<SkillInfo>(&name_s)?;
+    info_out.send(node.info()?)?;
+    let tasks_in = bus.subscriber::<TaskTable>()?;
+    let state_in = bus.subscriber::<State>().map_err(|e| {
+        if e.is_full() {
+            anyhow::anyhow!(
+                "namespace `{}` has no room for another reader of the state (it holds at most MAX_SKILLS = {MAX_SKILLS} skills)",
+                args.namespace
+            )
+        } else {
+            e.into()
+        }
+    })?;
+    let control = bus.listener_of(&topics::CONTROL, &name_s)?;
+    let task_wake = bus.waker::<TaskTable>()?;
     let ws = bus.wait_set()?;
     let period = Duration::from_secs_f64(1.0 / args.rate);
     // The guard keeps the tick attached for the life of the loop.
@@ -234,28 +423,12 @@ pub fn run(args: &Args) -> Result<()> {
         .context("attaching tasks")?;
     tracing::info!(
         skill = %name_s,
-        file = %args.file.display(),
+        file = %origin,
         priority = args.priority,
-        motor = motor.name(),
-        units = motor.units(),
+        units = node.units(),
         "running"
     );
-
-    let opts = RefineOptions::default();
-    let mut table = TaskTable::default();
-    let mut state: Option<State> = None;
-    let mut targets: Vec<Option<(Vec<f64>, Relation)>> = vec![None; task_fields.len()];
-    let mut response = vec![0f32; motor.units()];
-    let mut seq = 0u64;
-    let mut header = ResponseHeader {
-        name: name(&name_s).context("name fits")?,
-        skill_id: motor.stable_hash()
-            ^ skillfield_skill::fnv1a(name_s.as_bytes(), skillfield_skill::FNV_OFFSET),
-        field_hash: motor.stable_hash(),
-        priority: args.priority,
-        units: motor.units() as u32,
-        ..ResponseHeader::default()
-    };
+    let mut responses = 0u64;
     loop {
         let mut stop = false;
         let wake = wait_once(&ws, period * 4, |id| {
@@ -280,74 +453,15 @@ pub fn run(args: &Args) -> Result<()> {
         }
         info_out.update_connections()?;
         if let Some(t) = tasks_in.latest()? {
-            table = t;
-            table_new = true;
+            node.on_tasks(t);
         }
         if let Some(s) = state_in.latest()? {
-            state = Some(s);
+            node.on_state(s);
         }
-        // Targets: the table's, else the default; recompute the manifold when they change
-        // (looked at only when a new table came: a refused target is not retried every tick).
-        if std::mem::take(&mut table_new) {
-            update_targets(
-                &skill,
-                &task_fields,
-                &table,
-                &mut targets,
-                &mut header,
-                &mut response,
-            );
-        }
-        let has_task = targets.iter().any(Option::is_some);
-        header.flags = if has_task { flags::HAS_TASK } else { 0 };
-        header.task_error = 0.0;
-        header.task_dims = 0;
-        header.state_seq = state.map_or(0, |s| s.seq);
-        if let (true, Some(s)) = (has_task, state) {
-            let posture = &s.joints[..motor.ndim()];
-            let mut err2 = 0.0;
-            let n = motor.ndim();
-            let mut rows = 0usize;
-            for (t, target) in task_fields.iter().zip(&targets) {
-                let Some((target, relation)) = target else {
-                    continue;
-                };
-                let observed = observe(&t.sources, &s);
-                // What the refinement steers to: an at-least target already met counts as
-                // no error (its row then holds the value where it is).
-                let target = relation.steer_to(target, &observed);
-                err2 += target
-                    .iter()
-                    .zip(&observed)
-                    .map(|(a, b)| (a - b).powi(2))
-                    .sum::<f64>();
-                if !args.no_refine {
-                    let model =
-                        refine::local_model(&skill, t.index, &target, &observed, posture, &opts)?;
-                    if rows + model.task_dims <= MAX_TASK_DIMS {
-                        for k in 0..model.task_dims {
-                            header.error[rows + k] = model.error[k] as f32;
-                            for i in 0..n {
-                                header.jacobian[rows + k][i] = model.jacobian[k * n + i] as f32;
-                            }
-                        }
-                        rows += model.task_dims;
-                    }
-                }
-            }
-            header.task_error = err2.sqrt() as f32;
-            if !args.no_refine {
-                // The gradient contribution: the local model (Jacobian and error) from which
-                // the arbiter composes the skills' refinement steps by priority.
-                header.flags |= flags::HAS_MODEL;
-                header.task_dims = rows as u32;
-            }
-        }
-        seq += 1;
-        header.seq = seq;
-        header.sent_ns = now_ns();
-        outbox.send(&header, &response)?;
+        let (header, response) = node.on_tick()?;
+        outbox.send(header, response)?;
+        responses += 1;
     }
-    tracing::info!(skill = %name_s, responses = seq, "stopped");
+    tracing::info!(skill = %name_s, responses, "stopped");
     Ok(())
 }

@@ -1,0 +1,409 @@
+//! The arbiter's state and its handlers, one per event: a state, a response, a task request,
+//! a skill joining or leaving, a tick. No ports and no clock of its own: the process loop
+//! (`crate::run`) reads the bus and calls these, and the in-process tests script them.
+
+use crate::compose::ComposeOptions;
+use crate::rate::RateMeter;
+use crate::refiner::Refiner;
+use crate::skills::{JoinRefusal, Skills};
+use crate::tasks::{TaskBook, TaskRefusal};
+use anyhow::{Context, Result};
+use skillfield_bus::{
+    Command, MAX_DOF, ResponseHeader, SelectionHeader, State, Status, Task, TaskTable, name_str,
+    now_ns,
+};
+use skillfield_dnf::{Dnf, DnfParams, Plateau, Regime, superpose};
+use skillfield_population::FieldSpec;
+use std::time::{Duration, Instant};
+
+/// A selection counts as formed when the DNF readout has moved by at most this (grid steps,
+/// in every joint) per tick ...
+const SETTLED_READOUT_STEP: f64 = 0.01;
+/// ... for this many ticks in a row (20 ms at 1 kHz).
+const SETTLED_TICKS: u32 = 20;
+/// A selection is commanded after this many ticks with a peak even if it still moves.
+const MAX_FORMING_TICKS: u32 = 500;
+/// The selection is published every this many ticks.
+const SELECTION_EVERY: u64 = 10;
+
+/// Whether the DNF's peak has formed: a selection is commanded only then (the first readouts
+/// after the field leaves rest are the centroid of everything on the highest plateaus, not
+/// one solution).
+#[derive(Debug, Default)]
+struct Forming {
+    /// The previous tick's readout (grid coordinates).
+    last: Option<Vec<f64>>,
+    /// Ticks in a row the readout has stayed put.
+    still: u32,
+    /// Ticks with a peak.
+    ticks: u32,
+}
+
+impl Forming {
+    /// Takes this tick's readout (grid coordinates); true once the readout has stayed put
+    /// for [`SETTLED_TICKS`], or after [`MAX_FORMING_TICKS`] with a peak (a peak that keeps
+    /// wandering on a flat plateau is taken as it is).
+    fn formed(&mut self, readout: Vec<f64>) -> bool {
+        let still = self.last.as_ref().is_some_and(|l| {
+            l.iter()
+                .zip(&readout)
+                .all(|(a, b)| (a - b).abs() <= SETTLED_READOUT_STEP)
+        });
+        self.still = if still { self.still + 1 } else { 0 };
+        self.ticks += 1;
+        self.last = Some(readout);
+        self.still >= SETTLED_TICKS || self.ticks >= MAX_FORMING_TICKS
+    }
+}
+
+/// What the arbiter is configured with.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// The motor field every skill must share.
+    pub motor: FieldSpec,
+    /// DNF parameters.
+    pub dnf: DnfParams,
+    /// The plateau nonlinearity of Eq. 19.
+    pub plateau: Plateau,
+    /// A skill whose newest response is older than this drops out; a state older than this
+    /// counts as no simulator.
+    pub stale: Duration,
+    /// The refinement's composition (gain, damping, step cap).
+    pub compose: ComposeOptions,
+    /// A selection that moves by more than this many grid steps in some joint counts as a
+    /// new solution.
+    pub reselect: f64,
+    /// The arm counts as having reached the command when every joint is within this (rad).
+    pub settle: f64,
+}
+
+impl Config {
+    /// The configuration of a system, with the arbiter's defaults for the rest.
+    pub fn from_system(sys: &skillfield_system::System) -> Self {
+        Self {
+            motor: sys.motor.clone(),
+            dnf: sys.dnf,
+            plateau: sys.plateau,
+            stale: Duration::from_secs_f64(sys.stale_ms / 1e3),
+            compose: ComposeOptions::default(),
+            reselect: 1.5,
+            settle: 0.002,
+        }
+    }
+}
+
+/// What one tick produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tick {
+    /// The command to send, if the field holds a peak and the simulator is live.
+    pub command: Option<Command>,
+    /// Whether the selection ([`Arbiter::selection`]) is due to be published.
+    pub selection_due: bool,
+}
+
+/// The arbiter: skills, tasks, the DNF and the command.
+pub struct Arbiter {
+    cfg: Config,
+    motor_hash: u64,
+    units: usize,
+    dof: usize,
+    spacing: Vec<f64>,
+    dnf: Dnf,
+    input: Vec<f32>,
+    skills: Skills,
+    tasks: TaskBook,
+    refiner: Refiner,
+    forming: Forming,
+    /// The newest state and when it arrived.
+    state: Option<(State, Instant)>,
+    /// The command being issued (rad).
+    command: Option<Vec<f64>>,
+    /// The selection it started from (rad).
+    selected: Option<Vec<f64>>,
+    /// The active skills' (id, targets) at the last tick: a change re-selects.
+    signature: Vec<(u64, u64)>,
+    regime: Regime,
+    has_solution: bool,
+    ticks: u64,
+    tick_rate: RateMeter,
+    command_seq: u64,
+    selection_seq: u64,
+    status_seq: u64,
+}
+
+impl Arbiter {
+    /// An arbiter with no skills, no tasks and the field at rest.
+    pub fn new(cfg: Config, now: Instant) -> Result<Self> {
+        let motor = &cfg.motor;
+        let dof = motor.ndim();
+        anyhow::ensure!(
+            dof <= MAX_DOF,
+            "the motor field `{}` has {dof} dimensions; at most {MAX_DOF}",
+            motor.name()
+        );
+        let units = motor.units();
+        let motor_hash = motor.stable_hash();
+        Ok(Self {
+            motor_hash,
+            units,
+            dof,
+            spacing: motor.dims().iter().map(|d| d.spacing()).collect(),
+            dnf: Dnf::new(&motor.shape(), cfg.dnf)?,
+            input: vec![0.0; units],
+            skills: Skills::new(units, motor_hash, motor.name()),
+            tasks: TaskBook::new(),
+            refiner: Refiner::new(motor, cfg.compose, cfg.settle),
+            forming: Forming::default(),
+            state: None,
+            command: None,
+            selected: None,
+            signature: Vec::new(),
+            regime: Regime::Strict,
+            has_solution: false,
+            ticks: 0,
+            tick_rate: RateMeter::new(now),
+            command_seq: 0,
+            selection_seq: 0,
+            status_seq: 0,
+            cfg,
+        })
+    }
+
+    /// The motor field's stable hash (skills must match it).
+    pub fn motor_hash(&self) -> u64 {
+        self.motor_hash
+    }
+
+    /// Units of the motor field.
+    pub fn units(&self) -> usize {
+        self.units
+    }
+
+    /// A new simulator state.
+    pub fn on_state(&mut self, s: State, now: Instant) {
+        self.state = Some((s, now));
+    }
+
+    /// A skill appeared (its response service has a publisher).
+    pub fn on_skill_joined(&mut self, skill: &str, now: Instant) -> Result<(), JoinRefusal> {
+        let r = self.skills.join(skill, now);
+        match r {
+            Ok(()) => tracing::info!(skill = %skill, "skill joined"),
+            Err(JoinRefusal::Full) => tracing::warn!(
+                skill = %skill,
+                "skill `{skill}` not taken in: {} skills already run (MAX_SKILLS)",
+                skillfield_bus::MAX_SKILLS
+            ),
+        }
+        r
+    }
+
+    /// A skill stopped or died.
+    pub fn on_skill_left(&mut self, skill: &str) {
+        if self.skills.leave(skill) {
+            tracing::info!(skill = %skill, "skill left");
+        }
+    }
+
+    /// Whether skill `skill` is known.
+    pub fn has_skill(&self, skill: &str) -> bool {
+        self.skills.contains(skill)
+    }
+
+    /// The known skills' names.
+    pub fn skill_names(&self) -> impl Iterator<Item = &str> {
+        self.skills.names()
+    }
+
+    /// A skill's response (its header and one value per motor unit).
+    pub fn on_response(&mut self, skill: &str, h: &ResponseHeader, values: &[f32], now: Instant) {
+        self.skills.respond(skill, h, values, now);
+    }
+
+    /// A task request (set or clear one task).
+    pub fn on_task_request(&mut self, req: &Task) -> Result<(), TaskRefusal> {
+        let field = name_str(&req.field);
+        let values = &req.values[..(req.len as usize).min(req.values.len())];
+        match self.tasks.apply(req) {
+            Ok(()) => {
+                tracing::info!(field = %field, clear = req.clear.get(), relation = ?req.relation.get(), ?values, "task");
+                Ok(())
+            }
+            Err(why) => {
+                tracing::warn!(field = %field, %why, "task request refused");
+                Err(why)
+            }
+        }
+    }
+
+    /// The task table, if it changed since it was last taken (to publish).
+    pub fn take_table_update(&mut self) -> Option<TaskTable> {
+        self.tasks.take_update()
+    }
+
+    /// One control tick at `now`: superposes the active skills' responses (Eq. 19), steps
+    /// the DNF (Eq. 12-14), and with a peak and a live simulator reads out the selection
+    /// (Eq. 17) once it has formed and refines it (Eq. 18, through the skills' local models).
+    pub fn on_tick(&mut self, now: Instant) -> Result<Tick> {
+        self.ticks += 1;
+        self.tick_rate.count(now);
+        let stale = self.cfg.stale;
+
+        // Re-select from scratch when the superposition changes discretely (a skill joins or
+        // leaves it, or a skill's targets change): an established peak would otherwise hold on
+        // against a stronger new plateau (the tuned field is strongly hysteretic). Inputs that
+        // move gradually (the same targets) keep the peak, which then follows them.
+        let mut signature: Vec<(u64, u64)> = self
+            .skills
+            .active(now, stale)
+            .filter_map(|s| s.header.map(|h| (h.skill_id, h.targets_seq)))
+            .collect();
+        signature.sort_unstable();
+        if signature != self.signature {
+            if !self.signature.is_empty() || !signature.is_empty() {
+                tracing::info!(
+                    skills = signature.len(),
+                    "superposition changed: re-selecting"
+                );
+            }
+            self.dnf.reset();
+            self.refiner.reset();
+            self.command = None;
+            self.selected = None;
+            self.forming = Forming::default();
+            self.signature = signature;
+        }
+        let responses: Vec<(f32, &[f32])> = self
+            .skills
+            .active(now, stale)
+            .map(|s| (s.header.map_or(0.0, |h| h.priority), s.response.as_slice()))
+            .collect();
+        if responses.is_empty() {
+            self.input.fill(0.0);
+        } else {
+            self.regime = superpose(&responses, &self.cfg.plateau, &mut self.input)?;
+        }
+        self.dnf.step(&self.input)?;
+
+        // A command needs a peak (a solution) and a live simulator (a fresh state).
+        let state_fresh = self
+            .state
+            .is_some_and(|(_, t)| now.duration_since(t) <= stale);
+        let solution = !self.dnf.is_at_rest() && state_fresh;
+        let mut command = None;
+        if solution {
+            let grid = self.dnf.readout_grid().context("a peak has a readout")?;
+            let selected = self.cfg.motor.grid_to_value(&grid);
+            let formed = self.forming.formed(grid);
+            let jumped = match &self.selected {
+                Some(r) => selected
+                    .iter()
+                    .zip(r)
+                    .zip(&self.spacing)
+                    .any(|((a, b), s)| (a - b).abs() > self.cfg.reselect * s),
+                None => true,
+            };
+            if (jumped || self.command.is_none()) && formed {
+                tracing::debug!(?selected, "new selection: commanding its readout");
+                self.command = Some(selected.clone());
+                self.selected = Some(selected);
+            } else if let (Some(cmd), Some((s, _))) = (self.command.as_mut(), self.state) {
+                let strict = self.regime == Regime::Strict;
+                let headers = self
+                    .skills
+                    .active(now, stale)
+                    .filter_map(|a| a.header.as_ref());
+                self.refiner.tick(cmd, &s, headers, strict);
+            }
+            if let Some(cmd) = &self.command {
+                self.command_seq += 1;
+                let mut c = Command {
+                    seq: self.command_seq,
+                    sent_ns: now_ns(),
+                    state_sent_ns: self.state.map_or(0, |(s, _)| s.sent_ns),
+                    dof: self.dof as u32,
+                    ..Default::default()
+                };
+                c.joints[..self.dof].copy_from_slice(cmd);
+                command = Some(c);
+            }
+        } else {
+            self.command = None;
+            self.selected = None;
+            self.forming = Forming::default();
+        }
+        if solution != self.has_solution {
+            if solution {
+                tracing::info!("a solution formed: commanding");
+            } else if !state_fresh {
+                tracing::info!("no fresh simulator state: no command");
+            } else {
+                tracing::info!("no solution: no command");
+            }
+            self.has_solution = solution;
+        }
+        Ok(Tick {
+            command,
+            selection_due: self.ticks.is_multiple_of(SELECTION_EVERY),
+        })
+    }
+
+    /// The selection to publish: its header (counted) and the DNF output.
+    pub fn selection(&mut self) -> (SelectionHeader, &[f32]) {
+        self.selection_seq += 1;
+        let mut h = SelectionHeader {
+            seq: self.selection_seq,
+            sent_ns: now_ns(),
+            field_hash: self.motor_hash,
+            has_peak: self.has_solution.into(),
+            dof: self.dof as u32,
+            ..Default::default()
+        };
+        if let Some(r) = &self.selected {
+            h.posture[..self.dof].copy_from_slice(r);
+        }
+        (h, self.dnf.output())
+    }
+
+    /// The superposed input of the last tick (Eq. 19).
+    pub fn input(&self) -> &[f32] {
+        &self.input
+    }
+
+    /// The regime of the current priorities.
+    pub fn regime(&self) -> Regime {
+        self.regime
+    }
+
+    /// The status at `now` (counted).
+    pub fn status(&mut self, now: Instant) -> Status {
+        self.status_seq += 1;
+        let mut st = Status {
+            seq: self.status_seq,
+            sent_ns: now_ns(),
+            field_hash: self.motor_hash,
+            has_solution: self.has_solution.into(),
+            rate_hz: self.tick_rate.rate(),
+            state_age_ms: self
+                .state
+                .map_or(-1.0, |(_, t)| now.duration_since(t).as_secs_f32() * 1e3),
+            dof: self.dof as u32,
+            weighted: (self.regime == Regime::Weighted).into(),
+            state: self.state.map(|(s, _)| s).unwrap_or_default(),
+            commands: self.command_seq,
+            ..Default::default()
+        };
+        if let Some(c) = &self.command {
+            st.command[..self.dof].copy_from_slice(c);
+        }
+        let skills = self.skills.statuses(now, self.cfg.stale);
+        st.skill_count = skills.len() as u32;
+        st.skills[..skills.len()].copy_from_slice(&skills);
+        st
+    }
+
+    /// Ticks so far.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+}

@@ -1,0 +1,171 @@
+//! The skills the arbiter has discovered: each one's newest response and how it stands.
+
+use crate::rate::RateMeter;
+use skillfield_bus::{MAX_SKILLS, ResponseHeader, SkillState, SkillStatus, name};
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+/// One skill's newest response and its bookkeeping.
+#[derive(Debug, Clone)]
+pub struct Slot {
+    /// The newest response (one value per motor unit).
+    pub response: Vec<f32>,
+    /// Its header; `None` before the first response.
+    pub header: Option<ResponseHeader>,
+    /// When it arrived.
+    pub last_rx: Option<Instant>,
+    /// Responses per second.
+    pub rate: RateMeter,
+    /// Its motor field differs from the arbiter's: not used.
+    pub refused: bool,
+    /// It has contributed to the superposition (logged once).
+    pub contributed: bool,
+}
+
+impl Slot {
+    fn age(&self, now: Instant) -> Option<Duration> {
+        self.last_rx.map(|t| now.duration_since(t))
+    }
+
+    /// In the superposition: not refused, fresh, with a task.
+    pub fn is_active(&self, now: Instant, stale: Duration) -> bool {
+        !self.refused
+            && self.age(now).is_some_and(|a| a <= stale)
+            && self.header.is_some_and(|h| h.flags.has_task())
+    }
+
+    /// How it stands.
+    pub fn state(&self, now: Instant, stale: Duration) -> SkillState {
+        let has_task = self.header.is_some_and(|h| h.flags.has_task());
+        if self.refused {
+            SkillState::Refused
+        } else if self.age(now).is_none_or(|a| a > stale) {
+            SkillState::Stale
+        } else if has_task {
+            SkillState::Active
+        } else {
+            SkillState::Idle
+        }
+    }
+}
+
+/// Why a skill was not taken in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JoinRefusal {
+    /// Already [`MAX_SKILLS`] skills.
+    Full,
+}
+
+/// The skills by name, and the motor field they must share.
+#[derive(Debug)]
+pub struct Skills {
+    slots: BTreeMap<String, Slot>,
+    units: usize,
+    motor_hash: u64,
+    motor_name: String,
+}
+
+impl Skills {
+    /// No skills yet, for a motor field of `units` units with hash `motor_hash`.
+    pub fn new(units: usize, motor_hash: u64, motor_name: &str) -> Self {
+        Self {
+            slots: BTreeMap::new(),
+            units,
+            motor_hash,
+            motor_name: motor_name.to_string(),
+        }
+    }
+
+    /// Takes in skill `skill` (before its first response); refused beyond [`MAX_SKILLS`].
+    pub fn join(&mut self, skill: &str, now: Instant) -> Result<(), JoinRefusal> {
+        if self.slots.contains_key(skill) {
+            return Ok(());
+        }
+        if self.slots.len() >= MAX_SKILLS {
+            return Err(JoinRefusal::Full);
+        }
+        self.slots.insert(
+            skill.to_string(),
+            Slot {
+                response: vec![0.0; self.units],
+                header: None,
+                last_rx: None,
+                rate: RateMeter::new(now),
+                refused: false,
+                contributed: false,
+            },
+        );
+        Ok(())
+    }
+
+    /// Forgets skill `skill`; false if it was not there.
+    pub fn leave(&mut self, skill: &str) -> bool {
+        self.slots.remove(skill).is_some()
+    }
+
+    /// Whether skill `skill` is known.
+    pub fn contains(&self, skill: &str) -> bool {
+        self.slots.contains_key(skill)
+    }
+
+    /// The skills' names.
+    pub fn names(&self) -> impl Iterator<Item = &str> {
+        self.slots.keys().map(String::as_str)
+    }
+
+    /// Takes a response of skill `skill`: a skill whose motor field (hash or size) differs is
+    /// refused, with one log line when that starts. Unknown skills are ignored.
+    pub fn respond(&mut self, skill: &str, h: &ResponseHeader, values: &[f32], now: Instant) {
+        let Some(slot) = self.slots.get_mut(skill) else {
+            return;
+        };
+        slot.rate.count(now);
+        slot.last_rx = Some(now);
+        let mismatch = h.field_hash != self.motor_hash
+            || h.units as usize != self.units
+            || values.len() != self.units;
+        if mismatch && !slot.refused {
+            tracing::warn!(
+                skill = %skill,
+                skill_hash = format!("{:016x}", h.field_hash),
+                arbiter_hash = format!("{:016x}", self.motor_hash),
+                "refusing skill `{skill}`: its motor field does not match the arbiter's `{}`",
+                self.motor_name
+            );
+        }
+        slot.refused = mismatch;
+        if !mismatch {
+            slot.response.copy_from_slice(values);
+            if !slot.contributed && h.flags.has_task() {
+                slot.contributed = true;
+                tracing::info!(skill = %skill, "skill contributes");
+            }
+        }
+        slot.header = Some(*h);
+    }
+
+    /// The skills in the superposition now.
+    pub fn active(&self, now: Instant, stale: Duration) -> impl Iterator<Item = &Slot> {
+        self.slots.values().filter(move |s| s.is_active(now, stale))
+    }
+
+    /// Every skill's status line.
+    pub fn statuses(&self, now: Instant, stale: Duration) -> Vec<SkillStatus> {
+        self.slots
+            .iter()
+            .map(|(n, s)| {
+                let h = s.header.unwrap_or_default();
+                SkillStatus {
+                    name: name(n).unwrap_or_default(),
+                    field_hash: h.field_hash,
+                    priority: h.priority,
+                    rate_hz: s.rate.rate(),
+                    age_ms: s.age(now).map_or(f32::INFINITY, |a| a.as_secs_f32() * 1e3),
+                    state: s.state(now, stale).into(),
+                    task_error: h.task_error,
+                    _pad: 0,
+                }
+            })
+            .collect()
+    }
+}
