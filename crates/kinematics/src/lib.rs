@@ -13,6 +13,9 @@
 //! `[[link]]`s, or `convention = "urdf"` naming a URDF file, a root and a tip link, and the
 //! learned joints.
 //!
+//! For evaluations only, [`best_margin`] is an oracle: the best joint-limit margin of any
+//! posture that reaches a hand target, by constrained optimisation on these kinematics.
+//!
 //! ```no_run
 //! let arm = skillfield_kinematics::Robot::load("config/robots/icub_right_arm.toml")?;
 //! let hand = arm.hand_position(&[0.0, 0.0, 0.0, 1.5795])?;
@@ -22,9 +25,11 @@
 
 mod error;
 mod file;
+mod oracle;
 mod urdf;
 
 pub use error::{PostureError, RobotError};
+pub use oracle::{BestPosture, OracleOptions, best_margin};
 
 use nalgebra::{Matrix4, Rotation3, Unit, Vector3};
 use std::path::Path;
