@@ -116,16 +116,24 @@ fn main() {
         ),
         &log_path,
     );
-    let status = |c: &Path| {
+    let status = |c: &Path| -> Option<serde_json::Value> {
         let (s, out, _) = run(
-            &mut sf(c, &["status", "--namespace", ns.name()]),
+            &mut sf(c, &["status", "--json", "--namespace", ns.name()]),
             Duration::from_secs(30),
         );
-        s.success().then_some(out)
+        s.success().then(|| serde_json::from_str(&out).unwrap())
     };
     wait_for(Duration::from_secs(120), "the system", || {
         let s = status(&cache)?;
-        (s.contains("reach") && s.contains("roll") && s.contains("limits")).then_some(())
+        let names: Vec<&str> = s["skills"]
+            .as_array()?
+            .iter()
+            .filter_map(|k| k["name"].as_str())
+            .collect();
+        ["reach", "roll", "limits"]
+            .iter()
+            .all(|n| names.contains(n))
+            .then_some(())
     });
     ok(
         &cache,
@@ -163,15 +171,8 @@ fn main() {
         .iter()
         .map(|(r, parts)| (*r, *find_processes(parts).first().unwrap_or(&0)))
         .collect();
-    let commands = |c: &Path| -> u64 {
-        let s = status(c).unwrap();
-        s.split('(')
-            .nth(1)
-            .and_then(|x| x.split_whitespace().next())
-            .unwrap()
-            .parse()
-            .unwrap()
-    };
+    let commands =
+        |c: &Path| -> u64 { status(c).unwrap()["arbiter"]["commands"].as_u64().unwrap() };
     let before: BTreeMap<&str, (u64, u64, u64)> = pids
         .iter()
         .map(|(r, p)| (*r, proc_usage(*p).unwrap_or_default()))
@@ -186,7 +187,7 @@ fn main() {
         .map(|(r, p)| (*r, proc_usage(*p).unwrap_or_default()))
         .collect();
     let hz = 100.0; // USER_HZ on Linux
-    let status_text = status(&cache).unwrap();
+    let final_status = status(&cache).unwrap();
 
     // A SIGKILLed skill leaving the superposition.
     let killed_at = now_s();
@@ -262,12 +263,12 @@ fn main() {
     ));
     rows.push((
         "arbiter ticks/s (its status)".into(),
-        status_text
-            .split("arbiter: ")
-            .nth(1)
-            .and_then(|s| s.split(' ').next())
-            .unwrap_or("?")
-            .to_string(),
+        format!(
+            "{:.0}",
+            final_status["arbiter"]["rate_hz"]
+                .as_f64()
+                .unwrap_or(f64::NAN)
+        ),
     ));
     rows.push(("state->command latency p50 (us)".into(), field("p50_us")));
     rows.push(("state->command latency p99 (us)".into(), field("p99_us")));

@@ -135,6 +135,25 @@ fn fk_refuses_bad_input_naming_file_line_and_column() {
     );
     let err = fails(&["fk", "--robot", "/no/such/robot.toml", "--joints", "0"]);
     assert!(err.contains("/no/such/robot.toml"), "{err}");
+    // The cause is printed once, after what failed (it was printed twice).
+    assert_eq!(err.matches("No such file or directory").count(), 1, "{err}");
+    let dir = TempDir::new("fk-dir");
+    for args in [
+        vec![
+            "fk",
+            "--robot",
+            dir.path().to_str().unwrap(),
+            "--joints",
+            "0",
+        ],
+        vec!["launch", dir.path().to_str().unwrap()],
+    ] {
+        let err = fails(&args);
+        assert_eq!(err.matches("Is a directory").count(), 1, "{args:?}: {err}");
+    }
+    let err = fails(&["launch", "/no/such/system.toml"]);
+    assert!(err.contains("/no/such/system.toml: cannot read"), "{err}");
+    assert_eq!(err.matches("No such file or directory").count(), 1, "{err}");
 }
 
 #[test]

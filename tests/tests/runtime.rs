@@ -104,50 +104,47 @@ fn launch(ns: &Namespace, dir: &TempDir) -> Running {
         log,
     };
     wait_for(DEADLINE, "the system to come up", || {
-        let out = status_text(&r.ns)?;
-        (out.contains("reach") && out.contains("simulator: state")).then_some(())
+        let doc = status(&r.ns)?;
+        (listed(&doc, "reach").is_some() && !doc["simulator"].is_null()).then_some(())
     });
     r
 }
 
-fn status_text(ns: &str) -> Option<String> {
-    let (s, out, _) = run(&mut sf(&["status", "--namespace", ns]), DEADLINE);
-    s.success().then_some(out)
+/// `skillfield status --json`, parsed; `None` if the command fails (no arbiter yet).
+fn status(ns: &str) -> Option<serde_json::Value> {
+    let (s, out, _) = run(&mut sf(&["status", "--json", "--namespace", ns]), DEADLINE);
+    s.success()
+        .then(|| serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {out}")))
 }
 
-/// Joint values and hand position from `skillfield status`.
+/// The skill named `name` in a status or skill list document.
+fn listed<'a>(doc: &'a serde_json::Value, name: &str) -> Option<&'a serde_json::Value> {
+    doc["skills"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|k| k["name"] == name)
+}
+
+fn floats(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+/// Joint values and hand position from `skillfield status --json`.
 fn state(ns: &str) -> (Vec<f64>, [f64; 3]) {
-    let out = status_text(ns).expect("status");
-    let line = out.lines().find(|l| l.starts_with("simulator:")).unwrap();
-    let joints = line
-        .split("joints [")
-        .nth(1)
-        .unwrap()
-        .split(']')
-        .next()
-        .unwrap();
-    let joints = joints
-        .split(',')
-        .map(|v| v.trim().parse().unwrap())
-        .collect();
-    let hand = line
-        .split("hand (")
-        .nth(1)
-        .unwrap()
-        .split(')')
-        .next()
-        .unwrap();
-    let h: Vec<f64> = hand.split(',').map(|v| v.trim().parse().unwrap()).collect();
-    (joints, [h[0], h[1], h[2]])
+    let doc = status(ns).expect("status");
+    let sim = &doc["simulator"];
+    let h = floats(&sim["hand"]);
+    (floats(&sim["joints"]), [h[0], h[1], h[2]])
 }
 
 fn commands(ns: &str) -> u64 {
-    let out = status_text(ns).expect("status");
-    out.split('(')
-        .nth(1)
-        .and_then(|s| s.split_whitespace().next())
-        .unwrap()
-        .parse()
+    status(ns).expect("status")["arbiter"]["commands"]
+        .as_u64()
         .unwrap()
 }
 
@@ -316,8 +313,12 @@ fn skills_join_steer_and_leave_at_run_time() {
     let pid = skill_pid(&out);
     let roll_log = skill_log(&out);
     let _kill_roll = KillOnDrop(pid);
-    let list = ok(&["skill", "list", "--namespace", &sys.ns]);
-    assert!(list.contains("roll") && list.contains("active"), "{list}");
+    let list: serde_json::Value =
+        serde_json::from_str(&ok(&["skill", "list", "--json", "--namespace", &sys.ns])).unwrap();
+    assert_eq!(listed(&list, "roll").unwrap()["state"], "active", "{list}");
+    // The text view says the same.
+    let text = ok(&["skill", "list", "--namespace", &sys.ns]);
+    assert!(text.contains("roll") && text.contains("active"), "{text}");
     // The selected posture moves toward the new task: the shoulder roll approaches its target.
     wait_for(
         DEADLINE,
@@ -332,8 +333,7 @@ fn skills_join_steer_and_leave_at_run_time() {
     let out = stop_skill(&sys.ns, "roll", &roll_log);
     assert!(out.contains("stopped"), "{out}");
     wait_for(Duration::from_secs(5), "roll to leave the status", || {
-        let s = status_text(&sys.ns)?;
-        (!s.contains("roll")).then_some(())
+        listed(&status(&sys.ns)?, "roll").is_none().then_some(())
     });
     assert!(
         find_processes(&["--name", "roll", ns.name()]).is_empty(),
@@ -389,13 +389,13 @@ fn a_killed_skill_drops_out_and_the_arbiter_goes_on() {
     ]);
     let pid = skill_pid(&out);
     let _guard = KillOnDrop(pid);
-    assert!(status_text(&sys.ns).unwrap().contains("limits"));
+    assert!(listed(&status(&sys.ns).unwrap(), "limits").is_some());
     signal(pid, nix::sys::signal::Signal::SIGKILL);
     let killed = Instant::now();
     wait_for(
         Duration::from_secs(5),
         "the killed skill to drop out",
-        || (!status_text(&sys.ns)?.contains("limits")).then_some(()),
+        || listed(&status(&sys.ns)?, "limits").is_none().then_some(()),
     );
     eprintln!(
         "killed skill gone from the status after {:?}",
@@ -483,8 +483,8 @@ fn without_the_simulator_the_arbiter_issues_no_commands() {
         Duration::from_secs(5),
         "the arbiter to stop commanding",
         || {
-            let s = status_text(&sys.ns)?;
-            s.contains("no solution: no command").then_some(())
+            let doc = status(&sys.ns)?;
+            (doc["arbiter"]["solution"] == false).then_some(())
         },
     );
     let c1 = commands(&sys.ns);
@@ -534,7 +534,7 @@ fn a_skill_with_another_motor_field_is_refused_and_the_others_go_on() {
     wait_for(
         Duration::from_secs(5),
         "the refused skill to be gone",
-        || (!status_text(&sys.ns)?.contains("odd")).then_some(()),
+        || listed(&status(&sys.ns)?, "odd").is_none().then_some(()),
     );
     let log = std::fs::read_to_string(&sys.log).unwrap();
     assert!(

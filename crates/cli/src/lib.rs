@@ -13,6 +13,7 @@ mod reach;
 mod robot;
 mod runtime;
 mod skills;
+pub mod view;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -53,7 +54,7 @@ pub enum Command {
     /// Set or clear task targets.
     Task(runtime::TaskArgs),
     /// Show the running system: skills, simulator state, selection.
-    Status(runtime::Ns),
+    Status(runtime::StatusArgs),
     /// Reach the targets of a CSV through the system and record the results.
     Reach(reach::ReachArgs),
     /// Run one process of the system in the foreground (used by launch and skill start).
@@ -90,7 +91,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Launch(args) => runtime::launch(&args, &args.ns, &mut std::io::stderr()),
         Command::Skill(a) => runtime::skill(&a.cmd, &a.ns, &mut std::io::stdout().lock()),
         Command::Task(a) => runtime::task(&a.cmd, &a.ns, &mut std::io::stdout().lock()),
-        Command::Status(ns) => runtime::status(&ns, &mut std::io::stdout().lock()),
+        Command::Status(a) => runtime::status(&a, &mut std::io::stdout().lock()),
         Command::Reach(args) => reach::reach(
             &args,
             &args.ns,

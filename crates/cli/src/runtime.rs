@@ -5,6 +5,7 @@
 //! meet without the flag, and tests and parallel runs use their own.
 
 use crate::robot::babble_dataset;
+use crate::view::StatusView;
 use anyhow::{Context, Result, bail};
 use skillfield_bus::{
     Bus, DEFAULT_NAMESPACE, MAX_TASK_DIMS, SkillInfo, SkillState, Status, StopRequest, Task,
@@ -360,7 +361,11 @@ pub enum SkillCmd {
         name: String,
     },
     /// List the skills the arbiter sees.
-    List,
+    List {
+        /// Print one JSON document (`{"namespace": ..., "skills": [...]}`) instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// Options of `skill start`.
@@ -502,30 +507,46 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
             writeln!(out, "skill `{n}` stopped")?;
             Ok(())
         }
-        SkillCmd::List => {
+        SkillCmd::List { json } => {
             let st = wait_status(&bus, Duration::from_secs(2), |_| true)?.with_context(|| {
                 format!("no arbiter is running in namespace `{}`", ns.namespace)
             })?;
-            print_skills(&st, out)
+            let v = StatusView::new(&ns.namespace, &st);
+            if *json {
+                #[derive(serde::Serialize)]
+                struct List<'a> {
+                    namespace: &'a str,
+                    skills: &'a [crate::view::SkillView],
+                }
+                let list = List {
+                    namespace: &v.namespace,
+                    skills: &v.skills,
+                };
+                writeln!(out, "{}", serde_json::to_string_pretty(&list)?)?;
+                Ok(())
+            } else {
+                print_skills(&v, out)
+            }
         }
     }
 }
 
-fn print_skills(st: &Status, out: &mut dyn Write) -> Result<()> {
+fn print_skills(v: &StatusView, out: &mut dyn Write) -> Result<()> {
     writeln!(
         out,
         "{:<20} {:>8} {:>9} {:>9} {:>10}  state",
         "skill", "priority", "rate/s", "age ms", "task err"
     )?;
-    for (n, k) in status_skills(st) {
+    for k in &v.skills {
         writeln!(
             out,
-            "{n:<20} {:>8.3} {:>9.1} {:>9.1} {:>10.5}  {}",
+            "{:<20} {:>8.3} {:>9.1} {:>9.1} {:>10.5}  {}",
+            k.name,
             k.priority,
             k.rate_hz,
-            k.age_ms,
+            k.age_ms.unwrap_or(f32::INFINITY),
             k.task_error,
-            state_name(k.state)
+            crate::view::describe(k.state)
         )?;
     }
     Ok(())
@@ -667,58 +688,64 @@ pub fn task(cmd: &TaskCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
     Ok(())
 }
 
+/// Options of `skillfield status`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct StatusArgs {
+    /// Print one JSON document (the arbiter, the simulator state, the command, the skills)
+    /// instead of text.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub ns: Ns,
+}
+
 /// `status`.
-pub fn status(ns: &Ns, out: &mut dyn Write) -> Result<()> {
+pub fn status(args: &StatusArgs, out: &mut dyn Write) -> Result<()> {
+    let ns = &args.ns;
     let bus = Bus::open(&ns.namespace, "cli")?;
     let st = wait_status(&bus, Duration::from_secs(2), |_| true)?
         .with_context(|| format!("no arbiter is running in namespace `{}`", ns.namespace))?;
-    let dof = st.dof as usize;
+    let v = StatusView::new(&ns.namespace, &st);
+    if args.json {
+        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+        return Ok(());
+    }
+    let round = |x: &[f64]| {
+        x.iter()
+            .map(|v| (v * 1e4).round() / 1e4)
+            .collect::<Vec<_>>()
+    };
+    let a = &v.arbiter;
     writeln!(
         out,
-        "arbiter: {:.0} ticks/s, motor field hash {:016x}, {} ({} commands so far), priorities {}",
-        st.rate_hz,
-        st.field_hash,
-        if st.has_solution.get() {
+        "arbiter: {:.0} ticks/s, motor field hash {}, {} ({} commands so far), priorities {}",
+        a.rate_hz,
+        a.field_hash,
+        if a.solution {
             "solution: commanding"
         } else {
             "no solution: no command"
         },
-        st.commands,
-        if st.weighted.get() {
-            "weighted"
-        } else {
-            "strict"
-        }
+        a.commands,
+        a.regime
     )?;
-    if st.state_age_ms >= 0.0 {
-        let s = &st.state;
-        writeln!(
+    match &v.simulator {
+        Some(s) => writeln!(
             out,
             "simulator: state {} ({:.1} ms old), joints {:?}, hand ({:.4}, {:.4}, {:.4}) m, quality {:.3}, {}",
             s.seq,
-            st.state_age_ms,
-            s.joints[..dof]
-                .iter()
-                .map(|v| (v * 1e4).round() / 1e4)
-                .collect::<Vec<_>>(),
+            s.age_ms,
+            round(&s.joints),
             s.hand[0],
             s.hand[1],
             s.hand[2],
             s.quality,
-            if s.moving.get() { "moving" } else { "still" }
-        )?;
-    } else {
-        writeln!(out, "simulator: no state seen")?;
+            if s.moving { "moving" } else { "still" }
+        )?,
+        None => writeln!(out, "simulator: no state seen")?,
     }
-    if st.has_solution.get() {
-        writeln!(
-            out,
-            "selection: command {:?}",
-            st.command[..dof]
-                .iter()
-                .map(|v| (v * 1e4).round() / 1e4)
-                .collect::<Vec<_>>()
-        )?;
+    if let Some(c) = &v.command {
+        writeln!(out, "selection: command {:?}", round(c))?;
     }
-    print_skills(&st, out)
+    print_skills(&v, out)
 }

@@ -6,7 +6,7 @@ use thiserror::Error;
 #[non_exhaustive]
 pub enum RobotError {
     /// The file cannot be read.
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read")]
     Read {
         /// The file.
         file: String,

@@ -62,7 +62,7 @@ pub enum NetError {
         got: usize,
     },
     /// A training sample that cannot be encoded (NaN, infinite).
-    #[error("sample {sample}: {source}")]
+    #[error("sample {sample}")]
     Encode {
         /// Sample index (0-based).
         sample: usize,

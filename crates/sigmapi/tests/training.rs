@@ -214,7 +214,10 @@ fn bad_input_is_refused_with_typed_errors() {
         .train(&[[0.0, 1.0, 0.5, 0.5], [0.0, f64::NAN, 0.5, 0.5]])
         .unwrap_err();
     assert!(matches!(e, NetError::Encode { sample: 1, .. }), "{e:?}");
-    assert!(e.to_string().contains("sample 1") && e.to_string().contains("joints"));
+    // What failed, then why (the cause is the error's source, printed once in a chain).
+    assert!(e.to_string().contains("sample 1"), "{e}");
+    let cause = std::error::Error::source(&e).unwrap().to_string();
+    assert!(cause.contains("joints") && !e.to_string().contains(&cause), "{cause}");
     assert_eq!(
         net.stats().nnz,
         0,

@@ -6,7 +6,7 @@ use thiserror::Error;
 #[non_exhaustive]
 pub enum DataError {
     /// The file cannot be opened or read.
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read")]
     Read {
         /// The file.
         file: String,
@@ -86,7 +86,7 @@ pub enum DataError {
         have: String,
     },
     /// The output cannot be written.
-    #[error("{file}: cannot write: {source}")]
+    #[error("{file}: cannot write")]
     Write {
         /// The file.
         file: String,
@@ -101,7 +101,7 @@ pub enum DataError {
 #[non_exhaustive]
 pub enum SpecError {
     /// The file cannot be read.
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read")]
     Read {
         /// The file.
         file: String,
@@ -142,7 +142,7 @@ pub enum SkillError {
         what: String,
     },
     /// A field spec is invalid (bad range, too few units, ...).
-    #[error("{spec}: {source}")]
+    #[error("{spec}")]
     Field {
         /// The spec file.
         spec: String,
@@ -153,7 +153,7 @@ pub enum SkillError {
     #[error(transparent)]
     Data(#[from] DataError),
     /// The network refused the request.
-    #[error("skill `{skill}`: {source}")]
+    #[error("skill `{skill}`")]
     Net {
         /// The skill.
         skill: String,
@@ -171,7 +171,7 @@ pub enum SkillError {
         have: String,
     },
     /// A value that cannot be encoded on its field.
-    #[error("skill `{skill}`: {source}")]
+    #[error("skill `{skill}`")]
     Encode {
         /// The skill.
         skill: String,
@@ -179,7 +179,7 @@ pub enum SkillError {
         source: skillfield_population::EncodeError,
     },
     /// A value given to [`crate::refine::step`] has the wrong length or is not finite.
-    #[error("skill `{skill}`: refine: `{argument}`: {source}")]
+    #[error("skill `{skill}`: refine: `{argument}`")]
     RefineInput {
         /// The skill.
         skill: String,
@@ -211,7 +211,7 @@ pub enum SkillError {
 #[non_exhaustive]
 pub enum FileError {
     /// The file cannot be read.
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read")]
     Read {
         /// The file.
         file: String,
@@ -219,7 +219,7 @@ pub enum FileError {
         source: std::io::Error,
     },
     /// The file cannot be written.
-    #[error("{file}: cannot write: {source}")]
+    #[error("{file}: cannot write")]
     Write {
         /// The file.
         file: String,

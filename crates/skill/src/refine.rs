@@ -55,6 +55,7 @@
 //! 40 ms scan of all weights).
 
 use crate::{Skill, SkillError};
+use nalgebra::{DMatrix, DVector};
 use skillfield_population::{EncodeError, FieldSpec, SparseActivation};
 use skillfield_sigmapi::{Given, Layout, NetworkOptions, SigmaPi};
 
@@ -520,74 +521,25 @@ impl<'a> Ctx<'a> {
     }
 }
 
+/// The damped pseudo-inverse `A^T (A A^T + lambda^2 I)^-1` (zero if that is singular, which
+/// takes `lambda` = 0): the one damped least squares of skillfield, used here and by the
+/// arbiter's prioritised composition.
+pub fn damped_pinv(a: &DMatrix<f64>, lambda: f64) -> DMatrix<f64> {
+    let m = a.nrows();
+    let aat = a * a.transpose() + DMatrix::identity(m, m) * (lambda * lambda);
+    match aat.try_inverse() {
+        Some(inv) => a.transpose() * inv,
+        None => DMatrix::zeros(a.ncols(), m),
+    }
+}
+
 /// Damped least squares over the free columns of `jac` (`jac[i]` = column of dimension `i`):
 /// `dq = J^T (J J^T + lambda^2 I)^-1 err`, zero for frozen dimensions.
 fn dls(jac: &[Vec<f64>], free: &[bool], err: &[f64], lambda: f64) -> Vec<f64> {
     let m = err.len();
-    let n = jac.len();
-    // A = J J^T + lambda^2 I (m x m).
-    let mut a = vec![vec![0.0; m]; m];
-    for (i, col) in jac.iter().enumerate() {
-        if !free[i] {
-            continue;
-        }
-        for r in 0..m {
-            for c in 0..m {
-                a[r][c] += col[r] * col[c];
-            }
-        }
-    }
-    for (r, row) in a.iter_mut().enumerate() {
-        row[r] += lambda * lambda;
-    }
-    let Some(y) = solve(a, err.to_vec()) else {
-        return vec![0.0; n];
-    };
-    jac.iter()
-        .zip(free)
-        .map(|(col, &f)| {
-            if f {
-                col.iter().zip(&y).map(|(j, v)| j * v).sum()
-            } else {
-                0.0
-            }
-        })
-        .collect()
-}
-
-/// Solves `a x = b` by Gaussian elimination with partial pivoting; `None` if singular.
-fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
-    let m = b.len();
-    let scale = a
-        .iter()
-        .flatten()
-        .fold(0.0f64, |s, v| s.max(v.abs()))
-        .max(f64::MIN_POSITIVE);
-    for c in 0..m {
-        let p = (c..m).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
-        if a[p][c].abs() <= 1e-12 * scale {
-            return None;
-        }
-        a.swap(c, p);
-        b.swap(c, p);
-        let pivot = a[c].clone();
-        let bc = b[c];
-        for (row, br) in a.iter_mut().zip(b.iter_mut()).skip(c + 1) {
-            let f = row[c] / pivot[c];
-            if f != 0.0 {
-                for (x, p) in row[c..].iter_mut().zip(&pivot[c..]) {
-                    *x -= f * p;
-                }
-                *br -= f * bc;
-            }
-        }
-    }
-    let mut x = vec![0.0; m];
-    for r in (0..m).rev() {
-        let s: f64 = (r + 1..m).map(|k| a[r][k] * x[k]).sum();
-        x[r] = (b[r] - s) / a[r][r];
-    }
-    Some(x)
+    let j = DMatrix::from_fn(m, jac.len(), |r, c| if free[c] { jac[c][r] } else { 0.0 });
+    let dq = damped_pinv(&j, lambda) * DVector::from_column_slice(err);
+    dq.iter().copied().collect()
 }
 
 #[cfg(test)]
@@ -595,10 +547,13 @@ mod tests {
     use super::*;
 
     #[test]
-    fn solve_and_dls_agree_with_hand_computation() {
-        let x = solve(vec![vec![2.0, 1.0], vec![1.0, 3.0]], vec![3.0, 5.0]).unwrap();
-        assert!((x[0] - 0.8).abs() < 1e-12 && (x[1] - 1.4).abs() < 1e-12);
-        assert!(solve(vec![vec![1.0, 2.0], vec![2.0, 4.0]], vec![1.0, 1.0]).is_none());
+    fn dls_agrees_with_hand_computation() {
+        // A singular system without damping gives no step.
+        let singular = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 4.0]);
+        assert_eq!(damped_pinv(&singular, 0.0), DMatrix::zeros(2, 2));
+        // J = [[2, 1]] (1 x 2), lambda 0: the minimum-norm solution J^T / |J|^2.
+        let p = damped_pinv(&DMatrix::from_row_slice(1, 2, &[2.0, 1.0]), 0.0);
+        assert!((p[(0, 0)] - 0.4).abs() < 1e-12 && (p[(1, 0)] - 0.2).abs() < 1e-12);
         // J = I (2x2): DLS without damping is the error itself; a frozen column gets 0.
         let jac = vec![vec![1.0, 0.0], vec![0.0, 1.0]];
         let dq = dls(&jac, &[true, true], &[0.5, -0.25], 0.0);

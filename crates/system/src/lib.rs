@@ -38,7 +38,7 @@ use std::path::{Path, PathBuf};
 #[non_exhaustive]
 pub enum SystemError {
     /// Cannot read the file.
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read")]
     Read {
         /// The file.
         file: String,

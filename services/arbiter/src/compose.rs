@@ -17,6 +17,7 @@
 //! clipped to the field's domain.
 
 use nalgebra::{DMatrix, DVector};
+use skillfield_skill::refine::damped_pinv;
 
 /// One skill's local model.
 #[derive(Debug, Clone, PartialEq)]
@@ -55,16 +56,6 @@ impl Default for ComposeOptions {
             gain: 0.7,
             max_step: 0.5,
         }
-    }
-}
-
-/// Damped pseudo-inverse `A^T (A A^T + lambda^2 I)^-1`.
-fn damped_pinv(a: &DMatrix<f64>, lambda: f64) -> DMatrix<f64> {
-    let m = a.nrows();
-    let aat = a * a.transpose() + DMatrix::identity(m, m) * (lambda * lambda);
-    match aat.try_inverse() {
-        Some(inv) => a.transpose() * inv,
-        None => DMatrix::zeros(a.ncols(), m),
     }
 }
 

@@ -232,7 +232,9 @@ pub fn run(args: &Args) -> Result<()> {
                     }
                     Ok(_) => {}
                     Err(e) if e.is_missing() => {}
-                    Err(e) => tracing::debug!(skill = %skill, error = %e, "not ready yet"),
+                    Err(e) => {
+                        tracing::debug!(skill = %skill, error = %format!("{:#}", anyhow::Error::from(e)), "not ready yet");
+                    }
                 }
             }
         }

@@ -110,7 +110,7 @@ fn update_targets(
             match skill.query_targets(&given, skill.meta.motor.as_str()) {
                 Ok(r) => *response = r,
                 Err(e) => {
-                    tracing::warn!(error = %e, "task refused");
+                    tracing::warn!(error = %format!("{:#}", anyhow::Error::from(e)), "task refused");
                     response.fill(0.0);
                     targets.iter_mut().for_each(|t| *t = None);
                 }

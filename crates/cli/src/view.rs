@@ -1,0 +1,140 @@
+//! The arbiter's status as one typed document: what `status --json` and `skill list --json`
+//! print (serde), and what the text views are printed from.
+
+use serde::Serialize;
+use skillfield_bus::{SkillState, Status, name_str};
+
+/// The running system as the arbiter reports it.
+#[derive(Debug, Clone, Serialize)]
+pub struct StatusView {
+    /// The namespace.
+    pub namespace: String,
+    /// The arbiter.
+    pub arbiter: ArbiterView,
+    /// The newest simulator state the arbiter has seen; `None` if none.
+    pub simulator: Option<SimulatorView>,
+    /// The command being issued (rad), while there is a solution.
+    pub command: Option<Vec<f64>>,
+    /// The skills.
+    pub skills: Vec<SkillView>,
+}
+
+/// The arbiter's own state.
+#[derive(Debug, Clone, Serialize)]
+pub struct ArbiterView {
+    /// Ticks per second.
+    pub rate_hz: f32,
+    /// Its motor field's stable hash (hex).
+    pub field_hash: String,
+    /// Whether the DNF holds a peak and commands are issued.
+    pub solution: bool,
+    /// Commands issued so far.
+    pub commands: u64,
+    /// `strict` or `weighted` (Eq. 19).
+    pub regime: &'static str,
+}
+
+/// The simulator's state.
+#[derive(Debug, Clone, Serialize)]
+pub struct SimulatorView {
+    /// Its sequence number.
+    pub seq: u64,
+    /// How old it was when the status was sent (ms).
+    pub age_ms: f32,
+    /// The joints (rad).
+    pub joints: Vec<f64>,
+    /// The hand (m).
+    pub hand: [f64; 3],
+    /// The posture-quality sensor.
+    pub quality: f64,
+    /// Whether the joints move.
+    pub moving: bool,
+}
+
+/// One skill as the arbiter sees it.
+#[derive(Debug, Clone, Serialize)]
+pub struct SkillView {
+    /// Its name.
+    pub name: String,
+    /// `active`, `idle`, `stale`, `refused` (or `unknown` from another build).
+    pub state: &'static str,
+    /// Priority `a_k` (Eq. 19).
+    pub priority: f32,
+    /// Responses per second.
+    pub rate_hz: f32,
+    /// Age of its newest response (ms); `None` before the first.
+    pub age_ms: Option<f32>,
+    /// The task error it reports (task-field units).
+    pub task_error: f32,
+    /// Its motor field's stable hash (hex).
+    pub field_hash: String,
+}
+
+fn state_key(s: Option<SkillState>) -> &'static str {
+    match s {
+        Some(SkillState::Active) => "active",
+        Some(SkillState::Idle) => "idle",
+        Some(SkillState::Stale) => "stale",
+        Some(SkillState::Refused) => "refused",
+        None => "unknown",
+    }
+}
+
+impl StatusView {
+    /// The view of one status message.
+    pub fn new(namespace: &str, st: &Status) -> Self {
+        let dof = (st.dof as usize).min(st.command.len());
+        let count = (st.skill_count as usize).min(st.skills.len());
+        Self {
+            namespace: namespace.to_string(),
+            arbiter: ArbiterView {
+                rate_hz: st.rate_hz,
+                field_hash: format!("{:016x}", st.field_hash),
+                solution: st.has_solution.get(),
+                commands: st.commands,
+                regime: if st.weighted.get() {
+                    "weighted"
+                } else {
+                    "strict"
+                },
+            },
+            simulator: (st.state_age_ms >= 0.0).then(|| SimulatorView {
+                seq: st.state.seq,
+                age_ms: st.state_age_ms,
+                joints: st.state.joints[..dof].to_vec(),
+                hand: st.state.hand,
+                quality: st.state.quality,
+                moving: st.state.moving.get(),
+            }),
+            command: st.has_solution.get().then(|| st.command[..dof].to_vec()),
+            skills: st.skills[..count]
+                .iter()
+                .map(|k| SkillView {
+                    name: name_str(&k.name),
+                    state: state_key(k.state.get()),
+                    priority: k.priority,
+                    rate_hz: k.rate_hz,
+                    age_ms: k.age_ms.is_finite().then_some(k.age_ms),
+                    task_error: k.task_error,
+                    field_hash: format!("{:016x}", k.field_hash),
+                })
+                .collect(),
+        }
+    }
+
+    /// The skill named `name`, if listed.
+    pub fn skill(&self, name: &str) -> Option<&SkillView> {
+        self.skills.iter().find(|s| s.name == name)
+    }
+}
+
+/// How the text view names a skill's state.
+pub fn describe(state: &str) -> &'static str {
+    match state {
+        "active" => SkillState::Active.describe(),
+        "idle" => SkillState::Idle.describe(),
+        "stale" => SkillState::Stale.describe(),
+        "refused" => SkillState::Refused.describe(),
+        _ => "? (unknown state code)",
+    }
+}

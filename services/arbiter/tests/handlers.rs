@@ -1,0 +1,324 @@
+//! The arbiter's decision logic in process, with scripted inputs and a scripted clock: no bus,
+//! no other process. Each test drives [`Arbiter`]'s handlers as the process loop would.
+#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
+
+use skillfield_arbiter::{Arbiter, ComposeOptions, Config};
+use skillfield_bus::{
+    Command, MAX_DOF, MAX_SKILLS, ResponseFlags, ResponseHeader, SkillState, State, Status, name,
+};
+use skillfield_dnf::{DnfParams, Plateau};
+use skillfield_population::{Dim, FieldSpec};
+use std::time::{Duration, Instant};
+
+/// A 2-D motor field of 10 x 10 units on [0, 1]^2 (spacing 1/9).
+fn motor() -> FieldSpec {
+    FieldSpec::new(
+        "joints",
+        vec![Dim::new("a", 0.0, 1.0, 10), Dim::new("b", 0.0, 1.0, 10)],
+        0.65,
+        0.01,
+    )
+    .unwrap()
+}
+
+fn config() -> Config {
+    Config {
+        motor: motor(),
+        dnf: DnfParams::selective(),
+        plateau: Plateau::default(),
+        stale: Duration::from_millis(200),
+        compose: ComposeOptions::default(),
+        reselect: 1.5,
+        settle: 0.002,
+    }
+}
+
+/// A skill's scripted output: a response peaked at `at` (the field's encoding of it), with a
+/// task, at `priority`.
+#[derive(Clone)]
+struct Script {
+    name: &'static str,
+    header: ResponseHeader,
+    response: Vec<f32>,
+}
+
+impl Script {
+    fn new(skill: &'static str, at: [f64; 2], priority: f32) -> Self {
+        let m = motor();
+        let header = ResponseHeader {
+            name: name(skill).unwrap(),
+            skill_id: skill.len() as u64 * 7919 + skill.as_bytes()[0] as u64,
+            field_hash: m.stable_hash(),
+            priority,
+            flags: ResponseFlags::new(true, false),
+            units: m.units() as u32,
+            targets_seq: 1,
+            ..ResponseHeader::default()
+        };
+        Self {
+            name: skill,
+            header,
+            response: m.encode(&at).unwrap().to_dense(m.units()),
+        }
+    }
+
+    /// Its local model: `task_dims` rows of `jacobian` (grid steps per grid step) and the
+    /// error (grid steps).
+    fn with_model(mut self, jacobian: &[[f32; 2]], error: &[f32]) -> Self {
+        self.header.flags = ResponseFlags::new(true, true);
+        self.header.task_dims = jacobian.len() as u32;
+        for (r, row) in jacobian.iter().enumerate() {
+            self.header.jacobian[r][..2].copy_from_slice(row);
+            self.header.error[r] = error[r];
+        }
+        self
+    }
+}
+
+/// The arbiter and a scripted clock (1 ms per tick) and simulator (the joints follow the
+/// command at once).
+struct Rig {
+    arb: Arbiter,
+    t0: Instant,
+    ticks: u64,
+    joints: [f64; 2],
+    state_seq: u64,
+}
+
+impl Rig {
+    fn new() -> Self {
+        let t0 = Instant::now();
+        Self {
+            arb: Arbiter::new(config(), t0).unwrap(),
+            t0,
+            ticks: 0,
+            joints: [0.5, 0.5],
+            state_seq: 0,
+        }
+    }
+
+    fn now(&self) -> Instant {
+        self.t0 + Duration::from_millis(self.ticks)
+    }
+
+    fn join(&mut self, s: &Script) {
+        let now = self.now();
+        self.arb.on_skill_joined(s.name, now).unwrap();
+    }
+
+    /// One tick: a fresh state, then the skills' responses (stamped with that state), then
+    /// the tick. The arm takes the command at once.
+    fn tick(&mut self, skills: &mut [&mut Script]) -> Option<Command> {
+        self.ticks += 1;
+        let now = self.now();
+        self.state_seq += 1;
+        let mut s = State {
+            seq: self.state_seq,
+            dof: 2,
+            joints: [0.0; MAX_DOF],
+            ..State::default()
+        };
+        s.joints[..2].copy_from_slice(&self.joints);
+        self.arb.on_state(s, now);
+        for k in skills.iter_mut() {
+            k.header.seq += 1;
+            k.header.state_seq = self.state_seq;
+            let (h, r) = (k.header, k.response.clone());
+            self.arb.on_response(k.name, &h, &r, now);
+        }
+        let tick = self.arb.on_tick(now).unwrap();
+        if let Some(c) = tick.command {
+            self.joints.copy_from_slice(&c.joints[..2]);
+        }
+        tick.command
+    }
+
+    /// Ticks until a command comes (at most `max` ticks); the tick count and the command.
+    fn until_command(&mut self, skills: &mut [&mut Script], max: u64) -> (u64, Command) {
+        for k in 1..=max {
+            if let Some(c) = self.tick(skills) {
+                return (k, c);
+            }
+        }
+        panic!("no command within {max} ticks");
+    }
+
+    fn status(&mut self) -> Status {
+        let now = self.now();
+        self.arb.status(now)
+    }
+}
+
+fn near(c: &Command, at: [f64; 2], tol: f64) -> bool {
+    (c.joints[0] - at[0]).abs() <= tol && (c.joints[1] - at[1]).abs() <= tol
+}
+
+const STEP: f64 = 1.0 / 9.0;
+
+#[test]
+fn a_selection_is_commanded_only_once_the_peak_has_formed() {
+    let mut rig = Rig::new();
+    let mut a = Script::new("a", [2.0 * STEP, 6.0 * STEP], 1.0);
+    rig.join(&a);
+    // Ticks with a peak but no command yet: the readout is still moving or has not stayed
+    // put for 20 ticks.
+    let mut first_peak = None;
+    let mut first_command = None;
+    for k in 1..=600u64 {
+        let c = rig.tick(&mut [&mut a]);
+        if first_peak.is_none() && rig.status().has_solution.get() {
+            first_peak = Some(k);
+        }
+        if let Some(c) = c {
+            first_command = Some((k, c));
+            break;
+        }
+    }
+    let peak = first_peak.expect("a peak forms");
+    let (k, c) = first_command.expect("a command comes");
+    assert!(
+        k >= peak + 20,
+        "the first command (tick {k}) must wait for the peak (tick {peak}) to settle"
+    );
+    assert!(
+        near(&c, [2.0 * STEP, 6.0 * STEP], STEP / 2.0),
+        "commanded {:?}",
+        &c.joints[..2]
+    );
+    // The selection published with it names the posture and the peak.
+    let (h, out) = rig.arb.selection();
+    assert!(h.has_peak.get());
+    assert_eq!(&h.posture[..2], &c.joints[..2]);
+    assert_eq!(out.len(), 100);
+    assert!(out.iter().any(|&v| v > 0.5));
+}
+
+#[test]
+fn a_skill_joining_or_leaving_reselects() {
+    let mut rig = Rig::new();
+    let at_a = [2.0 * STEP, 2.0 * STEP];
+    let at_b = [7.0 * STEP, 7.0 * STEP];
+    let mut a = Script::new("a", at_a, 0.45);
+    rig.join(&a);
+    let (_, c) = rig.until_command(&mut [&mut a], 600);
+    assert!(near(&c, at_a, STEP / 2.0), "{:?}", &c.joints[..2]);
+
+    // B joins with the higher priority (strict): the field re-selects from scratch and B's
+    // solution wins, although A's peak was established (the tuned field is hysteretic: without
+    // the reset it keeps A here, measured).
+    let mut b = Script::new("b", at_b, 0.55);
+    rig.join(&b);
+    let (_, c) = rig.until_command(&mut [&mut a, &mut b], 600);
+    assert!(near(&c, at_b, STEP / 2.0), "{:?}", &c.joints[..2]);
+    for _ in 0..50 {
+        let c = rig.tick(&mut [&mut a, &mut b]).unwrap();
+        assert!(
+            near(&c, at_b, STEP / 2.0),
+            "stays on B: {:?}",
+            &c.joints[..2]
+        );
+    }
+    assert!(!rig.status().weighted.get(), "0.55 over 0.45 is strict");
+
+    // B leaves: back to A.
+    rig.arb.on_skill_left("b");
+    assert!(!rig.arb.has_skill("b"));
+    let (_, c) = rig.until_command(&mut [&mut a], 600);
+    assert!(near(&c, at_a, STEP / 2.0), "{:?}", &c.joints[..2]);
+}
+
+#[test]
+fn a_stale_skill_drops_out_and_then_nothing_is_commanded() {
+    let mut rig = Rig::new();
+    let mut a = Script::new("a", [0.5, 0.5], 1.0);
+    rig.join(&a);
+    rig.until_command(&mut [&mut a], 600);
+    let st = rig.status();
+    assert_eq!(st.skills[0].state.get(), Some(SkillState::Active));
+    // A falls silent: it is stale after 200 ms, and the field then falls to rest.
+    let mut commands_after_stale = 0;
+    for k in 1..=1000u64 {
+        let c = rig.tick(&mut []);
+        if k > 201 && c.is_some() {
+            commands_after_stale += 1;
+        }
+    }
+    let st = rig.status();
+    assert_eq!(st.skills[0].state.get(), Some(SkillState::Stale));
+    assert!(!st.has_solution.get(), "no solution without input");
+    assert!(rig.tick(&mut []).is_none());
+    assert!(
+        commands_after_stale < 100,
+        "the field must fall to rest soon after: {commands_after_stale} commands"
+    );
+}
+
+#[test]
+fn a_skill_on_another_motor_field_is_refused() {
+    let mut rig = Rig::new();
+    let mut odd = Script::new("odd", [0.5, 0.5], 1.0);
+    odd.header.field_hash ^= 1;
+    rig.join(&odd);
+    for _ in 0..300 {
+        assert!(
+            rig.tick(&mut [&mut odd]).is_none(),
+            "a refused skill drives nothing"
+        );
+    }
+    let st = rig.status();
+    assert_eq!(st.skill_count, 1);
+    assert_eq!(st.skills[0].state.get(), Some(SkillState::Refused));
+    // A matching skill beside it is used.
+    let mut good = Script::new("good", [0.5, 0.5], 1.0);
+    rig.join(&good);
+    rig.until_command(&mut [&mut odd, &mut good], 600);
+}
+
+/// Two skills at the same solution with conflicting local models on the same joint (one
+/// wants +a, the other -a). Strict priorities (0.6 over 0.4): the lower task acts only in the
+/// higher one's null space, so the command moves toward +a by the full capped step. Equal
+/// priorities (weighted): the steps cancel.
+#[test]
+fn strict_priorities_keep_the_higher_task_and_weighted_ones_compromise() {
+    let step_of = |p_hi: f32, p_lo: f32| -> (bool, f64) {
+        let mut rig = Rig::new();
+        let at = [4.0 * STEP, 4.0 * STEP];
+        let mut hi = Script::new("hi", at, p_hi).with_model(&[[1.0, 0.0]], &[1.0]);
+        let mut lo = Script::new("lo", at, p_lo).with_model(&[[1.0, 0.0]], &[-1.0]);
+        rig.join(&hi);
+        rig.join(&lo);
+        let (_, first) = rig.until_command(&mut [&mut hi, &mut lo], 600);
+        // The arm is at the command (the rig moves it at once); the next ticks settle, take
+        // models computed since and refine.
+        let mut last = first;
+        for _ in 0..5 {
+            last = rig.tick(&mut [&mut hi, &mut lo]).unwrap();
+        }
+        let weighted = rig.status().weighted.get();
+        (weighted, (last.joints[0] - first.joints[0]) / STEP)
+    };
+    let (weighted, moved) = step_of(0.6, 0.4);
+    assert!(!weighted);
+    assert!(
+        moved > 0.4,
+        "strict: the higher task moves joint a up (by {moved} grid steps)"
+    );
+    let (weighted, moved) = step_of(0.5, 0.5);
+    assert!(weighted);
+    assert!(
+        moved.abs() < 0.05,
+        "weighted: the conflicting steps cancel ({moved} grid steps)"
+    );
+}
+
+#[test]
+fn no_more_than_max_skills_are_taken_in() {
+    let mut rig = Rig::new();
+    let now = rig.now();
+    for k in 0..MAX_SKILLS {
+        rig.arb.on_skill_joined(&format!("s{k}"), now).unwrap();
+    }
+    assert!(rig.arb.on_skill_joined("one_more", now).is_err());
+    assert_eq!(rig.arb.skill_names().count(), MAX_SKILLS);
+    assert_eq!(rig.status().skill_count as usize, MAX_SKILLS);
+}
