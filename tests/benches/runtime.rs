@@ -91,23 +91,30 @@ fn main() {
     let dir = TempDir::new("runtime-bench");
     let cache = dir.join("cache");
     let ns = Namespace::new("bench");
-    let sys_text = std::fs::read_to_string(repo("config/systems/icub_reach.toml"))
-        .unwrap()
-        .replace(
-            "\"../robots/icub_right_arm.toml\"",
-            &format!("{:?}", repo("config/robots/icub_right_arm.toml")),
-        )
-        .replace(
-            "\"../skills/icub_kinematics.toml\"",
-            &format!("{:?}", repo("config/skills/icub_kinematics.toml")),
-        )
-        + &format!(
-            "\n[[skill]]\nname = \"roll\"\nspec = {:?}\npriority = 0.5\n\n[[skill]]\nname = \"limits\"\nspec = {:?}\npriority = 0.2\ntask = {{ quality = [1.0] }}\n",
-            repo("config/skills/icub_shoulder_roll.toml"),
-            repo("config/skills/icub_joint_limits.toml")
-        );
+    // The reach system and two more skills: shoulder roll and joint limits.
+    let mut system =
+        skillfield_system::System::load(&repo("config/systems/icub_reach.toml")).unwrap();
+    let mut extra = |name: &str, spec: &str, priority: f32, task: Option<(&str, f64)>| {
+        let mut e = system.skills[0].clone();
+        e.name = name.into();
+        e.spec = Some(repo(spec));
+        e.priority = priority;
+        e.task.clear();
+        if let Some((field, v)) = task {
+            e.task
+                .insert(field.into(), skillfield_system::TaskDecl::Equal(vec![v]));
+        }
+        system.skills.push(e);
+    };
+    extra("roll", "config/skills/icub_shoulder_roll.toml", 0.5, None);
+    extra(
+        "limits",
+        "config/skills/icub_joint_limits.toml",
+        0.2,
+        Some(("quality", 1.0)),
+    );
     let sys = dir.join("system.toml");
-    std::fs::write(&sys, sys_text).unwrap();
+    system.save(&sys).unwrap();
     let log_path = dir.join("launch.log");
     let mut group = Group::spawn(
         &mut sf(

@@ -6,6 +6,7 @@
 //! several 1 kHz processes and the machine has 2 cores.
 #![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
+use skillfield_system::System;
 use skillfield_tests::{
     Group, Namespace, TempDir, babble_and_train, expect_failure, expect_success, find_processes,
     repo, run, signal, skillfield, wait_for,
@@ -66,20 +67,11 @@ fn fails(args: &[&str]) -> String {
     expect_failure(&mut sf(args), DEADLINE)
 }
 
-/// A system file like config/systems/icub_reach.toml with absolute paths.
+/// config/systems/icub_reach.toml saved into the test's folder (its paths made absolute).
 fn system(dir: &TempDir) -> PathBuf {
-    let text = std::fs::read_to_string(repo("config/systems/icub_reach.toml"))
-        .unwrap()
-        .replace(
-            "\"../robots/icub_right_arm.toml\"",
-            &format!("{:?}", repo("config/robots/icub_right_arm.toml")),
-        )
-        .replace(
-            "\"../skills/icub_kinematics.toml\"",
-            &format!("{:?}", repo("config/skills/icub_kinematics.toml")),
-        );
+    let mut sys = System::load(&repo("config/systems/icub_reach.toml")).unwrap();
     let p = dir.join("system.toml");
-    std::fs::write(&p, text).unwrap();
+    sys.save(&p).unwrap();
     p
 }
 

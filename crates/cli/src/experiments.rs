@@ -68,10 +68,15 @@ struct Babbler {
 
 impl Babbler {
     fn start(robot: &Path, namespace: &str) -> Result<Self> {
+        let cfg = skillfield_simulator::Config {
+            robot: robot.to_path_buf(),
+            rate: 20_000.0,
+            max_velocity: 100_000.0,
+            initial: None,
+        };
         let child = crate::runtime::service_command("simulator")?
-            .args(["--namespace", namespace, "--robot"])
-            .arg(robot)
-            .args(["--rate", "20000", "--max-velocity", "100000"])
+            .args(["--namespace", namespace])
+            .args(cfg.to_args())
             .stderr(Stdio::null())
             .spawn()
             .context("starting the simulator")?;
@@ -173,16 +178,34 @@ fn skill_file(
     Ok(path)
 }
 
-/// A system file text with the robot path and the skills' files filled in.
-fn system_text(template: &str, robot: &Path, files: &[(&str, &Path)]) -> String {
-    let mut t = template.replace("\"../robots/icub_right_arm.toml\"", &format!("{robot:?}"));
-    for (spec, file) in files {
-        t = t.replace(
-            &format!("spec = \"../skills/{spec}.toml\""),
-            &format!("file = {file:?}"),
-        );
+/// One of the embedded systems (`config/systems/icub_{name}.toml`, `text`) with the demo's
+/// robot file and trained skill files (by spec name) filled in, saved to `path`.
+fn save_system(
+    name: &str,
+    text: &str,
+    robot: &Path,
+    files: &[(&str, &Path)],
+    path: &Path,
+) -> Result<PathBuf> {
+    let origin = PathBuf::from(format!("config/systems/icub_{name}.toml"));
+    let mut sys = skillfield_system::System::from_toml_str(text, &origin, Path::new("."))?;
+    sys.robot = robot.to_path_buf();
+    for e in &mut sys.skills {
+        let spec = e
+            .spec
+            .as_ref()
+            .and_then(|s| s.file_stem())
+            .map(|s| s.to_os_string());
+        if let Some((_, file)) = files
+            .iter()
+            .find(|(n, _)| spec.as_deref() == Some(std::ffi::OsStr::new(n)))
+        {
+            e.file = Some(file.to_path_buf());
+            e.spec = None;
+        }
     }
-    t
+    sys.save(path)?;
+    Ok(path.to_path_buf())
 }
 
 /// A results CSV written by `reach`, read back for the tables.
@@ -344,9 +367,7 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
         ("exp2", EXP2_SYSTEM),
     ] {
         let p = cfg.join(format!("icub_{name}.toml"));
-        std::fs::write(&p, system_text(text, &robot, &files))
-            .with_context(|| format!("{}: cannot write", p.display()))?;
-        systems.push(p);
+        systems.push(save_system(name, text, &robot, &files, &p)?);
     }
     let run_reach = |system: &Path,
                      without: &[&str],

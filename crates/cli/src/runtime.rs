@@ -210,14 +210,8 @@ pub fn start_system(sys: &System, namespace: &str, log: &mut dyn Write) -> Resul
     }
     let mut kids = Children { kids: Vec::new() };
     let mut sim = service_command("simulator")?;
-    sim.args(["--namespace", namespace, "--robot"])
-        .arg(&sys.robot)
-        .args(["--rate", &sys.rate_hz.to_string()])
-        .args(["--max-velocity", &sys.simulator.max_velocity.to_string()]);
-    if let Some(q) = &sys.simulator.initial {
-        let q: Vec<String> = q.iter().map(|v| v.to_string()).collect();
-        sim.arg("--initial").arg(q.join(","));
-    }
+    sim.args(["--namespace", namespace])
+        .args(skillfield_simulator::Config::from_system(sys).to_args());
     kids.kids.push((
         "simulator".into(),
         sim.spawn().context("starting the simulator")?,

@@ -217,7 +217,10 @@ fn bad_input_is_refused_with_typed_errors() {
     // What failed, then why (the cause is the error's source, printed once in a chain).
     assert!(e.to_string().contains("sample 1"), "{e}");
     let cause = std::error::Error::source(&e).unwrap().to_string();
-    assert!(cause.contains("joints") && !e.to_string().contains(&cause), "{cause}");
+    assert!(
+        cause.contains("joints") && !e.to_string().contains(&cause),
+        "{cause}"
+    );
     assert_eq!(
         net.stats().nnz,
         0,

@@ -26,7 +26,7 @@
 //! babble = { grid = 10 }  # training data made on first use if the skill file is missing
 //! ```
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use skillfield_dnf::{DnfParams, Plateau};
 use skillfield_population::{Dim, FieldSpec};
 use skillfield_skill::{FieldDecl, Relation, Target};
@@ -40,6 +40,14 @@ pub enum SystemError {
     /// Cannot read the file.
     #[error("{file}: cannot read")]
     Read {
+        /// The file.
+        file: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Cannot write the file.
+    #[error("{file}: cannot write")]
+    Write {
         /// The file.
         file: String,
         /// Why.
@@ -64,37 +72,47 @@ pub enum SystemError {
 }
 
 /// DNF settings: a preset plus optional overrides of [`DnfParams`] fields.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct DnfSection {
     /// `"selective"` (default) or `"paper"`.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub preset: Option<String>,
     /// Time constant.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub tau: Option<f32>,
     /// Resting level.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub h: Option<f32>,
     /// Excitation.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub w_e: Option<f32>,
     /// Global inhibition.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub w_i: Option<f32>,
     /// Excitation width (grid units).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub sigma_e: Option<f32>,
     /// Input gain.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub input_gain: Option<f32>,
     /// Plateau threshold of Eq. 19's sigma.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub plateau_threshold: Option<f32>,
     /// Plateau ramp width.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub plateau_width: Option<f32>,
 }
 
 /// Simulator settings.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimulatorSection {
     /// Joint speed limit (rad/s).
     #[serde(default = "default_velocity")]
     pub max_velocity: f64,
     /// Initial posture (rad); default: the middle of the joint ranges.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub initial: Option<Vec<f64>>,
 }
 
@@ -112,12 +130,14 @@ impl Default for SimulatorSection {
 }
 
 /// How to make training data for a skill whose file is missing.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Babble {
     /// A grid of this many values per joint.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub grid: Option<u32>,
     /// This many random postures.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub random: Option<u64>,
     /// Seed of the random postures.
     #[serde(default)]
@@ -125,18 +145,21 @@ pub struct Babble {
 }
 
 /// One skill of a system.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SkillEntry {
     /// Process name (unique in the system).
     pub name: String,
     /// Skill spec (TOML); used to train the skill when its file is missing.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub spec: Option<PathBuf>,
     /// Skill file; default: a cache file named after the spec and its training data.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub file: Option<PathBuf>,
     /// Priority `a_k` of Eq. 19.
     pub priority: f32,
     /// Training data for a missing skill file (default: the 10-per-joint grid).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub babble: Option<Babble>,
     /// Default task targets of this skill, by field, used while no task for that field is
     /// set: `quality = [1.0]` (the field at these values) or `quality = { at_least = [0.4] }`
@@ -146,7 +169,7 @@ pub struct SkillEntry {
 }
 
 /// A default task target in a system file.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(untagged)]
 pub enum TaskDecl {
     /// `[v1, v2, ...]`: the field at these values.
@@ -179,7 +202,7 @@ impl SkillEntry {
     }
 }
 
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct Raw {
     name: String,
@@ -231,6 +254,9 @@ pub struct System {
     pub simulator: SimulatorSection,
     /// Skills (paths resolved).
     pub skills: Vec<SkillEntry>,
+    /// The motor field and DNF sections as written (for [`System::to_toml`]).
+    motor_decl: FieldDecl,
+    dnf_section: DnfSection,
 }
 
 /// Builds a field spec from a declaration with explicit ranges.
@@ -256,14 +282,20 @@ pub fn field_from_decl(d: &FieldDecl) -> Result<FieldSpec, String> {
 }
 
 impl System {
-    /// Loads and checks a system file.
+    /// Loads and checks a system file; its relative paths count from its folder.
     pub fn load(path: &Path) -> Result<Self, SystemError> {
-        let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| SystemError::Read {
-            file: file.clone(),
+            file: path.display().to_string(),
             source,
         })?;
-        let raw: Raw = toml::from_str(&text).map_err(|e| SystemError::Parse {
+        Self::from_toml_str(&text, path, path.parent().unwrap_or(Path::new(".")))
+    }
+
+    /// Parses and checks a system from `text`, named `origin` in errors (and kept as
+    /// [`System::file`]); relative paths in it count from `base`.
+    pub fn from_toml_str(text: &str, origin: &Path, base: &Path) -> Result<Self, SystemError> {
+        let file = origin.display().to_string();
+        let raw: Raw = toml::from_str(text).map_err(|e| SystemError::Parse {
             file: file.clone(),
             message: e.to_string(),
         })?;
@@ -271,7 +303,7 @@ impl System {
             file: file.clone(),
             what,
         };
-        let dir = path.parent().unwrap_or(Path::new("."));
+        let dir = base;
         if !(raw.rate_hz.is_finite() && raw.rate_hz > 0.0 && raw.rate_hz <= 10_000.0) {
             return Err(bad(format!(
                 "rate_hz {} must lie in (0, 10000]",
@@ -350,7 +382,7 @@ impl System {
             s.file = s.file.as_ref().map(|p| dir.join(p));
         }
         Ok(Self {
-            file: path.to_path_buf(),
+            file: origin.to_path_buf(),
             name: raw.name,
             description: raw.description,
             robot: dir.join(raw.robot),
@@ -361,7 +393,52 @@ impl System {
             plateau,
             simulator: raw.simulator,
             skills,
+            motor_decl: raw.motor,
+            dnf_section: raw.dnf,
         })
+    }
+
+    /// The system as a file's text, with every path as resolved and made absolute, so that
+    /// the text reads the same from any folder. Changes made to the public fields
+    /// (robot, rate, skills, ...) are written; the motor field and DNF sections are written as
+    /// they were read.
+    pub fn to_toml(&self) -> String {
+        let abs = |p: &PathBuf| std::path::absolute(p).unwrap_or_else(|_| p.clone());
+        let mut skills = self.skills.clone();
+        for s in &mut skills {
+            s.spec = s.spec.as_ref().map(abs);
+            s.file = s.file.as_ref().map(abs);
+        }
+        let raw = Raw {
+            name: self.name.clone(),
+            description: self.description.clone(),
+            robot: abs(&self.robot),
+            rate_hz: self.rate_hz,
+            stale_ms: self.stale_ms,
+            motor: self.motor_decl.clone(),
+            dnf: self.dnf_section.clone(),
+            simulator: self.simulator.clone(),
+            skills,
+        };
+        toml::to_string(&raw).unwrap_or_else(|e| format!("# cannot write the system: {e}\n"))
+    }
+
+    /// Writes [`System::to_toml`] to `path` (through a temporary file, renamed: no partial
+    /// file) and makes it this system's file.
+    pub fn save(&mut self, path: &Path) -> Result<(), SystemError> {
+        let text = self.to_toml();
+        let tmp = path.with_extension("toml.tmp");
+        std::fs::write(&tmp, text)
+            .and_then(|()| std::fs::rename(&tmp, path))
+            .map_err(|source| {
+                let _ = std::fs::remove_file(&tmp);
+                SystemError::Write {
+                    file: path.display().to_string(),
+                    source,
+                }
+            })?;
+        self.file = path.to_path_buf();
+        Ok(())
     }
 }
 
@@ -386,22 +463,43 @@ mod tests {
     /// The Exp. 2 system with its limits task replaced by `task`, written beside a copy of
     /// nothing else: the robot and spec paths point into the repository.
     fn exp2_with(task: &str, tag: &str) -> Result<System, SystemError> {
-        let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-        let text = std::fs::read_to_string(repo.join("config/systems/icub_exp2.toml")).unwrap();
-        let configs = repo.join("config").canonicalize().unwrap();
-        let text = text
-            .replace("../robots/", &format!("{}/robots/", configs.display()))
-            .replace("../skills/", &format!("{}/skills/", configs.display()));
+        let systems = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/systems");
+        let text = std::fs::read_to_string(systems.join("icub_exp2.toml")).unwrap();
         let (head, tail) = text.split_once("task = {").unwrap();
         let tail = tail.split_once('\n').map_or("", |(_, t)| t);
-        let dir =
-            std::env::temp_dir().join(format!("skillfield-system-{}-{tag}", std::process::id()));
+        let origin = PathBuf::from(format!("{tag}/exp2.toml"));
+        System::from_toml_str(&format!("{head}{task}\n{tail}"), &origin, &systems)
+    }
+
+    #[test]
+    fn a_saved_system_reads_back_the_same_from_anywhere() {
+        let systems = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/systems");
+        let mut sys = System::load(&systems.join("icub_exp2.toml")).unwrap();
+        sys.rate_hz = 500.0;
+        sys.skills[0].priority = 0.65;
+        let dir = std::env::temp_dir().join(format!("skillfield-save-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let file = dir.join("exp2.toml");
-        std::fs::write(&file, format!("{head}{task}\n{tail}")).unwrap();
-        let r = System::load(&file);
+        let path = dir.join("copy.toml");
+        sys.save(&path).unwrap();
+        let back = System::load(&path);
         std::fs::remove_dir_all(&dir).unwrap();
-        r
+        let back = back.unwrap();
+        assert_eq!(back.file, path);
+        assert_eq!(back.robot, sys.robot);
+        assert!(back.robot.exists(), "{}", back.robot.display());
+        assert_eq!((back.rate_hz, back.skills[0].priority), (500.0, 0.65));
+        assert_eq!(back.motor, sys.motor);
+        assert_eq!(back.dnf, sys.dnf);
+        assert_eq!(back.skills.len(), sys.skills.len());
+        for (a, b) in back.skills.iter().zip(&sys.skills) {
+            assert_eq!((&a.name, &a.spec, &a.file), (&b.name, &b.spec, &b.file));
+            assert_eq!(a.targets(), b.targets());
+        }
+        let e = sys.save(Path::new("/no/such/dir/x.toml")).unwrap_err();
+        assert!(
+            e.to_string().contains("/no/such/dir/x.toml: cannot write"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -30,6 +30,63 @@ pub struct Args {
     pub initial: Option<Vec<f64>>,
 }
 
+/// What the simulator runs with: the typed form of [`Args`], built from a system file
+/// ([`Config::from_system`]) or by hand (the demo's babbler), and turned into the process's
+/// command line by [`Config::to_args`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Config {
+    /// Robot file.
+    pub robot: PathBuf,
+    /// Ticks per second.
+    pub rate: f64,
+    /// Joint speed limit (rad/s).
+    pub max_velocity: f64,
+    /// Initial posture (rad); `None`: the middle of the joint ranges.
+    pub initial: Option<Vec<f64>>,
+}
+
+impl Config {
+    /// The simulator of a system: its robot, control rate and `[simulator]` section.
+    pub fn from_system(sys: &skillfield_system::System) -> Self {
+        Self {
+            robot: sys.robot.clone(),
+            rate: sys.rate_hz,
+            max_velocity: sys.simulator.max_velocity,
+            initial: sys.simulator.initial.clone(),
+        }
+    }
+
+    /// The arguments of the simulator process (after `--namespace NS`) that run this
+    /// configuration.
+    pub fn to_args(&self) -> Vec<std::ffi::OsString> {
+        let mut a: Vec<std::ffi::OsString> = vec![
+            "--robot".into(),
+            self.robot.clone().into(),
+            "--rate".into(),
+            self.rate.to_string().into(),
+            "--max-velocity".into(),
+            self.max_velocity.to_string().into(),
+        ];
+        if let Some(q) = &self.initial {
+            let q: Vec<String> = q.iter().map(|v| v.to_string()).collect();
+            a.push(format!("--initial={}", q.join(",")).into());
+        }
+        a
+    }
+}
+
+impl Args {
+    /// The configuration these arguments give.
+    pub fn config(&self) -> Config {
+        Config {
+            robot: self.robot.clone(),
+            rate: self.rate,
+            max_velocity: self.max_velocity,
+            initial: self.initial.clone(),
+        }
+    }
+}
+
 /// One integration step: move `q` toward `target` by at most `max_step` per joint, then clamp
 /// into the limits. Returns true if any joint moved.
 pub fn integrate(q: &mut [f64], target: &[f64], max_step: f64, limits: &[(f64, f64)]) -> bool {
@@ -47,20 +104,25 @@ pub fn integrate(q: &mut [f64], target: &[f64], max_step: f64, limits: &[(f64, f
 
 /// Runs the simulator until SIGINT or SIGTERM.
 pub fn run(args: &Args) -> Result<()> {
-    let robot = Robot::load(&args.robot)?;
+    simulate(&args.namespace, &args.config())
+}
+
+/// Runs the simulator of `cfg` in `namespace` until SIGINT or SIGTERM.
+pub fn simulate(namespace: &str, cfg: &Config) -> Result<()> {
+    let robot = Robot::load(&cfg.robot)?;
     let dof = robot.dof();
     if dof > MAX_DOF {
         bail!(
             "{}: {dof} learned joints; the bus carries at most {MAX_DOF}",
-            args.robot.display()
+            cfg.robot.display()
         );
     }
     let positive = |v: f64| v.is_finite() && v > 0.0;
-    if !positive(args.rate) || !positive(args.max_velocity) {
+    if !positive(cfg.rate) || !positive(cfg.max_velocity) {
         bail!("--rate and --max-velocity must be > 0");
     }
     let limits = robot.limits();
-    let mut q: Vec<f64> = match &args.initial {
+    let mut q: Vec<f64> = match &cfg.initial {
         Some(v) if v.len() == dof => robot.clamp(v),
         Some(v) => bail!(
             "--initial: {} values, the robot has {dof} learned joints",
@@ -68,7 +130,7 @@ pub fn run(args: &Args) -> Result<()> {
         ),
         None => limits.iter().map(|(lo, hi)| (lo + hi) / 2.0).collect(),
     };
-    let bus = Bus::open(&args.namespace, "simulator")?;
+    let bus = Bus::open(namespace, "simulator")?;
     let state_out = bus.publisher::<State>()?;
     let commands = bus.subscriber::<Command>()?;
     let command_wake = bus.waker::<Command>()?;
@@ -76,9 +138,9 @@ pub fn run(args: &Args) -> Result<()> {
     let on_command = ws
         .attach_notification(&command_wake)
         .context("attaching the command listener")?;
-    let period = Duration::from_secs_f64(1.0 / args.rate);
+    let period = Duration::from_secs_f64(1.0 / cfg.rate);
     let dt = period.as_secs_f64();
-    let max_step = args.max_velocity * dt;
+    let max_step = cfg.max_velocity * dt;
     let start = Instant::now();
     let mut target: Option<Vec<f64>> = None;
     let mut applied = (0u64, 0u64);
@@ -87,7 +149,7 @@ pub fn run(args: &Args) -> Result<()> {
     // from it (wall clock, microseconds), for the log line at shutdown.
     let mut latencies_us: Vec<u32> = Vec::new();
     let mut last_command_seq = 0u64;
-    tracing::info!(robot = robot.name(), dof, rate = args.rate, "simulating");
+    tracing::info!(robot = robot.name(), dof, rate = cfg.rate, "simulating");
     // Ticks on absolute deadlines, so the rate holds whatever a tick costs; commands are taken
     // as they arrive (woken by the command event) and applied at the next tick.
     let mut next_tick = Instant::now() + period;
@@ -175,4 +237,34 @@ pub fn run(args: &Args) -> Result<()> {
     }
     tracing::info!(ticks = seq, "stopped");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: Args,
+    }
+
+    #[test]
+    fn a_config_survives_its_command_line() {
+        for initial in [None, Some(vec![-0.5, 0.25, 1e-3, 1.5795])] {
+            let cfg = Config {
+                robot: PathBuf::from("/a b/robot.toml"),
+                rate: 20_000.0,
+                max_velocity: 0.1 + 0.2,
+                initial,
+            };
+            let mut line: Vec<std::ffi::OsString> =
+                vec!["sim".into(), "--namespace".into(), "x".into()];
+            line.extend(cfg.to_args());
+            let back = Cli::try_parse_from(line).unwrap();
+            assert_eq!(back.args.namespace, "x");
+            assert_eq!(back.args.config(), cfg);
+        }
+    }
 }

@@ -1,0 +1,177 @@
+//! The skill process's decision logic in process: targets from the task table or the
+//! defaults, when the response is recomputed, and the local model it publishes. A tiny skill
+//! is trained here (two joints, a task field that reads the second).
+#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
+
+use skillfield_bus::{MAX_DOF, State, Task, TaskTable, name};
+use skillfield_skill::{Dataset, Relation, Skill, SkillSpec, Target};
+use skillfield_skill_service::SkillNode;
+
+const SPEC: &str = r#"
+name = "tiny"
+motor = "joints"
+
+[[field]]
+name = "joints"
+columns = ["a", "b"]
+units = [10, 10]
+sigma = 0.65
+cutoff = 0.01
+range = [[0.0, 1.0], [0.0, 1.0]]
+
+[[field]]
+name = "b_only"
+columns = ["b"]
+units = [10]
+sigma = 0.65
+cutoff = 0.01
+range = [[0.0, 1.0]]
+"#;
+
+fn skill() -> Skill {
+    let spec = SkillSpec::from_toml_str(SPEC, "tiny.toml").unwrap();
+    let mut data = Dataset::new(vec!["a".into(), "b".into()], "grid");
+    for i in 0..=20 {
+        for j in 0..=20 {
+            data.push_row(&[i as f64 / 20.0, j as f64 / 20.0]);
+        }
+    }
+    skillfield_skill::train(&spec, SPEC, "tiny.toml", &data, &|_, _| {})
+        .unwrap()
+        .0
+}
+
+fn node(defaults: &[&str], no_refine: bool) -> SkillNode {
+    let defaults: Vec<Target> = defaults.iter().map(|t| Target::parse(t).unwrap()).collect();
+    SkillNode::new(skill(), "tiny", 0.5, &defaults, no_refine, "tiny.skill").unwrap()
+}
+
+fn table(tasks: &[(&str, &[f64], Relation)]) -> TaskTable {
+    let mut t = TaskTable::default();
+    for (k, (field, values, relation)) in tasks.iter().enumerate() {
+        let mut task = Task {
+            field: name(field).unwrap(),
+            len: values.len() as u32,
+            relation: (*relation).into(),
+            ..Task::default()
+        };
+        task.values[..values.len()].copy_from_slice(values);
+        t.tasks[k] = task;
+        t.count += 1;
+    }
+    t.seq = 1;
+    t
+}
+
+fn state(a: f64, b: f64) -> State {
+    let mut s = State {
+        seq: 7,
+        dof: 2,
+        joints: [0.0; MAX_DOF],
+        ..State::default()
+    };
+    s.joints[..2].copy_from_slice(&[a, b]);
+    s
+}
+
+/// The value of joint b where the response is largest (unit centres 0, 1/9, ...).
+fn peak_b(response: &[f32]) -> f64 {
+    let (k, _) = response
+        .iter()
+        .enumerate()
+        .max_by(|x, y| x.1.total_cmp(y.1))
+        .unwrap();
+    (k % 10) as f64 / 9.0
+}
+
+#[test]
+fn without_a_target_the_response_is_empty_and_carries_no_task() {
+    let mut n = node(&[], false);
+    let (h, r) = n.on_tick().unwrap();
+    assert!(!h.flags.has_task() && !h.flags.has_model());
+    assert_eq!((h.seq, h.targets_seq), (1, 0));
+    assert!(r.iter().all(|&v| v == 0.0));
+    let info = n.info().unwrap();
+    assert_eq!(info.field_count, 1);
+    assert_eq!(skillfield_bus::name_str(&info.fields[0].name), "b_only");
+}
+
+#[test]
+fn the_table_overrides_the_default_and_the_manifold_is_recomputed_only_on_a_change() {
+    let mut n = node(&["b_only=0.3"], false);
+    let (h, r) = n.on_tick().unwrap();
+    assert!(h.flags.has_task());
+    assert_eq!(h.targets_seq, 1);
+    assert!((peak_b(r) - 3.0 / 9.0).abs() < 0.06, "{}", peak_b(r));
+    // The same targets again: no new target set.
+    n.on_tasks(table(&[]));
+    assert_eq!(n.on_tick().unwrap().0.targets_seq, 1);
+    // The table's target wins over the default.
+    n.on_tasks(table(&[("b_only", &[0.7], Relation::Equal)]));
+    let (h, r) = n.on_tick().unwrap();
+    assert_eq!(h.targets_seq, 2);
+    assert!((peak_b(r) - 6.0 / 9.0).abs() < 0.12, "{}", peak_b(r));
+    // A task with the wrong number of values is not used: the targets stay.
+    n.on_tasks(table(&[("b_only", &[0.1, 0.2], Relation::Equal)]));
+    assert_eq!(n.on_tick().unwrap().0.targets_seq, 2);
+    // The task cleared: back to the default.
+    n.on_tasks(table(&[]));
+    let (h, r) = n.on_tick().unwrap();
+    assert_eq!(h.targets_seq, 3);
+    assert!((peak_b(r) - 3.0 / 9.0).abs() < 0.06);
+    let targets: Vec<_> = n.targets().collect();
+    assert_eq!(targets[0].0, "b_only");
+    assert_eq!(targets[0].1.unwrap().0, vec![0.3]);
+}
+
+#[test]
+fn with_a_state_it_publishes_its_task_error_and_local_model() {
+    let mut n = node(&["b_only=0.7"], false);
+    n.on_state(state(0.5, 0.2));
+    let (h, _) = n.on_tick().unwrap();
+    assert!(h.flags.has_task() && h.flags.has_model());
+    assert_eq!(h.state_seq, 7);
+    assert_eq!(h.task_dims, 1);
+    assert!((h.task_error - 0.5).abs() < 1e-6, "{}", h.task_error);
+    // Error in task grid steps (9 per unit), Jacobian: b's grid steps per joint grid step.
+    assert!((h.error[0] - 4.5).abs() < 0.5, "{}", h.error[0]);
+    let j = h.jacobian[0];
+    assert!(j[0].abs() < 0.2 && (j[1] - 1.0).abs() < 0.3, "{j:?}");
+
+    // An at-least target already met asks for no motion.
+    n.on_tasks(table(&[("b_only", &[0.3], Relation::AtLeast)]));
+    n.on_state(state(0.5, 0.6));
+    let (h, _) = n.on_tick().unwrap();
+    assert!(h.flags.has_task());
+    assert_eq!(h.task_error, 0.0);
+    assert!(h.error[0].abs() < 1e-6, "{}", h.error[0]);
+
+    // Without refinement: the response only.
+    let mut n = node(&["b_only=0.7"], true);
+    n.on_state(state(0.5, 0.2));
+    let (h, _) = n.on_tick().unwrap();
+    assert!(h.flags.has_task() && !h.flags.has_model());
+    assert_eq!(h.task_dims, 0);
+}
+
+#[test]
+fn bad_set_ups_are_refused_naming_what_is_wrong() {
+    let e = SkillNode::new(skill(), "a/b", 1.0, &[], false, "tiny.skill")
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("a/b"), "{e}");
+    let e = SkillNode::new(skill(), "tiny", f32::NAN, &[], false, "tiny.skill")
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("priority"), "{e}");
+    let t = [Target::parse("elbow=1").unwrap()];
+    let e = SkillNode::new(skill(), "tiny", 1.0, &t, false, "tiny.skill")
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("no task field `elbow`"), "{e}");
+    let t = [Target::parse("b_only=1,2").unwrap()];
+    let e = SkillNode::new(skill(), "tiny", 1.0, &t, false, "tiny.skill")
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("2 values for a 1-D field"), "{e}");
+}
