@@ -563,3 +563,71 @@ fn bad_task_values_are_refused_by_the_cli() {
     let err = fails(&["status", "--namespace", other.name()]);
     assert!(err.contains("no arbiter is running"), "{err}");
 }
+
+/// A system at the limit: the reach skill and MAX_SKILLS - 1 = 15 more run at once, all
+/// listed; one more is refused by `skill start` with an error naming the limit, and nothing
+/// of the running system changes.
+#[test]
+fn a_system_runs_at_max_skills_and_refuses_one_more() {
+    const MAX_SKILLS: usize = 16;
+    let _serial = serial();
+    let dir = TempDir::new("full");
+    let ns = Namespace::new("full");
+    let sys = launch(&ns, &dir);
+    let roll = babble_and_train(
+        &dir,
+        &repo("config/skills/icub_shoulder_roll.toml"),
+        "roll",
+        10,
+    );
+    let mut guards = Vec::new();
+    for k in 1..MAX_SKILLS {
+        let out = ok(&[
+            "skill",
+            "start",
+            roll.to_str().unwrap(),
+            "--name",
+            &format!("roll{k}"),
+            "--priority",
+            "0.01",
+            "--namespace",
+            &sys.ns,
+        ]);
+        guards.push(KillOnDrop(skill_pid(&out)));
+    }
+    let doc = status(&sys.ns).unwrap();
+    let names: Vec<&str> = doc["skills"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|k| k["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names.len(), MAX_SKILLS, "{names:?}");
+    assert!(
+        names.contains(&"reach") && names.contains(&"roll15"),
+        "{names:?}"
+    );
+    let err = fails(&[
+        "skill",
+        "start",
+        roll.to_str().unwrap(),
+        "--name",
+        "one_more",
+        "--namespace",
+        &sys.ns,
+    ]);
+    assert!(
+        err.contains("16 skills") && err.contains("MAX_SKILLS"),
+        "{err}"
+    );
+    assert!(
+        find_processes(&["--name one_more", ns.name()]).is_empty(),
+        "no process left of the refused skill"
+    );
+    // The system still reaches with all of them running.
+    reach_target(&sys.ns, targets()[1]);
+    assert_eq!(
+        status(&sys.ns).unwrap()["skills"].as_array().unwrap().len(),
+        MAX_SKILLS
+    );
+}

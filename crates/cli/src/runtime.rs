@@ -408,6 +408,14 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
                     ns.namespace
                 );
             }
+            let running = bus.list_skills()?.len();
+            if running >= skillfield_bus::MAX_SKILLS {
+                bail!(
+                    "namespace `{}` already runs {running} skills, the most it holds (MAX_SKILLS = {}); stop one first",
+                    ns.namespace,
+                    skillfield_bus::MAX_SKILLS
+                );
+            }
             let log_path = skill_log(&ns.namespace, &name_s);
             if let Some(logs) = log_path.parent() {
                 std::fs::create_dir_all(logs)
