@@ -646,3 +646,93 @@ fn at_least_targets_activate_every_posture_above_the_bound() {
         "{err}"
     );
 }
+
+/// `margins` compares reached and selected postures with the limit of each target: a posture
+/// that reaches its target cannot beat the limit, and the limit is at least its margin.
+#[test]
+fn margins_reports_the_fraction_of_the_limit_and_refuses_bad_files() {
+    let dir = TempDir::new("margins");
+    let robot = repo(ICUB);
+    let robot = robot.to_str().unwrap();
+    // Two postures and their hands (the true kinematics), as `reach` would record them.
+    let postures = [[-0.8, 1.2, 0.5, 1.0], [-1.5, 0.2, 1.6, 0.2]];
+    let mut csv = String::from(
+        "target_x,target_y,target_z,shoulder_pitch,shoulder_roll,shoulder_yaw,elbow,selected_shoulder_pitch,selected_shoulder_roll,selected_shoulder_yaw,selected_elbow,status\n",
+    );
+    for q in postures {
+        let out = ok(&[
+            "fk",
+            "--robot",
+            robot,
+            "--joints",
+            &format!("{},{},{},{}", q[0], q[1], q[2], q[3]),
+        ]);
+        let hand = out
+            .lines()
+            .nth(1)
+            .unwrap()
+            .split(',')
+            .skip(4)
+            .collect::<Vec<_>>()
+            .join(",");
+        csv.push_str(&format!(
+            "{hand},{},{},{},{},NaN,NaN,NaN,NaN,converged\n",
+            q[0], q[1], q[2], q[3]
+        ));
+    }
+    let results = dir.join("results.csv");
+    std::fs::write(&results, csv).unwrap();
+    let per_target = dir.join("per_target.csv");
+    let out = ok(&[
+        "margins",
+        "--robot",
+        robot,
+        "--results",
+        results.to_str().unwrap(),
+        "--out",
+        per_target.to_str().unwrap(),
+    ]);
+    assert!(out.contains("targets: 2 (2 reachable"), "{out}");
+    let row = out.lines().find(|l| l.contains("results.csv |")).unwrap();
+    let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+    // | file | rows | reached | of the limit | selected | of the limit |
+    assert_eq!(cells[2], "2", "{row}");
+    let of_limit: f64 = cells[4].parse().unwrap();
+    assert!(of_limit > 0.0 && of_limit <= 1.0, "{row}");
+    assert_eq!(cells[5], "NaN", "no selection: {row}");
+    let text = std::fs::read_to_string(&per_target).unwrap();
+    for line in text.lines().skip(1) {
+        let v: Vec<&str> = line.split(',').collect();
+        let (limit, reached): (f64, f64) = (v[4].parse().unwrap(), v[5].parse().unwrap());
+        assert!(limit >= reached - 1e-9, "{line}");
+    }
+    // A target nobody reaches, and files that cannot be used.
+    let far = dir.join("far.csv");
+    std::fs::write(&far, "x,y,z\n2.0,2.0,2.0\n").unwrap();
+    let out = ok(&[
+        "margins",
+        "--robot",
+        robot,
+        "--targets",
+        far.to_str().unwrap(),
+    ]);
+    assert!(
+        out.contains("targets: 1 (0 reachable") && out.contains("mean limit none"),
+        "{out}"
+    );
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "a,b\n1,2\n").unwrap();
+    let err = fails(&[
+        "margins",
+        "--robot",
+        robot,
+        "--targets",
+        bad.to_str().unwrap(),
+    ]);
+    assert!(
+        err.contains("bad.csv") && err.contains("no column `x`"),
+        "{err}"
+    );
+    let err = fails(&["margins", "--robot", robot]);
+    assert!(err.contains("give --results"), "{err}");
+}

@@ -149,6 +149,23 @@ impl Bus {
         Ok(Self { node, config })
     }
 
+    /// A publish-subscribe service builder with topic `t`'s QoS.
+    fn with_qos<P, H>(
+        b: iceoryx2::service::builder::publish_subscribe::Builder<P, H, Svc>,
+        t: &TopicDecl,
+    ) -> iceoryx2::service::builder::publish_subscribe::Builder<P, H, Svc>
+    where
+        P: std::fmt::Debug + IceoryxSend + ?Sized,
+        H: std::fmt::Debug + ZeroCopySend,
+    {
+        b.max_publishers(t.qos.max_publishers)
+            .max_subscribers(t.qos.max_subscribers)
+            .max_nodes(t.max_nodes())
+            .history_size(t.qos.history)
+            .subscriber_max_buffer_size(t.qos.buffer)
+            .enable_safe_overflow(true)
+    }
+
     /// The service of topic `T` (for `skill`), created with its QoS if it does not exist.
     fn message_service<T: Message>(
         &self,
@@ -156,15 +173,11 @@ impl Bus {
     ) -> Result<publish_subscribe::PortFactory<Svc, T, ()>, BusError> {
         let t = T::TOPIC;
         let name = t.service(skill)?;
-        self.node
+        let b = self
+            .node
             .service_builder(&service_name(&name)?)
-            .publish_subscribe::<T>()
-            .max_publishers(t.qos.max_publishers)
-            .max_subscribers(t.qos.max_subscribers)
-            .max_nodes(t.max_nodes())
-            .history_size(t.qos.history)
-            .subscriber_max_buffer_size(t.qos.buffer)
-            .enable_safe_overflow(true)
+            .publish_subscribe::<T>();
+        Self::with_qos(b, t)
             .open_or_create()
             .map_err(ipc_at("opening topic", &name))
     }
@@ -184,13 +197,7 @@ impl Bus {
             .publish_subscribe::<[f32]>()
             .user_header::<H>();
         if create {
-            builder
-                .max_publishers(t.qos.max_publishers)
-                .max_subscribers(t.qos.max_subscribers)
-                .max_nodes(t.max_nodes())
-                .history_size(t.qos.history)
-                .subscriber_max_buffer_size(t.qos.buffer)
-                .enable_safe_overflow(true)
+            Self::with_qos(builder, t)
                 .open_or_create()
                 .map_err(ipc_at("opening topic", &name))
         } else {

@@ -12,6 +12,7 @@
 //! 4. Prints the tables and writes them as CSV and Markdown into the output folder.
 
 use crate::reach::{ReachArgs, reach};
+use crate::results::Results;
 use crate::runtime::{Ns, cache_dir};
 use anyhow::{Context, Result, bail};
 use rand::{Rng, SeedableRng, rngs::StdRng};
@@ -206,69 +207,6 @@ fn save_system(
     }
     sys.save(path)?;
     Ok(path.to_path_buf())
-}
-
-/// A results CSV written by `reach`, read back for the tables.
-struct Results {
-    path: PathBuf,
-    header: Vec<String>,
-    rows: Vec<Vec<String>>,
-}
-
-impl Results {
-    fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("{}: cannot read", path.display()))?;
-        let mut lines = text.lines();
-        let header: Vec<String> = lines
-            .next()
-            .with_context(|| format!("{}: empty", path.display()))?
-            .split(',')
-            .map(String::from)
-            .collect();
-        let rows = lines
-            .map(|l| l.split(',').map(String::from).collect())
-            .collect();
-        Ok(Self {
-            path: path.to_path_buf(),
-            header,
-            rows,
-        })
-    }
-    fn col(&self, name: &str) -> Result<usize> {
-        self.header
-            .iter()
-            .position(|h| h == name)
-            .with_context(|| format!("{}: no column `{name}`", self.path.display()))
-    }
-    /// The text of column `col` in data row `row` (line `row + 2` of the file).
-    fn cell(&self, row: usize, col: usize) -> Result<&str> {
-        self.rows[row]
-            .get(col)
-            .map(String::as_str)
-            .with_context(|| {
-                format!(
-                    "{}: line {} has no column {}",
-                    self.path.display(),
-                    row + 2,
-                    col + 1
-                )
-            })
-    }
-    fn num_at(&self, row: usize, col: usize) -> Result<f64> {
-        let v = self.cell(row, col)?;
-        v.parse().with_context(|| {
-            format!(
-                "{}: line {}: `{}` ({v}) is not a number",
-                self.path.display(),
-                row + 2,
-                self.header[col]
-            )
-        })
-    }
-    fn num(&self, row: usize, name: &str) -> Result<f64> {
-        self.num_at(row, self.col(name)?)
-    }
 }
 
 /// The reached shoulder roll of Exp. 1's row `i`: the second `shoulder_roll` column (the
@@ -560,49 +498,59 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
     )?;
     writeln!(log, "wrote {}", fig4.display())?;
 
-    // The margins of the postures in the columns `{prefix}{joint}`: the reached ones
-    // (prefix "") and the DNF's selections before the refinement ("selected_": the paper's
-    // measure, it reports the postures the field selects). Rows without a posture (no peak:
-    // NaN) are left out.
-    let margins = |r: &Results, prefix: &str| -> Result<Vec<f64>> {
-        let mut v = Vec::new();
-        for i in 0..r.rows.len() {
-            let q: Vec<f64> = names
-                .iter()
-                .map(|n| r.num(i, &format!("{prefix}{n}")))
-                .collect::<Result<_>>()?;
-            if q.iter().all(|x| x.is_finite()) {
-                v.push(arm.limit_margin(&q)?);
-            }
-        }
-        Ok(v)
+    // The margins of the reached postures and of the DNF's selections before the refinement
+    // (the paper's measure: it reports the postures the field selects), against the limit:
+    // the best margin of any posture that reaches the target (an oracle of the evaluation,
+    // on the true kinematics; see `skillfield margins`). Rows without a selection (NaN) are
+    // left out of the selection's mean.
+    let mut limits = crate::margins::Limits::new(&arm);
+    let (r0, r1) = (
+        crate::margins::rows(&arm, &mut limits, &c0)?,
+        crate::margins::rows(&arm, &mut limits, &c)?,
+    );
+    let some = |rs: &[crate::margins::Row], k: usize| -> Vec<f64> {
+        rs.iter()
+            .filter_map(|r| if k == 2 { r.2 } else { r.3 })
+            .collect()
     };
-    let (ma, mc) = (margins(&c0, "")?, margins(&c, "")?);
-    let (sa, sc) = (margins(&c0, "selected_")?, margins(&c, "selected_")?);
+    let (ma, mc) = (some(&r0, 2), some(&r1, 2));
+    let (sa, sc) = (some(&r0, 3), some(&r1, 3));
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let (ec0, ec) = (errors(&c0)?, errors(&c)?);
+    let (n_lim, mean_limit, _) = crate::margins::fraction(r1.iter().map(|r| (r.1, r.1)));
     say(
         "## (c) Exp. 2: reaching (0.7) with and without the joint-limit skill (0.3)\n".into(),
         out,
     )?;
     say(
-        "| skills | median reach error | p95 | mean joint-limit margin | min margin | mean margin at the selection | converged |"
+        "| skills | median reach error | p95 | mean joint-limit margin | of the limit | min margin | mean margin at the selection | of the limit | converged |"
             .into(),
         out,
     )?;
-    say("|---|---|---|---|---|---|---|".into(), out)?;
-    for (label, e, m, sm, r) in [
-        ("kinematics alone (0.7)", &ec0, &ma, &sa, &c0),
-        ("kinematics (0.7) + joint limits (0.3)", &ec, &mc, &sc, &c),
+    say("|---|---|---|---|---|---|---|---|---|".into(), out)?;
+    for (label, e, m, sm, rs, r) in [
+        ("kinematics alone (0.7)", &ec0, &ma, &sa, &r0, &c0),
+        (
+            "kinematics (0.7) + joint limits (0.3)",
+            &ec,
+            &mc,
+            &sc,
+            &r1,
+            &c,
+        ),
     ] {
+        let (_, _, reached_of) = crate::margins::fraction(rs.iter().map(|r| (r.2, r.1)));
+        let (_, _, selected_of) = crate::margins::fraction(rs.iter().map(|r| (r.3, r.1)));
         say(
             format!(
-                "| {label} | {:.3} mm | {:.3} mm | {:.3} | {:.3} | {:.3} | {:.0} % |",
+                "| {label} | {:.3} mm | {:.3} mm | {:.3} | {:.2} | {:.3} | {:.3} | {:.2} | {:.0} % |",
                 percentile(e, 0.5) * 1e3,
                 percentile(e, 0.95) * 1e3,
                 mean(m),
+                reached_of,
                 m.iter().copied().fold(f64::INFINITY, f64::min),
                 mean(sm),
+                selected_of,
                 100.0 * converged(r)? as f64 / e.len().max(1) as f64
             ),
             out,
@@ -610,7 +558,8 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
     }
     say(
         format!(
-            "\nMargin ratio (with / without): {:.2} at the reached postures, {:.2} at the DNF's selections.",
+            "\nThe limit (the best margin of any posture that reaches the target, {n_lim} of {} targets reachable): mean {mean_limit:.3}. Margin ratio (with / without): {:.2} at the reached postures, {:.2} at the DNF's selections.",
+            r1.len(),
             mean(&mc) / mean(&ma),
             mean(&sc) / mean(&sa),
         ),

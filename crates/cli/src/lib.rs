@@ -7,9 +7,11 @@
 mod demo;
 mod experiments;
 mod fig5;
+mod margins;
 mod plot;
 mod progress;
 mod reach;
+mod results;
 mod robot;
 mod runtime;
 mod skills;
@@ -57,6 +59,9 @@ pub enum Command {
     Status(runtime::StatusArgs),
     /// Reach the targets of a CSV through the system and record the results.
     Reach(reach::ReachArgs),
+    /// Joint-limit margins of reached and selected postures against the limit: the best
+    /// margin of any posture that reaches each target (an evaluation on the true kinematics).
+    Margins(margins::MarginsArgs),
     /// Run one process of the system in the foreground (used by launch and skill start).
     #[command(subcommand, hide = true)]
     Service(runtime::Service),
@@ -91,6 +96,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Launch(args) => runtime::launch(&args, &args.ns, &mut std::io::stderr()),
         Command::Skill(a) => runtime::skill(&a.cmd, &a.ns, &mut std::io::stdout().lock()),
         Command::Task(a) => runtime::task(&a.cmd, &a.ns, &mut std::io::stdout().lock()),
+        Command::Margins(a) => margins::margins(&a, &mut std::io::stdout().lock()),
         Command::Status(a) => runtime::status(&a, &mut std::io::stdout().lock()),
         Command::Reach(args) => reach::reach(
             &args,

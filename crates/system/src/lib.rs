@@ -423,20 +423,17 @@ impl System {
         toml::to_string(&raw).unwrap_or_else(|e| format!("# cannot write the system: {e}\n"))
     }
 
-    /// Writes [`System::to_toml`] to `path` (through a temporary file, renamed: no partial
-    /// file) and makes it this system's file.
+    /// Writes [`System::to_toml`] to `path` atomically (no partial file) and makes it this
+    /// system's file.
     pub fn save(&mut self, path: &Path) -> Result<(), SystemError> {
         let text = self.to_toml();
-        let tmp = path.with_extension("toml.tmp");
-        std::fs::write(&tmp, text)
-            .and_then(|()| std::fs::rename(&tmp, path))
-            .map_err(|source| {
-                let _ = std::fs::remove_file(&tmp);
-                SystemError::Write {
-                    file: path.display().to_string(),
-                    source,
-                }
-            })?;
+        skillfield_skill::atomic::write_atomic(path, |w| {
+            std::io::Write::write_all(w, text.as_bytes())
+        })
+        .map_err(|source| SystemError::Write {
+            file: path.display().to_string(),
+            source,
+        })?;
         self.file = path.to_path_buf();
         Ok(())
     }

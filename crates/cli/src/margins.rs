@@ -1,0 +1,223 @@
+//! `skillfield margins`: the joint-limit margins of reached and selected postures against the
+//! limit, the best margin of any posture that reaches each target exactly (Exp. 2's measure).
+//!
+//! The limit comes from [`skillfield_kinematics::best_margin`], a constrained optimisation on
+//! the robot's true kinematics: an oracle of the evaluation, like `reach`'s error column. No
+//! skill and no arbiter uses it.
+
+use crate::results::Results;
+use anyhow::{Context, Result, bail};
+use skillfield_kinematics::{OracleOptions, Robot, best_margin};
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::PathBuf;
+
+/// Options of `skillfield margins`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct MarginsArgs {
+    /// Robot file (its true kinematics and limits).
+    #[arg(long, default_value = "config/robots/icub_right_arm.toml")]
+    pub robot: PathBuf,
+    /// A results CSV written by `reach` (repeatable): its reached (`<joint>`) and selected
+    /// (`selected_<joint>`) postures are compared with the limit of each row's target.
+    #[arg(long = "results")]
+    pub results: Vec<PathBuf>,
+    /// A targets CSV (columns `x,y,z`, or `target_x,target_y,target_z`): the limit per target,
+    /// without results.
+    #[arg(long)]
+    pub targets: Option<PathBuf>,
+    /// Write one row per target and results row: file, target, limit, reached and selected
+    /// margin (NaN where there is none).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// The limits of Exp. 2's targets, computed once per distinct target.
+pub struct Limits<'a> {
+    robot: &'a Robot,
+    opts: OracleOptions,
+    cache: HashMap<[u64; 3], Option<f64>>,
+}
+
+impl<'a> Limits<'a> {
+    /// Limits on `robot`.
+    pub fn new(robot: &'a Robot) -> Self {
+        Self {
+            robot,
+            opts: OracleOptions::default(),
+            cache: HashMap::new(),
+        }
+    }
+
+    /// The best joint-limit margin of a posture that puts the hand on `target` (within 0.1
+    /// mm); `None` if no posture inside the limits reaches it.
+    pub fn of(&mut self, target: [f64; 3]) -> Result<Option<f64>> {
+        let key = target.map(f64::to_bits);
+        if let Some(v) = self.cache.get(&key) {
+            return Ok(*v);
+        }
+        let v = best_margin(self.robot, target, &self.opts)?.map(|b| b.margin);
+        self.cache.insert(key, v);
+        Ok(v)
+    }
+}
+
+/// A targets or results file's target columns.
+fn target_columns(r: &Results) -> Result<[usize; 3]> {
+    let names = if r.has("target_x") {
+        ["target_x", "target_y", "target_z"]
+    } else {
+        ["x", "y", "z"]
+    };
+    Ok([r.col(names[0])?, r.col(names[1])?, r.col(names[2])?])
+}
+
+fn target_of(r: &Results, row: usize, cols: [usize; 3]) -> Result<[f64; 3]> {
+    Ok([
+        r.num_at(row, cols[0])?,
+        r.num_at(row, cols[1])?,
+        r.num_at(row, cols[2])?,
+    ])
+}
+
+/// Margins of one results file, per row: (target, limit, reached margin, selected margin);
+/// a posture with a NaN (no selection) gives `None`.
+pub type Row = ([f64; 3], Option<f64>, Option<f64>, Option<f64>);
+
+/// Reads a results CSV of `reach` and computes its rows' margins and limits.
+pub fn rows(robot: &Robot, limits: &mut Limits<'_>, results: &Results) -> Result<Vec<Row>> {
+    let cols = target_columns(results)?;
+    let names = robot.joint_names();
+    let posture = |row: usize, prefix: &str| -> Result<Option<f64>> {
+        let q = names
+            .iter()
+            .map(|n| results.num(row, &format!("{prefix}{n}")))
+            .collect::<Result<Vec<f64>>>()?;
+        Ok(if q.iter().all(|x| x.is_finite()) {
+            Some(robot.limit_margin(&q)?)
+        } else {
+            None
+        })
+    };
+    let mut out = Vec::with_capacity(results.rows.len());
+    for row in 0..results.rows.len() {
+        let t = target_of(results, row, cols)?;
+        out.push((
+            t,
+            limits.of(t)?,
+            posture(row, "")?,
+            posture(row, "selected_")?,
+        ));
+    }
+    Ok(out)
+}
+
+/// Mean of `a` over the rows where both `a` and `b` exist, and its ratio to the mean of `b`
+/// there.
+pub fn fraction(pairs: impl Iterator<Item = (Option<f64>, Option<f64>)>) -> (usize, f64, f64) {
+    let (mut n, mut sa, mut sb) = (0usize, 0.0, 0.0);
+    for (a, b) in pairs {
+        if let (Some(a), Some(b)) = (a, b) {
+            n += 1;
+            sa += a;
+            sb += b;
+        }
+    }
+    let mean = if n > 0 { sa / n as f64 } else { f64::NAN };
+    (n, mean, if sb > 0.0 { sa / sb } else { f64::NAN })
+}
+
+/// `skillfield margins`.
+pub fn margins(args: &MarginsArgs, out: &mut dyn Write) -> Result<()> {
+    if args.results.is_empty() && args.targets.is_none() {
+        bail!("give --results (CSV files written by `reach`) or --targets (a targets CSV)");
+    }
+    let robot = Robot::load(&args.robot)?;
+    let mut limits = Limits::new(&robot);
+    let mut table: Vec<(String, Vec<Row>)> = Vec::new();
+    let mut targets: Vec<[f64; 3]> = Vec::new();
+    if let Some(t) = &args.targets {
+        let r = Results::read(t)?;
+        let cols = target_columns(&r)?;
+        for row in 0..r.rows.len() {
+            targets.push(target_of(&r, row, cols)?);
+        }
+    }
+    for p in &args.results {
+        let r = Results::read(p)?;
+        let rs = rows(&robot, &mut limits, &r)?;
+        targets.extend(rs.iter().map(|x| x.0));
+        table.push((p.display().to_string(), rs));
+    }
+    if targets.is_empty() {
+        bail!("no targets: the files hold no rows");
+    }
+    let mut lims = Vec::new();
+    for t in &targets {
+        lims.push(limits.of(*t)?);
+    }
+    let reachable: Vec<f64> = lims.iter().flatten().copied().collect();
+    let mean_limit = if reachable.is_empty() {
+        "none (no target is reachable)".to_string()
+    } else {
+        format!(
+            "{:.3}",
+            reachable.iter().sum::<f64>() / reachable.len() as f64
+        )
+    };
+    writeln!(
+        out,
+        "targets: {} ({} reachable within 0.1 mm inside the limits); mean limit {mean_limit} (the best joint-limit margin of any posture that reaches the target, by constrained optimisation on {}'s true kinematics)",
+        targets.len(),
+        reachable.len(),
+        robot.name()
+    )?;
+    if !table.is_empty() {
+        writeln!(
+            out,
+            "\n| results | rows | mean margin reached | of the limit | mean margin at the selection | of the limit |"
+        )?;
+        writeln!(out, "|---|---|---|---|---|---|")?;
+        for (name, rs) in &table {
+            let (_, reached, rf) = fraction(rs.iter().map(|r| (r.2, r.1)));
+            let (_, selected, sf) = fraction(rs.iter().map(|r| (r.3, r.1)));
+            writeln!(
+                out,
+                "| {name} | {} | {reached:.3} | {rf:.2} | {selected:.3} | {sf:.2} |",
+                rs.len()
+            )?;
+        }
+    }
+    if let Some(path) = &args.out {
+        let fmt = |v: Option<f64>| v.map_or("NaN".to_string(), |v| format!("{v:.6}"));
+        let mut text = String::from("file,target_x,target_y,target_z,limit,reached,selected\n");
+        let mut line = |file: &str, t: [f64; 3], r: &Row| {
+            text.push_str(&format!(
+                "{file},{},{},{},{},{},{}\n",
+                t[0],
+                t[1],
+                t[2],
+                fmt(r.1),
+                fmt(r.2),
+                fmt(r.3)
+            ));
+        };
+        if let Some(tp) = &args.targets {
+            for (t, l) in targets
+                .iter()
+                .zip(&lims)
+                .take(targets.len() - table.iter().map(|x| x.1.len()).sum::<usize>())
+            {
+                line(&tp.display().to_string(), *t, &(*t, *l, None, None));
+            }
+        }
+        for (name, rs) in &table {
+            for r in rs {
+                line(name, r.0, r);
+            }
+        }
+        skillfield_skill::atomic::write_atomic(path, |w| w.write_all(text.as_bytes()))
+            .with_context(|| format!("{}: cannot write", path.display()))?;
+    }
+    Ok(())
+}
