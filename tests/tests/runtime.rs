@@ -67,9 +67,11 @@ fn fails(args: &[&str]) -> String {
     expect_failure(&mut sf(args), DEADLINE)
 }
 
-/// config/systems/icub_reach.toml saved into the test's folder (its paths made absolute).
-fn system(dir: &TempDir) -> PathBuf {
+/// config/systems/icub_reach.toml, changed by `change`, saved into the test's folder (its
+/// paths made absolute).
+fn system_with(dir: &TempDir, change: impl FnOnce(&mut System)) -> PathBuf {
     let mut sys = System::load(&repo("config/systems/icub_reach.toml")).unwrap();
+    change(&mut sys);
     let p = dir.join("system.toml");
     sys.save(&p).unwrap();
     p
@@ -84,8 +86,13 @@ struct Running {
 
 /// Launches the system and waits until the reach skill has joined.
 fn launch(ns: &Namespace, dir: &TempDir) -> Running {
+    launch_with(ns, dir, |_| {})
+}
+
+/// Launches the system changed by `change` and waits until the reach skill has joined.
+fn launch_with(ns: &Namespace, dir: &TempDir, change: impl FnOnce(&mut System)) -> Running {
     let log = dir.join("launch.log");
-    let sys = system(dir);
+    let sys = system_with(dir, change);
     let group = Group::spawn(
         &mut sf(&["launch", sys.to_str().unwrap(), "--namespace", ns.name()]),
         &log,
@@ -205,7 +212,7 @@ fn reach_targets_through_the_whole_loop() {
     )
     .unwrap();
     let out = dir.join("results.csv");
-    let sys = system(&dir);
+    let sys = system_with(&dir, |_| {});
     ok(&[
         "reach",
         "--system",
@@ -456,7 +463,10 @@ fn without_the_simulator_the_arbiter_issues_no_commands() {
     let _serial = serial();
     let dir = TempDir::new("nosim");
     let ns = Namespace::new("nosim");
-    let sys = launch(&ns, &dir);
+    // Not restarted: what the arbiter does without a simulator.
+    let sys = launch_with(&ns, &dir, |s| {
+        s.simulator.restart = skillfield_system::Restart::Never;
+    });
     let t = targets()[0];
     ok(&[
         "task",
@@ -630,4 +640,256 @@ fn a_system_runs_at_max_skills_and_refuses_one_more() {
         status(&sys.ns).unwrap()["skills"].as_array().unwrap().len(),
         MAX_SKILLS
     );
+}
+
+/// The launcher's report in `status --json`: the process named `name`.
+fn process<'a>(doc: &'a serde_json::Value, name: &str) -> Option<&'a serde_json::Value> {
+    doc["launcher"]["processes"]
+        .as_array()?
+        .iter()
+        .find(|p| p["name"] == name)
+}
+
+/// The pid of the one process whose command line holds every part.
+fn only_process(parts: &[&str]) -> u32 {
+    let pids = find_processes(parts);
+    assert_eq!(pids.len(), 1, "{parts:?}: {pids:?}");
+    pids[0]
+}
+
+/// One system per namespace: a second launch, a lone arbiter and a lone simulator are refused
+/// naming the namespace and who runs there, and the running system's task is intact.
+#[test]
+fn a_second_system_in_a_namespace_is_refused_and_changes_nothing() {
+    let _serial = serial();
+    let dir = TempDir::new("dup");
+    let ns = Namespace::new("dup");
+    let sys = launch(&ns, &dir);
+    let t = targets()[0];
+    reach_target(&sys.ns, t);
+    let launcher = sys.group.pid();
+    let system = system_with(&dir, |_| {});
+    let err = fails(&["launch", system.to_str().unwrap(), "--namespace", &sys.ns]);
+    assert!(
+        err.contains(&format!("namespace `{}` already has a launcher", sys.ns))
+            && err.contains(&format!("pid {launcher}"))
+            && err.contains("system `icub_reach`"),
+        "{err}"
+    );
+    let err = fails(&[
+        "service",
+        "arbiter",
+        "--system",
+        system.to_str().unwrap(),
+        "--namespace",
+        &sys.ns,
+    ]);
+    assert!(
+        err.contains("already has a arbiter") || err.contains("already has an arbiter"),
+        "{err}"
+    );
+    let err = fails(&[
+        "service",
+        "simulator",
+        "--robot",
+        repo("config/robots/icub_right_arm.toml").to_str().unwrap(),
+        "--namespace",
+        &sys.ns,
+    ]);
+    assert!(err.contains("already has a simulator"), "{err}");
+    // The running system still holds its task: the hand stays on the target, and a new target
+    // is reached as before.
+    let (_, hand) = state(&sys.ns);
+    assert!(dist(hand, t) < 2e-3, "{hand:?}");
+    reach_target(&sys.ns, targets()[1]);
+    let doc = status(&sys.ns).unwrap();
+    assert_eq!(doc["launcher"]["pid"], launcher, "{doc}");
+    assert_eq!(process(&doc, "arbiter").unwrap()["restarts"], 0);
+}
+
+/// kill -9 of the arbiter and then of the simulator: each is started again, the arbiter gets
+/// the task back, the simulator goes on from the last joint state, and the arm reaches the
+/// target with no user command.
+#[test]
+fn a_killed_arbiter_or_simulator_is_restarted_and_the_reach_goes_on() {
+    let _serial = serial();
+    let dir = TempDir::new("restart");
+    let ns = Namespace::new("restart");
+    let sys = launch(&ns, &dir);
+    let t = targets()[0];
+    reach_target(&sys.ns, t);
+
+    // The arbiter: commands resume within a second and the arm reaches a new target set
+    // before the kill (the restarted arbiter must have got it back from the launcher).
+    let t2 = targets()[1];
+    ok(&[
+        "task",
+        "set",
+        &format!("hand={},{},{}", t2[0], t2[1], t2[2]),
+        "--namespace",
+        &sys.ns,
+    ]);
+    let arbiter = only_process(&["service", "arbiter", ns.name()]);
+    signal(arbiter, nix::sys::signal::Signal::SIGKILL);
+    let killed = Instant::now();
+    wait_for(Duration::from_secs(10), "a new arbiter", || {
+        let doc = status(&sys.ns)?;
+        let p = process(&doc, "arbiter")?;
+        (p["restarts"] == 1 && p["pid"] != arbiter && doc["arbiter"]["solution"] == true)
+            .then_some(())
+    });
+    eprintln!(
+        "arbiter: commanding again {:?} after the kill",
+        killed.elapsed()
+    );
+    wait_for(DEADLINE, "the hand on the target", || {
+        (dist(state(&sys.ns).1, t2) < 1e-3).then_some(())
+    });
+
+    // The simulator, with the arm still (no task: no command): the restarted one starts
+    // where the arm was.
+    ok(&["task", "clear", "hand", "--namespace", &sys.ns]);
+    std::thread::sleep(Duration::from_millis(300));
+    let (before, _) = state(&sys.ns);
+    let sim = only_process(&["service", "simulator", ns.name()]);
+    signal(sim, nix::sys::signal::Signal::SIGKILL);
+    wait_for(Duration::from_secs(10), "a new simulator", || {
+        let doc = status(&sys.ns)?;
+        let p = process(&doc, "simulator")?;
+        (p["restarts"] == 1 && p["pid"] != sim && !doc["simulator"].is_null()).then_some(())
+    });
+    let (after, _) = state(&sys.ns);
+    let jump = before
+        .iter()
+        .zip(&after)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        jump <= 0.01,
+        "the joints jumped by {jump} rad: {before:?} -> {after:?}"
+    );
+    // And killed while the arm moves: the reach resumes and ends on the target.
+    ok(&[
+        "task",
+        "set",
+        &format!("hand={},{},{}", t[0], t[1], t[2]),
+        "--namespace",
+        &sys.ns,
+    ]);
+    std::thread::sleep(Duration::from_millis(150));
+    let sim = only_process(&["service", "simulator", ns.name()]);
+    signal(sim, nix::sys::signal::Signal::SIGKILL);
+    wait_for(DEADLINE, "the hand on the target", || {
+        (dist(state(&sys.ns).1, t) < 1e-3).then_some(())
+    });
+    let doc = status(&sys.ns).unwrap();
+    assert_eq!(process(&doc, "simulator").unwrap()["restarts"], 2, "{doc}");
+    let log = std::fs::read_to_string(&sys.log).unwrap();
+    assert!(log.contains("restarting the arbiter"), "{log}");
+    assert!(
+        log.contains("the restarted arbiter has its 1 tasks back"),
+        "{log}"
+    );
+}
+
+/// kill -9 of the launcher: every process of the namespace, a skill added with `skill start`
+/// among them, ends within about a second; a new launch there starts.
+#[test]
+fn nothing_outlives_its_launcher() {
+    let _serial = serial();
+    let dir = TempDir::new("orphans");
+    let ns = Namespace::new("orphans");
+    let mut sys = launch(&ns, &dir);
+    let roll = babble_and_train(
+        &dir,
+        &repo("config/skills/icub_shoulder_roll.toml"),
+        "roll",
+        10,
+    );
+    let out = ok(&[
+        "skill",
+        "start",
+        roll.to_str().unwrap(),
+        "--name",
+        "roll",
+        "--namespace",
+        &sys.ns,
+    ]);
+    assert!(out.contains("it stops with the launcher"), "{out}");
+    let _kill_roll = KillOnDrop(skill_pid(&out));
+    assert!(find_processes(&["service", ns.name()]).len() >= 4);
+    signal(sys.group.pid(), nix::sys::signal::Signal::SIGKILL);
+    let killed = Instant::now();
+    wait_for(Duration::from_secs(5), "every process to end", || {
+        find_processes(&["service", ns.name()])
+            .is_empty()
+            .then_some(())
+    });
+    let took = killed.elapsed();
+    eprintln!("all processes gone {took:?} after the launcher's kill -9");
+    assert!(took < Duration::from_millis(1500), "{took:?}");
+    let _ = sys.group.stop(Duration::from_millis(100));
+    // The namespace is free again.
+    let again = launch(&ns, &dir);
+    reach_target(&again.ns, targets()[0]);
+}
+
+/// A process that keeps failing: after the fifth restart within a minute the launcher stops
+/// the system with an error naming the process and its log.
+#[test]
+fn a_process_that_keeps_failing_stops_the_system() {
+    let _serial = serial();
+    let dir = TempDir::new("flaky");
+    let ns = Namespace::new("flaky");
+    let mut sys = launch(&ns, &dir);
+    let deadline = Instant::now() + DEADLINE;
+    let mut kills = 0;
+    while sys.group.running() {
+        assert!(Instant::now() < deadline, "the launcher did not give up");
+        if let [pid] = find_processes(&["service", "skill", "--name reach", ns.name()])[..] {
+            signal(pid, nix::sys::signal::Signal::SIGKILL);
+            kills += 1;
+            // Wait for the next one (or the end).
+            let t = Instant::now();
+            while t.elapsed() < Duration::from_secs(8)
+                && find_processes(&["service", "skill", "--name reach", ns.name()]) == [pid]
+            {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let status = sys.group.stop(Duration::from_secs(1));
+    let log = std::fs::read_to_string(&sys.log).unwrap();
+    assert_eq!(kills, 6, "{log}");
+    assert!(
+        log.contains("the skill `reach` failed 6 times within 60 s; stopping the system")
+            && log.contains(&format!("{}-reach.log", ns.name())),
+        "{log}"
+    );
+    assert!(status.is_none_or(|s| !s.success()), "{status:?}");
+    assert!(find_processes(&["service", ns.name()]).is_empty());
+}
+
+/// A system whose `[motor]` differs from a skill's motor field is refused before anything
+/// starts, naming the skill and both hashes.
+#[test]
+fn launch_refuses_a_skill_on_another_motor_field() {
+    let _serial = serial();
+    let dir = TempDir::new("motor");
+    let ns = Namespace::new("motor");
+    let system = system_with(&dir, |s| {
+        // The system's motor field with 9 units per joint; the kinematics skill has 10.
+        let mut text = s.to_toml();
+        text = text.replace("units = [10, 10, 10, 10]", "units = [9, 9, 9, 9]");
+        let p = dir.join("base.toml");
+        std::fs::write(&p, text).unwrap();
+        *s = System::load(&p).unwrap();
+    });
+    let err = fails(&["launch", system.to_str().unwrap(), "--namespace", ns.name()]);
+    assert!(
+        err.contains("skill `reach`") && err.contains("hash") && err.contains("[motor]"),
+        "{err}"
+    );
+    assert!(find_processes(&["service", ns.name()]).is_empty());
 }

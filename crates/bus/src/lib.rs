@@ -612,6 +612,7 @@ mod tests {
         let _table = bus.publisher::<TaskTable>().unwrap();
         let _status = bus.publisher::<Status>().unwrap();
         let _info = bus.publisher_of::<SkillInfo>("probe").unwrap();
+        let _system = bus.publisher::<SystemInfo>().unwrap();
         let _selection = bus.slice_publisher::<SelectionHeader>(3).unwrap();
         let response = bus
             .slice_publisher_of::<ResponseHeader>("probe", 3)
@@ -691,5 +692,20 @@ mod tests {
         assert!(!f.has_task() && f.has_model());
         assert_eq!(SkillStateCode(9).get(), None);
         assert_eq!(RelationCode(2).get(), None);
+        for k in [
+            ProcessKind::Simulator,
+            ProcessKind::Arbiter,
+            ProcessKind::Skill,
+        ] {
+            assert_eq!(ProcessKindCode::from(k).get(), Some(k));
+        }
+        for p in [
+            ProcessState::Running,
+            ProcessState::Restarting,
+            ProcessState::Ended,
+        ] {
+            assert_eq!(ProcessStateCode::from(p).get(), Some(p));
+        }
+        assert_eq!(ProcessStateCode(7).get(), None);
     }
 }

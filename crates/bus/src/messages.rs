@@ -412,3 +412,98 @@ pub struct SkillInfo {
     /// Its task fields.
     pub fields: [FieldInfo; MAX_FIELDS],
 }
+
+/// Most processes a launcher reports: the simulator, the arbiter and [`MAX_SKILLS`] skills.
+pub const MAX_PROCESSES: usize = MAX_SKILLS + 2;
+
+/// Which process of a system.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ProcessKind {
+    /// The simulator.
+    Simulator,
+    /// The arbiter.
+    Arbiter,
+    /// A skill (named in [`ProcessStatus::name`]).
+    Skill,
+}
+
+/// How a process of a system stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ProcessState {
+    /// Running.
+    Running,
+    /// Ended by failing; it will be started again.
+    Restarting,
+    /// Ended, and will not be started again (it was asked to, or its policy is `never`).
+    Ended,
+}
+
+/// Wire codes of [`ProcessKind`] and [`ProcessState`].
+macro_rules! wire_code {
+    ($code:ident, $ty:ident { $($variant:ident = $v:literal),* $(,)? }) => {
+        #[doc = concat!("A [`", stringify!($ty), "`] on the wire.")]
+        #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+        #[repr(C)]
+        pub struct $code(pub(crate) u32);
+
+        impl $code {
+            /// The value; `None` for a code this build does not know.
+            pub fn get(self) -> Option<$ty> {
+                match self.0 {
+                    $($v => Some($ty::$variant),)*
+                    _ => None,
+                }
+            }
+        }
+
+        impl From<$ty> for $code {
+            fn from(x: $ty) -> Self {
+                Self(match x {
+                    $($ty::$variant => $v,)*
+                })
+            }
+        }
+    };
+}
+
+wire_code!(ProcessKindCode, ProcessKind { Simulator = 0, Arbiter = 1, Skill = 2 });
+wire_code!(ProcessStateCode, ProcessState { Running = 0, Restarting = 1, Ended = 2 });
+
+/// One process in the launcher's report.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("skillfield::ProcessStatus/1")]
+#[repr(C)]
+pub struct ProcessStatus {
+    /// Which process.
+    pub kind: ProcessKindCode,
+    /// How it stands.
+    pub state: ProcessStateCode,
+    /// A skill's name (empty for the simulator and the arbiter).
+    pub name: Name,
+    /// Its pid (0 while it is not running).
+    pub pid: u32,
+    /// Times the launcher started it again.
+    pub restarts: u32,
+}
+
+/// The launcher's report of its system, published a few times a second (history 1).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("skillfield::SystemInfo/1")]
+#[repr(C)]
+pub struct SystemInfo {
+    /// Counter, from 1.
+    pub seq: u64,
+    /// Wall clock (ns) when sent.
+    pub sent_ns: u64,
+    /// The system's name.
+    pub name: Name,
+    /// The launcher's pid.
+    pub launcher_pid: u32,
+    /// Valid entries of `processes`.
+    pub count: u32,
+    /// The launcher's start time (clock ticks since boot): with the pid, tells it from a later
+    /// process of the same pid.
+    pub launcher_start: u64,
+    /// Its processes.
+    pub processes: [ProcessStatus; MAX_PROCESSES],
+}

@@ -14,6 +14,7 @@
 //! | `status` | [`Status`] (history 1) | arbiter -> CLI | |
 //! | `skills/<name>/response` | `[f32]` + [`ResponseHeader`] | skill -> arbiter | `arbiter/wake` |
 //! | `skills/<name>/info` | [`SkillInfo`] (history 1) | skill -> CLI | |
+//! | `system` | [`SystemInfo`] (history 1) | launcher -> CLI, skills started by `skill start` | |
 //!
 //! | event service | ids | from -> to |
 //! |---|---|---|
@@ -366,6 +367,20 @@ message_topic! {
     }
 }
 
+message_topic! {
+    /// The launcher's report: the system, its processes and their restarts.
+    SYSTEM: SystemInfo = TopicDecl {
+        pattern: "system",
+        type_name: "skillfield::SystemInfo/1",
+        shape: Shape::Message,
+        qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 4 },
+        wakes: None,
+        announces: None,
+        publishers: "launcher",
+        readers: "CLI (`status`, `skill start`)",
+    }
+}
+
 /// Every topic, for a recorder or a bridge to iterate.
 pub const TOPICS: &[&TopicDecl] = &[
     &STATE,
@@ -376,6 +391,7 @@ pub const TOPICS: &[&TopicDecl] = &[
     &STATUS,
     &RESPONSE,
     &SKILL_INFO,
+    &SYSTEM,
 ];
 
 /// Every event service.

@@ -7,6 +7,7 @@
 mod demo;
 mod experiments;
 mod fig5;
+mod launcher;
 mod margins;
 mod plot;
 mod progress;

@@ -1,9 +1,8 @@
 //! `skillfield reach`: reach a list of targets through the running system and record how
 //! well each was reached.
 
-use crate::runtime::{
-    Children, Ns, check_task, send_task, skill_infos, start_system, status_skills, wait_status,
-};
+use crate::launcher::Launcher;
+use crate::runtime::{Ns, check_task, send_task, skill_infos, status_skills, wait_status};
 use anyhow::{Context, Result, bail};
 use skillfield_bus::Bus;
 use skillfield_skill::atomic::write_atomic;
@@ -85,7 +84,7 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
         bail!("--timeout, --settle and --settle-window must be > 0");
     }
     let bus = Bus::open(&ns.namespace, "reach")?;
-    let mut kids: Option<Children> = None;
+    let mut launcher: Option<Launcher> = None;
     if !args.attach {
         if !bus.list_skills()?.is_empty() {
             bail!(
@@ -93,7 +92,7 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
                 ns.namespace
             );
         }
-        kids = Some(start_system(&sys, &ns.namespace, log)?);
+        launcher = Some(Launcher::start(&sys, &ns.namespace, log)?);
     }
     let names: Vec<String> = sys.skills.iter().map(|s| s.name.clone()).collect();
     let up = wait_status(&bus, Duration::from_secs(60), |s| {
@@ -142,6 +141,9 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
         let mut newest: Option<skillfield_bus::Status> = None;
         let (status, last) = loop {
             std::thread::sleep(Duration::from_millis(10));
+            if let Some(l) = launcher.as_mut() {
+                l.poll(log)?;
+            }
             let s = match sub.latest()? {
                 Some(s) => {
                     newest = Some(s);
@@ -218,8 +220,8 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
             status,
         });
     }
-    if let Some(mut k) = kids.take() {
-        k.stop_all();
+    if let Some(mut l) = launcher.take() {
+        l.stop();
     }
     let mut header: Vec<String> = ["target_x", "target_y", "target_z"]
         .map(String::from)

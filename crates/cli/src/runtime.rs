@@ -4,6 +4,7 @@
 //! Every command takes `--namespace` (default [`DEFAULT_NAMESPACE`]): commands of one user
 //! meet without the flag, and tests and parallel runs use their own.
 
+use crate::launcher::Launcher;
 use crate::robot::babble_dataset;
 use crate::view::StatusView;
 use anyhow::{Context, Result, bail};
@@ -147,11 +148,6 @@ pub fn train_to_file(
     Ok(trained)
 }
 
-/// Child processes that are stopped (SIGTERM, then SIGKILL) and reaped when dropped.
-pub struct Children {
-    kids: Vec<(String, Child)>,
-}
-
 /// SIGTERM, then SIGKILL if the child has not exited within 3 s; reaps it.
 pub(crate) fn terminate(child: &mut Child) {
     let pid = nix::unistd::Pid::from_raw(child.id() as i32);
@@ -167,77 +163,12 @@ pub(crate) fn terminate(child: &mut Child) {
     let _ = child.wait();
 }
 
-impl Children {
-    /// Stops every child (all get SIGTERM first, so they shut down in parallel).
-    pub fn stop_all(&mut self) {
-        for (_, c) in &mut self.kids {
-            if let Ok(None) = c.try_wait() {
-                let pid = nix::unistd::Pid::from_raw(c.id() as i32);
-                let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
-            }
-        }
-        for (_, c) in &mut self.kids {
-            terminate(c);
-        }
-        self.kids.clear();
-    }
-
-    /// Children that exited since the last call: (role, exit status).
-    pub fn exited(&mut self) -> Vec<(String, String)> {
-        let mut out = Vec::new();
-        self.kids.retain_mut(|(role, c)| match c.try_wait() {
-            Ok(Some(s)) => {
-                out.push((role.clone(), s.to_string()));
-                false
-            }
-            _ => true,
-        });
-        out
-    }
-}
-
-impl Drop for Children {
-    fn drop(&mut self) {
-        self.stop_all();
-    }
-}
-
-/// Starts the system's processes in `namespace` (simulator, arbiter, skills) as children.
-pub fn start_system(sys: &System, namespace: &str, log: &mut dyn Write) -> Result<Children> {
-    let mut files = Vec::new();
-    for entry in &sys.skills {
-        files.push(ensure_skill(sys, entry, log)?);
-    }
-    let mut kids = Children { kids: Vec::new() };
-    let mut sim = service_command("simulator")?;
-    sim.args(["--namespace", namespace])
-        .args(skillfield_simulator::Config::from_system(sys).to_args());
-    kids.kids.push((
-        "simulator".into(),
-        sim.spawn().context("starting the simulator")?,
-    ));
-    let mut arb = service_command("arbiter")?;
-    arb.args(["--namespace", namespace, "--system"])
-        .arg(&sys.file);
-    kids.kids.push((
-        "arbiter".into(),
-        arb.spawn().context("starting the arbiter")?,
-    ));
-    for (entry, f) in sys.skills.iter().zip(&files) {
-        let mut c = skill_command(namespace, f, &entry.name, entry.priority)?;
-        for t in entry.targets() {
-            c.arg("--task").arg(t.to_string());
-        }
-        kids.kids.push((
-            format!("skill {}", entry.name),
-            c.spawn()
-                .with_context(|| format!("starting skill `{}`", entry.name))?,
-        ));
-    }
-    Ok(kids)
-}
-
-fn skill_command(namespace: &str, file: &Path, name: &str, priority: f32) -> Result<Command> {
+pub(crate) fn skill_command(
+    namespace: &str,
+    file: &Path,
+    name: &str,
+    priority: f32,
+) -> Result<Command> {
     let mut c = service_command("skill")?;
     c.arg(file)
         .args(["--namespace", namespace, "--name", name])
@@ -284,43 +215,59 @@ pub struct LaunchArgs {
 /// `launch`: runs the system until Ctrl-C or SIGTERM.
 pub fn launch(args: &LaunchArgs, ns: &Ns, log: &mut dyn Write) -> Result<()> {
     let sys = System::load(&args.system)?;
+    let mut launcher = Launcher::start(&sys, &ns.namespace, log)?;
     let bus = Bus::open(&ns.namespace, "launch")?;
-    let mut kids = start_system(&sys, &ns.namespace, log)?;
     let names: Vec<String> = sys.skills.iter().map(|s| s.name.clone()).collect();
-    let up = wait_status(&bus, Duration::from_secs(30), |s| {
-        let have = status_skills(s);
-        names.iter().all(|n| have.iter().any(|(h, _)| h == n))
-    })?;
-    match up {
-        Some(_) => writeln!(
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let sub = bus.subscriber::<Status>()?;
+    let up = loop {
+        if !launcher.poll(log)? {
+            bail!("every process of system `{}` has exited", sys.name);
+        }
+        if let Some(s) = sub.latest()? {
+            let have = status_skills(&s);
+            if names.iter().all(|n| have.iter().any(|(h, _)| h == n)) {
+                break true;
+            }
+        }
+        if Instant::now() > deadline {
+            break false;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    if up {
+        writeln!(
             log,
             "system `{}` running in namespace `{}`: simulator, arbiter, skills {}; Ctrl-C stops it",
             sys.name,
             ns.namespace,
             names.join(", ")
-        )?,
-        None => writeln!(log, "warning: not every skill joined within 30 s")?,
+        )?;
+    } else {
+        writeln!(log, "warning: not every skill joined within 30 s")?;
     }
     let ws = bus.wait_set()?;
     let _tick = ws
-        .attach_interval(Duration::from_millis(100))
+        .attach_interval(Duration::from_millis(50))
         .context("attaching the tick")?;
     loop {
-        if wait_once(&ws, Duration::from_millis(200), |_| {})? == Wake::Stop {
+        if wait_once(&ws, Duration::from_millis(100), |_| {})? == Wake::Stop {
             break;
         }
-        // A child that dies is reported; the others go on (the arbiter copes with skills and
-        // a simulator that come and go).
-        for (role, status) in kids.exited() {
-            writeln!(log, "{role} exited: {status}")?;
-        }
-        if kids.kids.is_empty() {
-            writeln!(log, "every process has exited")?;
-            return Ok(());
+        match launcher.poll(log) {
+            Ok(true) => {}
+            Ok(false) => {
+                writeln!(log, "every process has exited")?;
+                return Ok(());
+            }
+            Err(e) => {
+                launcher.stop();
+                return Err(e);
+            }
         }
     }
     writeln!(log, "stopping")?;
-    kids.stop_all();
+    launcher.stop();
     Ok(())
 }
 
@@ -393,6 +340,33 @@ fn skill_log(namespace: &str, name: &str) -> PathBuf {
         .join(format!("{namespace}-{name}.log"))
 }
 
+/// The report of the launcher of the namespace, if one runs (it publishes every 100 ms).
+fn system_info(bus: &Bus) -> Result<Option<skillfield_bus::SystemInfo>> {
+    let sub = bus.subscriber::<skillfield_bus::SystemInfo>()?;
+    let deadline = Instant::now() + Duration::from_millis(300);
+    while Instant::now() < deadline {
+        if let Some(i) = sub.latest()? {
+            let l = skillfield_system::process::ProcessId {
+                pid: i.launcher_pid,
+                start: i.launcher_start,
+            };
+            return Ok(l.alive().then_some(i));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    Ok(None)
+}
+
+/// The launcher of the system running in the namespace, if one reports itself and lives.
+fn launcher_of(bus: &Bus) -> Result<Option<skillfield_system::process::ProcessId>> {
+    Ok(
+        system_info(bus)?.map(|i| skillfield_system::process::ProcessId {
+            pid: i.launcher_pid,
+            start: i.launcher_start,
+        }),
+    )
+}
+
 /// `skill start|stop|list`.
 pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
     let bus = Bus::open(&ns.namespace, "cli")?;
@@ -427,6 +401,11 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
             for t in &a.tasks {
                 c.arg("--task").arg(t.to_string());
             }
+            // A skill added to a launched system ends with its launcher.
+            let launcher = launcher_of(&bus)?;
+            if let Some(l) = launcher {
+                c.arg("--launcher").arg(l.to_string());
+            }
             {
                 use std::os::unix::process::CommandExt;
                 c.process_group(0);
@@ -448,7 +427,7 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
                     let skills = status_skills(&s);
                     if let Some((_, k)) = skills.iter().find(|(n, _)| *n == name_s) {
                         if k.state.get() == Some(SkillState::Refused) {
-                            let _ = bus.stop_skill(&name_s);
+                            terminate(&mut child);
                             bail!(
                                 "the arbiter refused skill `{name_s}`: its motor field (hash {:016x}) does not match the arbiter's ({:016x}); the skill was stopped",
                                 k.field_hash,
@@ -458,26 +437,25 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
                         if k.age_ms < 1000.0 {
                             writeln!(
                                 out,
-                                "skill `{name_s}` joined (pid {}, priority {}, {}); log: {}",
+                                "skill `{name_s}` joined (pid {}, priority {}, {}); log: {}{}",
                                 child.id(),
                                 a.priority,
                                 state_name(k.state),
-                                log_path.display()
+                                log_path.display(),
+                                launcher.map_or(String::new(), |l| format!(
+                                    "; it stops with the launcher (pid {})",
+                                    l.pid
+                                ))
                             )?;
                             return Ok(());
                         }
                     }
                 }
                 if Instant::now() > deadline {
-                    let running = bus.list_skills()?.contains(&name_s);
+                    terminate(&mut child);
                     bail!(
-                        "skill `{name_s}` did not join within {} s ({}); is an arbiter running in namespace `{}`? log: {}",
+                        "skill `{name_s}` did not join within {} s and was stopped; is an arbiter running in namespace `{}`? log: {}",
                         a.timeout,
-                        if running {
-                            "it is running"
-                        } else {
-                            "it is not running"
-                        },
                         ns.namespace,
                         log_path.display()
                     );
@@ -513,7 +491,7 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
             let st = wait_status(&bus, Duration::from_secs(2), |_| true)?.with_context(|| {
                 format!("no arbiter is running in namespace `{}`", ns.namespace)
             })?;
-            let v = StatusView::new(&ns.namespace, &st);
+            let v = StatusView::new(&ns.namespace, &st, None);
             if *json {
                 #[derive(serde::Serialize)]
                 struct List<'a> {
@@ -707,7 +685,8 @@ pub fn status(args: &StatusArgs, out: &mut dyn Write) -> Result<()> {
     let bus = Bus::open(&ns.namespace, "cli")?;
     let st = wait_status(&bus, Duration::from_secs(2), |_| true)?
         .with_context(|| format!("no arbiter is running in namespace `{}`", ns.namespace))?;
-    let v = StatusView::new(&ns.namespace, &st);
+    let info = system_info(&bus)?;
+    let v = StatusView::new(&ns.namespace, &st, info.as_ref());
     if args.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
         return Ok(());
@@ -748,6 +727,34 @@ pub fn status(args: &StatusArgs, out: &mut dyn Write) -> Result<()> {
     }
     if let Some(c) = &v.command {
         writeln!(out, "selection: command {:?}", round(c))?;
+    }
+    match &v.launcher {
+        Some(l) => {
+            let procs: Vec<String> = l
+                .processes
+                .iter()
+                .map(|p| {
+                    format!(
+                        "{} {}{}",
+                        p.name,
+                        p.state,
+                        if p.restarts > 0 {
+                            format!(" ({} restarts)", p.restarts)
+                        } else {
+                            String::new()
+                        }
+                    )
+                })
+                .collect();
+            writeln!(
+                out,
+                "launcher: pid {}, system `{}`: {}",
+                l.pid,
+                l.system,
+                procs.join(", ")
+            )?;
+        }
+        None => writeln!(out, "launcher: none reports (processes started by hand)")?,
     }
     print_skills(&v, out)
 }

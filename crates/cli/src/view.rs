@@ -2,7 +2,7 @@
 //! print (serde), and what the text views are printed from.
 
 use serde::Serialize;
-use skillfield_bus::{SkillState, Status, name_str};
+use skillfield_bus::{ProcessKind, ProcessState, SkillState, Status, SystemInfo, name_str};
 
 /// The running system as the arbiter reports it.
 #[derive(Debug, Clone, Serialize)]
@@ -17,6 +17,72 @@ pub struct StatusView {
     pub command: Option<Vec<f64>>,
     /// The skills.
     pub skills: Vec<SkillView>,
+    /// The launcher and its processes, if the system was launched.
+    pub launcher: Option<LauncherView>,
+}
+
+/// The launcher's report.
+#[derive(Debug, Clone, Serialize)]
+pub struct LauncherView {
+    /// The system's name.
+    pub system: String,
+    /// The launcher's pid.
+    pub pid: u32,
+    /// Its processes.
+    pub processes: Vec<ProcessView>,
+}
+
+/// One process of a launched system.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProcessView {
+    /// `simulator`, `arbiter`, or the skill's name.
+    pub name: String,
+    /// `simulator`, `arbiter` or `skill`.
+    pub kind: &'static str,
+    /// `running`, `restarting`, `ended`.
+    pub state: &'static str,
+    /// Its pid (none while it does not run).
+    pub pid: Option<u32>,
+    /// Times the launcher started it again.
+    pub restarts: u32,
+}
+
+impl LauncherView {
+    /// The view of a launcher's report.
+    pub fn new(i: &SystemInfo) -> Self {
+        let count = (i.count as usize).min(i.processes.len());
+        Self {
+            system: name_str(&i.name),
+            pid: i.launcher_pid,
+            processes: i.processes[..count]
+                .iter()
+                .map(|p| {
+                    let kind = p.kind.get();
+                    ProcessView {
+                        name: match kind {
+                            Some(ProcessKind::Simulator) => "simulator".into(),
+                            Some(ProcessKind::Arbiter) => "arbiter".into(),
+                            _ => name_str(&p.name),
+                        },
+                        kind: match kind {
+                            Some(ProcessKind::Simulator) => "simulator",
+                            Some(ProcessKind::Arbiter) => "arbiter",
+                            Some(ProcessKind::Skill) => "skill",
+                            None => "unknown",
+                        },
+                        state: match p.state.get() {
+                            Some(ProcessState::Running) => "running",
+                            Some(ProcessState::Restarting) => "restarting",
+                            Some(ProcessState::Ended) => "ended",
+                            None => "unknown",
+                        },
+                        pid: (p.pid != 0).then_some(p.pid),
+                        restarts: p.restarts,
+                    }
+                })
+                .collect(),
+        }
+    }
 }
 
 /// The arbiter's own state.
@@ -81,8 +147,8 @@ fn state_key(s: Option<SkillState>) -> &'static str {
 }
 
 impl StatusView {
-    /// The view of one status message.
-    pub fn new(namespace: &str, st: &Status) -> Self {
+    /// The view of one status message (and the launcher's report, if there is one).
+    pub fn new(namespace: &str, st: &Status, launcher: Option<&SystemInfo>) -> Self {
         let dof = (st.dof as usize).min(st.command.len());
         let count = (st.skill_count as usize).min(st.skills.len());
         Self {
@@ -119,6 +185,7 @@ impl StatusView {
                     field_hash: format!("{:016x}", k.field_hash),
                 })
                 .collect(),
+            launcher: launcher.map(LauncherView::new),
         }
     }
 

@@ -19,12 +19,15 @@
 //! preset = "selective"    # or "paper"; any DnfParams field may be overridden here
 //! [simulator]
 //! max_velocity = 1.5      # rad/s
+//! restart = "on-failure"  # or "never" (also under [arbiter] and per [[skill]])
 //! [[skill]]
 //! name = "reach"
 //! spec = "../skills/icub_kinematics.toml"
 //! priority = 1.0
 //! babble = { grid = 10 }  # training data made on first use if the skill file is missing
 //! ```
+
+pub mod process;
 
 use serde::{Deserialize, Serialize};
 use skillfield_dnf::{DnfParams, Plateau};
@@ -104,6 +107,27 @@ pub struct DnfSection {
     pub plateau_width: Option<f32>,
 }
 
+/// What the launcher does when a process of the system ends.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Restart {
+    /// Start it again when it fails (a non-zero exit or a signal such as kill -9), with a
+    /// growing delay, at most a few times a minute (then the launcher stops the system).
+    #[default]
+    OnFailure,
+    /// Leave it ended.
+    Never,
+}
+
+/// Arbiter settings.
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArbiterSection {
+    /// What the launcher does when the arbiter ends.
+    #[serde(default)]
+    pub restart: Restart,
+}
+
 /// Simulator settings.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -114,6 +138,10 @@ pub struct SimulatorSection {
     /// Initial posture (rad); default: the middle of the joint ranges.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub initial: Option<Vec<f64>>,
+    /// What the launcher does when the simulator ends (a restarted simulator starts from
+    /// the last joint state it published).
+    #[serde(default)]
+    pub restart: Restart,
 }
 
 fn default_velocity() -> f64 {
@@ -125,6 +153,7 @@ impl Default for SimulatorSection {
         Self {
             max_velocity: default_velocity(),
             initial: None,
+            restart: Restart::default(),
         }
     }
 }
@@ -166,6 +195,9 @@ pub struct SkillEntry {
     /// (at or above them).
     #[serde(default)]
     pub task: BTreeMap<String, TaskDecl>,
+    /// What the launcher does when this skill's process ends.
+    #[serde(default)]
+    pub restart: Restart,
 }
 
 /// A default task target in a system file.
@@ -218,6 +250,8 @@ struct Raw {
     dnf: DnfSection,
     #[serde(default)]
     simulator: SimulatorSection,
+    #[serde(default)]
+    arbiter: ArbiterSection,
     #[serde(default, rename = "skill")]
     skills: Vec<SkillEntry>,
 }
@@ -252,6 +286,8 @@ pub struct System {
     pub plateau: Plateau,
     /// Simulator settings.
     pub simulator: SimulatorSection,
+    /// Arbiter settings.
+    pub arbiter: ArbiterSection,
     /// Skills (paths resolved).
     pub skills: Vec<SkillEntry>,
     /// The motor field and DNF sections as written (for [`System::to_toml`]).
@@ -392,6 +428,7 @@ impl System {
             dnf,
             plateau,
             simulator: raw.simulator,
+            arbiter: raw.arbiter,
             skills,
             motor_decl: raw.motor,
             dnf_section: raw.dnf,
@@ -418,6 +455,7 @@ impl System {
             motor: self.motor_decl.clone(),
             dnf: self.dnf_section.clone(),
             simulator: self.simulator.clone(),
+            arbiter: self.arbiter.clone(),
             skills,
         };
         toml::to_string(&raw).unwrap_or_else(|e| format!("# cannot write the system: {e}\n"))

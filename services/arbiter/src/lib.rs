@@ -55,6 +55,9 @@ pub struct Args {
     /// The arm counts as having reached the command when every joint is within this (rad).
     #[arg(long, default_value_t = 0.002)]
     pub settle: f64,
+    /// The launcher that started this process (PID:START): the process stops when it is gone.
+    #[arg(long, hide = true)]
+    pub launcher: Option<skillfield_system::process::ProcessId>,
 }
 
 /// The housekeeping thread: sweeps dead nodes and lists the skills every 100 ms, or at once
@@ -142,6 +145,13 @@ pub fn run(args: &Args) -> Result<()> {
     let mut arb =
         Arbiter::new(cfg, Instant::now()).with_context(|| format!("{}", args.system.display()))?;
 
+    // One arbiter per namespace: a second would take over the task table.
+    let _role = skillfield_system::process::RoleLock::acquire(
+        &args.namespace,
+        "arbiter",
+        &format!("the arbiter of system `{}`", sys.name),
+    )?;
+    let mut watch = skillfield_system::process::LauncherWatch::new(args.launcher);
     let bus = Bus::open(&args.namespace, "arbiter")?;
     let command_out = bus.publisher::<skillfield_bus::Command>()?;
     let selection_out = bus.slice_publisher::<SelectionHeader>(arb.units())?;
@@ -200,6 +210,10 @@ pub fn run(args: &Args) -> Result<()> {
             break;
         }
         let now = Instant::now();
+        if watch.gone(now) {
+            tracing::info!("the launcher is gone: stopping");
+            break;
+        }
         let is_tick = schedule.is_tick(got_state, deadline, now);
         if rescan {
             let _ = rescan_tx.send(());

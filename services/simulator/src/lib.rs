@@ -7,6 +7,7 @@
 use anyhow::{Context, Result, bail};
 use skillfield_bus::{Bus, Command, MAX_DOF, State, Wake, now_ns, wait_once};
 use skillfield_kinematics::Robot;
+use skillfield_system::process::{LauncherWatch, ProcessId, RoleLock};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -28,6 +29,9 @@ pub struct Args {
     /// Initial posture, "v1,v2,..." (rad); default: the middle of the joint ranges.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub initial: Option<Vec<f64>>,
+    /// The launcher that started this process (PID:START): the process stops when it is gone.
+    #[arg(long, hide = true)]
+    pub launcher: Option<ProcessId>,
 }
 
 /// What the simulator runs with: the typed form of [`Args`], built from a system file
@@ -104,11 +108,12 @@ pub fn integrate(q: &mut [f64], target: &[f64], max_step: f64, limits: &[(f64, f
 
 /// Runs the simulator until SIGINT or SIGTERM.
 pub fn run(args: &Args) -> Result<()> {
-    simulate(&args.namespace, &args.config())
+    simulate(&args.namespace, &args.config(), args.launcher)
 }
 
-/// Runs the simulator of `cfg` in `namespace` until SIGINT or SIGTERM.
-pub fn simulate(namespace: &str, cfg: &Config) -> Result<()> {
+/// Runs the simulator of `cfg` in `namespace` until SIGINT or SIGTERM, or until `launcher`
+/// (the process that started it) is gone. A namespace has one simulator: a second is refused.
+pub fn simulate(namespace: &str, cfg: &Config, launcher: Option<ProcessId>) -> Result<()> {
     let robot = Robot::load(&cfg.robot)?;
     let dof = robot.dof();
     if dof > MAX_DOF {
@@ -130,6 +135,12 @@ pub fn simulate(namespace: &str, cfg: &Config) -> Result<()> {
         ),
         None => limits.iter().map(|(lo, hi)| (lo + hi) / 2.0).collect(),
     };
+    let _role = RoleLock::acquire(
+        namespace,
+        "simulator",
+        &format!("the simulator of {}", cfg.robot.display()),
+    )?;
+    let mut watch = LauncherWatch::new(launcher);
     let bus = Bus::open(namespace, "simulator")?;
     let state_out = bus.publisher::<State>()?;
     let commands = bus.subscriber::<Command>()?;
@@ -193,6 +204,10 @@ pub fn simulate(namespace: &str, cfg: &Config) -> Result<()> {
             }
         }
         let now = Instant::now();
+        if watch.gone(now) {
+            tracing::info!("the launcher is gone: stopping");
+            break;
+        }
         if now < next_tick {
             continue;
         }

@@ -44,6 +44,9 @@ pub struct Args {
     /// Publish no local model (the response only: the arbiter then does not refine for it).
     #[arg(long)]
     pub no_refine: bool,
+    /// The launcher of the system (PID:START): the skill stops when it is gone.
+    #[arg(long, hide = true)]
+    pub launcher: Option<skillfield_system::process::ProcessId>,
 }
 
 /// Where a task field's observed value comes from in the simulator's state.
@@ -429,6 +432,7 @@ pub fn run(args: &Args) -> Result<()> {
         "running"
     );
     let mut responses = 0u64;
+    let mut watch = skillfield_system::process::LauncherWatch::new(args.launcher);
     loop {
         let mut stop = false;
         let wake = wait_once(&ws, period * 4, |id| {
@@ -449,6 +453,10 @@ pub fn run(args: &Args) -> Result<()> {
                     "SIGINT or SIGTERM: stopping"
                 }
             );
+            break;
+        }
+        if watch.gone(std::time::Instant::now()) {
+            tracing::info!(skill = %name_s, "the launcher is gone: stopping");
             break;
         }
         info_out.update_connections()?;
