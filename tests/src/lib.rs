@@ -51,7 +51,12 @@ pub fn binary(package: &str, name: &str) -> PathBuf {
 
 /// The `skillfield` command.
 pub fn skillfield() -> Command {
-    Command::new(binary("skillfield-cli", "skillfield"))
+    Command::new(skillfield_bin())
+}
+
+/// The path of the `skillfield` binary (for a shell command line).
+pub fn skillfield_bin() -> PathBuf {
+    binary("skillfield-cli", "skillfield")
 }
 
 /// A child process that is killed and reaped when dropped, whatever happens to the test.

@@ -572,6 +572,113 @@ fn bad_task_values_are_refused_by_the_cli() {
     let other = Namespace::new("empty");
     let err = fails(&["status", "--namespace", other.name()]);
     assert!(err.contains("no arbiter is running"), "{err}");
+
+    // Each bad input is refused at once by the CLI, naming it, briefly.
+    let quick = |args: &[&str]| {
+        let t = Instant::now();
+        let err = fails(args);
+        assert!(
+            t.elapsed() < Duration::from_secs(5),
+            "{args:?} took {:?}",
+            t.elapsed()
+        );
+        err
+    };
+    let err = quick(&["task", "clear", "", "--namespace", n]);
+    assert!(err.contains("field name is empty"), "{err}");
+    ok(&[
+        "task",
+        "set",
+        "hand=-0.2884,0.2777,0.1888",
+        "--namespace",
+        n,
+    ]);
+    let err = quick(&["task", "clear", "nosuch", "--namespace", n]);
+    assert!(
+        err.contains("no task is set on field `nosuch`") && err.contains("tasks set: hand"),
+        "{err}"
+    );
+    let kin = cache()
+        .read_dir()
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.to_string_lossy().contains("icub_kinematics"))
+        .unwrap();
+    let err = quick(&[
+        "skill",
+        "start",
+        kin.to_str().unwrap(),
+        "--name",
+        "neg",
+        "--priority=-1",
+        "--namespace",
+        n,
+    ]);
+    assert!(err.contains("--priority -1: a priority must be"), "{err}");
+    assert!(find_processes(&["--name neg", n]).is_empty());
+    let long = format!("hand={}", "1".repeat(10_000));
+    let err = quick(&["task", "set", &long, "--namespace", n]);
+    assert!(err.len() < 1000 && err.contains("(10005 bytes)"), "{err}");
+    let err = quick(&["skill", "stop", &"x".repeat(10_000), "--namespace", n]);
+    assert!(err.len() < 1000, "{err}");
+    let err = quick(&[
+        "reach",
+        "--attach",
+        "--system",
+        repo("config/systems/icub_reach.toml").to_str().unwrap(),
+        "--targets",
+        repo("tests/data/README.md").to_str().unwrap(),
+        "--out",
+        dir.join("r.csv").to_str().unwrap(),
+        "--namespace",
+        other.name(),
+    ]);
+    assert!(!err.is_empty(), "{err}");
+    let header_only = dir.join("header.csv");
+    std::fs::write(&header_only, "x,y,z\n").unwrap();
+    let err = quick(&[
+        "reach",
+        "--attach",
+        "--system",
+        repo("config/systems/icub_reach.toml").to_str().unwrap(),
+        "--targets",
+        header_only.to_str().unwrap(),
+        "--out",
+        dir.join("r.csv").to_str().unwrap(),
+        "--namespace",
+        n,
+    ]);
+    assert!(err.contains("no targets"), "{err}");
+    let targets = dir.join("one.csv");
+    std::fs::write(&targets, "x,y,z\n-0.2884,0.2777,0.1888\n").unwrap();
+    let err = quick(&[
+        "reach",
+        "--attach",
+        "--system",
+        repo("config/systems/icub_reach.toml").to_str().unwrap(),
+        "--targets",
+        targets.to_str().unwrap(),
+        "--out",
+        dir.join("r.csv").to_str().unwrap(),
+        "--namespace",
+        other.name(),
+    ]);
+    assert!(err.contains("--attach: no arbiter is running"), "{err}");
+    // A reader that goes away is no error.
+    let errfile = dir.join("pipe.err");
+    let status = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "{:?} status --namespace {n} 2>{:?} | true",
+            skillfield_tests::skillfield_bin(),
+            errfile
+        ))
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let err = std::fs::read_to_string(&errfile).unwrap();
+    assert!(err.is_empty(), "{err}");
 }
 
 /// A system at the limit: the reach skill and MAX_SKILLS - 1 = 15 more run at once, all

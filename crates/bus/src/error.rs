@@ -23,10 +23,10 @@ use iceoryx2::waitset::{WaitSetAttachmentError, WaitSetCreateError, WaitSetRunEr
 #[non_exhaustive]
 pub enum BusError {
     /// A namespace with characters that cannot be a file prefix.
-    #[error("namespace `{0}`: use 1 to 40 letters, digits, `-` or `_` (it becomes a file prefix)")]
+    #[error("namespace `{}`: use 1 to 40 letters, digits, `-` or `_` (it becomes a file prefix)", short(.0))]
     BadNamespace(String),
     /// A skill name that cannot be a service name.
-    #[error("skill name `{0}`: use 1 to 32 letters, digits, `-` or `_`")]
+    #[error("skill name `{}`: use 1 to 32 letters, digits, `-` or `_`", short(.0))]
     BadName(String),
     /// A per-skill topic used without a skill name, or a namespace-wide one with one.
     #[error("topic `{topic}` {}", if *.per_skill { "belongs to one skill: name it" } else { "is namespace-wide: it takes no skill name" })]
@@ -144,6 +144,19 @@ pub enum IpcError {
     Attach(#[from] WaitSetAttachmentError),
     #[error("iceoryx2: {0:?}")]
     Wait(#[from] WaitSetRunError),
+}
+
+/// `s` cut to 40 characters for a message (the length said), so a 10 kB name is not echoed.
+fn short(s: &str) -> String {
+    if s.chars().count() <= 40 {
+        s.to_string()
+    } else {
+        format!(
+            "{}... ({} bytes)",
+            s.chars().take(40).collect::<String>(),
+            s.len()
+        )
+    }
 }
 
 /// `map_err` for "`what`" (a static text, so the success path allocates nothing).

@@ -68,14 +68,71 @@ pub enum Command {
     Service(runtime::Service),
 }
 
+/// `s` for a message: at most 60 characters, longer ones cut with their length given (a
+/// 10 kB argument is not echoed back in full).
+pub fn short(s: &str) -> String {
+    const MAX: usize = 60;
+    if s.chars().count() <= MAX {
+        return s.to_string();
+    }
+    let head: String = s.chars().take(MAX).collect();
+    format!("{head}... ({} bytes)", s.len())
+}
+
+/// `text` with every '...'-quoted value longer than 60 characters shortened ([`short`]).
+fn shorten_quoted(text: &str) -> String {
+    let mut out = String::new();
+    let mut rest = text;
+    while let Some(i) = rest.find('\'') {
+        out.push_str(&rest[..=i]);
+        rest = &rest[i + 1..];
+        match rest.find('\'') {
+            Some(j) => {
+                out.push_str(&short(&rest[..j]));
+                out.push('\'');
+                rest = &rest[j + 1..];
+            }
+            None => break,
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+/// Whether an error is a write to a closed pipe (`skillfield status | head -1`).
+fn broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
 /// Entry point of the binary: parse, run, report.
 pub fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion)
+                || matches!(
+                    e.kind(),
+                    ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+                )
+            {
+                e.exit();
+            }
+            // clap quotes the offending value in full: shorten long ones.
+            eprint!("{}", shorten_quoted(&e.render().to_string()));
+            return ExitCode::from(e.exit_code() as u8);
+        }
+    };
     if !matches!(cli.command, Command::Service(_)) {
         init_logging();
     }
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        // The reader went away: nothing to report to it.
+        Err(e) if broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("skillfield: error: {e:#}");
             ExitCode::FAILURE

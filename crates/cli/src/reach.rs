@@ -71,6 +71,12 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
         sys.skills.retain(|e| e.name != *w);
     }
     let targets = Dataset::read_csv(&args.targets)?;
+    if targets.rows() == 0 {
+        bail!(
+            "{}: no targets (the file has a header but no rows)",
+            args.targets.display()
+        );
+    }
     let [cx, cy, cz] = ["x", "y", "z"].map(|c| targets.require_column(c));
     let (cx, cy, cz) = (cx?, cy?, cz?);
     let extra: Vec<(usize, String)> = targets
@@ -93,6 +99,12 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
             );
         }
         launcher = Some(Launcher::start(&sys, &ns.namespace, log)?);
+    }
+    if args.attach && wait_status(&bus, Duration::from_secs(2), |_| true)?.is_none() {
+        bail!(
+            "--attach: no arbiter is running in namespace `{}` (launch the system there first, or leave out --attach)",
+            ns.namespace
+        );
     }
     let names: Vec<String> = sys.skills.iter().map(|s| s.name.clone()).collect();
     let up = wait_status(&bus, Duration::from_secs(60), |s| {

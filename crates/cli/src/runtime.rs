@@ -172,7 +172,7 @@ pub(crate) fn skill_command(
     let mut c = service_command("skill")?;
     c.arg(file)
         .args(["--namespace", namespace, "--name", name])
-        .args(["--priority", &priority.to_string()]);
+        .arg(format!("--priority={priority}"));
     Ok(c)
 }
 
@@ -372,6 +372,15 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
     let bus = Bus::open(&ns.namespace, "cli")?;
     match cmd {
         SkillCmd::Start(a) => {
+            if !(a.priority.is_finite() && a.priority >= 0.0) {
+                bail!(
+                    "--priority {}: a priority must be a finite number >= 0",
+                    crate::short(&a.priority.to_string())
+                );
+            }
+            if !(a.timeout.is_finite() && a.timeout > 0.0) {
+                bail!("--timeout must be a number of seconds > 0");
+            }
             let skill = file::load(&a.file)?;
             let name_s = a.name.clone().unwrap_or_else(|| skill.meta.name.clone());
             skillfield_bus::check_skill_name(&name_s)?;
@@ -388,6 +397,18 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
                     "namespace `{}` already runs {running} skills, the most it holds (MAX_SKILLS = {}); stop one first",
                     ns.namespace,
                     skillfield_bus::MAX_SKILLS
+                );
+            }
+            // One start of a name at a time (two would share the log and race for the name).
+            let _starting = skillfield_system::process::RoleLock::acquire(
+                &ns.namespace,
+                &format!("start-{name_s}"),
+                &format!("skill start of `{name_s}`"),
+            )?;
+            if bus.list_skills()?.contains(&name_s) {
+                bail!(
+                    "a skill named `{name_s}` is already running in namespace `{}`",
+                    ns.namespace
                 );
             }
             let log_path = skill_log(&ns.namespace, &name_s);
@@ -610,6 +631,19 @@ pub fn check_task(infos: &[SkillInfo], field: &str, values: &[f64]) -> Result<()
     Ok(())
 }
 
+/// The arbiter's task table (it republishes it with history 1), if an arbiter runs.
+fn current_tasks(bus: &Bus) -> Result<Option<TaskTable>> {
+    let sub = bus.subscriber::<TaskTable>()?;
+    let deadline = Instant::now() + Duration::from_millis(500);
+    while Instant::now() < deadline {
+        if let Some(t) = sub.latest()? {
+            return Ok(Some(t));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    Ok(None)
+}
+
 /// Sends a task request to the arbiter and waits for it to be in the table.
 /// `values` is `None` to clear the task.
 pub fn send_task(bus: &Bus, field: &str, values: Option<(&[f64], Relation)>) -> Result<()> {
@@ -661,8 +695,29 @@ pub fn task(cmd: &TaskCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
             writeln!(out, "task set: {task}")?;
         }
         TaskCmd::Clear { field } => {
+            if field.trim().is_empty() {
+                bail!("task clear: the field name is empty");
+            }
+            let shown = crate::short(field);
+            let table = current_tasks(&bus)?.with_context(|| {
+                format!("no arbiter is running in namespace `{}`", ns.namespace)
+            })?;
+            let set: Vec<String> = table.tasks[..table.count as usize]
+                .iter()
+                .map(|t| name_str(&t.field))
+                .collect();
+            if !set.iter().any(|f| f == field) {
+                bail!(
+                    "no task is set on field `{shown}` (tasks set: {})",
+                    if set.is_empty() {
+                        "none".to_string()
+                    } else {
+                        set.join(", ")
+                    }
+                );
+            }
             send_task(&bus, field, None)?;
-            writeln!(out, "task `{field}` cleared")?;
+            writeln!(out, "task `{shown}` cleared")?;
         }
     }
     Ok(())

@@ -32,8 +32,19 @@ impl Target {
     ///
     /// # Errors
     /// A missing operator, an empty field name, a value that is not a finite number.
-    pub fn parse(s: &str) -> Result<Self, String> {
-        let (name, values) = s
+    pub fn parse(text: &str) -> Result<Self, String> {
+        // Messages show at most 60 characters of the text.
+        let shown = if text.chars().count() > 60 {
+            format!(
+                "{}... ({} bytes)",
+                text.chars().take(60).collect::<String>(),
+                text.len()
+            )
+        } else {
+            text.to_string()
+        };
+        let s = shown.as_str();
+        let (name, values) = text
             .split_once('=')
             .ok_or_else(|| format!("`{s}`: expected FIELD=v1,v2,... or FIELD>=v1,v2,..."))?;
         let (name, relation) = match name.strip_suffix('>') {
@@ -48,9 +59,14 @@ impl Target {
             .split(',')
             .map(|v| {
                 let v = v.trim();
-                let x = v
-                    .parse::<f64>()
-                    .map_err(|_| format!("`{s}`: `{v}` is not a number"))?;
+                let x = v.parse::<f64>().map_err(|_| {
+                    let v = if v.len() > 24 {
+                        format!("{}...", &v[..v.floor_char_boundary(24)])
+                    } else {
+                        v.to_string()
+                    };
+                    format!("`{s}`: `{v}` is not a number")
+                })?;
                 if x.is_finite() {
                     Ok(x)
                 } else {
