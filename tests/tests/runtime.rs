@@ -1000,3 +1000,77 @@ fn launch_refuses_a_skill_on_another_motor_field() {
     );
     assert!(find_processes(&["service", ns.name()]).is_empty());
 }
+
+/// Another local user can neither stop nor lock out a running system: the namespace's files
+/// are the owner's only, every command of the other user is refused with "permission denied"
+/// naming the owner's uid, and a clean stop leaves no file of the namespace behind. Runs the
+/// other user's commands as `nobody` through setpriv; skipped where the test may not.
+#[test]
+fn another_user_can_neither_stop_nor_lock_out_a_running_system() {
+    let _serial = serial();
+    let root = nix::unistd::getuid().is_root();
+    let setpriv = Path::new("/usr/bin/setpriv");
+    if !root || !setpriv.exists() {
+        eprintln!("skipped: needs root and /usr/bin/setpriv to run commands as `nobody`");
+        return;
+    }
+    let dir = TempDir::new("users");
+    let ns = Namespace::new("users");
+    let mut sys = launch(&ns, &dir);
+    let t = targets()[0];
+    reach_target(&sys.ns, t);
+    let as_nobody = |args: &[&str]| -> (bool, String) {
+        let mut c = Command::new(setpriv);
+        c.args(["--reuid=nobody", "--regid=nogroup", "--clear-groups"])
+            .arg(skillfield_tests::skillfield_bin())
+            .args(args)
+            .env("HOME", "/nonexistent")
+            .env("SKILLFIELD_CACHE", "/tmp/skillfield-nobody-cache");
+        let (s, _, err) = run(&mut c, DEADLINE);
+        (s.success(), err)
+    };
+    for args in [
+        vec!["status", "--namespace", &sys.ns],
+        vec!["skill", "stop", "reach", "--namespace", &sys.ns],
+        vec!["task", "set", "hand=0.0,0.1,0.2", "--namespace", &sys.ns],
+        vec!["task", "clear", "hand", "--namespace", &sys.ns],
+    ] {
+        let (ok, err) = as_nobody(&args);
+        assert!(!ok, "{args:?} succeeded as nobody");
+        assert!(
+            err.contains("permission denied") && err.contains("uid 0"),
+            "{args:?}: {err}"
+        );
+    }
+    // The node counter cannot be written by others.
+    for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+        let n = e.file_name().to_string_lossy().into_owned();
+        if n.starts_with(&format!("sf_{}_", sys.ns)) {
+            use std::os::unix::fs::PermissionsExt;
+            let mode = e.metadata().unwrap().permissions().mode();
+            assert_eq!(mode & 0o077, 0, "{n} is {mode:o}");
+        }
+    }
+    // Nothing changed for the owner.
+    let (_, hand) = state(&sys.ns);
+    assert!(dist(hand, t) < 2e-3, "{hand:?}");
+    reach_target(&sys.ns, targets()[1]);
+    // A clean stop leaves no file of the namespace.
+    let status = sys.group.stop(Duration::from_secs(10));
+    assert!(status.is_some_and(|s| s.success()), "{status:?}");
+    let left: Vec<String> = ["/dev/shm", "/tmp/iceoryx2"]
+        .iter()
+        .flat_map(|d| std::fs::read_dir(d).into_iter().flatten().flatten())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&format!("sf_{}_", sys.ns)))
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+    let locks = skillfield_bus::process::runtime_dir().unwrap();
+    let locks: Vec<String> = std::fs::read_dir(locks)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&format!("{}.", sys.ns)))
+        .collect();
+    assert!(locks.is_empty(), "lock files left: {locks:?}");
+}

@@ -28,6 +28,18 @@ pub enum BusError {
     /// A skill name that cannot be a service name.
     #[error("skill name `{}`: use 1 to 32 letters, digits, `-` or `_`", short(.0))]
     BadName(String),
+    /// The namespace's files belong to another user.
+    #[error(
+        "namespace `{namespace}`: permission denied: its files belong to uid {owner} (this is uid {me}); use another --namespace"
+    )]
+    NotYours {
+        /// The namespace.
+        namespace: String,
+        /// Who owns it.
+        owner: u32,
+        /// This process's uid.
+        me: u32,
+    },
     /// A per-skill topic used without a skill name, or a namespace-wide one with one.
     #[error("topic `{topic}` {}", if *.per_skill { "belongs to one skill: name it" } else { "is namespace-wide: it takes no skill name" })]
     Scope {

@@ -32,6 +32,7 @@
 mod error;
 mod messages;
 mod ports;
+pub mod process;
 pub mod topics;
 
 pub use error::{BusError, IpcError};
@@ -132,6 +133,79 @@ fn namespace_config(namespace: &str) -> Result<Config, BusError> {
     Ok(cfg)
 }
 
+/// The shared-memory files of namespace `namespace` that iceoryx2 keeps for the life of the
+/// namespace (its node counter, `..._node.<version>.global_mgmt`), which iceoryx2 creates
+/// writable by everyone.
+fn global_mgmt_files(namespace: &str) -> Vec<std::path::PathBuf> {
+    let prefix = format!("sf_{namespace}_");
+    std::fs::read_dir("/dev/shm")
+        .map(|rd| {
+            rd.flatten()
+                .map(|e| e.path())
+                .filter(|p| {
+                    p.file_name().is_some_and(|n| {
+                        let n = n.to_string_lossy();
+                        n.starts_with(&prefix) && n.ends_with(".global_mgmt")
+                    })
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// The uid owning a file of the namespace if it is not this user.
+fn foreign_owner(namespace: &str) -> Option<u32> {
+    use std::os::unix::fs::MetadataExt;
+    let me = nix::unistd::getuid().as_raw();
+    global_mgmt_files(namespace)
+        .iter()
+        .filter_map(|p| std::fs::metadata(p).ok())
+        .map(|m| m.uid())
+        .find(|&u| u != me)
+}
+
+/// Makes the namespace's node counter readable and writable by its owner only (iceoryx2
+/// creates it for everyone; any user could zero it and lock the owner out).
+fn secure(namespace: &str) {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let me = nix::unistd::getuid().as_raw();
+    for p in global_mgmt_files(namespace) {
+        if let Ok(m) = std::fs::metadata(&p)
+            && m.uid() == me
+            && m.permissions().mode() & 0o077 != 0
+        {
+            let _ = std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600));
+        }
+    }
+}
+
+/// Removes what namespace `namespace` keeps when none of its processes runs any more: the
+/// resources of dead processes and iceoryx2's node counter. Returns false (and removes
+/// nothing but the dead's) while some process of it is alive. The launcher calls it after a
+/// clean stop.
+pub fn remove_if_unused(namespace: &str) -> Result<bool, BusError> {
+    let config = namespace_config(namespace)?;
+    let keeper = Housekeeper {
+        config: config.clone(),
+    };
+    keeper.sweep_dead_nodes();
+    let mut alive = false;
+    Node::<Svc>::list(&config, |state| {
+        if matches!(state, NodeState::Alive(_)) {
+            alive = true;
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(ipc("listing nodes"))?;
+    if alive {
+        return Ok(false);
+    }
+    for p in global_mgmt_files(namespace) {
+        let _ = std::fs::remove_file(p);
+    }
+    Ok(true)
+}
+
 fn service_name(s: &str) -> Result<ServiceName, BusError> {
     ServiceName::new(s).map_err(ipc_at("naming service", s))
 }
@@ -145,7 +219,15 @@ impl Bus {
             .name(&NodeName::new(node_name).map_err(ipc_at("naming node", node_name))?)
             .config(&config)
             .create::<Svc>()
-            .map_err(ipc_at("opening namespace", namespace))?;
+            .map_err(|e| match foreign_owner(namespace) {
+                Some(owner) => BusError::NotYours {
+                    namespace: namespace.to_string(),
+                    owner,
+                    me: nix::unistd::getuid().as_raw(),
+                },
+                None => ipc_at("opening namespace", namespace)(e),
+            })?;
+        secure(namespace);
         Ok(Self { node, config })
     }
 
@@ -588,6 +670,25 @@ mod tests {
             cli_side.stop_skill("nobody").unwrap(),
             StopRequest::NoSuchSkill
         );
+    }
+
+    /// The namespace's node counter is the owner's only, and a namespace nobody uses any more
+    /// leaves nothing behind.
+    #[test]
+    fn the_node_counter_is_private_and_removed_when_unused() {
+        use std::os::unix::fs::PermissionsExt;
+        let ns = format!("busmgmt{}", std::process::id());
+        let _cleanup = Cleanup(ns.clone());
+        let bus = Bus::open(&ns, "probe").unwrap();
+        let files = global_mgmt_files(&ns);
+        assert_eq!(files.len(), 1, "{files:?}");
+        let mode = std::fs::metadata(&files[0]).unwrap().permissions().mode();
+        assert_eq!(mode & 0o777, 0o600);
+        assert!(!remove_if_unused(&ns).unwrap(), "in use");
+        assert!(files[0].exists());
+        drop(bus);
+        assert!(remove_if_unused(&ns).unwrap());
+        assert!(global_mgmt_files(&ns).is_empty());
     }
 
     /// Every declared topic can be created, is listed by `topics()` with the declared type

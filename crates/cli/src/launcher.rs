@@ -1,7 +1,7 @@
 //! The launcher: starts a system's processes, keeps them alive and reports them.
 //!
 //! - One system per namespace: the launcher holds the namespace's `launcher` role (a lock
-//!   file, see `skillfield_system::process::RoleLock`), and the arbiter and the simulator hold
+//!   file, see `skillfield_bus::process::RoleLock`), and the arbiter and the simulator hold
 //!   theirs, so a second launch, arbiter or simulator is refused naming who runs there.
 //! - Supervision: a process whose policy is `restart = "on-failure"` (the default) and that
 //!   fails (a non-zero exit, a signal such as kill -9) is started again after a delay that
@@ -19,12 +19,12 @@
 
 use crate::runtime::{cache_dir, ensure_skill, service_command, terminate};
 use anyhow::{Context, Result, bail};
+use skillfield_bus::process::{ProcessId, RoleLock};
 use skillfield_bus::{
     Bus, Inbox, MAX_PROCESSES, Outbox, ProcessKind, ProcessState, ProcessStatus, State, SystemInfo,
     Task, TaskTable, name, now_ns,
 };
 use skillfield_skill::Target;
-use skillfield_system::process::{ProcessId, RoleLock};
 use skillfield_system::{Restart, System};
 use std::collections::VecDeque;
 use std::io::{BufRead, Write};

@@ -214,6 +214,14 @@ pub struct LaunchArgs {
 
 /// `launch`: runs the system until Ctrl-C or SIGTERM.
 pub fn launch(args: &LaunchArgs, ns: &Ns, log: &mut dyn Write) -> Result<()> {
+    let r = run_launched(args, ns, log);
+    // Once every process of the namespace has ended, nothing of it is left behind (a refused
+    // launch removes nothing: the running system's processes are alive).
+    let _ = skillfield_bus::remove_if_unused(&ns.namespace);
+    r
+}
+
+fn run_launched(args: &LaunchArgs, ns: &Ns, log: &mut dyn Write) -> Result<()> {
     let sys = System::load(&args.system)?;
     let mut launcher = Launcher::start(&sys, &ns.namespace, log)?;
     let bus = Bus::open(&ns.namespace, "launch")?;
@@ -346,7 +354,7 @@ fn system_info(bus: &Bus) -> Result<Option<skillfield_bus::SystemInfo>> {
     let deadline = Instant::now() + Duration::from_millis(300);
     while Instant::now() < deadline {
         if let Some(i) = sub.latest()? {
-            let l = skillfield_system::process::ProcessId {
+            let l = skillfield_bus::process::ProcessId {
                 pid: i.launcher_pid,
                 start: i.launcher_start,
             };
@@ -358,9 +366,9 @@ fn system_info(bus: &Bus) -> Result<Option<skillfield_bus::SystemInfo>> {
 }
 
 /// The launcher of the system running in the namespace, if one reports itself and lives.
-fn launcher_of(bus: &Bus) -> Result<Option<skillfield_system::process::ProcessId>> {
+fn launcher_of(bus: &Bus) -> Result<Option<skillfield_bus::process::ProcessId>> {
     Ok(
-        system_info(bus)?.map(|i| skillfield_system::process::ProcessId {
+        system_info(bus)?.map(|i| skillfield_bus::process::ProcessId {
             pid: i.launcher_pid,
             start: i.launcher_start,
         }),
@@ -400,7 +408,7 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
                 );
             }
             // One start of a name at a time (two would share the log and race for the name).
-            let _starting = skillfield_system::process::RoleLock::acquire(
+            let _starting = skillfield_bus::process::RoleLock::acquire(
                 &ns.namespace,
                 &format!("start-{name_s}"),
                 &format!("skill start of `{name_s}`"),

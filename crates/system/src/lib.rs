@@ -27,8 +27,6 @@
 //! babble = { grid = 10 }  # training data made on first use if the skill file is missing
 //! ```
 
-pub mod process;
-
 use serde::{Deserialize, Serialize};
 use skillfield_dnf::{DnfParams, Plateau};
 use skillfield_population::{Dim, FieldSpec};

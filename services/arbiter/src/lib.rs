@@ -57,7 +57,7 @@ pub struct Args {
     pub settle: f64,
     /// The launcher that started this process (PID:START): the process stops when it is gone.
     #[arg(long, hide = true)]
-    pub launcher: Option<skillfield_system::process::ProcessId>,
+    pub launcher: Option<skillfield_bus::process::ProcessId>,
 }
 
 /// The housekeeping thread: sweeps dead nodes and lists the skills every 100 ms, or at once
@@ -146,12 +146,12 @@ pub fn run(args: &Args) -> Result<()> {
         Arbiter::new(cfg, Instant::now()).with_context(|| format!("{}", args.system.display()))?;
 
     // One arbiter per namespace: a second would take over the task table.
-    let _role = skillfield_system::process::RoleLock::acquire(
+    let _role = skillfield_bus::process::RoleLock::acquire(
         &args.namespace,
         "arbiter",
         &format!("the arbiter of system `{}`", sys.name),
     )?;
-    let mut watch = skillfield_system::process::LauncherWatch::new(args.launcher);
+    let mut watch = skillfield_bus::process::LauncherWatch::new(args.launcher);
     let bus = Bus::open(&args.namespace, "arbiter")?;
     let command_out = bus.publisher::<skillfield_bus::Command>()?;
     let selection_out = bus.slice_publisher::<SelectionHeader>(arb.units())?;

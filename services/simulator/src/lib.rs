@@ -5,9 +5,9 @@
 //! position, posture quality, sequence number and time. Without commands it holds still.
 
 use anyhow::{Context, Result, bail};
+use skillfield_bus::process::{LauncherWatch, ProcessId, RoleLock};
 use skillfield_bus::{Bus, Command, MAX_DOF, State, Wake, now_ns, wait_once};
 use skillfield_kinematics::Robot;
-use skillfield_system::process::{LauncherWatch, ProcessId, RoleLock};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 

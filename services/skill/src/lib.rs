@@ -46,7 +46,7 @@ pub struct Args {
     pub no_refine: bool,
     /// The launcher of the system (PID:START): the skill stops when it is gone.
     #[arg(long, hide = true)]
-    pub launcher: Option<skillfield_system::process::ProcessId>,
+    pub launcher: Option<skillfield_bus::process::ProcessId>,
 }
 
 /// Where a task field's observed value comes from in the simulator's state.
@@ -432,7 +432,7 @@ pub fn run(args: &Args) -> Result<()> {
         "running"
     );
     let mut responses = 0u64;
-    let mut watch = skillfield_system::process::LauncherWatch::new(args.launcher);
+    let mut watch = skillfield_bus::process::LauncherWatch::new(args.launcher);
     loop {
         let mut stop = false;
         let wake = wait_once(&ws, period * 4, |id| {

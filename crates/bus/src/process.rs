@@ -1,4 +1,4 @@
-//! Process bookkeeping shared by the launcher and the services: which process holds which role
+//! Process bookkeeping of a namespace, shared by the launcher and the services: which process holds which role
 //! of a namespace (a lock file per role, so a second launcher, arbiter or simulator is refused),
 //! and whether the launcher that started a process still lives (so nothing outlives it).
 
