@@ -84,11 +84,9 @@ fn now_s() -> f64 {
         .as_secs_f64()
 }
 
-fn main() {
-    if std::env::args().any(|a| a == "--list") {
-        return; // `cargo bench -- --list` and test discovery
-    }
-    let dir = TempDir::new("runtime-bench");
+/// One run of the system (with the simulator and the arbiter under SCHED_FIFO at `realtime`,
+/// if given): the measured rows.
+fn measure(dir: &TempDir, realtime: Option<i32>) -> Vec<(String, String)> {
     let cache = dir.join("cache");
     let ns = Namespace::new("bench");
     // The reach system and two more skills: shoulder roll and joint limits.
@@ -113,6 +111,7 @@ fn main() {
         0.2,
         Some(("quality", 1.0)),
     );
+    system.realtime = realtime.map(|priority| skillfield_system::RealtimeSection { priority });
     let sys = dir.join("system.toml");
     system.save(&sys).unwrap();
     let log_path = dir.join("launch.log");
@@ -264,6 +263,19 @@ fn main() {
     };
 
     let mut rows: Vec<(String, String)> = Vec::new();
+    let granted = |who: &str| {
+        if log.contains(&format!("{who}: real-time scheduling (SCHED_FIFO)")) {
+            "SCHED_FIFO"
+        } else if log.contains(&format!("{who}: SCHED_FIFO priority")) {
+            "refused: normal"
+        } else {
+            "normal"
+        }
+    };
+    rows.push((
+        "scheduling: simulator / arbiter".into(),
+        format!("{} / {}", granted("simulator"), granted("arbiter")),
+    ));
     rows.push((
         "control rate (commands/s)".into(),
         format!("{:.0}", (c1 - c0) as f64 / dt),
@@ -309,11 +321,28 @@ fn main() {
             _ => "?".into(),
         },
     ));
-    println!("runtime benchmark: 3 skills, simulator and arbiter at 1 kHz, {WINDOW:?} window");
-    let mut csv = String::from("metric,value\n");
-    for (k, v) in &rows {
-        println!("  {k:<52} {v}");
-        csv.push_str(&format!("\"{k}\",{v}\n"));
+    rows
+}
+
+fn main() {
+    if std::env::args().any(|a| a == "--list") {
+        return; // `cargo bench -- --list` and test discovery
+    }
+    let dir = TempDir::new("runtime-bench");
+    // A/B in one run: normal scheduling, then the simulator and the arbiter under SCHED_FIFO.
+    let runs = [
+        ("normal", measure(&dir, None)),
+        ("SCHED_FIFO 50", measure(&dir, Some(50))),
+    ];
+    println!(
+        "runtime benchmark: 3 skills, simulator and arbiter at 1 kHz, {WINDOW:?} window, normal scheduling against SCHED_FIFO"
+    );
+    println!("  {:<52} {:>16} {:>16}", "", runs[0].0, runs[1].0);
+    let mut csv = format!("metric,{},{}\n", runs[0].0, runs[1].0);
+    for (k, (name, v)) in runs[0].1.iter().enumerate() {
+        let w = runs[1].1.get(k).map_or("?", |r| r.1.as_str());
+        println!("  {name:<52} {v:>16} {w:>16}");
+        csv.push_str(&format!("\"{name}\",{v},{w}\n"));
     }
     let out = repo("target/runtime-bench.csv");
     let _ = std::fs::create_dir_all(out.parent().unwrap());

@@ -1074,3 +1074,45 @@ fn another_user_can_neither_stop_nor_lock_out_a_running_system() {
         .collect();
     assert!(locks.is_empty(), "lock files left: {locks:?}");
 }
+
+/// `[realtime]` runs the simulator and the arbiter under SCHED_FIFO where the OS allows it,
+/// and falls back with one warning each where it does not; the skills keep normal scheduling.
+#[test]
+fn realtime_scheduling_where_the_os_allows_it() {
+    let _serial = serial();
+    let dir = TempDir::new("rt");
+    let ns = Namespace::new("rt");
+    let sys = launch_with(&ns, &dir, |s| {
+        s.realtime = Some(skillfield_system::RealtimeSection { priority: 10 });
+    });
+    reach_target(&sys.ns, targets()[0]);
+    // Field 41 of /proc/<pid>/stat is the scheduling policy (1: SCHED_FIFO), 40 the
+    // real-time priority (counted from the state, field 3, after the command).
+    let policy = |pid: u32| -> (u32, u32) {
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
+        let f: Vec<&str> = stat
+            .rsplit_once(')')
+            .unwrap()
+            .1
+            .split_whitespace()
+            .collect();
+        (f[38].parse().unwrap(), f[37].parse().unwrap())
+    };
+    let log = std::fs::read_to_string(&sys.log).unwrap();
+    for who in ["simulator", "arbiter"] {
+        let pid = only_process(&["service", who, ns.name()]);
+        let (pol, prio) = policy(pid);
+        if log.contains(&format!("{who}: real-time scheduling (SCHED_FIFO)")) {
+            assert_eq!((pol, prio), (1, 10), "{who}");
+        } else {
+            assert!(
+                log.contains(&format!("{who}: SCHED_FIFO priority 10 refused")),
+                "{who}: neither granted nor refused: {log}"
+            );
+            assert_eq!(pol, 0, "{who}");
+            eprintln!("{who}: SCHED_FIFO not permitted here");
+        }
+    }
+    let reach = only_process(&["service", "skill", "--name reach", ns.name()]);
+    assert_eq!(policy(reach).0, 0, "skills keep normal scheduling");
+}

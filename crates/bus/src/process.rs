@@ -99,6 +99,35 @@ impl LauncherWatch {
     }
 }
 
+/// Runs the calling thread (and the threads it starts afterwards) under `SCHED_FIFO` at
+/// `priority` (1 to 99); fails where the process may not (it needs root or `CAP_SYS_NICE`).
+#[allow(unsafe_code)] // one libc call that reads a valid, initialised argument
+pub fn set_realtime(priority: i32) -> std::io::Result<()> {
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: `sched_setscheduler` only reads `param`, which lives for the call; pid 0 is the
+    // calling thread.
+    let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// [`set_realtime`] if `priority` is given, with one warning line where it is not allowed
+/// (the process then runs with normal scheduling). `who` names the process in the log.
+pub fn realtime_or_warn(priority: Option<i32>, who: &str) {
+    let Some(p) = priority else { return };
+    match set_realtime(p) {
+        Ok(()) => tracing::info!(priority = p, "{who}: real-time scheduling (SCHED_FIFO)"),
+        Err(e) => tracing::warn!(
+            "{who}: SCHED_FIFO priority {p} refused ({e}; it needs root or CAP_SYS_NICE): running with normal scheduling"
+        ),
+    }
+}
+
 /// Where skillfield keeps its per-user run-time files (lock files): `$XDG_RUNTIME_DIR/skillfield`
 /// or `<tmp>/skillfield-<uid>`, created readable and writable by the user only.
 pub fn runtime_dir() -> std::io::Result<PathBuf> {
@@ -251,6 +280,13 @@ mod tests {
         drop(a);
         assert!(!path.exists(), "a clean stop leaves no file");
         let _again = RoleLock::acquire(&ns, "arbiter", "again").unwrap();
+    }
+
+    #[test]
+    fn real_time_priorities_out_of_range_are_refused() {
+        // 0 and 100 are not SCHED_FIFO priorities whatever the privileges.
+        assert!(set_realtime(0).is_err());
+        assert!(set_realtime(100).is_err());
     }
 
     #[test]

@@ -74,6 +74,7 @@ impl Babbler {
             rate: 20_000.0,
             max_velocity: 100_000.0,
             initial: None,
+            realtime: None,
         };
         let child = crate::runtime::service_command("simulator")?
             .args(["--namespace", namespace])

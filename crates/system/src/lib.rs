@@ -20,6 +20,8 @@
 //! [simulator]
 //! max_velocity = 1.5      # rad/s
 //! restart = "on-failure"  # or "never" (also under [arbiter] and per [[skill]])
+//! [realtime]              # optional: simulator and arbiter under SCHED_FIFO
+//! priority = 50
 //! [[skill]]
 //! name = "reach"
 //! spec = "../skills/icub_kinematics.toml"
@@ -115,6 +117,15 @@ pub enum Restart {
     OnFailure,
     /// Leave it ended.
     Never,
+}
+
+/// Real-time scheduling of the simulator and the arbiter, the control loop's two processes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeSection {
+    /// Their `SCHED_FIFO` priority, 1 to 99 (it needs root or `CAP_SYS_NICE`; without, they
+    /// run as usual after one warning).
+    pub priority: i32,
 }
 
 /// Arbiter settings.
@@ -250,6 +261,8 @@ struct Raw {
     simulator: SimulatorSection,
     #[serde(default)]
     arbiter: ArbiterSection,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    realtime: Option<RealtimeSection>,
     #[serde(default, rename = "skill")]
     skills: Vec<SkillEntry>,
 }
@@ -286,6 +299,8 @@ pub struct System {
     pub simulator: SimulatorSection,
     /// Arbiter settings.
     pub arbiter: ArbiterSection,
+    /// Real-time scheduling of the simulator and the arbiter (`None`: normal scheduling).
+    pub realtime: Option<RealtimeSection>,
     /// Skills (paths resolved).
     pub skills: Vec<SkillEntry>,
     /// The motor field and DNF sections as written (for [`System::to_toml`]).
@@ -385,6 +400,14 @@ impl System {
             plateau.width = w;
         }
         plateau.validate().map_err(|e| bad(format!("[dnf] {e}")))?;
+        if let Some(rt) = raw.realtime
+            && !(1..=99).contains(&rt.priority)
+        {
+            return Err(bad(format!(
+                "[realtime] priority {} must lie in 1..=99 (SCHED_FIFO)",
+                rt.priority
+            )));
+        }
         let mut skills = raw.skills;
         for (k, s) in skills.iter().enumerate() {
             if skills[..k].iter().any(|o| o.name == s.name) {
@@ -427,6 +450,7 @@ impl System {
             plateau,
             simulator: raw.simulator,
             arbiter: raw.arbiter,
+            realtime: raw.realtime,
             skills,
             motor_decl: raw.motor,
             dnf_section: raw.dnf,
@@ -454,6 +478,7 @@ impl System {
             dnf: self.dnf_section.clone(),
             simulator: self.simulator.clone(),
             arbiter: self.arbiter.clone(),
+            realtime: self.realtime,
             skills,
         };
         toml::to_string(&raw).unwrap_or_else(|e| format!("# cannot write the system: {e}\n"))

@@ -55,6 +55,10 @@ pub struct Args {
     /// The arm counts as having reached the command when every joint is within this (rad).
     #[arg(long, default_value_t = 0.002)]
     pub settle: f64,
+    /// Run under SCHED_FIFO at this priority (default: the system's `[realtime]`; needs root
+    /// or CAP_SYS_NICE, else one warning and normal scheduling).
+    #[arg(long)]
+    pub realtime: Option<i32>,
     /// The launcher that started this process (PID:START): the process stops when it is gone.
     #[arg(long, hide = true)]
     pub launcher: Option<skillfield_bus::process::ProcessId>,
@@ -185,6 +189,12 @@ pub fn run(args: &Args) -> Result<()> {
     let keeper = bus.housekeeper();
     let housekeeper = std::thread::spawn(move || housekeeping(keeper, rescan_rx, found_tx));
 
+    // Only the control loop's thread runs in real time (the housekeeping thread, started
+    // above, keeps normal scheduling).
+    skillfield_bus::process::realtime_or_warn(
+        args.realtime.or(sys.realtime.map(|r| r.priority)),
+        "arbiter",
+    );
     let mut inboxes: BTreeMap<String, SliceInbox<ResponseHeader>> = BTreeMap::new();
     let mut schedule = Schedule::new(rate, Instant::now());
     let mut last_sweep = Instant::now() - Duration::from_secs(1);

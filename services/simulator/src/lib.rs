@@ -29,6 +29,10 @@ pub struct Args {
     /// Initial posture, "v1,v2,..." (rad); default: the middle of the joint ranges.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub initial: Option<Vec<f64>>,
+    /// Run under SCHED_FIFO at this priority (1-99; needs root or CAP_SYS_NICE, else one
+    /// warning and normal scheduling).
+    #[arg(long)]
+    pub realtime: Option<i32>,
     /// The launcher that started this process (PID:START): the process stops when it is gone.
     #[arg(long, hide = true)]
     pub launcher: Option<ProcessId>,
@@ -47,6 +51,8 @@ pub struct Config {
     pub max_velocity: f64,
     /// Initial posture (rad); `None`: the middle of the joint ranges.
     pub initial: Option<Vec<f64>>,
+    /// `SCHED_FIFO` priority; `None`: normal scheduling.
+    pub realtime: Option<i32>,
 }
 
 impl Config {
@@ -57,6 +63,7 @@ impl Config {
             rate: sys.rate_hz,
             max_velocity: sys.simulator.max_velocity,
             initial: sys.simulator.initial.clone(),
+            realtime: sys.realtime.map(|r| r.priority),
         }
     }
 
@@ -75,6 +82,9 @@ impl Config {
             let q: Vec<String> = q.iter().map(|v| v.to_string()).collect();
             a.push(format!("--initial={}", q.join(",")).into());
         }
+        if let Some(p) = self.realtime {
+            a.push(format!("--realtime={p}").into());
+        }
         a
     }
 }
@@ -87,6 +97,7 @@ impl Args {
             rate: self.rate,
             max_velocity: self.max_velocity,
             initial: self.initial.clone(),
+            realtime: self.realtime,
         }
     }
 }
@@ -160,7 +171,8 @@ pub fn simulate(namespace: &str, cfg: &Config, launcher: Option<ProcessId>) -> R
     // from it (wall clock, microseconds), for the log line at shutdown.
     let mut latencies_us: Vec<u32> = Vec::new();
     let mut last_command_seq = 0u64;
-    tracing::info!(robot = robot.name(), dof, rate = cfg.rate, "simulating");
+    tracing::info!(robot = robot.name(), dof, rate = cfg.rate, initial = ?q, "simulating");
+    skillfield_bus::process::realtime_or_warn(cfg.realtime, "simulator");
     // Ticks on absolute deadlines, so the rate holds whatever a tick costs; commands are taken
     // as they arrive (woken by the command event) and applied at the next tick.
     let mut next_tick = Instant::now() + period;
@@ -272,6 +284,7 @@ mod tests {
                 robot: PathBuf::from("/a b/robot.toml"),
                 rate: 20_000.0,
                 max_velocity: 0.1 + 0.2,
+                realtime: initial.as_ref().map(|_| 42),
                 initial,
             };
             let mut line: Vec<std::ffi::OsString> =
