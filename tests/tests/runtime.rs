@@ -871,6 +871,7 @@ fn a_killed_arbiter_or_simulator_is_restarted_and_the_reach_goes_on() {
         .zip(&after)
         .map(|(a, b)| (a - b).abs())
         .fold(0.0, f64::max);
+    eprintln!("simulator restarted: the joints moved by {jump:.2e} rad");
     assert!(
         jump <= 0.01,
         "the joints jumped by {jump} rad: {before:?} -> {after:?}"
