@@ -4,7 +4,9 @@
 //! namespace that the cycles left behind (in /dev/shm and iceoryx2's /tmp/iceoryx2).
 #![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
 
-use skillfield_tests::{Group, Namespace, TempDir, find_processes, repo, run, skillfield};
+use skillfield_tests::{
+    Group, Namespace, TempDir, babble_and_train, find_processes, repo, run, skillfield,
+};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -51,33 +53,12 @@ fn main() {
     let sys = dir.join("system.toml");
     system.save(&sys).unwrap();
     // The skill to cycle: the shoulder-roll skill, trained once.
-    let roll_spec = repo("config/skills/icub_shoulder_roll.toml");
-    let grid = dir.join("grid.csv");
-    let roll = dir.join("roll.skill");
-    let robot = repo("config/robots/icub_right_arm.toml");
-    for args in [
-        vec![
-            "babble",
-            "--robot",
-            robot.to_str().unwrap(),
-            "--grid",
-            "10",
-            "--out",
-            grid.to_str().unwrap(),
-        ],
-        vec![
-            "train",
-            "--skill",
-            roll_spec.to_str().unwrap(),
-            "--data",
-            grid.to_str().unwrap(),
-            "--out",
-            roll.to_str().unwrap(),
-        ],
-    ] {
-        let (s, _, e) = run(&mut sf(&cache, &args), Duration::from_secs(120));
-        assert!(s.success(), "{args:?}: {e}");
-    }
+    let roll = babble_and_train(
+        &dir,
+        &repo("config/skills/icub_shoulder_roll.toml"),
+        "roll",
+        10,
+    );
     let mut group = Group::spawn(
         &mut sf(
             &cache,

@@ -26,8 +26,8 @@
 //! for nothing except on `skills/announce`.
 //!
 //! Adding a message type: define it in `messages.rs` (`#[repr(C)]`, `ZeroCopySend`, a pinned
-//! `#[type_name("skillfield::Name/1")]`), declare its topic here with [`message_topic!`] or
-//! [`slice_topic!`] (pattern, QoS, wake-up, who sends it), and add the declaration to
+//! `#[type_name("skillfield::Name/1")]`), declare its topic here with `message_topic!` or
+//! `slice_topic!` (pattern, QoS, wake-up, who sends it), and add the declaration to
 //! [`TOPICS`]. Publishers and subscribers then come from the generic ports; nothing else in
 //! the bus changes.
 
