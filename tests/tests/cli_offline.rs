@@ -736,3 +736,146 @@ fn margins_reports_the_fraction_of_the_limit_and_refuses_bad_files() {
     let err = fails(&["margins", "--robot", robot]);
     assert!(err.contains("give --results"), "{err}");
 }
+
+/// `margins` reports the reach time against the minimum-time move (the largest joint distance
+/// from `start_<joint>` to the final posture over the speed limit) and the walk from the
+/// selection to the final posture, from the columns `reach` writes.
+#[test]
+fn margins_reports_time_against_the_minimum_time_move_and_the_walk() {
+    let dir = TempDir::new("margins-time");
+    let robot = repo(ICUB);
+    let robot = robot.to_str().unwrap();
+    let hand = |q: [f64; 4]| -> String {
+        let out = ok(&[
+            "fk",
+            "--robot",
+            robot,
+            "--joints",
+            &format!("{},{},{},{}", q[0], q[1], q[2], q[3]),
+        ]);
+        let line = out.lines().nth(1).unwrap().to_string();
+        line.split(',').skip(4).collect::<Vec<_>>().join(",")
+    };
+    let joints = |q: [f64; 4]| format!("{},{},{},{}", q[0], q[1], q[2], q[3]);
+    // (final, start, selected, seconds, arrived_s, status): the largest joint distances from
+    // the start are 0.3 and 0.6 rad (0.2 and 0.4 s at 1.5 rad/s), the walks 0.1 and 0.2 rad.
+    let rows = [
+        (
+            [-0.8, 1.2, 0.5, 1.0],
+            [-0.8, 1.2, 0.4, 0.7],
+            [-0.8, 1.1, 0.5, 1.0],
+            0.5,
+            0.24,
+            "converged",
+        ),
+        (
+            [-1.0, 1.0, 0.6, 1.2],
+            [-0.4, 1.1, 0.6, 1.2],
+            [-1.0, 1.0, 0.6, 1.4],
+            0.6,
+            0.44,
+            "timeout",
+        ),
+    ];
+    let names = "shoulder_pitch,shoulder_roll,shoulder_yaw,elbow";
+    let prefixed = |p: &str| {
+        names
+            .split(',')
+            .map(|n| format!("{p}{n}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let header = format!(
+        "target_x,target_y,target_z,{names},hand_x,hand_y,hand_z,error_m,cycles,seconds,{},arrived_s,{},status\n",
+        prefixed("selected_"),
+        prefixed("start_")
+    );
+    let mut csv = header.clone();
+    for (k, (fin, start, sel, secs, arrived, status)) in rows.iter().enumerate() {
+        let h = hand(*fin);
+        csv.push_str(&format!(
+            "{h},{},{h},{},100,{secs},{},{arrived},{},{status}\n",
+            joints(*fin),
+            0.001 * (k + 1) as f64,
+            joints(*sel),
+            joints(*start)
+        ));
+    }
+    let results = dir.join("timed.csv");
+    std::fs::write(&results, &csv).unwrap();
+    let out = ok(&[
+        "margins",
+        "--robot",
+        robot,
+        "--results",
+        results.to_str().unwrap(),
+    ]);
+    let row = out
+        .lines()
+        .filter(|l| l.contains("timed.csv |"))
+        .nth(1)
+        .unwrap_or_else(|| panic!("a time row: {out}"));
+    let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+    // | file | converged | median error | p95 | median seconds | median minimum | s/min | arrived/min | walk |
+    assert_eq!(cells[2], "50 %", "{row}");
+    assert_eq!(cells[3], "1.000 mm", "{row}");
+    assert_eq!(cells[4], "2.000 mm", "{row}");
+    assert_eq!(cells[5], "0.500 s", "{row}");
+    assert_eq!(cells[6], "0.200 s", "{row}");
+    assert_eq!(
+        cells[7], "1.50, 2.50",
+        "seconds 0.5 / 0.2 and 0.6 / 0.4: {row}"
+    );
+    assert_eq!(
+        cells[8], "1.10, 1.20",
+        "arrived 0.24 / 0.2 and 0.44 / 0.4: {row}"
+    );
+    assert_eq!(cells[9], "0.100, 0.200", "{row}");
+    // Another speed limit scales the minimum time.
+    let out = ok(&[
+        "margins",
+        "--robot",
+        robot,
+        "--results",
+        results.to_str().unwrap(),
+        "--max-velocity",
+        "3",
+    ]);
+    let row = out
+        .lines()
+        .filter(|l| l.contains("timed.csv |"))
+        .nth(1)
+        .unwrap();
+    assert!(row.contains("| 0.100 s | 3.00, 5.00 |"), "{row}");
+    let err = fails(&[
+        "margins",
+        "--robot",
+        robot,
+        "--results",
+        results.to_str().unwrap(),
+        "--max-velocity",
+        "0",
+    ]);
+    assert!(err.contains("--max-velocity"), "{err}");
+    // A start that is not a number names its line and column.
+    let bad = dir.join("bad_start.csv");
+    let mut lines: Vec<String> = csv.lines().map(String::from).collect();
+    let mut cells: Vec<String> = lines[2].split(',').map(String::from).collect();
+    let k = cells.len() - 3;
+    cells[k] = "x".into();
+    lines[2] = cells.join(",");
+    std::fs::write(&bad, lines.join("\n") + "\n").unwrap();
+    let err = fails(&[
+        "margins",
+        "--robot",
+        robot,
+        "--results",
+        bad.to_str().unwrap(),
+    ]);
+    assert!(
+        err.contains("bad_start.csv")
+            && err.contains("line 3")
+            && err.contains("start_shoulder_yaw"),
+        "{err}"
+    );
+}

@@ -221,9 +221,10 @@ fn reach_targets_through_the_whole_loop() {
     let mut lines = text.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "target_x,target_y,target_z,shoulder_pitch,shoulder_roll,shoulder_yaw,elbow,hand_x,hand_y,hand_z,error_m,cycles,seconds,selected_shoulder_pitch,selected_shoulder_roll,selected_shoulder_yaw,selected_elbow,status"
+        "target_x,target_y,target_z,shoulder_pitch,shoulder_roll,shoulder_yaw,elbow,hand_x,hand_y,hand_z,error_m,cycles,seconds,selected_shoulder_pitch,selected_shoulder_roll,selected_shoulder_yaw,selected_elbow,arrived_s,start_shoulder_pitch,start_shoulder_roll,start_shoulder_yaw,start_elbow,status"
     );
     let rows: Vec<&str> = lines.collect();
+    let mut previous_end: Option<Vec<f64>> = None;
     assert_eq!(rows.len(), t.len(), "one row per target:\n{text}");
     for (k, line) in rows.into_iter().enumerate() {
         let f: Vec<&str> = line.split(',').collect();
@@ -245,6 +246,23 @@ fn reach_targets_through_the_whole_loop() {
         let hand: Vec<f64> = f[7..10].iter().map(|v| v.parse().unwrap()).collect();
         assert!(dist([hand[0], hand[1], hand[2]], t[k]) < 1e-3);
         assert!(f[11].parse::<f64>().unwrap() > 0.0, "commands were issued");
+        // When the hand arrived comes before the settle test saw it settled, and the arm
+        // starts each target where it ended the one before.
+        let (arrived, seconds): (f64, f64) = (f[17].parse().unwrap(), f[12].parse().unwrap());
+        assert!(
+            arrived > 0.0 && arrived < seconds,
+            "arrived {arrived} s of {seconds} s: {line}"
+        );
+        let start: Vec<f64> = f[18..22].iter().map(|v| v.parse().unwrap()).collect();
+        if let Some(end) = &previous_end {
+            for (s, e) in start.iter().zip(end) {
+                assert!(
+                    (s - e).abs() < 0.01,
+                    "start {start:?} after {end:?}: {line}"
+                );
+            }
+        }
+        previous_end = Some(reached);
     }
     // reach stopped every process it started.
     assert!(find_processes(&["--namespace", ns.name()]).is_empty());

@@ -208,7 +208,7 @@ pub struct Command {
 /// The user header of a skill's response. The payload is a slice of `f32`, one activation per
 /// unit of the skill's motor field.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("skillfield::ResponseHeader/2")]
+#[type_name("skillfield::ResponseHeader/3")]
 #[repr(C)]
 pub struct ResponseHeader {
     /// The skill's name.
@@ -224,9 +224,11 @@ pub struct ResponseHeader {
     pub sent_ns: u64,
     /// `seq` of the state the response was computed from (0: none).
     pub state_seq: u64,
-    /// Reserved (0): was the `seq` of the arbiter selection the skill had seen, which nothing
-    /// read; kept so the message layout stays.
-    pub selection_seq: u64,
+    /// `seq` of the arbiter's command (from the selection, [`SelectionHeader::command_seq`])
+    /// at which the local model was computed: its Jacobian there and the error carried there
+    /// from the observed posture by the network's own prediction (0: the model is at the
+    /// observed posture of `state_seq`).
+    pub command_seq: u64,
     /// Counts the changes of the skill's task targets (its response manifold): the arbiter
     /// re-selects from scratch when a skill's targets change.
     pub targets_seq: u64,
@@ -251,7 +253,7 @@ pub struct ResponseHeader {
 /// The user header of the arbiter's selection; the payload is the DNF output (one `f32` per
 /// motor unit).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("skillfield::SelectionHeader/1")]
+#[type_name("skillfield::SelectionHeader/2")]
 #[repr(C)]
 pub struct SelectionHeader {
     /// Counter, from 1.
@@ -268,6 +270,10 @@ pub struct SelectionHeader {
     /// formed, as the arbiter commanded it (re-read when the peak moves by more than the
     /// arbiter's re-selection distance); zero before a selection.
     pub posture: [f64; MAX_DOF],
+    /// `seq` of the command being issued (0: none): skills compute their local models at it.
+    pub command_seq: u64,
+    /// The command being issued (rad): the selection as the refinement has moved it.
+    pub command: [f64; MAX_DOF],
 }
 
 /// One task target: a field name, its value and how the value constrains the field.

@@ -283,10 +283,10 @@ message_topic! {
 }
 
 slice_topic! {
-    /// The DNF output and the selected posture, every tenth tick.
+    /// The DNF output, the selected posture and the command, every tenth tick.
     SELECTION: SelectionHeader = TopicDecl {
         pattern: "selection",
-        type_name: "skillfield::SelectionHeader/1",
+        type_name: "skillfield::SelectionHeader/2",
         shape: Shape::Slice,
         qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 2 },
         wakes: None,
@@ -342,7 +342,7 @@ slice_topic! {
     /// A skill's response on the motor field and its local model.
     RESPONSE: ResponseHeader = TopicDecl {
         pattern: "skills/{skill}/response",
-        type_name: "skillfield::ResponseHeader/2",
+        type_name: "skillfield::ResponseHeader/3",
         shape: Shape::Slice,
         qos: Qos { max_publishers: 1, max_subscribers: 1 + OBSERVERS, history: 0, buffer: 4 },
         wakes: Some(&ARBITER_WAKE),

@@ -30,6 +30,99 @@ pub struct MarginsArgs {
     /// margin (NaN where there is none).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// The arm's joint speed limit (rad/s; the systems' `[simulator] max_velocity`): the
+    /// minimum-time move of a target is its largest joint distance from `start_<joint>` to
+    /// the final posture over it.
+    #[arg(long, default_value_t = 1.5)]
+    pub max_velocity: f64,
+}
+
+/// A results file's reach and timing, per row where the columns exist.
+#[derive(Debug, Default)]
+pub struct Timing {
+    /// Rows.
+    pub rows: usize,
+    /// Rows with status `converged`.
+    pub converged: usize,
+    /// Hand errors (m).
+    pub errors: Vec<f64>,
+    /// `seconds` (s, including the settle test's window).
+    pub seconds: Vec<f64>,
+    /// The minimum-time move (s) of each row with `start_<joint>` columns.
+    pub min_time: Vec<f64>,
+    /// `seconds` / minimum time.
+    pub seconds_ratio: Vec<f64>,
+    /// `arrived_s` / minimum time.
+    pub arrived_ratio: Vec<f64>,
+    /// Largest joint distance (rad) between the selection and the final posture.
+    pub walk: Vec<f64>,
+}
+
+/// Moves shorter than this (s) give no time ratio (the arm hardly had to move).
+const SHORTEST_MOVE_S: f64 = 0.02;
+
+/// Reads the reach and timing columns of a results CSV of `reach`.
+pub fn timing(robot: &Robot, results: &Results, max_velocity: f64) -> Result<Timing> {
+    let names = robot.joint_names();
+    let joints = |row: usize, prefix: &str| -> Result<Vec<f64>> {
+        names
+            .iter()
+            .map(|n| results.num(row, &format!("{prefix}{n}")))
+            .collect()
+    };
+    let largest = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    };
+    let has_start = names.iter().all(|n| results.has(&format!("start_{n}")));
+    let has_selected = names.iter().all(|n| results.has(&format!("selected_{n}")));
+    let mut t = Timing {
+        rows: results.rows.len(),
+        ..Timing::default()
+    };
+    let status = results.col("status")?;
+    for row in 0..results.rows.len() {
+        if results.cell(row, status)? == "converged" {
+            t.converged += 1;
+        }
+        t.errors.push(results.num(row, "error_m")?);
+        let secs = results.num(row, "seconds")?;
+        t.seconds.push(secs);
+        let fin = joints(row, "")?;
+        if has_selected {
+            let sel = joints(row, "selected_")?;
+            if sel.iter().all(|v| v.is_finite()) {
+                t.walk.push(largest(&sel, &fin));
+            }
+        }
+        if has_start {
+            let start = joints(row, "start_")?;
+            let min = largest(&start, &fin) / max_velocity;
+            if min.is_finite() {
+                t.min_time.push(min);
+                if min >= SHORTEST_MOVE_S {
+                    t.seconds_ratio.push(secs / min);
+                    if results.has("arrived_s") {
+                        t.arrived_ratio.push(results.num(row, "arrived_s")? / min);
+                    }
+                }
+            }
+        }
+    }
+    Ok(t)
+}
+
+/// The `p`-quantile (0..1, nearest rank) of `v`; NaN when empty.
+pub fn quantile(v: &[f64], p: f64) -> f64 {
+    let mut v: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let k = ((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
+    v[k]
 }
 
 /// The limits of Exp. 2's targets, computed once per distinct target.
@@ -185,6 +278,48 @@ pub fn margins(args: &MarginsArgs, out: &mut dyn Write) -> Result<()> {
                 out,
                 "| {name} | {} | {reached:.3} | {rf:.2} | {selected:.3} | {sf:.2} |",
                 rs.len()
+            )?;
+        }
+    }
+    if !(args.max_velocity.is_finite() && args.max_velocity > 0.0) {
+        bail!("--max-velocity must be > 0");
+    }
+    // The reach and time of the files that have `reach`'s columns for them.
+    let mut timed = Vec::new();
+    for p in &args.results {
+        let r = Results::read(p)?;
+        if ["error_m", "seconds", "status"].iter().all(|c| r.has(c)) {
+            timed.push((p, timing(&robot, &r, args.max_velocity)?));
+        }
+    }
+    if !timed.is_empty() {
+        writeln!(
+            out,
+            "\nReach and time (minimum-time move: the largest joint distance from `start_<joint>` to the final posture / {} rad/s; `seconds` includes the settle test's window, `arrived_s` is when the hand came within 1 mm of where it ends; walk: the largest joint distance from the selection to the final posture):\n",
+            args.max_velocity
+        )?;
+        writeln!(
+            out,
+            "| results | converged | median error | p95 error | median seconds | median minimum time | seconds / minimum (median, p90) | arrived / minimum (median, p90) | walk rad (median, p90) |"
+        )?;
+        writeln!(out, "|---|---|---|---|---|---|---|---|---|")?;
+        for (p, t) in &timed {
+            let q = |v: &[f64], p: f64| quantile(v, p);
+            writeln!(
+                out,
+                "| {} | {:.0} % | {:.3} mm | {:.3} mm | {:.3} s | {:.3} s | {:.2}, {:.2} | {:.2}, {:.2} | {:.3}, {:.3} |",
+                p.display(),
+                100.0 * t.converged as f64 / t.rows.max(1) as f64,
+                q(&t.errors, 0.5) * 1e3,
+                q(&t.errors, 0.95) * 1e3,
+                q(&t.seconds, 0.5),
+                q(&t.min_time, 0.5),
+                q(&t.seconds_ratio, 0.5),
+                q(&t.seconds_ratio, 0.9),
+                q(&t.arrived_ratio, 0.5),
+                q(&t.arrived_ratio, 0.9),
+                q(&t.walk, 0.5),
+                q(&t.walk, 0.9),
             )?;
         }
     }

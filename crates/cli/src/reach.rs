@@ -46,6 +46,19 @@ pub struct ReachArgs {
     pub ns: Ns,
 }
 
+/// The hand has arrived when it stays within this (m) of where it ends.
+const ARRIVED_M: f64 = 1e-3;
+
+/// The time (s) from which every hand position of `path` (seconds, hand) lies within `tol` of
+/// `end`: when the arm arrived, without the settle test's window. 0 when it never left.
+fn arrival(path: &[(f64, [f64; 3])], end: &[f64; 3], tol: f64) -> f64 {
+    let far = |h: &[f64; 3]| (0..3).map(|k| (h[k] - end[k]).powi(2)).sum::<f64>().sqrt() > tol;
+    match path.iter().rposition(|(_, h)| far(h)) {
+        Some(k) => path.get(k + 1).map_or(path[k].0, |p| p.0),
+        None => 0.0,
+    }
+}
+
 /// One reached target.
 struct Row {
     values: Vec<f64>,
@@ -128,9 +141,18 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
     let selections = bus.slice_subscriber::<skillfield_bus::SelectionHeader>()?;
     let mut selection_buf = Vec::new();
     let mut rows = Vec::with_capacity(targets.rows());
+    // The newest status seen: where the arm is when the next target is set.
+    let mut newest: Option<skillfield_bus::Status> = up;
     for i in 0..targets.rows() {
         let r = targets.row(i);
         let target = [r[cx], r[cy], r[cz]];
+        if let Some(s) = sub.latest()? {
+            newest = Some(s);
+        }
+        // The posture the arm starts this target from (the simulator's state when the target
+        // is set): with the final posture it gives the minimum-time move.
+        let start_joints: Vec<f64> =
+            newest.map_or_else(|| vec![f64::NAN; dof], |s| s.state.joints[..dof].to_vec());
         for (k, c) in &extra {
             send_task(&bus, c, Some((&[r[*k]], Relation::Equal)))?;
         }
@@ -138,8 +160,10 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
         let start = Instant::now();
         let mut first_commands = None;
         let mut trail: Vec<(Instant, [f64; 3])> = Vec::new();
+        // Every hand position of this target (seconds since it was set): when the hand
+        // arrived where it ends, without the settle test's window.
+        let mut path: Vec<(f64, [f64; 3])> = Vec::new();
         let mut last_solution = start;
-        let mut newest: Option<skillfield_bus::Status> = None;
         let (status, last) = loop {
             std::thread::sleep(Duration::from_millis(10));
             let s = match sub.latest()? {
@@ -163,6 +187,7 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
                 last_solution = now;
             }
             trail.push((now, s.state.hand));
+            path.push((now.duration_since(start).as_secs_f64(), s.state.hand));
             trail.retain(|(t, _)| now.duration_since(*t).as_secs_f64() <= args.settle_window);
             let elapsed = now.duration_since(start).as_secs_f64();
             let spread = trail
@@ -202,6 +227,8 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
             }
             _ => values.extend(std::iter::repeat_n(f64::NAN, dof)),
         }
+        values.push(arrival(&path, &hand, ARRIVED_M));
+        values.extend_from_slice(&start_joints);
         writeln!(
             log,
             "target {}/{}: ({:.4}, {:.4}, {:.4}) -> error {:.2} mm, {status}",
@@ -228,6 +255,8 @@ pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write
     header.extend(joint_names.iter().cloned());
     header.extend(["hand_x", "hand_y", "hand_z", "error_m", "cycles", "seconds"].map(String::from));
     header.extend(joint_names.iter().map(|j| format!("selected_{j}")));
+    header.push("arrived_s".into());
+    header.extend(joint_names.iter().map(|j| format!("start_{j}")));
     header.push("status".into());
     write_atomic(&args.out, |w| {
         writeln!(w, "{}", header.join(","))?;

@@ -243,6 +243,40 @@ pub fn local_model(
     })
 }
 
+/// The task value observed at `posture` carried to posture `to` by the network's own
+/// prediction: `observed + predicted(to) - predicted(posture)` (forward queries, Eq. 11 and
+/// 17), clipped into the task field's domain. A bias of the prediction cancels where it
+/// changes slowly; near `posture` this is the observation itself. Where the network has no
+/// association at either posture it is `observed` (arguments as for [`step`]; `to` on the
+/// motor field).
+///
+/// # Errors
+/// As [`step`].
+pub fn carry(
+    skill: &Skill,
+    task_field: usize,
+    observed: &[f64],
+    posture: &[f64],
+    to: &[f64],
+    opts: &RefineOptions,
+) -> Result<Vec<f64>, SkillError> {
+    let ctx = Ctx::checked(skill, task_field, observed, observed, posture, opts)?;
+    check_value(skill, ctx.motor, "to", to)?;
+    let mut enc = SparseActivation::default();
+    let mut out = vec![0f32; ctx.task.units()];
+    let from = ctx.predict(&ctx.motor.value_to_grid(posture), &mut enc, &mut out)?;
+    let there = ctx.predict(&ctx.motor.value_to_grid(to), &mut enc, &mut out)?;
+    let (Some(from), Some(there)) = (from, there) else {
+        return Ok(observed.to_vec());
+    };
+    Ok(observed
+        .iter()
+        .zip(from.iter().zip(&there))
+        .zip(ctx.task.dims())
+        .map(|((o, (f, t)), d)| (o + (t - f) * d.spacing()).clamp(d.lo, d.hi))
+        .collect())
+}
+
 fn check_value(
     skill: &Skill,
     field: &FieldSpec,

@@ -19,6 +19,8 @@
 //! preset = "selective"    # or "paper"; any DnfParams field may be overridden here
 //! [simulator]
 //! max_velocity = 1.5      # rad/s
+//! [arbiter]
+//! lookahead = 1.0         # refine the command while the arm moves (grid steps; 0: off)
 //! [[skill]]
 //! name = "reach"
 //! spec = "../skills/icub_kinematics.toml"
@@ -129,6 +131,29 @@ impl Default for SimulatorSection {
     }
 }
 
+/// Arbiter settings.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArbiterSection {
+    /// Refine the command while the arm still moves toward it, carrying each skill's local
+    /// model (computed at most this many motor grid steps from the command) to the command;
+    /// 0: refine only once the arm has reached the command (default 1).
+    #[serde(default = "default_lookahead")]
+    pub lookahead: f64,
+}
+
+fn default_lookahead() -> f64 {
+    1.0
+}
+
+impl Default for ArbiterSection {
+    fn default() -> Self {
+        Self {
+            lookahead: default_lookahead(),
+        }
+    }
+}
+
 /// How to make training data for a skill whose file is missing.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -218,6 +243,8 @@ struct Raw {
     dnf: DnfSection,
     #[serde(default)]
     simulator: SimulatorSection,
+    #[serde(default)]
+    arbiter: ArbiterSection,
     #[serde(default, rename = "skill")]
     skills: Vec<SkillEntry>,
 }
@@ -252,6 +279,8 @@ pub struct System {
     pub plateau: Plateau,
     /// Simulator settings.
     pub simulator: SimulatorSection,
+    /// Arbiter settings.
+    pub arbiter: ArbiterSection,
     /// Skills (paths resolved).
     pub skills: Vec<SkillEntry>,
     /// The motor field and DNF sections as written (for [`System::to_toml`]).
@@ -317,6 +346,12 @@ impl System {
             return Err(bad(format!(
                 "simulator.max_velocity {} must be > 0",
                 raw.simulator.max_velocity
+            )));
+        }
+        if !(raw.arbiter.lookahead.is_finite() && raw.arbiter.lookahead >= 0.0) {
+            return Err(bad(format!(
+                "arbiter.lookahead {} must be >= 0",
+                raw.arbiter.lookahead
             )));
         }
         let motor = field_from_decl(&raw.motor).map_err(|e| bad(format!("[motor] {e}")))?;
@@ -392,6 +427,7 @@ impl System {
             dnf,
             plateau,
             simulator: raw.simulator,
+            arbiter: raw.arbiter,
             skills,
             motor_decl: raw.motor,
             dnf_section: raw.dnf,
@@ -418,6 +454,7 @@ impl System {
             motor: self.motor_decl.clone(),
             dnf: self.dnf_section.clone(),
             simulator: self.simulator.clone(),
+            arbiter: self.arbiter.clone(),
             skills,
         };
         toml::to_string(&raw).unwrap_or_else(|e| format!("# cannot write the system: {e}\n"))

@@ -75,6 +75,10 @@ pub struct Config {
     pub reselect: f64,
     /// The arm counts as having reached the command when every joint is within this (rad).
     pub settle: f64,
+    /// Refine the command while the arm still moves toward it, with local models computed
+    /// at most this many grid steps from the command in every joint (each carried to the
+    /// command along its Jacobian); `None`: refine only once the arm has reached it.
+    pub lookahead: Option<f64>,
 }
 
 impl Config {
@@ -88,6 +92,7 @@ impl Config {
             compose: ComposeOptions::default(),
             reselect: 1.5,
             settle: 0.002,
+            lookahead: (sys.arbiter.lookahead > 0.0).then_some(sys.arbiter.lookahead),
         }
     }
 }
@@ -152,7 +157,7 @@ impl Arbiter {
             input: vec![0.0; units],
             skills: Skills::new(units, motor_hash, motor.name()),
             tasks: TaskBook::new(),
-            refiner: Refiner::new(motor, cfg.compose, cfg.settle),
+            refiner: Refiner::new(motor, cfg.compose, cfg.settle).with_lookahead(cfg.lookahead),
             forming: Forming::default(),
             state: None,
             command: None,
@@ -181,6 +186,7 @@ impl Arbiter {
 
     /// A new simulator state.
     pub fn on_state(&mut self, s: State, now: Instant) {
+        self.refiner.observe(&s, self.dof);
         self.state = Some((s, now));
     }
 
@@ -325,6 +331,7 @@ impl Arbiter {
                     ..Default::default()
                 };
                 c.joints[..self.dof].copy_from_slice(cmd);
+                self.refiner.commanded(self.command_seq, cmd);
                 command = Some(c);
             }
         } else {
@@ -361,6 +368,10 @@ impl Arbiter {
         };
         if let Some(r) = &self.selected {
             h.posture[..self.dof].copy_from_slice(r);
+        }
+        if let Some(c) = &self.command {
+            h.command_seq = self.command_seq;
+            h.command[..self.dof].copy_from_slice(c);
         }
         (h, self.dnf.output())
     }

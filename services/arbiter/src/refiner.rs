@@ -5,7 +5,11 @@
 use crate::compose::{ComposeOptions, TaskModel, compose};
 use skillfield_bus::{MAX_TASK_DIMS, ResponseHeader, State};
 use skillfield_population::FieldSpec;
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
+
+/// States remembered by sequence number: a local model is used with the posture it was
+/// computed at (a skill's model lags the newest state by up to its period, 10 ms at 100 Hz).
+const HISTORY: usize = 256;
 
 /// What the refinement remembers between ticks.
 pub struct Refiner {
@@ -23,6 +27,18 @@ pub struct Refiner {
     settled_since: Option<u64>,
     /// Per skill: the scale of its increments and its last increment.
     scales: HashMap<u64, (f64, Vec<f64>)>,
+    /// Recent postures by state sequence number (oldest first).
+    postures: VecDeque<(u64, Vec<f64>)>,
+    /// Recent commands by the sequence number from which each was issued (oldest first).
+    commands: VecDeque<(u64, Vec<f64>)>,
+    /// The newest state a step used: the next step waits for models computed after it.
+    used: u64,
+    /// With `Some(d)`, the command is refined while the arm still moves toward it, once it is
+    /// within `d` grid steps in every joint: each task's observed error is carried from the
+    /// posture its model was computed at to the command along its Jacobian
+    /// (`e - J (cmd - q)`), and the step moves the command. `None`: refine only once the arm
+    /// has reached the command.
+    lookahead: Option<f64>,
 }
 
 impl Refiner {
@@ -39,7 +55,61 @@ impl Refiner {
             settle,
             settled_since: None,
             scales: HashMap::new(),
+            postures: VecDeque::with_capacity(HISTORY),
+            commands: VecDeque::with_capacity(HISTORY),
+            used: 0,
+            lookahead: None,
         }
+    }
+
+    /// Refines the command while the arm moves toward it, from `grid_steps` away (see
+    /// the `lookahead` field).
+    pub fn with_lookahead(mut self, grid_steps: Option<f64>) -> Self {
+        self.lookahead = grid_steps;
+        self
+    }
+
+    /// Remembers the posture of a new state.
+    pub fn observe(&mut self, s: &State, dof: usize) {
+        if self.postures.back().is_some_and(|(q, _)| *q >= s.seq) {
+            self.postures.clear();
+        }
+        if self.postures.len() == HISTORY {
+            self.postures.pop_front();
+        }
+        self.postures.push_back((s.seq, s.joints[..dof].to_vec()));
+    }
+
+    /// Remembers the command issued as number `seq` (only changes are kept).
+    pub fn commanded(&mut self, seq: u64, cmd: &[f64]) {
+        if self.commands.back().is_some_and(|(q, _)| *q >= seq) {
+            self.commands.clear();
+        }
+        if self
+            .commands
+            .back()
+            .is_some_and(|(_, c)| c.as_slice() == cmd)
+        {
+            return;
+        }
+        if self.commands.len() == HISTORY {
+            self.commands.pop_front();
+        }
+        self.commands.push_back((seq, cmd.to_vec()));
+    }
+
+    /// The command issued as number `seq`, if still remembered.
+    fn command_at(&self, seq: u64) -> Option<&[f64]> {
+        let k = self.commands.iter().rposition(|(q, _)| *q <= seq)?;
+        Some(self.commands[k].1.as_slice())
+    }
+
+    fn posture_at(&self, seq: u64) -> Option<&[f64]> {
+        self.postures
+            .iter()
+            .rev()
+            .find(|(q, _)| *q == seq)
+            .map(|(_, p)| p.as_slice())
     }
 
     /// Forgets the increments' scales (a new superposition: the tasks are others).
@@ -57,6 +127,10 @@ impl Refiner {
         headers: impl Iterator<Item = &'a ResponseHeader>,
         strict: bool,
     ) {
+        if let Some(ahead) = self.lookahead {
+            self.tick_ahead(cmd, s, headers, strict, ahead);
+            return;
+        }
         let dof = cmd.len();
         let settled = cmd
             .iter()
@@ -83,8 +157,16 @@ impl Refiner {
             errors = ?tasks.iter().map(|t| t.error.as_slice().to_vec()).collect::<Vec<_>>(),
             "refinement step"
         );
-        // A task whose increment reverses direction is oscillating about an optimum: halve
-        // its steps; otherwise let them grow back.
+        self.rescale(increments);
+        for (k, c) in cmd.iter_mut().enumerate() {
+            *c = (s.joints[k] + step[k] * self.spacing[k]).clamp(self.lo[k], self.hi[k]);
+        }
+        self.settled_since = None;
+    }
+
+    /// A task whose increment reverses direction is oscillating about an optimum: halve its
+    /// steps; otherwise let them grow back.
+    fn rescale(&mut self, increments: Vec<(u64, Vec<f64>)>) {
         for (id, inc) in increments {
             let e = self.scales.entry(id).or_insert((1.0, Vec::new()));
             let dot: f64 = e.1.iter().zip(&inc).map(|(a, b)| a * b).sum();
@@ -95,10 +177,84 @@ impl Refiner {
             };
             e.1 = inc;
         }
-        for (k, c) in cmd.iter_mut().enumerate() {
-            *c = (s.joints[k] + step[k] * self.spacing[k]).clamp(self.lo[k], self.hi[k]);
+    }
+
+    /// [`Refiner::tick`] with a lookahead of `ahead` grid steps: once every skill with a
+    /// local model has reported one computed since the last step, each model's error is
+    /// carried from where the model was computed (the command it names, else the observed
+    /// posture of its state) to the current command along its Jacobian (`e - J (cmd - at)`),
+    /// and the composed step moves the command, whether or not the arm has reached it. A
+    /// model computed more than `ahead` grid steps from the command (in some joint) is too
+    /// far for the linear carry: the step waits.
+    fn tick_ahead<'a>(
+        &mut self,
+        cmd: &mut [f64],
+        s: &State,
+        headers: impl Iterator<Item = &'a ResponseHeader>,
+        strict: bool,
+        ahead: f64,
+    ) {
+        let dof = cmd.len();
+        let g_cmd = self.motor.value_to_grid(cmd);
+        let with_model: Vec<&ResponseHeader> = headers
+            .filter(|h| h.flags.has_model() && h.task_dims > 0)
+            .collect();
+        if with_model.is_empty() || with_model.iter().any(|h| h.state_seq <= self.used) {
+            return;
         }
-        self.settled_since = None;
+        let top = with_model
+            .iter()
+            .map(|h| h.priority)
+            .fold(f32::NEG_INFINITY, f32::max);
+        let mut tasks = Vec::with_capacity(with_model.len());
+        for h in &with_model {
+            let at = if h.command_seq > 0 {
+                self.command_at(h.command_seq)
+            } else {
+                self.posture_at(h.state_seq)
+            };
+            let Some(at) = at else {
+                return;
+            };
+            let g_at = self.motor.value_to_grid(at);
+            if g_cmd.iter().zip(&g_at).any(|(c, a)| (c - a).abs() > ahead) {
+                return;
+            }
+            let mut t = self.task_model(h, dof);
+            let d = nalgebra::DVector::from_fn(dof, |i, _| g_cmd[i] - g_at[i]);
+            t.error -= &t.jacobian * d;
+            tasks.push(t);
+        }
+        self.used = with_model.iter().map(|h| h.state_seq).min().unwrap_or(0);
+        let (step, increments) = compose(&tasks, &g_cmd, &self.grid_hi, strict, &self.opts);
+        tracing::debug!(
+            posture = ?&s.joints[..dof],
+            command = ?cmd,
+            ?step,
+            errors = ?tasks.iter().map(|t| t.error.as_slice().to_vec()).collect::<Vec<_>>(),
+            "refinement step (ahead)"
+        );
+        // The highest task is met exactly where it can be: while the arm moves its increments
+        // reverse with the small corrections of a moving prediction, and halving on those
+        // would stall it, so it halves only on steps taken with the arm at the command. The
+        // lower ones halve as before when they oscillate about an optimum.
+        let settled = cmd
+            .iter()
+            .zip(&s.joints[..dof])
+            .all(|(c, q)| (c - q).abs() <= self.settle);
+        let counted: Vec<(u64, Vec<f64>)> = increments
+            .into_iter()
+            .filter(|(id, _)| {
+                settled
+                    || with_model
+                        .iter()
+                        .any(|h| h.skill_id == *id && h.priority < top)
+            })
+            .collect();
+        self.rescale(counted);
+        for (k, c) in cmd.iter_mut().enumerate() {
+            *c = (*c + step[k] * self.spacing[k]).clamp(self.lo[k], self.hi[k]);
+        }
     }
 
     /// A skill's local model from its response header.

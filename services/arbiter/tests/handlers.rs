@@ -30,6 +30,7 @@ fn config() -> Config {
         compose: ComposeOptions::default(),
         reselect: 1.5,
         settle: 0.002,
+        lookahead: None,
     }
 }
 
@@ -83,17 +84,24 @@ struct Rig {
     ticks: u64,
     joints: [f64; 2],
     state_seq: u64,
+    /// How far a joint moves toward the command per tick (rad; infinite: at once).
+    speed: f64,
 }
 
 impl Rig {
     fn new() -> Self {
+        Self::with(config())
+    }
+
+    fn with(cfg: Config) -> Self {
         let t0 = Instant::now();
         Self {
-            arb: Arbiter::new(config(), t0).unwrap(),
+            arb: Arbiter::new(cfg, t0).unwrap(),
             t0,
             ticks: 0,
             joints: [0.5, 0.5],
             state_seq: 0,
+            speed: f64::INFINITY,
         }
     }
 
@@ -128,7 +136,9 @@ impl Rig {
         }
         let tick = self.arb.on_tick(now).unwrap();
         if let Some(c) = tick.command {
-            self.joints.copy_from_slice(&c.joints[..2]);
+            for (q, c) in self.joints.iter_mut().zip(&c.joints[..2]) {
+                *q += (c - *q).clamp(-self.speed, self.speed);
+            }
         }
         tick.command
     }
@@ -321,4 +331,70 @@ fn no_more_than_max_skills_are_taken_in() {
     assert!(rig.arb.on_skill_joined("one_more", now).is_err());
     assert_eq!(rig.arb.skill_names().count(), MAX_SKILLS);
     assert_eq!(rig.status().skill_count as usize, MAX_SKILLS);
+}
+
+/// With a lookahead the command is refined while the arm still moves toward it (each model's
+/// error carried from where it was computed to the command), so the arm goes straight to where
+/// the task is met; without, each step waits for the arm to reach the command.
+#[test]
+fn a_lookahead_refines_the_command_while_the_arm_moves() {
+    // One task: joint a at 0.75 (its Jacobian 1 grid step per grid step, the error observed
+    // at the arm's posture); the selection is at a = 4 grid steps (0.44), the arm moves 2 mrad
+    // per tick.
+    let goal = 0.75;
+    let run = |lookahead: Option<f64>| -> (bool, u64, f64) {
+        // Returns whether the command moved while the arm was on its way, the ticks from the
+        // first command until the arm is within 2 mrad of the goal, and where it ends.
+        let mut rig = Rig::with(Config {
+            lookahead,
+            ..config()
+        });
+        rig.speed = 0.002;
+        let mut a =
+            Script::new("a", [4.0 * STEP, 4.0 * STEP], 1.0).with_model(&[[1.0, 0.0]], &[0.0]);
+        rig.join(&a);
+        let mut last: Option<f64> = None;
+        let mut first_tick = None;
+        let mut refined_while_moving = false;
+        let mut arrived = None;
+        for k in 1..=3000u64 {
+            let before = rig.joints[0];
+            a.header.error[0] = ((goal - before) / STEP) as f32;
+            let Some(c) = rig.tick(&mut [&mut a]) else {
+                continue;
+            };
+            let cmd = c.joints[0];
+            first_tick.get_or_insert(k);
+            // The command moved while the arm was still on its way to the previous one.
+            if let Some(prev) = last
+                && (cmd - prev).abs() > 1e-9
+                && (before - prev).abs() > 0.01
+            {
+                refined_while_moving = true;
+            }
+            last = Some(cmd);
+            if arrived.is_none() && (rig.joints[0] - goal).abs() < 0.002 {
+                arrived = Some(k);
+            }
+        }
+        let arrived = arrived.expect("the arm reaches the task") - first_tick.unwrap_or(0);
+        (refined_while_moving, arrived, rig.joints[0])
+    };
+    let (moving_without, ticks_without, end_without) = run(None);
+    let (moving_with, ticks_with, end_with) = run(Some(1.0));
+    assert!(
+        !moving_without,
+        "without a lookahead the command waits for the arm"
+    );
+    assert!(
+        moving_with,
+        "with a lookahead the command moves before the arm arrives"
+    );
+    assert!((end_with - goal).abs() < 0.002 && (end_without - goal).abs() < 0.002);
+    // Straight there in about the minimum time (0.25 rad from the start at 2 mrad per tick:
+    // 125 ticks); without, each step waits for the arm to arrive.
+    assert!(
+        ticks_with <= 130 && ticks_without >= 150,
+        "with {ticks_with} ticks, without {ticks_without}"
+    );
 }

@@ -11,9 +11,9 @@
 
 use anyhow::{Context, Result, bail};
 use skillfield_bus::{
-    Bus, MAX_DOF, MAX_FIELDS, MAX_SKILLS, MAX_TASK_DIMS, ResponseFlags, ResponseHeader, SkillInfo,
-    State, TaskTable, Wake, check_skill_name, drain, name, now_ns, stop_requested, topics,
-    wait_once,
+    Bus, MAX_DOF, MAX_FIELDS, MAX_SKILLS, MAX_TASK_DIMS, ResponseFlags, ResponseHeader,
+    SelectionHeader, SkillInfo, State, TaskTable, Wake, check_skill_name, drain, name, now_ns,
+    stop_requested, topics, wait_once,
 };
 use skillfield_skill::refine::{self, RefineOptions};
 use skillfield_skill::{Relation, Skill, Target};
@@ -131,6 +131,9 @@ pub struct SkillNode {
     table: TaskTable,
     table_new: bool,
     state: Option<State>,
+    /// The arbiter's command and its `seq` (from the selection): the local models are
+    /// computed there.
+    command: Option<(Vec<f64>, u64)>,
     targets: Vec<Option<(Vec<f64>, Relation)>>,
     response: Vec<f32>,
     header: ResponseHeader,
@@ -230,6 +233,7 @@ impl SkillNode {
             table: TaskTable::default(),
             table_new: true,
             state: None,
+            command: None,
             header,
             skill,
         })
@@ -278,6 +282,17 @@ impl SkillNode {
         self.state = Some(s);
     }
 
+    /// The arbiter's command (rad) and its `seq`, or `None` (no command): the local models
+    /// are computed at it, with the observed task value carried there by the network's own
+    /// prediction ([`refine::carry`]), so that the arbiter can refine the command while the
+    /// arm still moves toward it.
+    pub fn on_command(&mut self, command: Option<(&[f64], u64)>) {
+        let n = self.skill.motor().ndim();
+        self.command = command
+            .filter(|(c, seq)| c.len() == n && *seq > 0 && c.iter().all(|v| v.is_finite()))
+            .map(|(c, seq)| (c.to_vec(), seq));
+    }
+
     /// The current targets by task field (`None`: no target).
     pub fn targets(&self) -> impl Iterator<Item = (&str, Option<&(Vec<f64>, Relation)>)> {
         self.task_fields
@@ -308,31 +323,53 @@ impl SkillNode {
         header.task_error = 0.0;
         header.task_dims = 0;
         header.state_seq = self.state.map_or(0, |s| s.seq);
+        header.command_seq = 0;
         if let (true, Some(s)) = (has_task, self.state) {
             let n = self.skill.motor().ndim();
             let posture = &s.joints[..n];
+            // Where the local model is computed: at the command (inside the motor field's
+            // domain) if there is one, else at the observed posture.
+            let at = self
+                .command
+                .as_ref()
+                .filter(|(c, _)| self.skill.motor().check_value(c).is_ok());
             let mut err2 = 0.0;
             let mut rows = 0usize;
             for (t, target) in self.task_fields.iter().zip(&self.targets) {
-                let Some((target, relation)) = target else {
+                let Some((goal, relation)) = target else {
                     continue;
                 };
                 let observed = observe(&t.sources, &s);
                 // What the refinement steers to: an at-least target already met counts as
                 // no error (its row then holds the value where it is).
-                let target = relation.steer_to(target, &observed);
+                let target = relation.steer_to(goal, &observed);
                 err2 += target
                     .iter()
                     .zip(&observed)
                     .map(|(a, b)| (a - b).powi(2))
                     .sum::<f64>();
                 if !self.no_refine {
+                    let (model_at, observed_there, target_there) = match at {
+                        Some((cmd, _)) => {
+                            let there = refine::carry(
+                                &self.skill,
+                                t.index,
+                                &observed,
+                                posture,
+                                cmd,
+                                &self.opts,
+                            )?;
+                            let steer = relation.steer_to(goal, &there);
+                            (cmd.as_slice(), there, steer)
+                        }
+                        None => (posture, observed.clone(), target.clone()),
+                    };
                     let model = refine::local_model(
                         &self.skill,
                         t.index,
-                        &target,
-                        &observed,
-                        posture,
+                        &target_there,
+                        &observed_there,
+                        model_at,
                         &self.opts,
                     )?;
                     if rows + model.task_dims <= MAX_TASK_DIMS {
@@ -348,6 +385,7 @@ impl SkillNode {
             }
             header.task_error = err2.sqrt() as f32;
             if !self.no_refine {
+                header.command_seq = at.map_or(0, |(_, seq)| *seq);
                 // The gradient contribution: the local model (Jacobian and error) from which
                 // the arbiter composes the skills' refinement steps by priority.
                 header.flags = ResponseFlags::new(true, true);
@@ -409,6 +447,8 @@ pub fn run(args: &Args) -> Result<()> {
             e.into()
         }
     })?;
+    // The arbiter's command, from its selection: the local models are computed there.
+    let selection_in = bus.slice_subscriber::<SelectionHeader>()?;
     let control = bus.listener_of(&topics::CONTROL, &name_s)?;
     let task_wake = bus.waker::<TaskTable>()?;
     let ws = bus.wait_set()?;
@@ -457,6 +497,12 @@ pub fn run(args: &Args) -> Result<()> {
         }
         if let Some(s) = state_in.latest()? {
             node.on_state(s);
+        }
+        if let Some(h) = selection_in.latest_with(|h, _| *h)? {
+            let dof = (h.dof as usize).min(MAX_DOF);
+            node.on_command(
+                (h.has_peak.get() && h.command_seq > 0).then(|| (&h.command[..dof], h.command_seq)),
+            );
         }
         let (header, response) = node.on_tick()?;
         outbox.send(header, response)?;
