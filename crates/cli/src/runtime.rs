@@ -228,6 +228,9 @@ pub fn start_system(sys: &System, namespace: &str, log: &mut dyn Write) -> Resul
         for t in entry.targets() {
             c.arg("--task").arg(t.to_string());
         }
+        if entry.climb {
+            c.arg("--climb");
+        }
         kids.kids.push((
             format!("skill {}", entry.name),
             c.spawn()

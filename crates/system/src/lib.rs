@@ -191,6 +191,11 @@ pub struct SkillEntry {
     /// (at or above them).
     #[serde(default)]
     pub task: BTreeMap<String, TaskDecl>,
+    /// An at-least target, once met, keeps steering the skill's refinement toward the top of
+    /// its field (`skill --climb`): the posture quality of Exp. 2 climbs as far as the
+    /// higher tasks let it rather than stopping at the bound (default false).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub climb: bool,
 }
 
 /// A default task target in a system file.

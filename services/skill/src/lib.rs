@@ -44,6 +44,11 @@ pub struct Args {
     /// Publish no local model (the response only: the arbiter then does not refine for it).
     #[arg(long)]
     pub no_refine: bool,
+    /// An at-least target, once met, keeps steering the local model toward the top of its
+    /// field (the refinement climbs as far as the higher tasks let it; the response, Eq. 11,
+    /// is that of the at-least target).
+    #[arg(long)]
+    pub climb: bool,
 }
 
 /// Where a task field's observed value comes from in the simulator's state.
@@ -127,6 +132,7 @@ pub struct SkillNode {
     name: String,
     task_fields: Vec<TaskField>,
     no_refine: bool,
+    climb: bool,
     opts: RefineOptions,
     table: TaskTable,
     table_new: bool,
@@ -229,6 +235,7 @@ impl SkillNode {
             response: vec![0f32; motor.units()],
             task_fields,
             no_refine,
+            climb: false,
             opts: RefineOptions::default(),
             table: TaskTable::default(),
             table_new: true,
@@ -237,6 +244,13 @@ impl SkillNode {
             header,
             skill,
         })
+    }
+
+    /// The same node whose at-least targets, once met, keep steering its local model toward
+    /// the top of their field (see [`Args::climb`]).
+    pub fn with_climb(mut self, climb: bool) -> Self {
+        self.climb = climb;
+        self
     }
 
     /// The skill's name on the bus.
@@ -364,6 +378,17 @@ impl SkillNode {
                         }
                         None => (posture, observed.clone(), target.clone()),
                     };
+                    // Climbing: an at-least target steers toward the top of its field
+                    // (below the bound too: the same direction, the same climb).
+                    let target_there = if self.climb && *relation == Relation::AtLeast {
+                        self.skill.net.fields()[t.index]
+                            .dims()
+                            .iter()
+                            .map(|d| d.hi)
+                            .collect()
+                    } else {
+                        target_there
+                    };
                     let model = refine::local_model(
                         &self.skill,
                         t.index,
@@ -418,7 +443,8 @@ pub fn run(args: &Args) -> Result<()> {
         &args.tasks,
         args.no_refine,
         &origin,
-    )?;
+    )?
+    .with_climb(args.climb);
 
     let bus = Bus::open(&args.namespace, &format!("skill-{name_s}"))?;
     let running = bus.list_skills()?;

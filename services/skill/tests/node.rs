@@ -175,3 +175,22 @@ fn bad_set_ups_are_refused_naming_what_is_wrong() {
         .unwrap();
     assert!(e.to_string().contains("2 values for a 1-D field"), "{e}");
 }
+
+/// With `--climb` an at-least target already met keeps steering the local model toward the
+/// top of its field; the task error it reports (for status) is still that of the bound.
+#[test]
+fn a_climbing_at_least_target_keeps_steering_up_once_met() {
+    let mut n = node(&[], false).with_climb(true);
+    n.on_tasks(table(&[("b_only", &[0.3], Relation::AtLeast)]));
+    n.on_state(state(0.5, 0.6));
+    let (h, _) = n.on_tick().unwrap();
+    assert!(h.flags.has_task() && h.flags.has_model());
+    assert_eq!(h.task_error, 0.0, "the bound is met");
+    // Toward b's upper end (1.0): 0.4 in task grid steps (9 per unit).
+    assert!((h.error[0] - 3.6).abs() < 0.5, "{}", h.error[0]);
+    // Equal targets are not affected.
+    n.on_tasks(table(&[("b_only", &[0.7], Relation::Equal)]));
+    n.on_state(state(0.5, 0.6));
+    let (h, _) = n.on_tick().unwrap();
+    assert!((h.error[0] - 0.9).abs() < 0.5, "{}", h.error[0]);
+}
