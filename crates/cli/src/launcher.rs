@@ -50,6 +50,7 @@ enum Spawn {
         file: PathBuf,
         priority: f32,
         tasks: Vec<Target>,
+        climb: bool,
     },
 }
 
@@ -199,6 +200,7 @@ impl Launcher {
                     file,
                     priority: entry.priority,
                     tasks: entry.targets(),
+                    climb: entry.climb,
                 },
                 entry.restart,
             );
@@ -266,10 +268,14 @@ impl Launcher {
                 file,
                 priority,
                 tasks,
+                climb,
             } => {
                 let mut c = crate::runtime::skill_command(ns, file, &p.name, *priority)?;
                 for t in tasks {
                     c.arg("--task").arg(t.to_string());
+                }
+                if *climb {
+                    c.arg("--climb");
                 }
                 c
             }

@@ -22,6 +22,8 @@
 //! restart = "on-failure"  # or "never" (also under [arbiter] and per [[skill]])
 //! [realtime]              # optional: simulator and arbiter under SCHED_FIFO
 //! priority = 50
+//! [arbiter]
+//! lookahead = 1.0         # refine the command while the arm moves (grid steps; 0: off)
 //! [[skill]]
 //! name = "reach"
 //! spec = "../skills/icub_kinematics.toml"
@@ -128,15 +130,6 @@ pub struct RealtimeSection {
     pub priority: i32,
 }
 
-/// Arbiter settings.
-#[derive(Debug, Clone, Default, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct ArbiterSection {
-    /// What the launcher does when the arbiter ends.
-    #[serde(default)]
-    pub restart: Restart,
-}
-
 /// Simulator settings.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -162,6 +155,33 @@ impl Default for SimulatorSection {
         Self {
             max_velocity: default_velocity(),
             initial: None,
+            restart: Restart::default(),
+        }
+    }
+}
+
+/// Arbiter settings.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArbiterSection {
+    /// Refine the command while the arm still moves toward it, carrying each skill's local
+    /// model (computed at most this many motor grid steps from the command) to the command;
+    /// 0: refine only once the arm has reached the command (default 1).
+    #[serde(default = "default_lookahead")]
+    pub lookahead: f64,
+    /// What the launcher does when the arbiter ends.
+    #[serde(default)]
+    pub restart: Restart,
+}
+
+fn default_lookahead() -> f64 {
+    1.0
+}
+
+impl Default for ArbiterSection {
+    fn default() -> Self {
+        Self {
+            lookahead: default_lookahead(),
             restart: Restart::default(),
         }
     }
@@ -207,6 +227,11 @@ pub struct SkillEntry {
     /// What the launcher does when this skill's process ends.
     #[serde(default)]
     pub restart: Restart,
+    /// An at-least target, once met, keeps steering the skill's refinement toward the top of
+    /// its field (`skill --climb`): the posture quality of Exp. 2 climbs as far as the
+    /// higher tasks let it rather than stopping at the bound (default false).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub climb: bool,
 }
 
 /// A default task target in a system file.
@@ -366,6 +391,12 @@ impl System {
             return Err(bad(format!(
                 "simulator.max_velocity {} must be > 0",
                 raw.simulator.max_velocity
+            )));
+        }
+        if !(raw.arbiter.lookahead.is_finite() && raw.arbiter.lookahead >= 0.0) {
+            return Err(bad(format!(
+                "arbiter.lookahead {} must be >= 0",
+                raw.arbiter.lookahead
             )));
         }
         let motor = field_from_decl(&raw.motor).map_err(|e| bad(format!("[motor] {e}")))?;
