@@ -68,6 +68,19 @@ struct Row {
 
 /// `reach`.
 pub fn reach(args: &ReachArgs, ns: &Ns, out: &mut dyn Write, log: &mut dyn Write) -> Result<()> {
+    let r = reach_targets(args, ns, out, log);
+    // A system reach launched leaves nothing of the namespace behind once it has stopped (an
+    // attached one is still running: then nothing is removed).
+    let _ = skillfield_bus::remove_if_unused(&ns.namespace);
+    r
+}
+
+fn reach_targets(
+    args: &ReachArgs,
+    ns: &Ns,
+    out: &mut dyn Write,
+    log: &mut dyn Write,
+) -> Result<()> {
     let mut sys = System::load(&args.system)?;
     for w in &args.without {
         if !sys.skills.iter().any(|e| e.name == *w) {
