@@ -652,7 +652,10 @@ fn bad_task_values_are_refused_by_the_cli() {
         "--namespace",
         other.name(),
     ]);
-    assert!(!err.is_empty(), "{err}");
+    assert!(
+        err.contains("README.md"),
+        "a file that is no targets CSV is named: {err}"
+    );
     let header_only = dir.join("header.csv");
     std::fs::write(&header_only, "x,y,z\n").unwrap();
     let err = quick(&[
@@ -683,20 +686,13 @@ fn bad_task_values_are_refused_by_the_cli() {
         other.name(),
     ]);
     assert!(err.contains("--attach: no arbiter is running"), "{err}");
-    // A reader that goes away is no error.
-    let errfile = dir.join("pipe.err");
-    let status = Command::new("sh")
-        .arg("-c")
-        .arg(format!(
-            "{:?} status --namespace {n} 2>{:?} | true",
-            skillfield_tests::skillfield_bin(),
-            errfile
-        ))
-        .status()
-        .unwrap();
-    assert!(status.success());
-    let err = std::fs::read_to_string(&errfile).unwrap();
-    assert!(err.is_empty(), "{err}");
+    // A reader that goes away is no error: stdout is a pipe whose reading end is closed.
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let mut c = sf(&["status", "--namespace", n]);
+    c.stdout(writer);
+    let (status, _, err) = run(&mut c, DEADLINE);
+    assert!(status.success() && err.is_empty(), "{status}: {err}");
 }
 
 /// A system at the limit: the reach skill and MAX_SKILLS - 1 = 15 more run at once, all
@@ -704,7 +700,7 @@ fn bad_task_values_are_refused_by_the_cli() {
 /// of the running system changes.
 #[test]
 fn a_system_runs_at_max_skills_and_refuses_one_more() {
-    const MAX_SKILLS: usize = 16;
+    use skillfield_bus::MAX_SKILLS;
     let _serial = serial();
     let dir = TempDir::new("full");
     let ns = Namespace::new("full");
@@ -752,7 +748,7 @@ fn a_system_runs_at_max_skills_and_refuses_one_more() {
         &sys.ns,
     ]);
     assert!(
-        err.contains("16 skills") && err.contains("MAX_SKILLS"),
+        err.contains(&format!("{MAX_SKILLS} skills")) && err.contains("MAX_SKILLS"),
         "{err}"
     );
     assert!(
@@ -809,10 +805,7 @@ fn a_second_system_in_a_namespace_is_refused_and_changes_nothing() {
         "--namespace",
         &sys.ns,
     ]);
-    assert!(
-        err.contains("already has a arbiter") || err.contains("already has an arbiter"),
-        "{err}"
-    );
+    assert!(err.contains("already has an arbiter"), "{err}");
     let err = fails(&[
         "service",
         "simulator",
@@ -913,7 +906,7 @@ fn a_killed_arbiter_or_simulator_is_restarted_and_the_reach_goes_on() {
     let log = std::fs::read_to_string(&sys.log).unwrap();
     assert!(log.contains("restarting the arbiter"), "{log}");
     assert!(
-        log.contains("the restarted arbiter has its 1 tasks back"),
+        log.contains("the restarted arbiter has its tasks back (1)"),
         "{log}"
     );
 }
@@ -1006,7 +999,8 @@ fn launch_refuses_a_skill_on_another_motor_field() {
     let ns = Namespace::new("motor");
     let system = system_with(&dir, |s| {
         // The system's motor field with 9 units per joint; the kinematics skill has 10.
-        let mut text = s.to_toml();
+        let mut text = s.to_toml().unwrap();
+        assert!(text.contains("units = [10, 10, 10, 10]"), "{text}");
         text = text.replace("units = [10, 10, 10, 10]", "units = [9, 9, 9, 9]");
         let p = dir.join("base.toml");
         std::fs::write(&p, text).unwrap();

@@ -17,16 +17,17 @@ use iceoryx2::service::builder::publish_subscribe::{
 use iceoryx2::service::service_name::ServiceNameError;
 use iceoryx2::service::{ServiceDetailsError, ServiceListError};
 use iceoryx2::waitset::{WaitSetAttachmentError, WaitSetCreateError, WaitSetRunError};
+use skillfield_population::shorten;
 
 /// Errors of the bus, each saying what it was doing.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum BusError {
     /// A namespace with characters that cannot be a file prefix.
-    #[error("namespace `{}`: use 1 to 40 letters, digits, `-` or `_` (it becomes a file prefix)", short(.0))]
+    #[error("namespace `{}`: use 1 to 40 letters, digits, `-` or `_` (it becomes a file prefix)", shorten(.0, 40))]
     BadNamespace(String),
     /// A skill name that cannot be a service name.
-    #[error("skill name `{}`: use 1 to 32 letters, digits, `-` or `_`", short(.0))]
+    #[error("skill name `{}`: use 1 to 32 letters, digits, `-` or `_`", shorten(.0, 40))]
     BadName(String),
     /// The namespace's files belong to another user.
     #[error(
@@ -156,19 +157,6 @@ pub enum IpcError {
     Attach(#[from] WaitSetAttachmentError),
     #[error("iceoryx2: {0:?}")]
     Wait(#[from] WaitSetRunError),
-}
-
-/// `s` cut to 40 characters for a message (the length said), so a 10 kB name is not echoed.
-fn short(s: &str) -> String {
-    if s.chars().count() <= 40 {
-        s.to_string()
-    } else {
-        format!(
-            "{}... ({} bytes)",
-            s.chars().take(40).collect::<String>(),
-            s.len()
-        )
-    }
 }
 
 /// `map_err` for "`what`" (a static text, so the success path allocates nothing).

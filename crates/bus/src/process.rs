@@ -16,12 +16,14 @@ pub struct ProcessId {
     pub start: u64,
 }
 
-/// A process's start time; `None` if it does not exist.
-fn start_time(pid: u32) -> Option<u64> {
+/// A process's state letter and start time from one read of `/proc/<pid>/stat`; `None` if it
+/// does not exist.
+fn stat(pid: u32) -> Option<(char, u64)> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // Fields after the command (which may hold spaces) in parentheses.
-    let rest = stat.rsplit_once(')')?.1;
-    rest.split_whitespace().nth(19)?.parse().ok()
+    let mut rest = stat.rsplit_once(')')?.1.split_whitespace();
+    let state = rest.next()?.chars().next()?;
+    Some((state, rest.nth(18)?.parse().ok()?))
 }
 
 impl ProcessId {
@@ -30,19 +32,13 @@ impl ProcessId {
         let pid = std::process::id();
         Self {
             pid,
-            start: start_time(pid).unwrap_or(0),
+            start: stat(pid).map_or(0, |s| s.1),
         }
     }
 
     /// Whether the process still runs (a zombie counts as gone).
     pub fn alive(&self) -> bool {
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{}/stat", self.pid)) else {
-            return false;
-        };
-        let zombie = stat
-            .rsplit_once(')')
-            .is_some_and(|(_, r)| r.trim_start().starts_with('Z'));
-        !zombie && start_time(self.pid) == Some(self.start)
+        stat(self.pid).is_some_and(|(state, start)| state != 'Z' && start == self.start)
     }
 }
 
@@ -128,14 +124,19 @@ pub fn realtime_or_warn(priority: Option<i32>, who: &str) {
     }
 }
 
+/// The path of [`runtime_dir`], not created.
+fn runtime_dir_path() -> PathBuf {
+    match std::env::var_os("XDG_RUNTIME_DIR") {
+        Some(d) if !d.is_empty() => PathBuf::from(d).join("skillfield"),
+        _ => std::env::temp_dir().join(format!("skillfield-{}", nix::unistd::getuid().as_raw())),
+    }
+}
+
 /// Where skillfield keeps its per-user run-time files (lock files): `$XDG_RUNTIME_DIR/skillfield`
 /// or `<tmp>/skillfield-<uid>`, created readable and writable by the user only.
 pub fn runtime_dir() -> std::io::Result<PathBuf> {
     let uid = nix::unistd::getuid().as_raw();
-    let dir = match std::env::var_os("XDG_RUNTIME_DIR") {
-        Some(d) if !d.is_empty() => PathBuf::from(d).join("skillfield"),
-        _ => std::env::temp_dir().join(format!("skillfield-{uid}")),
-    };
+    let dir = runtime_dir_path();
     std::fs::create_dir_all(&dir)?;
     let meta = std::fs::metadata(&dir)?;
     if meta.uid() != uid {
@@ -158,7 +159,7 @@ pub fn runtime_dir() -> std::io::Result<PathBuf> {
 #[derive(Debug, thiserror::Error)]
 pub enum LockError {
     /// Another live process holds it.
-    #[error("namespace `{namespace}` already has a {role}: {holder}")]
+    #[error("namespace `{namespace}` already has {} {role}: {holder}", if role.starts_with(['a', 'e', 'i', 'o', 'u']) { "an" } else { "a" })]
     Held {
         /// The namespace.
         namespace: String,
@@ -195,7 +196,7 @@ impl RoleLock {
             let file = path.display().to_string();
             move |source| LockError::Io { file, source }
         };
-        let dir = runtime_dir().map_err(io(&std::env::temp_dir()))?;
+        let dir = runtime_dir().map_err(io(&runtime_dir_path()))?;
         let path = dir.join(format!("{namespace}.{role}.lock"));
         loop {
             let mut file = std::fs::OpenOptions::new()

@@ -213,12 +213,7 @@ fn save_system(
 /// The reached shoulder roll of Exp. 1's row `i`: the second `shoulder_roll` column (the
 /// first is the task's target).
 fn reached_roll(b: &Results, i: usize) -> Result<f64> {
-    let col = b
-        .header
-        .iter()
-        .rposition(|h| h == "shoulder_roll")
-        .with_context(|| format!("{}: no shoulder_roll column", b.path.display()))?;
-    b.num_at(i, col)
+    b.num_last(i, "shoulder_roll")
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {

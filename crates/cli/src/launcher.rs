@@ -112,7 +112,8 @@ pub struct Launcher {
     _bus: Bus,
 }
 
-/// Where the launcher writes the log of `process` in `namespace`.
+/// Where the launcher writes the log of `process` in `namespace` (where `skill start` writes
+/// a skill's, too).
 pub fn log_path(namespace: &str, process: &str) -> PathBuf {
     cache_dir()
         .join("logs")
@@ -147,6 +148,14 @@ impl Launcher {
             &format!("system `{}` from {}", sys.name, sys.file.display()),
         )
         .context("launching (one system per namespace; `skillfield status` shows it)")?;
+        if sys.skills.len() > skillfield_bus::MAX_SKILLS {
+            bail!(
+                "{}: {} skills; a namespace holds at most {} (MAX_SKILLS)",
+                sys.file.display(),
+                sys.skills.len(),
+                skillfield_bus::MAX_SKILLS
+            );
+        }
         let motor_hash = sys.motor.stable_hash();
         let mut procs = Vec::new();
         let logs = cache_dir().join("logs");
@@ -203,14 +212,6 @@ impl Launcher {
                     climb: entry.climb,
                 },
                 entry.restart,
-            );
-        }
-        if procs.len() > MAX_PROCESSES {
-            bail!(
-                "{}: {} skills; a namespace holds at most {}",
-                sys.file.display(),
-                procs.len() - 2,
-                skillfield_bus::MAX_SKILLS
             );
         }
         let bus = Bus::open(namespace, "launcher")?;
@@ -391,18 +392,24 @@ impl Launcher {
         let Some((want, since, last_sent)) = self.restore else {
             return Ok(());
         };
-        let have = |t: &TaskTable| {
-            want.tasks[..want.count as usize].iter().all(|w| {
-                t.tasks[..t.count as usize]
-                    .iter()
-                    .any(|h| h.field == w.field && h.values == w.values && h.relation == w.relation)
+        // A field the new arbiter already has a task on (restored, or set since by a user)
+        // is left as it is: only missing fields are sent again.
+        let missing: Vec<Task> = want.tasks[..want.count as usize]
+            .iter()
+            .filter(|w| {
+                !self.table.as_ref().is_some_and(|t| {
+                    t.tasks[..t.count as usize]
+                        .iter()
+                        .any(|h| h.field == w.field)
+                })
             })
-        };
+            .copied()
+            .collect();
         // `table` holds only what the new arbiter published (cleared at the restart).
-        if self.table.as_ref().is_some_and(have) {
+        if self.table.is_some() && missing.is_empty() {
             writeln!(
                 log,
-                "the restarted arbiter has its {} tasks back",
+                "the restarted arbiter has its tasks back ({})",
                 want.count
             )?;
             self.restore = None;
@@ -417,7 +424,7 @@ impl Launcher {
             return Ok(());
         }
         if now.duration_since(last_sent) >= Duration::from_millis(200) || last_sent == since {
-            for t in &want.tasks[..want.count as usize] {
+            for t in &missing {
                 self.requests.send(*t)?;
             }
             self.restore = Some((want, since, now));

@@ -71,12 +71,7 @@ pub enum Command {
 /// `s` for a message: at most 60 characters, longer ones cut with their length given (a
 /// 10 kB argument is not echoed back in full).
 pub fn short(s: &str) -> String {
-    const MAX: usize = 60;
-    if s.chars().count() <= MAX {
-        return s.to_string();
-    }
-    let head: String = s.chars().take(MAX).collect();
-    format!("{head}... ({} bytes)", s.len())
+    skillfield_population::shorten(s, 60)
 }
 
 /// `text` with every '...'-quoted value longer than 60 characters shortened ([`short`]).

@@ -67,7 +67,7 @@ pub fn timing(robot: &Robot, results: &Results, max_velocity: f64) -> Result<Tim
     let joints = |row: usize, prefix: &str| -> Result<Vec<f64>> {
         names
             .iter()
-            .map(|n| results.num(row, &format!("{prefix}{n}")))
+            .map(|n| results.num_last(row, &format!("{prefix}{n}")))
             .collect()
     };
     let largest = |a: &[f64], b: &[f64]| {
@@ -184,7 +184,7 @@ pub fn rows(robot: &Robot, limits: &mut Limits<'_>, results: &Results) -> Result
     let posture = |row: usize, prefix: &str| -> Result<Option<f64>> {
         let q = names
             .iter()
-            .map(|n| results.num(row, &format!("{prefix}{n}")))
+            .map(|n| results.num_last(row, &format!("{prefix}{n}")))
             .collect::<Result<Vec<f64>>>()?;
         Ok(if q.iter().all(|x| x.is_finite()) {
             Some(robot.limit_margin(&q)?)
@@ -243,7 +243,13 @@ pub fn margins(args: &MarginsArgs, out: &mut dyn Write) -> Result<()> {
         table.push((p.display().to_string(), rs));
     }
     if targets.is_empty() {
-        bail!("no targets: the files hold no rows");
+        let files: Vec<String> = args
+            .targets
+            .iter()
+            .chain(&args.results)
+            .map(|p| p.display().to_string())
+            .collect();
+        bail!("no targets: {} hold no rows", files.join(", "));
     }
     let mut lims = Vec::new();
     for t in &targets {

@@ -190,8 +190,10 @@ fn reach_targets(
         let mut last_solution = start;
         let (status, last) = loop {
             std::thread::sleep(Duration::from_millis(10));
-            if let Some(l) = launcher.as_mut() {
-                l.poll(log)?;
+            if let Some(l) = launcher.as_mut()
+                && !l.poll(log)?
+            {
+                bail!("every process of system `{}` has exited", sys.name);
             }
             let s = match sub.latest()? {
                 Some(s) => {

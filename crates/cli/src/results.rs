@@ -68,6 +68,18 @@ impl Results {
 }
 
 impl Results {
+    /// The value of the last column named `name` in data row `row`: in `reach`'s results a
+    /// task column (Exp. 1's `shoulder_roll` target) comes before the reached joint of the
+    /// same name.
+    pub(crate) fn num_last(&self, row: usize, name: &str) -> Result<f64> {
+        let col = self
+            .header
+            .iter()
+            .rposition(|h| h == name)
+            .with_context(|| format!("{}: no column `{name}`", self.path.display()))?;
+        self.num_at(row, col)
+    }
+
     /// Whether the file has column `name`.
     pub(crate) fn has(&self, name: &str) -> bool {
         self.header.iter().any(|h| h == name)

@@ -336,16 +336,9 @@ pub struct SkillStartArgs {
     pub timeout: f64,
 }
 
-fn state_name(s: skillfield_bus::SkillStateCode) -> &'static str {
-    s.get()
-        .map_or("? (unknown state code)", SkillState::describe)
-}
-
 /// Where `skill start` writes the log of skill `name` in `namespace`.
 fn skill_log(namespace: &str, name: &str) -> PathBuf {
-    cache_dir()
-        .join("logs")
-        .join(format!("{namespace}-{name}.log"))
+    crate::launcher::log_path(namespace, name)
 }
 
 /// The report of the launcher of the namespace, if one runs (it publishes every 100 ms).
@@ -393,30 +386,25 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
             let name_s = a.name.clone().unwrap_or_else(|| skill.meta.name.clone());
             skillfield_bus::check_skill_name(&name_s)?;
             drop(skill);
-            if bus.list_skills()?.contains(&name_s) {
-                bail!(
-                    "a skill named `{name_s}` is already running in namespace `{}`",
-                    ns.namespace
-                );
-            }
-            let running = bus.list_skills()?.len();
-            if running >= skillfield_bus::MAX_SKILLS {
-                bail!(
-                    "namespace `{}` already runs {running} skills, the most it holds (MAX_SKILLS = {}); stop one first",
-                    ns.namespace,
-                    skillfield_bus::MAX_SKILLS
-                );
-            }
             // One start of a name at a time (two would share the log and race for the name).
             let _starting = skillfield_bus::process::RoleLock::acquire(
                 &ns.namespace,
                 &format!("start-{name_s}"),
                 &format!("skill start of `{name_s}`"),
             )?;
-            if bus.list_skills()?.contains(&name_s) {
+            let running = bus.list_skills()?;
+            if running.contains(&name_s) {
                 bail!(
                     "a skill named `{name_s}` is already running in namespace `{}`",
                     ns.namespace
+                );
+            }
+            if running.len() >= skillfield_bus::MAX_SKILLS {
+                bail!(
+                    "namespace `{}` already runs {} skills, the most it holds (MAX_SKILLS = {}); stop one first",
+                    ns.namespace,
+                    running.len(),
+                    skillfield_bus::MAX_SKILLS
                 );
             }
             let log_path = skill_log(&ns.namespace, &name_s);
@@ -469,7 +457,7 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
                                 "skill `{name_s}` joined (pid {}, priority {}, {}); log: {}{}",
                                 child.id(),
                                 a.priority,
-                                state_name(k.state),
+                                crate::view::describe(k.state.get()),
                                 log_path.display(),
                                 launcher.map_or(String::new(), |l| format!(
                                     "; it stops with the launcher (pid {})",
@@ -555,7 +543,7 @@ fn print_skills(v: &StatusView, out: &mut dyn Write) -> Result<()> {
             k.rate_hz,
             k.age_ms.unwrap_or(f32::INFINITY),
             k.task_error,
-            crate::view::describe(k.state)
+            k.description
         )?;
     }
     Ok(())

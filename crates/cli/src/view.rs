@@ -124,6 +124,9 @@ pub struct SkillView {
     pub name: String,
     /// `active`, `idle`, `stale`, `refused` (or `unknown` from another build).
     pub state: &'static str,
+    /// The same for the text views (`idle (no task)`, ...).
+    #[serde(skip)]
+    pub description: &'static str,
     /// Priority `a_k` (Eq. 19).
     pub priority: f32,
     /// Responses per second.
@@ -178,6 +181,7 @@ impl StatusView {
                 .map(|k| SkillView {
                     name: name_str(&k.name),
                     state: state_key(k.state.get()),
+                    description: describe(k.state.get()),
                     priority: k.priority,
                     rate_hz: k.rate_hz,
                     age_ms: k.age_ms.is_finite().then_some(k.age_ms),
@@ -195,13 +199,7 @@ impl StatusView {
     }
 }
 
-/// How the text view names a skill's state.
-pub fn describe(state: &str) -> &'static str {
-    match state {
-        "active" => SkillState::Active.describe(),
-        "idle" => SkillState::Idle.describe(),
-        "stale" => SkillState::Stale.describe(),
-        "refused" => SkillState::Refused.describe(),
-        _ => "? (unknown state code)",
-    }
+/// How the text views name a skill's state.
+pub fn describe(state: Option<SkillState>) -> &'static str {
+    state.map_or("? (unknown state code)", SkillState::describe)
 }

@@ -38,6 +38,18 @@ pub use error::{EncodeError, SpecError};
 pub use hash::{FNV_OFFSET, fnv1a};
 pub use relation::Relation;
 
+/// `text` for an error message: at most `max` characters, a longer text cut with its length in
+/// bytes said (`abc... (10005 bytes)`), so that a 10 kB argument is not echoed back in full.
+/// (Shared by every crate's messages; this is the lowest crate they all use.)
+pub fn shorten(text: &str, max: usize) -> String {
+    if text.chars().count() <= max {
+        text.to_string()
+    } else {
+        let head: String = text.chars().take(max).collect();
+        format!("{head}... ({} bytes)", text.len())
+    }
+}
+
 use serde::{Deserialize, Serialize};
 
 /// One dimension of a field: a closed range covered by `units` evenly spaced unit centres.

@@ -34,15 +34,7 @@ impl Target {
     /// A missing operator, an empty field name, a value that is not a finite number.
     pub fn parse(text: &str) -> Result<Self, String> {
         // Messages show at most 60 characters of the text.
-        let shown = if text.chars().count() > 60 {
-            format!(
-                "{}... ({} bytes)",
-                text.chars().take(60).collect::<String>(),
-                text.len()
-            )
-        } else {
-            text.to_string()
-        };
+        let shown = skillfield_population::shorten(text, 60);
         let s = shown.as_str();
         let (name, values) = text
             .split_once('=')
@@ -60,12 +52,10 @@ impl Target {
             .map(|v| {
                 let v = v.trim();
                 let x = v.parse::<f64>().map_err(|_| {
-                    let v = if v.len() > 24 {
-                        format!("{}...", &v[..v.floor_char_boundary(24)])
-                    } else {
-                        v.to_string()
-                    };
-                    format!("`{s}`: `{v}` is not a number")
+                    format!(
+                        "`{s}`: `{}` is not a number",
+                        skillfield_population::shorten(v, 24)
+                    )
                 })?;
                 if x.is_finite() {
                     Ok(x)

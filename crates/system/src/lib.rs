@@ -492,7 +492,7 @@ impl System {
     /// the text reads the same from any folder. Changes made to the public fields
     /// (robot, rate, skills, ...) are written; the motor field and DNF sections are written as
     /// they were read.
-    pub fn to_toml(&self) -> String {
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
         let abs = |p: &PathBuf| std::path::absolute(p).unwrap_or_else(|_| p.clone());
         let mut skills = self.skills.clone();
         for s in &mut skills {
@@ -512,13 +512,16 @@ impl System {
             realtime: self.realtime,
             skills,
         };
-        toml::to_string(&raw).unwrap_or_else(|e| format!("# cannot write the system: {e}\n"))
+        toml::to_string(&raw)
     }
 
     /// Writes [`System::to_toml`] to `path` atomically (no partial file) and makes it this
     /// system's file.
     pub fn save(&mut self, path: &Path) -> Result<(), SystemError> {
-        let text = self.to_toml();
+        let text = self.to_toml().map_err(|e| SystemError::Invalid {
+            file: path.display().to_string(),
+            what: format!("cannot be written as TOML: {e}"),
+        })?;
         skillfield_skill::atomic::write_atomic(path, |w| {
             std::io::Write::write_all(w, text.as_bytes())
         })

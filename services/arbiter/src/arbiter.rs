@@ -376,16 +376,6 @@ impl Arbiter {
         (h, self.dnf.output())
     }
 
-    /// The superposed input of the last tick (Eq. 19).
-    pub fn input(&self) -> &[f32] {
-        &self.input
-    }
-
-    /// The regime of the current priorities.
-    pub fn regime(&self) -> Regime {
-        self.regime
-    }
-
     /// The status at `now` (counted).
     pub fn status(&mut self, now: Instant) -> Status {
         self.status_seq += 1;

@@ -196,6 +196,7 @@ pub fn run(args: &Args) -> Result<()> {
         "arbiter",
     );
     let mut inboxes: BTreeMap<String, SliceInbox<ResponseHeader>> = BTreeMap::new();
+    let mut turned_away: std::collections::BTreeSet<String> = Default::default();
     let mut schedule = Schedule::new(rate, Instant::now());
     let mut last_sweep = Instant::now() - Duration::from_secs(1);
     let mut last_status = Instant::now() - Duration::from_secs(1);
@@ -244,14 +245,19 @@ pub fn run(args: &Args) -> Result<()> {
                 }
                 alive
             });
+            // A skill refused for want of room is not opened again on every report (opening
+            // a service maps files on this thread) until it leaves the listing.
+            turned_away.retain(|s| listed.contains(s));
             for skill in listed {
-                if inboxes.contains_key(&skill) {
+                if inboxes.contains_key(&skill) || turned_away.contains(&skill) {
                     continue;
                 }
                 match bus.slice_subscriber_of::<ResponseHeader>(&skill) {
                     Ok(inbox) if inbox.has_publisher() => {
                         if arb.on_skill_joined(&skill, now).is_ok() {
                             inboxes.insert(skill, inbox);
+                        } else {
+                            turned_away.insert(skill);
                         }
                     }
                     Ok(_) => {}

@@ -44,11 +44,6 @@ impl TaskBook {
         }
     }
 
-    /// The table as it is.
-    pub fn table(&self) -> &TaskTable {
-        &self.table
-    }
-
     /// Checks and applies one request (set or clear the task on a field).
     pub fn apply(&mut self, req: &Task) -> Result<(), TaskRefusal> {
         let len = req.len as usize;

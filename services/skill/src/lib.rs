@@ -469,8 +469,9 @@ pub fn run(args: &Args) -> Result<()> {
     let state_in = bus.subscriber::<State>().map_err(|e| {
         if e.is_full() {
             anyhow::anyhow!(
-                "namespace `{}` has no room for another reader of the state (it holds at most MAX_SKILLS = {MAX_SKILLS} skills)",
-                args.namespace
+                "namespace `{}` has no room for another reader of `state` (it is sized for MAX_SKILLS = {MAX_SKILLS} skills, the arbiter and {} observers)",
+                args.namespace,
+                topics::OBSERVERS
             )
         } else {
             e.into()
