@@ -305,7 +305,8 @@ pub struct Task {
 pub struct TaskTable {
     /// Counter, from 1; changes whenever a task changes.
     pub seq: u64,
-    /// The newest request applied.
+    /// The id of the request this table is the answer to (the arbiter publishes the table
+    /// after each request it applies).
     pub last_request: u64,
     /// Valid entries of `tasks`.
     pub count: u32,

@@ -672,7 +672,7 @@ pub fn send_task(bus: &Bus, field: &str, values: Option<(&[f64], Relation)>) -> 
             sent = out.send(t)? > 0;
         }
         while let Some(tab) = table.next()? {
-            if tab.last_request >= request && (tab.last_request >> 32) == request >> 32 {
+            if tab.last_request == request {
                 return Ok(());
             }
         }

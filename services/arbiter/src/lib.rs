@@ -268,11 +268,18 @@ pub fn run(args: &Args) -> Result<()> {
                 }
             }
         }
-        while let Some(req) = requests.next()? {
-            let _ = arb.on_task_request(&req);
-        }
-        if let Some(table) = arb.take_table_update() {
-            table_out.send(table)?;
+        // The table goes out after each request, so that every requester sees its own id
+        // (and the very first, empty table goes out at once).
+        loop {
+            if let Some(table) = arb.take_table_update() {
+                table_out.send(table)?;
+            }
+            match requests.next()? {
+                Some(req) => {
+                    let _ = arb.on_task_request(&req);
+                }
+                None => break,
+            }
         }
         if let Some(s) = state_in.latest()? {
             arb.on_state(s, now);

@@ -76,7 +76,9 @@ impl TaskBook {
             }
             (false, None) => return Err(TaskRefusal::Full),
         }
-        t.last_request = t.last_request.max(req.request);
+        // The id of the request just applied (ids of different requesters do not compare:
+        // each is its pid and a counter, and pids wrap).
+        t.last_request = req.request;
         self.changed = true;
         Ok(())
     }
