@@ -59,6 +59,18 @@ pub enum BusError {
         /// Units of the field.
         units: usize,
     },
+    /// Bytes that are no message of a topic (a recording, a peer): wrong size.
+    #[error("topic `{topic}`: {got} bytes are no {type_name} ({expected})")]
+    Bytes {
+        /// The service name.
+        topic: String,
+        /// The topic's message type.
+        type_name: &'static str,
+        /// Bytes given.
+        got: usize,
+        /// What the type needs.
+        expected: String,
+    },
     /// iceoryx2 refused.
     #[error("{what}")]
     Ipc {

@@ -33,6 +33,7 @@ mod error;
 mod messages;
 mod ports;
 pub mod process;
+pub mod raw;
 pub mod topics;
 
 pub use error::{BusError, IpcError};
@@ -244,7 +245,7 @@ impl Bus {
             .max_subscribers(t.qos.max_subscribers)
             .max_nodes(t.max_nodes())
             .history_size(t.qos.history)
-            .subscriber_max_buffer_size(t.qos.buffer)
+            .subscriber_max_buffer_size(t.observer_buffer())
             .enable_safe_overflow(true)
     }
 
@@ -614,11 +615,11 @@ pub fn stop_requested(control: &EventListener) -> bool {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// Removes what a test namespace leaves in the file system.
-    struct Cleanup(String);
+    pub(crate) struct Cleanup(pub(crate) String);
     impl Drop for Cleanup {
         fn drop(&mut self) {
             let prefix = format!("sf_{}_", self.0);
@@ -715,6 +716,7 @@ mod tests {
         let _info = bus.publisher_of::<SkillInfo>("probe").unwrap();
         let _system = bus.publisher::<SystemInfo>().unwrap();
         let _selection = bus.slice_publisher::<SelectionHeader>(3).unwrap();
+        let _input = bus.slice_publisher::<DnfInputHeader>(3).unwrap();
         let response = bus
             .slice_publisher_of::<ResponseHeader>("probe", 3)
             .unwrap();

@@ -2,6 +2,7 @@
 //! `Drop`), shared-memory safe, with a pinned iceoryx2 type name so that every binary agrees on
 //! them (`#[type_name]`; without it the name would include the crate path).
 
+use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 pub use skillfield_population::Relation;
 
@@ -38,7 +39,7 @@ pub fn name_str(n: &Name) -> String {
 }
 
 /// A yes/no on the wire (a `u32`: 0 or 1).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct Flag(u32);
 
@@ -56,7 +57,7 @@ impl From<bool> for Flag {
 }
 
 /// What a [`ResponseHeader`] carries besides the response.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct ResponseFlags(u32);
 
@@ -106,7 +107,7 @@ impl SkillState {
 }
 
 /// A [`SkillState`] on the wire.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct SkillStateCode(pub(crate) u32);
 
@@ -135,7 +136,7 @@ impl From<SkillState> for SkillStateCode {
 }
 
 /// A [`Relation`] on the wire.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct RelationCode(pub(crate) u32);
 
@@ -160,7 +161,7 @@ impl From<Relation> for RelationCode {
 }
 
 /// The simulator's state, published every tick.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("skillfield::State/1")]
 #[repr(C)]
 pub struct State {
@@ -187,7 +188,7 @@ pub struct State {
 }
 
 /// A joint command from the arbiter to the simulator.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("skillfield::Command/1")]
 #[repr(C)]
 pub struct Command {
@@ -207,8 +208,8 @@ pub struct Command {
 
 /// The user header of a skill's response. The payload is a slice of `f32`, one activation per
 /// unit of the skill's motor field.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("skillfield::ResponseHeader/3")]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
+#[type_name("skillfield::ResponseHeader/4")]
 #[repr(C)]
 pub struct ResponseHeader {
     /// The skill's name.
@@ -248,11 +249,37 @@ pub struct ResponseHeader {
     pub jacobian: [[f32; MAX_DOF]; MAX_TASK_DIMS],
     /// The task error in task-field grid steps (length `task_dims`).
     pub error: [f32; MAX_TASK_DIMS],
+    /// Zero (makes the layout free of padding, so the bytes on the wire are all defined).
+    pub _pad: u32,
+}
+
+/// The user header of the arbiter's DNF input (the superposition of the skills' responses,
+/// Eq. 19), published for viewers at about 20 Hz; the payload is one `f32` per motor unit.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
+#[type_name("skillfield::DnfInputHeader/1")]
+#[repr(C)]
+pub struct DnfInputHeader {
+    /// Counter, from 1.
+    pub seq: u64,
+    /// Wall clock (ns) when sent.
+    pub sent_ns: u64,
+    /// Hash of the motor field.
+    pub field_hash: u64,
+    /// Dimensions of the motor field.
+    pub ndim: u32,
+    /// Whether the superposition is weighted (else strict priorities).
+    pub weighted: Flag,
+    /// Units per dimension (first `ndim`).
+    pub shape: [u32; MAX_DOF],
+    /// Lower edge of each dimension's range (radians).
+    pub lo: [f64; MAX_DOF],
+    /// Upper edge of each dimension's range (radians).
+    pub hi: [f64; MAX_DOF],
 }
 
 /// The user header of the arbiter's selection; the payload is the DNF output (one `f32` per
 /// motor unit).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("skillfield::SelectionHeader/2")]
 #[repr(C)]
 pub struct SelectionHeader {
@@ -277,7 +304,7 @@ pub struct SelectionHeader {
 }
 
 /// One task target: a field name, its value and how the value constrains the field.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("skillfield::Task/2")]
 #[repr(C)]
 pub struct Task {
@@ -299,7 +326,7 @@ pub struct Task {
 
 /// All current tasks, owned and republished by the arbiter (history 1: a skill that joins late
 /// gets the current table).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("skillfield::TaskTable/2")]
 #[repr(C)]
 pub struct TaskTable {
@@ -328,7 +355,7 @@ impl TaskTable {
 }
 
 /// One skill in the arbiter's status.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("skillfield::SkillStatus/1")]
 #[repr(C)]
 pub struct SkillStatus {
@@ -351,7 +378,7 @@ pub struct SkillStatus {
 }
 
 /// The arbiter's status, published a few times a second (history 1).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("skillfield::Status/1")]
 #[repr(C)]
 pub struct Status {
@@ -387,7 +414,7 @@ pub struct Status {
 pub const MAX_FIELDS: usize = 4;
 
 /// One task field of a skill: its name and domain (so the CLI can check targets).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("skillfield::FieldInfo/1")]
 #[repr(C)]
 pub struct FieldInfo {
@@ -404,7 +431,7 @@ pub struct FieldInfo {
 }
 
 /// What a running skill offers, published once with history 1 on `skills/<name>/info`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("skillfield::SkillInfo/1")]
 #[repr(C)]
 pub struct SkillInfo {
@@ -449,7 +476,7 @@ pub enum ProcessState {
 macro_rules! wire_code {
     ($code:ident, $ty:ident { $($variant:ident = $v:literal),* $(,)? }) => {
         #[doc = concat!("A [`", stringify!($ty), "`] on the wire.")]
-        #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+        #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
         #[repr(C)]
         pub struct $code(pub(crate) u32);
 
@@ -477,7 +504,7 @@ wire_code!(ProcessKindCode, ProcessKind { Simulator = 0, Arbiter = 1, Skill = 2 
 wire_code!(ProcessStateCode, ProcessState { Running = 0, Restarting = 1, Ended = 2 });
 
 /// One process in the launcher's report.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("skillfield::ProcessStatus/1")]
 #[repr(C)]
 pub struct ProcessStatus {
@@ -493,9 +520,12 @@ pub struct ProcessStatus {
     pub restarts: u32,
 }
 
+/// Bytes of a file path on the wire (UTF-8, zero-padded).
+pub const PATH_LEN: usize = 256;
+
 /// The launcher's report of its system, published a few times a second (history 1).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("skillfield::SystemInfo/1")]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
+#[type_name("skillfield::SystemInfo/2")]
 #[repr(C)]
 pub struct SystemInfo {
     /// Counter, from 1.
@@ -513,4 +543,36 @@ pub struct SystemInfo {
     pub launcher_start: u64,
     /// Its processes.
     pub processes: [ProcessStatus; MAX_PROCESSES],
+    /// The system file's absolute path (UTF-8, zero-padded; empty if longer than
+    /// [`PATH_LEN`]): a recorder or a viewer reads the robot from it.
+    pub system_file: [u8; PATH_LEN],
+}
+
+impl Default for SystemInfo {
+    fn default() -> Self {
+        Zeroable::zeroed()
+    }
+}
+
+impl SystemInfo {
+    /// The system file, if one is named.
+    pub fn system_file(&self) -> Option<std::path::PathBuf> {
+        let end = self
+            .system_file
+            .iter()
+            .position(|&b| b == 0)
+            .unwrap_or(PATH_LEN);
+        let s = std::str::from_utf8(&self.system_file[..end]).ok()?;
+        (!s.is_empty()).then(|| std::path::PathBuf::from(s))
+    }
+
+    /// Names `path` as the system file (left empty if it does not fit).
+    pub fn set_system_file(&mut self, path: &std::path::Path) {
+        self.system_file = [0; PATH_LEN];
+        if let Some(s) = path.to_str()
+            && s.len() <= PATH_LEN
+        {
+            self.system_file[..s.len()].copy_from_slice(s.as_bytes());
+        }
+    }
 }

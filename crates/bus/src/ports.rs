@@ -121,6 +121,11 @@ impl<T: Message> Inbox<T> {
             .map(|s| *s.payload()))
     }
 
+    /// True while the topic has a publisher.
+    pub fn has_publisher(&self) -> bool {
+        self._svc.dynamic_config().number_of_publishers() > 0
+    }
+
     /// The newest pending message (older ones are consumed), if any.
     pub fn latest(&self) -> Result<Option<T>, BusError> {
         let mut last = None;
@@ -222,6 +227,15 @@ impl<H: SliceHeader> SliceInbox<H> {
             newest = Some(s);
         }
         Ok(newest.map(|s| f(s.user_header(), s.payload())))
+    }
+
+    /// Calls `f` with the next pending sample (the oldest first), if any.
+    pub fn next_with<R>(&self, f: impl FnOnce(&H, &[f32]) -> R) -> Result<Option<R>, BusError> {
+        Ok(self
+            .subscriber
+            .receive()
+            .map_err(ipc_at("receiving on", H::TOPIC.pattern))?
+            .map(|s| f(s.user_header(), s.payload())))
     }
 
     /// Copies the newest pending sample into `out` (resized) and returns its header; `None`

@@ -9,6 +9,7 @@
 //! | `state` | [`State`] | simulator -> arbiter, skills | `state` |
 //! | `command` | [`Command`] | arbiter -> simulator | `command` |
 //! | `selection` | `[f32]` + [`SelectionHeader`] (history 1) | arbiter -> skills, CLI | |
+//! | `dnf/input` | `[f32]` + [`DnfInputHeader`] (history 1, about 20 Hz) | arbiter -> recorder, viewer | |
 //! | `tasks/request` | [`Task`] | CLI -> arbiter | |
 //! | `tasks` | [`TaskTable`] (history 1) | arbiter -> skills, CLI | `tasks` |
 //! | `status` | [`Status`] (history 1) | arbiter -> CLI | |
@@ -151,7 +152,24 @@ impl TopicDecl {
     pub fn max_nodes(&self) -> usize {
         self.qos.max_publishers + self.qos.max_subscribers + 1
     }
+
+    /// The buffer of an observer's subscriber (a recorder, a bridge: they read every
+    /// message, and poll rather than wake): [`OBSERVER_BUFFER`] messages for sized topics
+    /// (32 ms at 1 kHz), at least [`OBSERVER_SLICE_BUFFER`] for field-sized slices (40 ms of
+    /// selections at 100 Hz; a larger one would multiply the publisher's shared memory, which
+    /// keeps that many field-sized samples for each possible reader).
+    pub fn observer_buffer(&self) -> usize {
+        match self.shape {
+            Shape::Message => OBSERVER_BUFFER.max(self.qos.buffer),
+            Shape::Slice => OBSERVER_SLICE_BUFFER.max(self.qos.buffer),
+        }
+    }
 }
+
+/// Messages an observer's subscriber of a sized topic buffers ([`TopicDecl::observer_buffer`]).
+pub const OBSERVER_BUFFER: usize = 32;
+/// Samples an observer's subscriber of a field-sized topic buffers at least.
+pub const OBSERVER_SLICE_BUFFER: usize = 4;
 
 impl EventDecl {
     /// The service name of this event (for `skill`, if it is per skill).
@@ -166,9 +184,12 @@ impl EventDecl {
 }
 
 /// A message type that travels on one topic.
-pub trait Topic: std::fmt::Debug + ZeroCopySend + Copy + Default + 'static {
+pub trait Topic: std::fmt::Debug + ZeroCopySend + bytemuck::Pod + Default + 'static {
     /// Its topic.
     const TOPIC: &'static TopicDecl;
+    /// When the message was sent (wall clock, ns), for types that carry it: a recorder logs
+    /// the message at this time.
+    fn sent_ns(&self) -> Option<u64>;
 }
 
 /// A [`Topic`] whose samples are the message itself.
@@ -179,23 +200,40 @@ pub trait SliceHeader: Topic {}
 
 /// Declares a topic whose samples are `$ty` itself.
 macro_rules! message_topic {
-    ($(#[$doc:meta])* $name:ident: $ty:ty = $decl:expr) => {
+    ($(#[$doc:meta])* $name:ident: $ty:ty $(, stamp $stamp:ident)? = $decl:expr) => {
         $(#[$doc])*
         pub const $name: TopicDecl = $decl;
         impl Topic for $ty {
             const TOPIC: &'static TopicDecl = &$name;
+            fn sent_ns(&self) -> Option<u64> {
+                stamp!(self $(, $stamp)?)
+            }
         }
         impl Message for $ty {}
     };
 }
 
+/// The `sent_ns` of a topic declaration: the named field, else none.
+macro_rules! stamp {
+    ($m:ident) => {{
+        let _ = $m;
+        None
+    }};
+    ($m:ident, $field:ident) => {
+        Some($m.$field)
+    };
+}
+
 /// Declares a topic whose samples are `[f32]` with `$ty` as header.
 macro_rules! slice_topic {
-    ($(#[$doc:meta])* $name:ident: $ty:ty = $decl:expr) => {
+    ($(#[$doc:meta])* $name:ident: $ty:ty $(, stamp $stamp:ident)? = $decl:expr) => {
         $(#[$doc])*
         pub const $name: TopicDecl = $decl;
         impl Topic for $ty {
             const TOPIC: &'static TopicDecl = &$name;
+            fn sent_ns(&self) -> Option<u64> {
+                stamp!(self $(, $stamp)?)
+            }
         }
         impl SliceHeader for $ty {}
     };
@@ -257,7 +295,7 @@ pub const CONTROL: EventDecl = EventDecl {
 
 message_topic! {
     /// The simulator's state, every tick.
-    STATE: State = TopicDecl {
+    STATE: State, stamp sent_ns = TopicDecl {
         pattern: "state",
         type_name: "skillfield::State/1",
         shape: Shape::Message,
@@ -271,7 +309,7 @@ message_topic! {
 
 message_topic! {
     /// The arbiter's joint command.
-    COMMAND: Command = TopicDecl {
+    COMMAND: Command, stamp sent_ns = TopicDecl {
         pattern: "command",
         type_name: "skillfield::Command/1",
         shape: Shape::Message,
@@ -285,7 +323,7 @@ message_topic! {
 
 slice_topic! {
     /// The DNF output, the selected posture and the command, every tenth tick.
-    SELECTION: SelectionHeader = TopicDecl {
+    SELECTION: SelectionHeader, stamp sent_ns = TopicDecl {
         pattern: "selection",
         type_name: "skillfield::SelectionHeader/2",
         shape: Shape::Slice,
@@ -294,6 +332,20 @@ slice_topic! {
         announces: None,
         publishers: "arbiter",
         readers: "skills, CLI (`reach`)",
+    }
+}
+
+slice_topic! {
+    /// The DNF's input, for viewers (the selection carries its output).
+    DNF_INPUT: DnfInputHeader, stamp sent_ns = TopicDecl {
+        pattern: "dnf/input",
+        type_name: "skillfield::DnfInputHeader/1",
+        shape: Shape::Slice,
+        qos: Qos { max_publishers: 2, max_subscribers: 2 * OBSERVERS, history: 1, buffer: 2 },
+        wakes: None,
+        announces: None,
+        publishers: "arbiter (about 20 Hz)",
+        readers: "recorder, viewer",
     }
 }
 
@@ -327,7 +379,7 @@ message_topic! {
 
 message_topic! {
     /// The arbiter's status, every 10 ms.
-    STATUS: Status = TopicDecl {
+    STATUS: Status, stamp sent_ns = TopicDecl {
         pattern: "status",
         type_name: "skillfield::Status/1",
         shape: Shape::Message,
@@ -341,9 +393,9 @@ message_topic! {
 
 slice_topic! {
     /// A skill's response on the motor field and its local model.
-    RESPONSE: ResponseHeader = TopicDecl {
+    RESPONSE: ResponseHeader, stamp sent_ns = TopicDecl {
         pattern: "skills/{skill}/response",
-        type_name: "skillfield::ResponseHeader/3",
+        type_name: "skillfield::ResponseHeader/4",
         shape: Shape::Slice,
         qos: Qos { max_publishers: 1, max_subscribers: 1 + OBSERVERS, history: 0, buffer: 4 },
         wakes: Some(&ARBITER_WAKE),
@@ -369,9 +421,9 @@ message_topic! {
 
 message_topic! {
     /// The launcher's report: the system, its processes and their restarts.
-    SYSTEM: SystemInfo = TopicDecl {
+    SYSTEM: SystemInfo, stamp sent_ns = TopicDecl {
         pattern: "system",
-        type_name: "skillfield::SystemInfo/1",
+        type_name: "skillfield::SystemInfo/2",
         shape: Shape::Message,
         qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 4 },
         wakes: None,
@@ -386,6 +438,7 @@ pub const TOPICS: &[&TopicDecl] = &[
     &STATE,
     &COMMAND,
     &SELECTION,
+    &DNF_INPUT,
     &TASK_REQUEST,
     &TASK_TABLE,
     &STATUS,

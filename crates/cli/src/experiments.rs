@@ -55,6 +55,9 @@ pub struct DemoArgs {
     /// Only print the model-core tour (Fig. 3, the planar arm, the DNF), no processes.
     #[arg(long)]
     pub core: bool,
+    /// Record each reach run into an MCAP file in this folder (a_reach.mcap, b_exp1.mcap, ...).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
     #[command(flatten)]
     pub tour: crate::demo::DemoArgs,
     #[command(flatten)]
@@ -318,6 +321,10 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
             timeout: args.timeout,
             settle: 5e-5,
             settle_window: 0.3,
+            record: args.record.as_ref().map(|d| {
+                let stem = results.file_stem().unwrap_or_default().to_string_lossy();
+                d.join(format!("{stem}.mcap"))
+            }),
             ns: args.ns.clone(),
         };
         let mut sink = Vec::new();

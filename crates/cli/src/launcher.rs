@@ -100,6 +100,8 @@ pub struct Launcher {
     state_in: Inbox<State>,
     requests: Outbox<Task>,
     system_name: String,
+    /// The system file (absolute), announced for recorders and viewers.
+    system_file: PathBuf,
     /// The newest task table seen, and the one to give a restarted arbiter.
     table: Option<TaskTable>,
     restore: Option<(TaskTable, Instant, Instant)>,
@@ -224,6 +226,7 @@ impl Launcher {
             state_in: bus.subscriber::<State>()?,
             requests: bus.publisher::<Task>()?,
             system_name: sys.name.clone(),
+            system_file: std::path::absolute(&sys.file).unwrap_or_else(|_| sys.file.clone()),
             table: None,
             restore: None,
             state: None,
@@ -442,6 +445,7 @@ impl Launcher {
             launcher_start: self.me.start,
             ..SystemInfo::default()
         };
+        info.set_system_file(&self.system_file);
         for (k, p) in self.procs.iter().take(MAX_PROCESSES).enumerate() {
             info.processes[k] = ProcessStatus {
                 kind: p.kind.into(),

@@ -12,6 +12,7 @@ mod margins;
 mod plot;
 mod progress;
 mod reach;
+mod recording;
 mod results;
 mod robot;
 mod runtime;
@@ -63,6 +64,14 @@ pub enum Command {
     /// Joint-limit margins of reached and selected postures against the limit: the best
     /// margin of any posture that reaches each target (an evaluation on the true kinematics).
     Margins(margins::MarginsArgs),
+    /// Record the running system's topics into an MCAP file (Foxglove, Lichtblick and the
+    /// `mcap` tools open it) until --duration or Ctrl-C.
+    Record(skillfield_recorder::RecordArgs),
+    /// Serve the running system live over the Foxglove WebSocket protocol (the arm, the fields,
+    /// joint plots, the skill table) for Foxglove or Lichtblick.
+    View(skillfield_recorder::ViewArgs),
+    /// Publish a recording's bus messages back onto a namespace at their recorded timing.
+    Replay(skillfield_recorder::ReplayArgs),
     /// Run one process of the system in the foreground (used by launch and skill start).
     #[command(subcommand, hide = true)]
     Service(runtime::Service),
@@ -151,6 +160,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Task(a) => runtime::task(&a.cmd, &a.ns, &mut std::io::stdout().lock()),
         Command::Margins(a) => margins::margins(&a, &mut std::io::stdout().lock()),
         Command::Status(a) => runtime::status(&a, &mut std::io::stdout().lock()),
+        Command::Record(a) => recording::record(&a, &mut std::io::stdout().lock()),
+        Command::View(a) => recording::view(&a, &mut std::io::stdout().lock()),
+        Command::Replay(a) => recording::replay(&a, &mut std::io::stdout().lock()),
         Command::Reach(args) => reach::reach(
             &args,
             &args.ns,

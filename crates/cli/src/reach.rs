@@ -41,6 +41,9 @@ pub struct ReachArgs {
     /// Window of the settle test (s).
     #[arg(long, default_value_t = 0.3)]
     pub settle_window: f64,
+    /// Record the run's topics into this MCAP file (as `skillfield record` does).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
     #[command(flatten)]
     pub ns: Ns,
 }
@@ -132,6 +135,14 @@ fn reach_targets(
             ns.namespace
         );
     }
+    let recorder = match &args.record {
+        Some(f) => Some(crate::recording::Recorder::start(
+            &ns.namespace,
+            f,
+            Some(&args.system),
+        )?),
+        None => None,
+    };
     let names: Vec<String> = sys.skills.iter().map(|s| s.name.clone()).collect();
     let up = wait_status(&bus, Duration::from_secs(60), |s| {
         s.state_age_ms >= 0.0 && {
@@ -273,6 +284,10 @@ fn reach_targets(
             error: err,
             status,
         });
+    }
+    if let Some(r) = recorder {
+        let f = r.finish()?;
+        writeln!(log, "recorded the run into {}", f.display())?;
     }
     if let Some(mut l) = launcher.take() {
         l.stop();

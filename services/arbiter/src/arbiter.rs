@@ -9,8 +9,8 @@ use crate::skills::{JoinRefusal, Skills};
 use crate::tasks::{TaskBook, TaskRefusal};
 use anyhow::{Context, Result};
 use skillfield_bus::{
-    Command, MAX_DOF, ResponseHeader, SelectionHeader, State, Status, Task, TaskTable, name_str,
-    now_ns,
+    Command, DnfInputHeader, MAX_DOF, ResponseHeader, SelectionHeader, State, Status, Task,
+    TaskTable, name_str, now_ns,
 };
 use skillfield_dnf::{Dnf, DnfParams, Plateau, Regime, superpose};
 use skillfield_population::FieldSpec;
@@ -25,6 +25,8 @@ const SETTLED_TICKS: u32 = 20;
 const MAX_FORMING_TICKS: u32 = 500;
 /// The selection is published every this many ticks.
 const SELECTION_EVERY: u64 = 10;
+/// Ticks between two publications of the DNF input (20 Hz at 1 kHz: a viewer's rate).
+const INPUT_EVERY: u64 = 50;
 
 /// Whether the DNF's peak has formed: a selection is commanded only then (the first readouts
 /// after the field leaves rest are the centroid of everything on the highest plateaus, not
@@ -104,6 +106,9 @@ pub struct Tick {
     pub command: Option<Command>,
     /// Whether the selection ([`Arbiter::selection`]) is due to be published.
     pub selection_due: bool,
+    /// Whether the DNF input ([`Arbiter::dnf_input`]) is due to be published (for viewers,
+    /// about 20 Hz at the default rate).
+    pub input_due: bool,
 }
 
 /// The arbiter: skills, tasks, the DNF and the command.
@@ -133,6 +138,7 @@ pub struct Arbiter {
     tick_rate: RateMeter,
     command_seq: u64,
     selection_seq: u64,
+    input_seq: u64,
     status_seq: u64,
 }
 
@@ -169,6 +175,7 @@ impl Arbiter {
             tick_rate: RateMeter::new(now),
             command_seq: 0,
             selection_seq: 0,
+            input_seq: 0,
             status_seq: 0,
             cfg,
         })
@@ -352,7 +359,28 @@ impl Arbiter {
         Ok(Tick {
             command,
             selection_due: self.ticks.is_multiple_of(SELECTION_EVERY),
+            input_due: self.ticks.is_multiple_of(INPUT_EVERY),
         })
+    }
+
+    /// The DNF input to publish for viewers (the superposition of the last tick, Eq. 19): its
+    /// header (counted) and the values.
+    pub fn dnf_input(&mut self) -> (DnfInputHeader, &[f32]) {
+        self.input_seq += 1;
+        let mut h = DnfInputHeader {
+            seq: self.input_seq,
+            sent_ns: now_ns(),
+            field_hash: self.motor_hash,
+            ndim: self.dof as u32,
+            weighted: (self.regime == Regime::Weighted).into(),
+            ..Default::default()
+        };
+        for (k, d) in self.cfg.motor.dims().iter().enumerate().take(MAX_DOF) {
+            h.shape[k] = d.units as u32;
+            h.lo[k] = d.lo;
+            h.hi[k] = d.hi;
+        }
+        (h, &self.input)
     }
 
     /// The selection to publish: its header (counted) and the DNF output.

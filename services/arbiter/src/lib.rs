@@ -159,6 +159,7 @@ pub fn run(args: &Args) -> Result<()> {
     let bus = Bus::open(&args.namespace, "arbiter")?;
     let command_out = bus.publisher::<skillfield_bus::Command>()?;
     let selection_out = bus.slice_publisher::<SelectionHeader>(arb.units())?;
+    let input_out = bus.slice_publisher::<skillfield_bus::DnfInputHeader>(arb.units())?;
     let status_out = bus.publisher::<Status>()?;
     let table_out = bus.publisher::<TaskTable>()?;
     let requests = bus.subscriber::<Task>()?;
@@ -297,6 +298,10 @@ pub fn run(args: &Args) -> Result<()> {
         if tick.selection_due {
             let (h, output) = arb.selection();
             selection_out.send(&h, output)?;
+        }
+        if tick.input_due {
+            let (h, input) = arb.dnf_input();
+            input_out.send(&h, input)?;
         }
         if now.duration_since(last_status) >= Duration::from_millis(10) {
             last_status = now;
