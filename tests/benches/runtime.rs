@@ -10,7 +10,8 @@
 #![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
 
 use skillfield_tests::{
-    Group, Namespace, TempDir, find_processes, repo, run, signal, skillfield, wait_for,
+    Group, Namespace, TempDir, find_processes, proc_usage, repo, run, signal, skillfield,
+    three_skill_system, wait_for,
 };
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -30,24 +31,6 @@ fn ok(cache: &Path, args: &[&str]) -> String {
     let (s, out, err) = run(&mut sf(cache, args), Duration::from_secs(120));
     assert!(s.success(), "skillfield {args:?}: {err}");
     out
-}
-
-/// (utime + stime in clock ticks, RSS kB, peak RSS kB) of a process.
-fn proc_usage(pid: u32) -> Option<(u64, u64, u64)> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    let rest = stat.rsplit(')').next()?;
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let kb = |key: &str| {
-        status
-            .lines()
-            .find(|l| l.starts_with(key))
-            .and_then(|l| l.split_whitespace().nth(1))
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(0)
-    };
-    Some((ticks, kb("VmRSS:"), kb("VmHWM:")))
 }
 
 /// Seconds since the epoch of a tracing timestamp `2026-12-14T16:16:44.745039Z` (UTC).
@@ -89,29 +72,7 @@ fn now_s() -> f64 {
 fn measure(dir: &TempDir, realtime: Option<i32>) -> Vec<(String, String)> {
     let cache = dir.join("cache");
     let ns = Namespace::new("bench");
-    // The reach system and two more skills: shoulder roll and joint limits.
-    let mut system =
-        skillfield_system::System::load(&repo("config/systems/icub_reach.toml")).unwrap();
-    let mut extra = |name: &str, spec: &str, priority: f32, task: Option<(&str, f64)>| {
-        let mut e = system.skills[0].clone();
-        e.name = name.into();
-        e.spec = Some(repo(spec));
-        e.priority = priority;
-        e.task.clear();
-        if let Some((field, v)) = task {
-            e.task
-                .insert(field.into(), skillfield_system::TaskDecl::Equal(vec![v]));
-        }
-        system.skills.push(e);
-    };
-    extra("roll", "config/skills/icub_shoulder_roll.toml", 0.5, None);
-    extra(
-        "limits",
-        "config/skills/icub_joint_limits.toml",
-        0.2,
-        Some(("quality", 1.0)),
-    );
-    system.realtime = realtime.map(|priority| skillfield_system::RealtimeSection { priority });
+    let mut system = three_skill_system(realtime);
     let sys = dir.join("system.toml");
     system.save(&sys).unwrap();
     let log_path = dir.join("launch.log");

@@ -369,3 +369,64 @@ pub fn babble_and_train(dir: &TempDir, spec: &Path, name: &str, grid: u32) -> Pa
     );
     file
 }
+
+/// (utime + stime in clock ticks, RSS kB, peak RSS kB) of a process.
+pub fn proc_usage(pid: u32) -> Option<(u64, u64, u64)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let rest = stat.rsplit(')').next()?;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let kb = |key: &str| {
+        status
+            .lines()
+            .find(|l| l.starts_with(key))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0)
+    };
+    Some((ticks, kb("VmRSS:"), kb("VmHWM:")))
+}
+
+/// The benchmarks' system: config/systems/icub_reach.toml with two more skills, shoulder roll
+/// (priority 0.5) and joint limits (0.2, task quality = 1), and the simulator and the arbiter
+/// under SCHED_FIFO at `realtime`, if given.
+pub fn three_skill_system(realtime: Option<i32>) -> skillfield_system::System {
+    // The reach system and two more skills: shoulder roll and joint limits.
+    let mut system = skillfield_system::System::load(&repo("config/systems/icub_reach.toml"))
+        .expect("config/systems/icub_reach.toml loads");
+    let mut extra = |name: &str, spec: &str, priority: f32, task: Option<(&str, f64)>| {
+        let mut e = system.skills[0].clone();
+        e.name = name.into();
+        e.spec = Some(repo(spec));
+        e.priority = priority;
+        e.task.clear();
+        if let Some((field, v)) = task {
+            e.task
+                .insert(field.into(), skillfield_system::TaskDecl::Equal(vec![v]));
+        }
+        system.skills.push(e);
+    };
+    extra("roll", "config/skills/icub_shoulder_roll.toml", 0.5, None);
+    extra(
+        "limits",
+        "config/skills/icub_joint_limits.toml",
+        0.2,
+        Some(("quality", 1.0)),
+    );
+    system.realtime = realtime.map(|priority| skillfield_system::RealtimeSection { priority });
+    system
+}
+
+/// The `seq` of a recorded bus message of `topic` (bytes as `skillfield record` stores them):
+/// the first field, except in a skill's response, whose header starts with its name.
+pub fn recorded_seq(topic: &str, bytes: &[u8]) -> u64 {
+    if topic.ends_with("/response") {
+        let h = size_of::<skillfield_bus::ResponseHeader>();
+        bytemuck::pod_read_unaligned::<skillfield_bus::ResponseHeader>(&bytes[..h]).seq
+    } else {
+        let mut b = [0u8; 8];
+        b.copy_from_slice(&bytes[..8]);
+        u64::from_le_bytes(b)
+    }
+}

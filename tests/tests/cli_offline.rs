@@ -879,3 +879,108 @@ fn margins_reports_time_against_the_minimum_time_move_and_the_walk() {
         "{err}"
     );
 }
+
+#[test]
+fn record_and_replay_refuse_bad_input_naming_it() {
+    let dir = TempDir::new("recbad");
+    // An unknown topic: the error lists the topics (before any namespace is opened).
+    let out = dir.join("x.mcap");
+    let err = fails(&[
+        "record",
+        "--out",
+        out.to_str().unwrap(),
+        "--topics",
+        "state,nosuch",
+        "--namespace",
+        "recbadoffline",
+    ]);
+    assert!(err.contains("unknown topic `nosuch`"), "{err}");
+    assert!(
+        err.contains("state, command, selection, dnf/input"),
+        "{err}"
+    );
+    assert!(
+        !out.exists() && !dir.join("x.mcap.part").exists(),
+        "no file left"
+    );
+    // Not an MCAP file, a missing one, an empty one, a bad speed.
+    let text = dir.join("notes.txt");
+    std::fs::write(&text, "not a recording\n").unwrap();
+    let err = fails(&["replay", text.to_str().unwrap()]);
+    assert!(err.contains("notes.txt: not an MCAP file"), "{err}");
+    let err = fails(&["replay", dir.join("missing.mcap").to_str().unwrap()]);
+    assert!(err.contains("missing.mcap: cannot read"), "{err}");
+    let empty = dir.join("empty.mcap");
+    std::fs::write(&empty, b"\x89MCAP0\r\n").unwrap();
+    let err = fails(&["replay", empty.to_str().unwrap()]);
+    assert!(
+        err.contains("empty.mcap: truncated before its first bus message"),
+        "{err}"
+    );
+    let err = fails(&["replay", empty.to_str().unwrap(), "--speed", "0"]);
+    assert!(err.contains("--speed 0: give a positive factor"), "{err}");
+}
+
+/// An MCAP file with one `/bus/state` channel whose schema says `schema_name` and
+/// `layout` (what `skillfield record` writes, with another build's type or layout).
+fn recording_of(path: &std::path::Path, schema_name: &str, layout: &str, message: &[u8]) {
+    let f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut w = mcap::WriteOptions::new()
+        .compression(None)
+        .create(f)
+        .unwrap();
+    let schema = w
+        .add_schema(schema_name, "skillfield-bus-layout", layout.as_bytes())
+        .unwrap();
+    let ch = w
+        .add_channel(schema, "/bus/state", "skillfield-bus", &Default::default())
+        .unwrap();
+    let header = mcap::records::MessageHeader {
+        channel_id: ch,
+        sequence: 1,
+        log_time: 1,
+        publish_time: 1,
+    };
+    w.write_to_known_channel(&header, message).unwrap();
+    w.finish().unwrap();
+}
+
+#[test]
+fn replay_refuses_a_recording_of_another_build_naming_the_types() {
+    let dir = TempDir::new("recother");
+    let size = size_of::<skillfield_bus::State>();
+    let msg = vec![0u8; size];
+    let fixed = |bytes: usize| format!(r#"{{"layout":"fixed","bytes":{bytes}}}"#);
+    // Another version of the type.
+    let v0 = dir.join("v0.mcap");
+    recording_of(&v0, "skillfield::State/0", &fixed(size), &msg);
+    let err = fails(&[
+        "replay",
+        v0.to_str().unwrap(),
+        "--namespace",
+        "recotheroffline",
+    ]);
+    assert!(
+        err.contains("recorded by another build")
+            && err.contains(
+                "`/bus/state`: recorded as skillfield::State/0, this build has skillfield::State/1"
+            ),
+        "{err}"
+    );
+    // The same name, another layout.
+    let grown = dir.join("grown.mcap");
+    recording_of(&grown, "skillfield::State/1", &fixed(size + 8), &msg);
+    let err = fails(&[
+        "replay",
+        grown.to_str().unwrap(),
+        "--namespace",
+        "recotheroffline",
+    ]);
+    assert!(
+        err.contains(&format!(
+            "recorded layout {} bytes, this build's {size} bytes",
+            size + 8
+        )),
+        "{err}"
+    );
+}

@@ -9,7 +9,7 @@
 
 use skillfield_bus::raw::RawMessage;
 use skillfield_bus::{Bus, State};
-use skillfield_tests::{Group, Namespace, TempDir, signal, wait_for};
+use skillfield_tests::{Group, Namespace, TempDir, recorded_seq, signal, wait_for};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -46,16 +46,6 @@ fn read_mcap(path: &Path) -> BTreeMap<String, Channel> {
         ch.messages.push((m.log_time, m.data.to_vec()));
     }
     out
-}
-
-/// The `seq` of a recorded bus message of `topic` (the first field, except in a response).
-fn seq(topic: &str, bytes: &[u8]) -> u64 {
-    if topic.ends_with("/response") {
-        let h = size_of::<skillfield_bus::ResponseHeader>();
-        bytemuck::pod_read_unaligned::<skillfield_bus::ResponseHeader>(&bytes[..h]).seq
-    } else {
-        u64::from_le_bytes(bytes[..8].try_into().unwrap())
-    }
 }
 
 /// The cached reach skill file (trained by the first launch of this binary).
@@ -197,7 +187,7 @@ fn a_recording_holds_every_topic_and_replays_exactly() {
         let seqs: Vec<u64> = chans[&format!("/bus/{topic}")]
             .messages
             .iter()
-            .map(|(_, m)| seq(topic, m))
+            .map(|(_, m)| recorded_seq(topic, m))
             .collect();
         let gaps: Vec<_> = seqs.windows(2).filter(|w| w[1] != w[0] + 1).collect();
         assert!(
@@ -208,7 +198,7 @@ fn a_recording_holds_every_topic_and_replays_exactly() {
         );
     }
     assert_eq!(
-        seq(
+        recorded_seq(
             "late/response",
             &chans["/bus/skills/late/response"].messages[0].1
         ),
@@ -472,4 +462,53 @@ fn the_live_view_speaks_the_foxglove_protocol() {
     );
     assert!(sys.group.running());
     sys.group.stop(Duration::from_secs(10));
+}
+
+#[test]
+fn reach_records_the_run_it_drives() {
+    let _serial = serial();
+    let dir = TempDir::new("reachrec");
+    let ns = Namespace::new("reachrec");
+    let t = targets();
+    let csv = dir.join("targets.csv");
+    std::fs::write(
+        &csv,
+        format!("x,y,z\n{},{},{}\n", t[0][0], t[0][1], t[0][2]),
+    )
+    .unwrap();
+    let sys = system_with(&dir, |_| {});
+    let file = dir.join("reach.mcap");
+    let out = ok(&[
+        "reach",
+        "--system",
+        sys.to_str().unwrap(),
+        "--targets",
+        csv.to_str().unwrap(),
+        "--out",
+        dir.join("results.csv").to_str().unwrap(),
+        "--record",
+        file.to_str().unwrap(),
+        "--namespace",
+        ns.name(),
+    ]);
+    let chans = read_mcap(&file);
+    let states = &chans
+        .get("/bus/state")
+        .unwrap_or_else(|| panic!("{out}"))
+        .messages;
+    assert!(states.len() > 500, "{} states", states.len());
+    assert!(
+        !chans["/arm/frames"].messages.is_empty(),
+        "the arm is drawn"
+    );
+    // The last recorded hand is on the target.
+    let last: serde_json::Value =
+        serde_json::from_slice(&chans["/arm/joints"].messages.last().unwrap().1).unwrap();
+    let hand: Vec<f64> = last["hand"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(dist([hand[0], hand[1], hand[2]], t[0]) < 2e-3, "{last}");
 }

@@ -82,6 +82,11 @@ impl<T: Message> Outbox<T> {
             .map_err(ipc_at("connecting subscribers of", T::TOPIC.pattern))
     }
 
+    /// The id of this publisher (what its samples carry as their origin).
+    pub fn id(&self) -> u128 {
+        self.publisher.id().value()
+    }
+
     /// Subscribers connected now.
     pub fn subscribers(&self) -> usize {
         self.svc.dynamic_config().number_of_subscribers()
@@ -114,11 +119,16 @@ impl<T: Message> Inbox<T> {
 
     /// The next pending message, if any.
     pub fn next(&self) -> Result<Option<T>, BusError> {
+        Ok(self.next_from()?.map(|(m, _)| m))
+    }
+
+    /// The next pending message and the id of the publisher that sent it, if any.
+    pub(crate) fn next_from(&self) -> Result<Option<(T, u128)>, BusError> {
         Ok(self
             .subscriber
             .receive()
             .map_err(ipc_at("receiving on", T::TOPIC.pattern))?
-            .map(|s| *s.payload()))
+            .map(|s| (*s.payload(), s.header().publisher_id().value())))
     }
 
     /// True while the topic has a publisher.
@@ -166,6 +176,18 @@ impl<H: SliceHeader> SliceOutbox<H> {
             _announce: announce,
             units,
         })
+    }
+
+    /// The id of this publisher (what its samples carry as their origin).
+    pub fn id(&self) -> u128 {
+        self.publisher.id().value()
+    }
+
+    /// Connects subscribers that appeared since the last send and delivers the history.
+    pub fn update_connections(&self) -> Result<(), BusError> {
+        self.publisher
+            .update_connections()
+            .map_err(ipc_at("connecting subscribers of", H::TOPIC.pattern))
     }
 
     /// Publishes one sample (`values.len()` must be the field's units) and notifies the
@@ -229,13 +251,23 @@ impl<H: SliceHeader> SliceInbox<H> {
         Ok(newest.map(|s| f(s.user_header(), s.payload())))
     }
 
-    /// Calls `f` with the next pending sample (the oldest first), if any.
-    pub fn next_with<R>(&self, f: impl FnOnce(&H, &[f32]) -> R) -> Result<Option<R>, BusError> {
+    /// Calls `f` with the next pending sample (the oldest first) and the id of the publisher
+    /// that sent it, if any.
+    pub fn next_with<R>(
+        &self,
+        f: impl FnOnce(&H, &[f32], u128) -> R,
+    ) -> Result<Option<R>, BusError> {
         Ok(self
             .subscriber
             .receive()
             .map_err(ipc_at("receiving on", H::TOPIC.pattern))?
-            .map(|s| f(s.user_header(), s.payload())))
+            .map(|s| {
+                f(
+                    s.user_header(),
+                    s.payload(),
+                    s.header().publisher_id().value(),
+                )
+            }))
     }
 
     /// Copies the newest pending sample into `out` (resized) and returns its header; `None`

@@ -112,6 +112,20 @@ pub fn set_realtime(priority: i32) -> std::io::Result<()> {
     }
 }
 
+/// Lowers the calling thread's (and the threads it starts afterwards) scheduling priority by
+/// `increment` nice steps: observers (a recorder, a viewer) leave the CPU to the control loop
+/// when both want it. Lowering needs no privilege; a failure only leaves the priority as it was.
+#[allow(unsafe_code)] // one libc call with integer arguments
+pub fn yield_to_control(increment: i32) {
+    // SAFETY: `setpriority` takes integers only; `who` 0 is the calling thread on Linux.
+    let current = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
+    // SAFETY: as above.
+    let r = unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, (current + increment).min(19)) };
+    if r != 0 {
+        tracing::debug!(error = %std::io::Error::last_os_error(), "could not lower the priority");
+    }
+}
+
 /// [`set_realtime`] if `priority` is given, with one warning line where it is not allowed
 /// (the process then runs with normal scheduling). `who` names the process in the log.
 pub fn realtime_or_warn(priority: Option<i32>, who: &str) {

@@ -22,6 +22,9 @@ pub struct RawMessage {
     pub sent_ns: Option<u64>,
     /// Its bytes ([`crate::raw`]).
     pub bytes: Vec<u8>,
+    /// The id of the publisher that sent it (a bridge leaves out what its own
+    /// [`RawOutbox`] published: [`RawOutbox::publisher_id`]).
+    pub publisher: u128,
 }
 
 /// The size a topic's samples have: fixed (a message), or a header plus `f32` values.
@@ -74,15 +77,18 @@ trait Reader {
 
 trait Writer {
     fn send(&mut self, service: &str, bytes: &[u8]) -> Result<(), BusError>;
+    fn id(&self) -> Option<u128>;
+    fn update_connections(&self) -> Result<(), BusError>;
 }
 
 struct MessageReader<T: Message>(Inbox<T>);
 
 impl<T: Message> Reader for MessageReader<T> {
     fn next(&self) -> Result<Option<RawMessage>, BusError> {
-        Ok(self.0.next()?.map(|m| RawMessage {
+        Ok(self.0.next_from()?.map(|(m, publisher)| RawMessage {
             sent_ns: m.sent_ns(),
             bytes: bytemuck::bytes_of(&m).to_vec(),
+            publisher,
         }))
     }
     fn has_publisher(&self) -> bool {
@@ -94,13 +100,14 @@ struct SliceReader<H: SliceHeader>(SliceInbox<H>);
 
 impl<H: SliceHeader> Reader for SliceReader<H> {
     fn next(&self) -> Result<Option<RawMessage>, BusError> {
-        self.0.next_with(|h, v| {
+        self.0.next_with(|h, v, publisher| {
             let mut bytes = Vec::with_capacity(size_of::<H>() + 4 * v.len());
             bytes.extend_from_slice(bytemuck::bytes_of(h));
             bytes.extend_from_slice(bytemuck::cast_slice(v));
             RawMessage {
                 sent_ns: h.sent_ns(),
                 bytes,
+                publisher,
             }
         })
     }
@@ -117,6 +124,12 @@ impl<T: Message> Writer for MessageWriter<T> {
             return Err(bytes_error(T::TOPIC, service, bytes.len()));
         }
         self.0.send(bytemuck::pod_read_unaligned(bytes)).map(|_| ())
+    }
+    fn id(&self) -> Option<u128> {
+        Some(self.0.id())
+    }
+    fn update_connections(&self) -> Result<(), BusError> {
+        self.0.update_connections()
     }
 }
 
@@ -150,6 +163,14 @@ impl<H: SliceHeader> Writer for SliceWriter<'_, H> {
         );
         let (out, _) = self.out.as_ref().expect("made above");
         out.send(&header, &self.values)
+    }
+    fn id(&self) -> Option<u128> {
+        self.out.as_ref().map(|(o, _)| o.id())
+    }
+    fn update_connections(&self) -> Result<(), BusError> {
+        self.out
+            .as_ref()
+            .map_or(Ok(()), |(o, _)| o.update_connections())
     }
 }
 
@@ -305,6 +326,16 @@ impl RawOutbox<'_> {
     pub fn send(&mut self, bytes: &[u8]) -> Result<(), BusError> {
         self.writer.send(&self.service, bytes)
     }
+    /// Connects readers that appeared since the last message and hands them the topic's
+    /// history (call it now and then on a topic that publishes rarely).
+    pub fn update_connections(&self) -> Result<(), BusError> {
+        self.writer.update_connections()
+    }
+    /// The id of its publisher, once it has one (a slice topic's is made by its first
+    /// message): the origin its messages carry ([`RawMessage::publisher`]).
+    pub fn publisher_id(&self) -> Option<u128> {
+        self.writer.id()
+    }
 }
 
 #[cfg(test)]
@@ -359,6 +390,11 @@ mod tests {
         let got = raw_in.next().unwrap().unwrap();
         assert_eq!(got.bytes, bytes);
         assert_eq!(got.sent_ns, Some(123));
+        assert_eq!(
+            Some(got.publisher),
+            out.publisher_id(),
+            "the message names its publisher"
+        );
         let t = typed.next().unwrap().unwrap();
         assert_eq!(
             bytemuck::bytes_of(&t),

@@ -51,6 +51,11 @@ pub struct Qos {
     pub history: usize,
     /// Messages a subscriber buffers (the oldest is overwritten when full).
     pub buffer: usize,
+    /// Messages an observer's subscriber buffers (a recorder, a viewer, a bridge: they read
+    /// every message and poll): half a second of the 1 kHz topics, 80 ms of the 100 Hz
+    /// field-sized ones (the publisher keeps that many samples for each possible reader, so
+    /// field-sized topics get few).
+    pub observer_buffer: usize,
 }
 
 /// What a topic's samples carry.
@@ -153,23 +158,12 @@ impl TopicDecl {
         self.qos.max_publishers + self.qos.max_subscribers + 1
     }
 
-    /// The buffer of an observer's subscriber (a recorder, a bridge: they read every
-    /// message, and poll rather than wake): [`OBSERVER_BUFFER`] messages for sized topics
-    /// (32 ms at 1 kHz), at least [`OBSERVER_SLICE_BUFFER`] for field-sized slices (40 ms of
-    /// selections at 100 Hz; a larger one would multiply the publisher's shared memory, which
-    /// keeps that many field-sized samples for each possible reader).
+    /// The buffer of an observer's subscriber ([`Qos::observer_buffer`], at least the
+    /// topic's own).
     pub fn observer_buffer(&self) -> usize {
-        match self.shape {
-            Shape::Message => OBSERVER_BUFFER.max(self.qos.buffer),
-            Shape::Slice => OBSERVER_SLICE_BUFFER.max(self.qos.buffer),
-        }
+        self.qos.observer_buffer.max(self.qos.buffer)
     }
 }
-
-/// Messages an observer's subscriber of a sized topic buffers ([`TopicDecl::observer_buffer`]).
-pub const OBSERVER_BUFFER: usize = 32;
-/// Samples an observer's subscriber of a field-sized topic buffers at least.
-pub const OBSERVER_SLICE_BUFFER: usize = 4;
 
 impl EventDecl {
     /// The service name of this event (for `skill`, if it is per skill).
@@ -299,7 +293,7 @@ message_topic! {
         pattern: "state",
         type_name: "skillfield::State/1",
         shape: Shape::Message,
-        qos: Qos { max_publishers: 4, max_subscribers: EVERYONE, history: 1, buffer: 4 },
+        qos: Qos { max_publishers: 4, max_subscribers: EVERYONE, history: 1, buffer: 4, observer_buffer: 512 },
         wakes: Some(&STATE_WAKE),
         announces: None,
         publishers: "simulator",
@@ -313,7 +307,7 @@ message_topic! {
         pattern: "command",
         type_name: "skillfield::Command/1",
         shape: Shape::Message,
-        qos: Qos { max_publishers: 4, max_subscribers: 1 + OBSERVERS, history: 0, buffer: 4 },
+        qos: Qos { max_publishers: 4, max_subscribers: 1 + OBSERVERS, history: 0, buffer: 4, observer_buffer: 512 },
         wakes: Some(&COMMAND_WAKE),
         announces: None,
         publishers: "arbiter",
@@ -327,7 +321,7 @@ slice_topic! {
         pattern: "selection",
         type_name: "skillfield::SelectionHeader/2",
         shape: Shape::Slice,
-        qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 2 },
+        qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 2, observer_buffer: 8 },
         wakes: None,
         announces: None,
         publishers: "arbiter",
@@ -341,7 +335,7 @@ slice_topic! {
         pattern: "dnf/input",
         type_name: "skillfield::DnfInputHeader/1",
         shape: Shape::Slice,
-        qos: Qos { max_publishers: 2, max_subscribers: 2 * OBSERVERS, history: 1, buffer: 2 },
+        qos: Qos { max_publishers: 2, max_subscribers: 2 * OBSERVERS, history: 1, buffer: 2, observer_buffer: 4 },
         wakes: None,
         announces: None,
         publishers: "arbiter (about 20 Hz)",
@@ -355,7 +349,7 @@ message_topic! {
         pattern: "tasks/request",
         type_name: "skillfield::Task/2",
         shape: Shape::Message,
-        qos: Qos { max_publishers: 2 * OBSERVERS, max_subscribers: 1 + OBSERVERS, history: 0, buffer: 4 },
+        qos: Qos { max_publishers: 2 * OBSERVERS, max_subscribers: 1 + OBSERVERS, history: 0, buffer: 4, observer_buffer: 32 },
         wakes: None,
         announces: None,
         publishers: "CLI (`task set|clear`, `reach`)",
@@ -369,7 +363,7 @@ message_topic! {
         pattern: "tasks",
         type_name: "skillfield::TaskTable/2",
         shape: Shape::Message,
-        qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 4 },
+        qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 4, observer_buffer: 32 },
         wakes: Some(&TASKS_WAKE),
         announces: None,
         publishers: "arbiter",
@@ -383,7 +377,7 @@ message_topic! {
         pattern: "status",
         type_name: "skillfield::Status/1",
         shape: Shape::Message,
-        qos: Qos { max_publishers: 2, max_subscribers: 2 * OBSERVERS, history: 1, buffer: 4 },
+        qos: Qos { max_publishers: 2, max_subscribers: 2 * OBSERVERS, history: 1, buffer: 4, observer_buffer: 32 },
         wakes: None,
         announces: None,
         publishers: "arbiter",
@@ -397,7 +391,7 @@ slice_topic! {
         pattern: "skills/{skill}/response",
         type_name: "skillfield::ResponseHeader/4",
         shape: Shape::Slice,
-        qos: Qos { max_publishers: 1, max_subscribers: 1 + OBSERVERS, history: 0, buffer: 4 },
+        qos: Qos { max_publishers: 1, max_subscribers: 1 + OBSERVERS, history: 0, buffer: 4, observer_buffer: 8 },
         wakes: Some(&ARBITER_WAKE),
         announces: Some(&ANNOUNCE),
         publishers: "the skill",
@@ -411,7 +405,7 @@ message_topic! {
         pattern: "skills/{skill}/info",
         type_name: "skillfield::SkillInfo/1",
         shape: Shape::Message,
-        qos: Qos { max_publishers: 1, max_subscribers: 1 + OBSERVERS, history: 1, buffer: 4 },
+        qos: Qos { max_publishers: 1, max_subscribers: 1 + OBSERVERS, history: 1, buffer: 4, observer_buffer: 4 },
         wakes: None,
         announces: None,
         publishers: "the skill",
@@ -425,7 +419,7 @@ message_topic! {
         pattern: "system",
         type_name: "skillfield::SystemInfo/2",
         shape: Shape::Message,
-        qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 4 },
+        qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 4, observer_buffer: 8 },
         wakes: None,
         announces: None,
         publishers: "launcher",

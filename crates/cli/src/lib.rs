@@ -72,6 +72,9 @@ pub enum Command {
     View(skillfield_recorder::ViewArgs),
     /// Publish a recording's bus messages back onto a namespace at their recorded timing.
     Replay(skillfield_recorder::ReplayArgs),
+    /// Mirror the namespace's topics to and from other hosts over zenoh (a skill on another
+    /// machine joins like a local one).
+    Bridge(skillfield_bridge::Args),
     /// Run one process of the system in the foreground (used by launch and skill start).
     #[command(subcommand, hide = true)]
     Service(runtime::Service),
@@ -163,6 +166,16 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Record(a) => recording::record(&a, &mut std::io::stdout().lock()),
         Command::View(a) => recording::view(&a, &mut std::io::stdout().lock()),
         Command::Replay(a) => recording::replay(&a, &mut std::io::stdout().lock()),
+        Command::Bridge(a) => {
+            let r = skillfield_bridge::run(&a)?;
+            eprintln!(
+                "bridge stopped: {} messages sent, {} received, {} dropped",
+                r.sent.values().sum::<u64>(),
+                r.received.values().sum::<u64>(),
+                r.dropped
+            );
+            Ok(())
+        }
         Command::Reach(args) => reach::reach(
             &args,
             &args.ns,

@@ -78,11 +78,13 @@ impl<C> Every<C> {
             last: None,
         }
     }
-    /// Whether a message at `t` is due (and counts it as sent).
+    /// Whether a message at `t` is due (and counts it as sent): `period` after the last one,
+    /// less a tenth, so that a source at the channel's rate (the 20 Hz DNF input, jittering by
+    /// a millisecond) passes every message.
     fn due(&mut self, t: u64) -> bool {
         let due = self
             .last
-            .is_none_or(|l| t < l || t.saturating_sub(l) >= self.period);
+            .is_none_or(|l| t < l || t.saturating_sub(l) >= self.period - self.period / 10);
         if due {
             self.last = Some(t);
         }

@@ -56,6 +56,12 @@ fn colour(t: f32) -> [u8; 3] {
     out
 }
 
+/// [`colour`] in 256 steps, computed once.
+fn palette() -> &'static [[u8; 3]; 256] {
+    static LUT: std::sync::OnceLock<[[u8; 3]; 256]> = std::sync::OnceLock::new();
+    LUT.get_or_init(|| std::array::from_fn(|k| colour(k as f32 / 255.0)))
+}
+
 /// An RGB picture (`rgb8`, row-major, `width * 3` bytes per row).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Picture {
@@ -78,20 +84,25 @@ pub fn picture(shape: &[usize], act: &[f32]) -> Option<Picture> {
     let widths: Vec<usize> = pairs.iter().map(|&(_, b)| shape[b] * SCALE).collect();
     let width = widths.iter().sum::<usize>() + GAP * (pairs.len() - 1);
     let mut data = vec![0u8; width * height * 3];
+    let lut = palette();
     let mut x0 = 0;
     for (&(a, b), w) in pairs.iter().zip(&widths) {
         let grid = project(shape, act, a, b);
         let max = grid.iter().copied().fold(0f32, f32::max);
+        let scale = if max > 0.0 { 255.0 / max } else { 0.0 };
         let nb = shape[b];
-        for (row, line) in data.chunks_exact_mut(width * 3).enumerate() {
-            let ca = row / SCALE;
-            if ca >= shape[a] {
-                continue;
+        // One row of pixels per cell row, then copied SCALE times.
+        let mut line = vec![0u8; w * 3];
+        for ca in 0..shape[a] {
+            for (cb, px) in line.chunks_exact_mut(3 * SCALE).enumerate() {
+                let c = lut[(grid[ca * nb + cb] * scale) as usize & 255];
+                for p in px.chunks_exact_mut(3) {
+                    p.copy_from_slice(&c);
+                }
             }
-            for x in 0..*w {
-                let v = grid[ca * nb + x / SCALE];
-                let c = colour(if max > 0.0 { v / max } else { 0.0 });
-                line[(x0 + x) * 3..(x0 + x) * 3 + 3].copy_from_slice(&c);
+            for row in ca * SCALE..(ca + 1) * SCALE {
+                let at = (row * width + x0) * 3;
+                data[at..at + w * 3].copy_from_slice(&line);
             }
         }
         x0 += w + GAP;
@@ -140,6 +151,11 @@ mod tests {
         // Panel (0, 1): row 1, column 2 is the peak (yellow); elsewhere the colour of 0.
         assert_eq!(px(2 * 8 + 3, 8 + 3), colour(1.0));
         assert_eq!(px(0, 0), colour(0.0));
+        assert_eq!(
+            px(2 * 8 + 3, 0),
+            colour(0.0),
+            "the peak's column, another row"
+        );
         // Panel (2, 3): row 3, column 0.
         assert_eq!(px(4 * 8 + 4 + 3, 3 * 8 + 3), colour(1.0));
         assert!(picture(&shape, &act[..255]).is_none());

@@ -16,6 +16,11 @@ use std::sync::Arc;
 use std::sync::mpsc::{RecvTimeoutError, Sender};
 use std::time::{Duration, Instant};
 
+/// Nice steps the recorder's and the viewer's heavy threads (decoding, drawing, compressing,
+/// serving) run below the control processes; the thread that reads the bus keeps its normal
+/// priority, so that it empties the subscriber buffers in time.
+const OBSERVER_NICE: i32 = 10;
+
 /// Options of `skillfield record`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RecordArgs {
@@ -172,11 +177,24 @@ pub(crate) fn system_json(si: &SystemInfo) -> serde_json::Value {
     })
 }
 
+/// A live topic's reader and its service name (shared with the messages it hands on).
+struct Reader {
+    inbox: RawInbox,
+    service: Arc<str>,
+}
+
+impl std::ops::Deref for Reader {
+    type Target = RawInbox;
+    fn deref(&self) -> &RawInbox {
+        &self.inbox
+    }
+}
+
 /// The readers of a namespace's live topics, rescanned when a skill announces itself.
 struct Tap {
     bus: Bus,
     filter: Filter,
-    readers: Vec<RawInbox>,
+    readers: Vec<Reader>,
     last_scan: Option<Instant>,
 }
 
@@ -196,7 +214,7 @@ impl Tap {
         let live: Vec<LiveTopic> = self.bus.topics()?;
         for t in live {
             if !self.filter.takes(t.topic, &t.service)
-                || self.readers.iter().any(|r| r.service() == t.service)
+                || self.readers.iter().any(|r| *r.service == *t.service)
             {
                 continue;
             }
@@ -210,9 +228,12 @@ impl Tap {
                 continue;
             }
             match self.bus.raw_subscriber(&t) {
-                Ok(r) => {
+                Ok(inbox) => {
                     tracing::debug!(service = t.service, "reading");
-                    self.readers.push(r);
+                    self.readers.push(Reader {
+                        inbox,
+                        service: t.service.as_str().into(),
+                    });
                 }
                 // A skill that left between listing and opening.
                 Err(e) if e.is_missing() => {}
@@ -224,22 +245,16 @@ impl Tap {
 
     /// Drains every reader into `channels`; drops a skill's readers once it has no publisher
     /// (it stopped: holding its services open would keep it listed).
-    fn drain(&mut self, out: &Sender<Item>, announced: bool) -> Result<()> {
-        if announced
-            || self
-                .last_scan
-                .is_none_or(|t| t.elapsed() >= Duration::from_millis(200))
-        {
+    fn drain(&mut self, out: &Sender<Vec<Item>>, announced: bool) -> Result<()> {
+        if announced || self.last_scan.is_none_or(|t| t.elapsed() >= SCAN_EVERY) {
             self.scan()?;
         }
         let mut gone = Vec::new();
+        let mut batch = Vec::new();
         for (k, r) in self.readers.iter().enumerate() {
             while let Some(m) = r.next()? {
                 let t = m.sent_ns.unwrap_or_else(now_ns);
-                // The writer stopped (it failed): pump reports its error.
-                if out.send((r.topic(), r.service().into(), m, t)).is_err() {
-                    return Ok(());
-                }
+                batch.push((r.topic(), r.service.clone(), m, t));
             }
             if r.topic().per_skill() && !r.has_publisher() {
                 gone.push(k);
@@ -247,11 +262,20 @@ impl Tap {
         }
         for k in gone.into_iter().rev() {
             let r = self.readers.remove(k);
-            tracing::debug!(service = r.service(), "its publisher left");
+            tracing::debug!(service = &*r.service, "its publisher left");
+        }
+        // One hand-over per poll, not per message (each wakes the writing thread). If the
+        // writer stopped (it failed), pump reports its error.
+        if !batch.is_empty() {
+            let _ = out.send(batch);
         }
         Ok(())
     }
 }
+
+/// How often the topics are listed (a skill's announcement lists them at once): listing
+/// reads every service's static configuration.
+const SCAN_EVERY: Duration = Duration::from_secs(1);
 
 /// One message on its way from the reading thread to the writing one.
 type Item = (&'static TopicDecl, Arc<str>, RawMessage, u64);
@@ -273,13 +297,18 @@ fn pump(
     let _guard = ws
         .attach_notification(&announce)
         .context("attaching the announce listener")?;
-    let (tx, rx) = std::sync::mpsc::channel::<Item>();
+    let (tx, rx) = std::sync::mpsc::channel::<Vec<Item>>();
     std::thread::scope(|scope| {
         let writer = scope.spawn(move || -> Result<()> {
+            skillfield_bus::process::yield_to_control(OBSERVER_NICE);
             let mut last_flush = Instant::now();
             loop {
                 match rx.recv_timeout(Duration::from_millis(100)) {
-                    Ok((t, service, m, t_ns)) => channels.on_message(t, &service, &m, t_ns),
+                    Ok(batch) => {
+                        for (t, service, m, t_ns) in batch {
+                            channels.on_message(t, &service, &m, t_ns);
+                        }
+                    }
                     Err(RecvTimeoutError::Timeout) => {}
                     Err(RecvTimeoutError::Disconnected) => return Ok(()),
                 }
@@ -388,18 +417,27 @@ pub fn view(args: &ViewArgs, on_ready: impl FnOnce(&str)) -> Result<()> {
     let mut tap = Tap::new(&args.namespace, "viewer", filter)?;
     let robot = robot(&tap.bus, args.system.as_deref())?;
     let ctx = Context::new();
-    let server = WebSocketServer::new()
-        .name(format!("skillfield {}", args.namespace))
-        .bind("127.0.0.1", args.port)
-        .context(&ctx)
-        .start_blocking()
-        .map_err(|e| match e {
-            foxglove::FoxgloveError::Bind(io) => anyhow::anyhow!(
-                "port {} on 127.0.0.1: {io} (choose another with --port)",
-                args.port
-            ),
-            e => anyhow::Error::new(e).context("starting the WebSocket server"),
-        })?;
+    // The server's threads are started by a thread of lower priority, whose priority they
+    // inherit.
+    let started = std::thread::scope(|s| {
+        s.spawn(|| {
+            skillfield_bus::process::yield_to_control(OBSERVER_NICE);
+            WebSocketServer::new()
+                .name(format!("skillfield {}", args.namespace))
+                .bind("127.0.0.1", args.port)
+                .context(&ctx)
+                .start_blocking()
+        })
+        .join()
+    })
+    .map_err(|_| anyhow::anyhow!("the thread starting the WebSocket server panicked"))?;
+    let server = started.map_err(|e| match e {
+        foxglove::FoxgloveError::Bind(io) => anyhow::anyhow!(
+            "port {} on 127.0.0.1: {io} (choose another with --port)",
+            args.port
+        ),
+        e => anyhow::Error::new(e).context("starting the WebSocket server"),
+    })?;
     let url = format!("ws://127.0.0.1:{}", server.port());
     on_ready(&url);
     let mut channels = Channels::new(&ctx, robot);

@@ -1,0 +1,354 @@
+//! The bridge: a namespace's topics mirrored to and from other hosts over zenoh, so a skill on
+//! a workstation joins the system on the robot's computer like a local one.
+//!
+//! Each bridge reads every topic of its namespace (raw bytes, [`skillfield_bus::raw`]) and
+//! puts each message under the key `skillfield/<domain>/<service>`; it subscribes to
+//! `skillfield/<domain>/**` from remote peers and publishes what arrives into its namespace
+//! through the typed ports (with their wake-up and announce events, so the arbiter discovers a
+//! remote skill as it discovers a local one). It leaves out what it published itself (every
+//! bus message names its publisher), so messages never echo between hosts.
+//!
+//! Not mirrored: `system` (the launcher's pids mean nothing on another host; a skill started
+//! there would take the remote launcher for dead) and the event-only services (`skill stop`
+//! works on the host the skill runs on). A per-skill topic that has heard nothing from the
+//! network for `--stale-ms` loses its publisher here, so a skill whose host died or whose
+//! link broke leaves the system; its next message brings it back.
+//!
+//! What arrives is checked before it is published: the key must name a declared topic, the
+//! frame must carry this build's type name and version for it, the size must be the type's
+//! layout, and the floats must be finite. Anything else is dropped with a log line naming the
+//! sending host (as the peer declares itself) and the topic.
+
+use anyhow::{Context as _, Result, bail};
+use skillfield_bus::raw::{RawInbox, RawOutbox, layout};
+use skillfield_bus::topics::{self, TopicDecl};
+use skillfield_bus::{Bus, DEFAULT_NAMESPACE, Notification, Wake, wait_once};
+use std::collections::{BTreeMap, HashSet};
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+mod frame;
+pub use frame::{Frame, FrameError};
+
+/// Options of `skillfield bridge`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// Namespace to mirror.
+    #[arg(long, default_value = DEFAULT_NAMESPACE)]
+    pub namespace: String,
+    /// The network key space shared by the bridged hosts (default: the namespace's name).
+    #[arg(long)]
+    pub domain: Option<String>,
+    /// Accept peers on this zenoh endpoint (`tcp/0.0.0.0:7447`); repeatable.
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// Connect to a peer at this zenoh endpoint (`tcp/robot.local:7447`); repeatable.
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// This host's name in the frames it sends (default: the hostname).
+    #[arg(long)]
+    pub host: Option<String>,
+    /// A remote skill's topics lose their publisher here after this long without a message
+    /// (ms).
+    #[arg(long, default_value_t = 500)]
+    pub stale_ms: u64,
+    /// Stop after this many seconds (default: at SIGINT or SIGTERM).
+    #[arg(long)]
+    pub duration: Option<f64>,
+}
+
+/// The key of `service` in `domain`.
+pub fn key(domain: &str, service: &str) -> String {
+    format!("skillfield/{domain}/{service}")
+}
+
+/// Whether a topic is mirrored.
+fn mirrored(t: &TopicDecl) -> bool {
+    t.pattern != topics::SYSTEM.pattern
+}
+
+/// A zenoh configuration: peer mode, no multicast scouting, the given endpoints.
+fn config(args: &Args) -> Result<zenoh::Config> {
+    if args.listen.is_empty() && args.connect.is_empty() {
+        bail!("give at least one --listen or --connect endpoint (tcp/ADDR:PORT)");
+    }
+    let mut c = zenoh::Config::default();
+    let json = |v: &[String]| serde_json::to_string(v).expect("strings serialise");
+    let set = |c: &mut zenoh::Config, k: &str, v: &str| {
+        c.insert_json5(k, v)
+            .map_err(|e| anyhow::anyhow!("zenoh configuration {k} = {v}: {e}"))
+    };
+    set(&mut c, "mode", "\"peer\"")?;
+    set(&mut c, "scouting/multicast/enabled", "false")?;
+    set(&mut c, "listen/endpoints", &json(&args.listen))?;
+    set(&mut c, "connect/endpoints", &json(&args.connect))?;
+    // Keep trying a peer that is not up yet or went away.
+    set(&mut c, "connect/timeout_ms", "-1")?;
+    set(&mut c, "connect/exit_on_failure", "false")?;
+    Ok(c)
+}
+
+/// A local topic read and put on the network.
+struct Export {
+    inbox: RawInbox,
+    publisher: zenoh::pubsub::Publisher<'static>,
+}
+
+/// A remote topic published here.
+struct Import<'b> {
+    outbox: RawOutbox<'b>,
+    last: Instant,
+}
+
+/// Counters of one run.
+#[derive(Debug, Clone, Default)]
+pub struct Report {
+    /// Messages put on the network, per service.
+    pub sent: BTreeMap<String, u64>,
+    /// Messages published here from the network, per service.
+    pub received: BTreeMap<String, u64>,
+    /// Messages from the network dropped as malformed.
+    pub dropped: u64,
+}
+
+/// `skillfield bridge`: runs until `--duration` or SIGINT/SIGTERM.
+pub fn run(args: &Args) -> Result<Report> {
+    let domain = args
+        .domain
+        .clone()
+        .unwrap_or_else(|| args.namespace.clone());
+    if domain.is_empty() || domain.contains(['*', '$', '?', '#']) || domain.starts_with('/') {
+        bail!("--domain `{domain}`: use a plain key segment (letters, digits, -, _)");
+    }
+    let host = args.host.clone().unwrap_or_else(|| {
+        nix::unistd::gethostname()
+            .ok()
+            .and_then(|h| h.into_string().ok())
+            .unwrap_or_else(|| "unknown".into())
+    });
+    let bus = Bus::open(&args.namespace, "bridge")?;
+    let session = zenoh::open(config(args)?)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("opening the zenoh session: {e}"))?;
+    let remote = session
+        .declare_subscriber(format!("skillfield/{domain}/**"))
+        .allowed_origin(zenoh::sample::Locality::Remote)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("subscribing to skillfield/{domain}/**: {e}"))?;
+    tracing::info!(
+        namespace = args.namespace,
+        domain,
+        host,
+        listen = ?args.listen,
+        connect = ?args.connect,
+        "bridging"
+    );
+    let announce = bus.listener(&topics::ANNOUNCE)?;
+    let ws = bus.wait_set()?;
+    let _guard = ws
+        .attach_notification(&announce)
+        .context("attaching the announce listener")?;
+    let start = Instant::now();
+    let until = args
+        .duration
+        .map(|d| start + Duration::from_secs_f64(d.max(0.0)));
+    let stale = Duration::from_millis(args.stale_ms);
+    let prefix = format!("skillfield/{domain}/");
+    let mut exports: BTreeMap<String, Export> = BTreeMap::new();
+    let mut imports: BTreeMap<String, Import<'_>> = BTreeMap::new();
+    let mut own: HashSet<u128> = HashSet::new();
+    let mut report = Report::default();
+    let mut last_scan: Option<Instant> = None;
+    let mut last_connect = Instant::now();
+    loop {
+        // Local topics that appeared: read them.
+        let announced = skillfield_bus::drain_for(&announce, Notification::NotifierCreated);
+        // Often: a skill creates its info topic just after the response that announced it.
+        if announced || last_scan.is_none_or(|t| t.elapsed() >= Duration::from_millis(200)) {
+            last_scan = Some(Instant::now());
+            for t in bus.topics()? {
+                if !mirrored(t.topic) || exports.contains_key(&t.service) {
+                    continue;
+                }
+                if t.type_name != t.topic.type_name {
+                    tracing::warn!(
+                        service = t.service,
+                        found = t.type_name,
+                        "a topic of another build: not bridged"
+                    );
+                    continue;
+                }
+                let inbox = match bus.raw_subscriber(&t) {
+                    Ok(i) => i,
+                    Err(e) if e.is_missing() => continue,
+                    Err(e) => return Err(e.into()),
+                };
+                let publisher = session
+                    .declare_publisher(key(&domain, &t.service))
+                    .wait()
+                    .map_err(|e| anyhow::anyhow!("declaring {}: {e}", t.service))?;
+                exports.insert(t.service.clone(), Export { inbox, publisher });
+            }
+        }
+        // Local messages out (not those this bridge published).
+        let mut gone = Vec::new();
+        for (service, e) in &exports {
+            while let Some(m) = e.inbox.next()? {
+                if own.contains(&m.publisher) {
+                    continue;
+                }
+                let frame = Frame::encode(&host, e.inbox.topic().type_name, &m.bytes);
+                if let Err(err) = e.publisher.put(frame).wait() {
+                    tracing::warn!(service, "putting a message: {err}");
+                }
+                *report.sent.entry(service.clone()).or_default() += 1;
+            }
+            if e.inbox.topic().per_skill() && !e.inbox.has_publisher() {
+                gone.push(service.clone());
+            }
+        }
+        for s in gone {
+            exports.remove(&s);
+        }
+        // Remote messages in.
+        while let Ok(Some(sample)) = remote.try_recv() {
+            let k = sample.key_expr().as_str();
+            let bytes = sample.payload().to_bytes();
+            let Some(service) = k.strip_prefix(&prefix) else {
+                continue;
+            };
+            let (decl, skill) = match topics::topic_of(service) {
+                Some(x) if mirrored(x.0) => x,
+                _ => {
+                    report.dropped += 1;
+                    tracing::warn!(
+                        peer = Frame::peer_of(&bytes),
+                        key = k,
+                        "dropped a message: no such topic in this build"
+                    );
+                    continue;
+                }
+            };
+            let frame = match Frame::decode(&bytes, decl) {
+                Ok(f) => f,
+                Err(err) => {
+                    report.dropped += 1;
+                    tracing::warn!(
+                        peer = Frame::peer_of(&bytes),
+                        topic = service,
+                        "dropped a message: {err}"
+                    );
+                    continue;
+                }
+            };
+            let import = match imports.entry(service.to_string()) {
+                std::collections::btree_map::Entry::Occupied(o) => o.into_mut(),
+                std::collections::btree_map::Entry::Vacant(v) => {
+                    tracing::info!(peer = frame.host, topic = service, "importing");
+                    v.insert(Import {
+                        outbox: bus.raw_publisher(decl, skill.as_deref())?,
+                        last: Instant::now(),
+                    })
+                }
+            };
+            import.last = Instant::now();
+            if let Err(err) = import.outbox.send(frame.payload) {
+                report.dropped += 1;
+                tracing::warn!(
+                    peer = frame.host,
+                    topic = service,
+                    "dropped a message: {err}"
+                );
+                continue;
+            }
+            if let Some(id) = import.outbox.publisher_id() {
+                own.insert(id);
+            }
+            *report.received.entry(service.to_string()).or_default() += 1;
+        }
+        // Remote skills gone quiet (no response for the stale time): all their topics lose
+        // their publisher here, so the skill leaves as a stopped local one does.
+        let quiet: Vec<String> = imports
+            .iter()
+            .filter(|(_, i)| {
+                i.outbox.topic().pattern == topics::RESPONSE.pattern && i.last.elapsed() > stale
+            })
+            .filter_map(|(s, _)| topics::RESPONSE.instance_of(s).flatten())
+            .collect();
+        for skill in quiet {
+            let theirs: Vec<String> = imports
+                .keys()
+                .filter(|s| {
+                    topics::topic_of(s).is_some_and(|(_, k)| k.as_deref() == Some(skill.as_str()))
+                })
+                .cloned()
+                .collect();
+            for s in theirs {
+                if let Some(i) = imports.remove(&s)
+                    && let Some(id) = i.outbox.publisher_id()
+                {
+                    own.remove(&id);
+                }
+            }
+            tracing::info!(
+                skill,
+                "no response from the network for {} ms: withdrawn",
+                args.stale_ms
+            );
+        }
+        // Readers that appeared late get the history of the rarely published topics.
+        if last_connect.elapsed() >= Duration::from_millis(100) {
+            last_connect = Instant::now();
+            for i in imports.values() {
+                i.outbox.update_connections()?;
+            }
+        }
+        if until.is_some_and(|u| Instant::now() >= u) {
+            break;
+        }
+        if wait_once(&ws, Duration::from_millis(1), |_| {})? == Wake::Stop {
+            break;
+        }
+    }
+    drop(remote);
+    let _ = session.close().wait();
+    Ok(report)
+}
+
+/// Whether the floats of a message of `decl` are finite (the checked layout given).
+pub(crate) fn finite(decl: &TopicDecl, bytes: &[u8]) -> bool {
+    use skillfield_bus::{Command, ResponseHeader, SelectionHeader, State, Task};
+    fn read<T: bytemuck::Pod>(b: &[u8]) -> T {
+        bytemuck::pod_read_unaligned(&b[..size_of::<T>()])
+    }
+    let all = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    let values_ok = |h: usize| {
+        bytes[h..]
+            .chunks_exact(4)
+            .all(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]]).is_finite())
+    };
+    let p = decl.pattern;
+    if p == topics::STATE.pattern {
+        let s: State = read(bytes);
+        all(&s.joints) && all(&s.hand) && s.quality.is_finite()
+    } else if p == topics::COMMAND.pattern {
+        all(&read::<Command>(bytes).joints)
+    } else if p == topics::TASK_REQUEST.pattern {
+        all(&read::<Task>(bytes).values)
+    } else if p == topics::SELECTION.pattern {
+        let h: SelectionHeader = read(bytes);
+        all(&h.posture) && all(&h.command) && values_ok(size_of::<SelectionHeader>())
+    } else if p == topics::RESPONSE.pattern {
+        let h: ResponseHeader = read(bytes);
+        h.priority.is_finite()
+            && h.task_error.is_finite()
+            && h.jacobian.iter().flatten().all(|x| x.is_finite())
+            && h.error.iter().all(|x| x.is_finite())
+            && values_ok(size_of::<ResponseHeader>())
+    } else if p == topics::DNF_INPUT.pattern {
+        values_ok(size_of::<skillfield_bus::DnfInputHeader>())
+    } else {
+        let _ = layout(decl);
+        true
+    }
+}
