@@ -95,7 +95,7 @@ fn a_skill_on_another_host_joins_reaches_and_drops_out_with_its_link() {
         "reach",
         10,
     );
-    let out = ok(&[
+    let mut start = sf(&[
         "skill",
         "start",
         file.to_str().unwrap(),
@@ -104,11 +104,23 @@ fn a_skill_on_another_host_joins_reaches_and_drops_out_with_its_link() {
         "--namespace",
         b.name(),
     ]);
+    start.env("SKILLFIELD_HOST", "hostB");
+    let out = skillfield_tests::expect_success(&mut start, DEADLINE);
     assert!(out.contains("skill `reach` joined"), "{out}");
     let _skill = KillOnDrop(skill_pid(&out));
-    wait_for(DEADLINE, "the remote skill listed on host A", || {
-        listed(&skills(a.name()), "reach").map(|_| ())
+    let k = wait_for(DEADLINE, "the remote skill listed on host A", || {
+        listed(&skills(a.name()), "reach").cloned()
     });
+    // Both hosts' lists say where it runs.
+    assert_eq!(k["host"], "hostB", "{k}");
+    let text = ok(&["skill", "list", "--namespace", a.name()]);
+    assert!(
+        text.contains("host")
+            && text
+                .lines()
+                .any(|l| l.starts_with("reach") && l.ends_with("hostB")),
+        "{text}"
+    );
     // Its description (the task fields `task set` checks values against) follows within the
     // bridges' scan period.
     let t = targets()[0];
@@ -167,6 +179,5 @@ fn a_skill_on_another_host_joins_reaches_and_drops_out_with_its_link() {
             .map(|_| ())
     });
     reach_target(a.name(), targets()[1]);
-    bridge_a.stop(Duration::from_secs(5));
     host_a.stop(Duration::from_secs(10));
 }

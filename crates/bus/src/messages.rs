@@ -32,6 +32,21 @@ pub fn name(s: &str) -> Option<Name> {
     Some(out)
 }
 
+/// This host's name for the skills it runs: `$SKILLFIELD_HOST` if set (two "hosts" on one
+/// machine, a host known by another name), else the hostname; cut to [`NAME_LEN`] bytes.
+pub fn host_name() -> Name {
+    let h = std::env::var("SKILLFIELD_HOST")
+        .ok()
+        .filter(|h| !h.is_empty())
+        .or_else(|| nix::unistd::gethostname().ok()?.into_string().ok())
+        .unwrap_or_else(|| "unknown".into());
+    let mut end = h.len().min(NAME_LEN);
+    while !h.is_char_boundary(end) {
+        end -= 1;
+    }
+    name(&h[..end]).unwrap_or_default()
+}
+
 /// Decodes a [`Name`] (up to the first zero byte).
 pub fn name_str(n: &Name) -> String {
     let end = n.iter().position(|&b| b == 0).unwrap_or(NAME_LEN);
@@ -209,11 +224,13 @@ pub struct Command {
 /// The user header of a skill's response. The payload is a slice of `f32`, one activation per
 /// unit of the skill's motor field.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::ResponseHeader/4")]
+#[type_name("skillfield::ResponseHeader/5")]
 #[repr(C)]
 pub struct ResponseHeader {
     /// The skill's name.
     pub name: Name,
+    /// The host the skill runs on (`$SKILLFIELD_HOST`, else the hostname).
+    pub host: Name,
     /// Stable id: a hash of the name.
     pub skill_id: u64,
     /// The stable hash (`FieldSpec::stable_hash`) of the motor field spec; the arbiter refuses a skill
@@ -356,11 +373,13 @@ impl TaskTable {
 
 /// One skill in the arbiter's status.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::SkillStatus/1")]
+#[type_name("skillfield::SkillStatus/2")]
 #[repr(C)]
 pub struct SkillStatus {
     /// Skill name.
     pub name: Name,
+    /// The host it runs on, as its responses say.
+    pub host: Name,
     /// Its motor field hash.
     pub field_hash: u64,
     /// Priority as announced.
@@ -379,7 +398,7 @@ pub struct SkillStatus {
 
 /// The arbiter's status, published a few times a second (history 1).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::Status/1")]
+#[type_name("skillfield::Status/2")]
 #[repr(C)]
 pub struct Status {
     /// Counter, from 1.
@@ -448,7 +467,7 @@ pub struct SkillInfo {
 }
 
 /// Most processes a launcher reports: the simulator, the arbiter and [`MAX_SKILLS`] skills.
-pub const MAX_PROCESSES: usize = MAX_SKILLS + 2;
+pub const MAX_PROCESSES: usize = MAX_SKILLS + 3;
 
 /// Which process of a system.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -459,6 +478,8 @@ pub enum ProcessKind {
     Arbiter,
     /// A skill (named in [`ProcessStatus::name`]).
     Skill,
+    /// The bridge to other hosts.
+    Bridge,
 }
 
 /// How a process of a system stands.
@@ -500,7 +521,7 @@ macro_rules! wire_code {
     };
 }
 
-wire_code!(ProcessKindCode, ProcessKind { Simulator = 0, Arbiter = 1, Skill = 2 });
+wire_code!(ProcessKindCode, ProcessKind { Simulator = 0, Arbiter = 1, Skill = 2, Bridge = 3 });
 wire_code!(ProcessStateCode, ProcessState { Running = 0, Restarting = 1, Ended = 2 });
 
 /// One process in the launcher's report.
@@ -525,7 +546,7 @@ pub const PATH_LEN: usize = 256;
 
 /// The launcher's report of its system, published a few times a second (history 1).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::SystemInfo/2")]
+#[type_name("skillfield::SystemInfo/3")]
 #[repr(C)]
 pub struct SystemInfo {
     /// Counter, from 1.

@@ -375,7 +375,7 @@ message_topic! {
     /// The arbiter's status, every 10 ms.
     STATUS: Status, stamp sent_ns = TopicDecl {
         pattern: "status",
-        type_name: "skillfield::Status/1",
+        type_name: "skillfield::Status/2",
         shape: Shape::Message,
         qos: Qos { max_publishers: 2, max_subscribers: 2 * OBSERVERS, history: 1, buffer: 4, observer_buffer: 32 },
         wakes: None,
@@ -389,7 +389,7 @@ slice_topic! {
     /// A skill's response on the motor field and its local model.
     RESPONSE: ResponseHeader, stamp sent_ns = TopicDecl {
         pattern: "skills/{skill}/response",
-        type_name: "skillfield::ResponseHeader/4",
+        type_name: "skillfield::ResponseHeader/5",
         shape: Shape::Slice,
         qos: Qos { max_publishers: 1, max_subscribers: 1 + OBSERVERS, history: 0, buffer: 4, observer_buffer: 8 },
         wakes: Some(&ARBITER_WAKE),
@@ -417,7 +417,7 @@ message_topic! {
     /// The launcher's report: the system, its processes and their restarts.
     SYSTEM: SystemInfo, stamp sent_ns = TopicDecl {
         pattern: "system",
-        type_name: "skillfield::SystemInfo/2",
+        type_name: "skillfield::SystemInfo/3",
         shape: Shape::Message,
         qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 4, observer_buffer: 8 },
         wakes: None,

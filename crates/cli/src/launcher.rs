@@ -52,6 +52,7 @@ enum Spawn {
         tasks: Vec<Target>,
         climb: bool,
     },
+    Bridge(skillfield_system::BridgeSection),
 }
 
 /// One process of the system.
@@ -190,6 +191,14 @@ impl Launcher {
             Spawn::Arbiter(sys.file.clone()),
             sys.arbiter.restart,
         );
+        if let Some(b) = &sys.bridge {
+            add(
+                ProcessKind::Bridge,
+                "bridge",
+                Spawn::Bridge(b.clone()),
+                b.restart,
+            );
+        }
         for entry in &sys.skills {
             let file = ensure_skill(sys, entry, log)?;
             let skill = skillfield_skill::file::load(&file)?;
@@ -280,6 +289,24 @@ impl Launcher {
                 }
                 if *climb {
                     c.arg("--climb");
+                }
+                c
+            }
+            Spawn::Bridge(b) => {
+                let exe = std::env::current_exe().context("locating the skillfield binary")?;
+                let mut c = Command::new(exe);
+                c.args(["bridge", "--namespace", ns]).stdin(Stdio::null());
+                if let Some(d) = &b.domain {
+                    c.args(["--domain", d]);
+                }
+                if let Some(h) = &b.host {
+                    c.args(["--host", h]);
+                }
+                for e in &b.listen {
+                    c.args(["--listen", e]);
+                }
+                for e in &b.connect {
+                    c.args(["--connect", e]);
                 }
                 c
             }

@@ -531,19 +531,20 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
 fn print_skills(v: &StatusView, out: &mut dyn Write) -> Result<()> {
     writeln!(
         out,
-        "{:<20} {:>8} {:>9} {:>9} {:>10}  state",
-        "skill", "priority", "rate/s", "age ms", "task err"
+        "{:<20} {:>8} {:>9} {:>9} {:>10}  {:<26} host",
+        "skill", "priority", "rate/s", "age ms", "task err", "state"
     )?;
     for k in &v.skills {
         writeln!(
             out,
-            "{:<20} {:>8.3} {:>9.1} {:>9.1} {:>10.5}  {}",
+            "{:<20} {:>8.3} {:>9.1} {:>9.1} {:>10.5}  {:<26} {}",
             k.name,
             k.priority,
             k.rate_hz,
             k.age_ms.unwrap_or(f32::INFINITY),
             k.task_error,
-            k.description
+            k.description,
+            k.host
         )?;
     }
     Ok(())

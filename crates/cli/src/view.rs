@@ -62,12 +62,14 @@ impl LauncherView {
                         name: match kind {
                             Some(ProcessKind::Simulator) => "simulator".into(),
                             Some(ProcessKind::Arbiter) => "arbiter".into(),
+                            Some(ProcessKind::Bridge) => "bridge".into(),
                             _ => name_str(&p.name),
                         },
                         kind: match kind {
                             Some(ProcessKind::Simulator) => "simulator",
                             Some(ProcessKind::Arbiter) => "arbiter",
                             Some(ProcessKind::Skill) => "skill",
+                            Some(ProcessKind::Bridge) => "bridge",
                             None => "unknown",
                         },
                         state: match p.state.get() {
@@ -122,6 +124,8 @@ pub struct SimulatorView {
 pub struct SkillView {
     /// Its name.
     pub name: String,
+    /// The host it runs on.
+    pub host: String,
     /// `active`, `idle`, `stale`, `refused` (or `unknown` from another build).
     pub state: &'static str,
     /// The same for the text views (`idle (no task)`, ...).
@@ -180,6 +184,7 @@ impl StatusView {
                 .iter()
                 .map(|k| SkillView {
                     name: name_str(&k.name),
+                    host: name_str(&k.host),
                     state: state_key(k.state.get()),
                     description: describe(k.state.get()),
                     priority: k.priority,

@@ -130,6 +130,27 @@ pub struct RealtimeSection {
     pub priority: i32,
 }
 
+/// A bridge to other hosts (`skillfield bridge`), started and supervised by `launch`.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct BridgeSection {
+    /// The network key space shared by the bridged hosts (default: the namespace's name).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub domain: Option<String>,
+    /// zenoh endpoints to accept peers on (`tcp/0.0.0.0:7447`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub listen: Vec<String>,
+    /// zenoh endpoints of peers to connect to (`tcp/robot.local:7447`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub connect: Vec<String>,
+    /// This host's name in the frames (default: `$SKILLFIELD_HOST`, else the hostname).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
+    /// What the launcher does when the bridge ends.
+    #[serde(default)]
+    pub restart: Restart,
+}
+
 /// Simulator settings.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -288,6 +309,8 @@ struct Raw {
     arbiter: ArbiterSection,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     realtime: Option<RealtimeSection>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    bridge: Option<BridgeSection>,
     #[serde(default, rename = "skill")]
     skills: Vec<SkillEntry>,
 }
@@ -326,6 +349,8 @@ pub struct System {
     pub arbiter: ArbiterSection,
     /// Real-time scheduling of the simulator and the arbiter (`None`: normal scheduling).
     pub realtime: Option<RealtimeSection>,
+    /// A bridge to other hosts, started with the system (`None`: none).
+    pub bridge: Option<BridgeSection>,
     /// Skills (paths resolved).
     pub skills: Vec<SkillEntry>,
     /// The motor field and DNF sections as written (for [`System::to_toml`]).
@@ -482,6 +507,7 @@ impl System {
             simulator: raw.simulator,
             arbiter: raw.arbiter,
             realtime: raw.realtime,
+            bridge: raw.bridge,
             skills,
             motor_decl: raw.motor,
             dnf_section: raw.dnf,
@@ -510,6 +536,7 @@ impl System {
             simulator: self.simulator.clone(),
             arbiter: self.arbiter.clone(),
             realtime: self.realtime,
+            bridge: self.bridge.clone(),
             skills,
         };
         toml::to_string(&raw)
@@ -569,6 +596,12 @@ mod tests {
         let mut sys = System::load(&systems.join("icub_exp2.toml")).unwrap();
         sys.rate_hz = 500.0;
         sys.skills[0].priority = 0.65;
+        sys.bridge = Some(BridgeSection {
+            listen: vec!["tcp/0.0.0.0:7447".into()],
+            domain: Some("lab".into()),
+            restart: Restart::Never,
+            ..Default::default()
+        });
         let dir = std::env::temp_dir().join(format!("skillfield-save-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("copy.toml");
@@ -580,6 +613,7 @@ mod tests {
         assert_eq!(back.robot, sys.robot);
         assert!(back.robot.exists(), "{}", back.robot.display());
         assert_eq!((back.rate_hz, back.skills[0].priority), (500.0, 0.65));
+        assert_eq!(back.bridge, sys.bridge);
         assert_eq!(back.motor, sys.motor);
         assert_eq!(back.dnf, sys.dnf);
         assert_eq!(back.skills.len(), sys.skills.len());

@@ -157,6 +157,7 @@ impl Skills {
                 let h = s.header.unwrap_or_default();
                 SkillStatus {
                     name: name(n).unwrap_or_default(),
+                    host: h.host,
                     field_hash: h.field_hash,
                     priority: h.priority,
                     rate_hz: s.rate.rate(),

@@ -45,7 +45,8 @@ pub struct Args {
     /// Connect to a peer at this zenoh endpoint (`tcp/robot.local:7447`); repeatable.
     #[arg(long)]
     pub connect: Vec<String>,
-    /// This host's name in the frames it sends (default: the hostname).
+    /// This host's name in the frames it sends (default: `$SKILLFIELD_HOST`, else the
+    /// hostname).
     #[arg(long)]
     pub host: Option<String>,
     /// A remote skill's topics lose their publisher here after this long without a message
@@ -55,6 +56,9 @@ pub struct Args {
     /// Stop after this many seconds (default: at SIGINT or SIGTERM).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// The launcher that started this process (PID:START): the bridge stops when it is gone.
+    #[arg(long, hide = true)]
+    pub launcher: Option<skillfield_bus::process::ProcessId>,
 }
 
 /// The key of `service` in `domain`.
@@ -120,12 +124,10 @@ pub fn run(args: &Args) -> Result<Report> {
     if domain.is_empty() || domain.contains(['*', '$', '?', '#']) || domain.starts_with('/') {
         bail!("--domain `{domain}`: use a plain key segment (letters, digits, -, _)");
     }
-    let host = args.host.clone().unwrap_or_else(|| {
-        nix::unistd::gethostname()
-            .ok()
-            .and_then(|h| h.into_string().ok())
-            .unwrap_or_else(|| "unknown".into())
-    });
+    let host = args
+        .host
+        .clone()
+        .unwrap_or_else(|| skillfield_bus::name_str(&skillfield_bus::host_name()));
     let bus = Bus::open(&args.namespace, "bridge")?;
     let session = zenoh::open(config(args)?)
         .wait()
@@ -160,6 +162,7 @@ pub fn run(args: &Args) -> Result<Report> {
     let mut report = Report::default();
     let mut last_scan: Option<Instant> = None;
     let mut last_connect = Instant::now();
+    let mut watch = skillfield_bus::process::LauncherWatch::new(args.launcher);
     loop {
         // Local topics that appeared: read them.
         let announced = skillfield_bus::drain_for(&announce, Notification::NotifierCreated);
@@ -304,6 +307,10 @@ pub fn run(args: &Args) -> Result<Report> {
             }
         }
         if until.is_some_and(|u| Instant::now() >= u) {
+            break;
+        }
+        if watch.gone(Instant::now()) {
+            tracing::info!("the launcher is gone: stopping");
             break;
         }
         if wait_once(&ws, Duration::from_millis(1), |_| {})? == Wake::Stop {

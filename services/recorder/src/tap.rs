@@ -196,6 +196,7 @@ struct Tap {
     filter: Filter,
     readers: Vec<Reader>,
     last_scan: Option<Instant>,
+    burst_until: Instant,
 }
 
 impl Tap {
@@ -205,6 +206,7 @@ impl Tap {
             filter,
             readers: Vec::new(),
             last_scan: None,
+            burst_until: Instant::now(),
         })
     }
 
@@ -246,7 +248,17 @@ impl Tap {
     /// Drains every reader into `channels`; drops a skill's readers once it has no publisher
     /// (it stopped: holding its services open would keep it listed).
     fn drain(&mut self, out: &Sender<Vec<Item>>, announced: bool) -> Result<()> {
-        if announced || self.last_scan.is_none_or(|t| t.elapsed() >= SCAN_EVERY) {
+        // A skill announces itself with its response topic and creates its info topic just
+        // after: list the topics again every 50 ms for half a second after an announcement.
+        let now = Instant::now();
+        if announced {
+            self.burst_until = now + Duration::from_millis(500);
+        }
+        let since = self.last_scan.map(|t| now.duration_since(t));
+        if announced
+            || since.is_none_or(|d| d >= SCAN_EVERY)
+            || (now < self.burst_until && since.is_some_and(|d| d >= Duration::from_millis(50)))
+        {
             self.scan()?;
         }
         let mut gone = Vec::new();

@@ -225,6 +225,7 @@ impl SkillNode {
         }
         let header = ResponseHeader {
             name: name(name_s).context("name fits")?,
+            host: skillfield_bus::host_name(),
             skill_id: motor.stable_hash()
                 ^ skillfield_skill::fnv1a(name_s.as_bytes(), skillfield_skill::FNV_OFFSET),
             field_hash: motor.stable_hash(),
