@@ -14,26 +14,11 @@
 #![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
 
 use skillfield_tests::{
-    Group, Namespace, TempDir, find_processes, proc_usage, recorded_seq, repo, run, skillfield,
-    three_skill_system, wait_for,
+    Group, Namespace, TempDir, find_processes, launch_for_bench, proc_usage, recorded_seq, repo,
+    skillfield_in, three_skill_system, wait_for,
 };
 use std::collections::BTreeMap;
-use std::path::Path;
 use std::time::{Duration, Instant};
-
-fn sf(cache: &Path, args: &[&str]) -> std::process::Command {
-    let mut c = skillfield();
-    c.env("SKILLFIELD_CACHE", cache)
-        .env("RUST_LOG", "info")
-        .args(args);
-    c
-}
-
-fn ok(cache: &Path, args: &[&str]) -> String {
-    let (s, out, err) = run(&mut sf(cache, args), Duration::from_secs(120));
-    assert!(s.success(), "skillfield {args:?}: {err}");
-    out
-}
 
 /// Counts the binary messages per subscription of a Foxglove WebSocket client until `stop`.
 fn client(
@@ -102,48 +87,19 @@ fn measure(dir: &TempDir, attach: bool, window: Duration, tag: &str) -> Vec<(Str
     let sys = dir.join("system.toml");
     three_skill_system(None).save(&sys).unwrap();
     let log_path = dir.join(&format!("launch-{tag}.log"));
-    let mut group = Group::spawn(
-        &mut sf(
-            &cache,
-            &["launch", sys.to_str().unwrap(), "--namespace", ns.name()],
-        ),
+    let mut group = launch_for_bench(
+        &cache,
+        &sys,
+        ns.name(),
+        &["reach", "roll", "limits"],
         &log_path,
     );
-    wait_for(Duration::from_secs(300), "the system", || {
-        let (s, out, _) = run(
-            &mut sf(
-                &cache,
-                &["skill", "list", "--json", "--namespace", ns.name()],
-            ),
-            Duration::from_secs(30),
-        );
-        (s.success()
-            && ["reach", "roll", "limits"]
-                .iter()
-                .all(|n| out.contains(&format!("\"{n}\""))))
-        .then_some(())
-    });
-    ok(
-        &cache,
-        &[
-            "task",
-            "set",
-            "hand=-0.2884,0.2777,0.1888",
-            "--namespace",
-            ns.name(),
-        ],
-    );
-    ok(
-        &cache,
-        &["task", "set", "shoulder_roll=1.2", "--namespace", ns.name()],
-    );
-    std::thread::sleep(Duration::from_secs(2));
     let mut rows: Vec<(String, String)> = Vec::new();
     let file = dir.join(&format!("run-{tag}.mcap"));
     let mut attached = None;
     if attach {
         let rec = Group::spawn(
-            &mut sf(
+            &mut skillfield_in(
                 &cache,
                 &[
                     "record",
@@ -157,7 +113,7 @@ fn measure(dir: &TempDir, attach: bool, window: Duration, tag: &str) -> Vec<(Str
         );
         let view_log = dir.join(&format!("view-{tag}.log"));
         let view = Group::spawn(
-            &mut sf(&cache, &["view", "--namespace", ns.name(), "--port", "0"]),
+            &mut skillfield_in(&cache, &["view", "--namespace", ns.name(), "--port", "0"]),
             &view_log,
         );
         let url = wait_for(Duration::from_secs(30), "the view's URL", || {

@@ -10,28 +10,14 @@
 #![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
 
 use skillfield_tests::{
-    Group, Namespace, TempDir, find_processes, proc_usage, repo, run, signal, skillfield,
-    three_skill_system, wait_for,
+    Namespace, TempDir, find_processes, launch_for_bench, ok_in, proc_usage, repo, run, signal,
+    skillfield_in, three_skill_system,
 };
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 const WINDOW: Duration = Duration::from_secs(10);
-
-fn sf(cache: &Path, args: &[&str]) -> std::process::Command {
-    let mut c = skillfield();
-    c.env("SKILLFIELD_CACHE", cache)
-        .env("RUST_LOG", "info")
-        .args(args);
-    c
-}
-
-fn ok(cache: &Path, args: &[&str]) -> String {
-    let (s, out, err) = run(&mut sf(cache, args), Duration::from_secs(120));
-    assert!(s.success(), "skillfield {args:?}: {err}");
-    out
-}
 
 /// Seconds since the epoch of a tracing timestamp `2026-12-14T16:16:44.745039Z` (UTC).
 fn log_time(line: &str) -> Option<f64> {
@@ -76,47 +62,20 @@ fn measure(dir: &TempDir, realtime: Option<i32>) -> Vec<(String, String)> {
     let sys = dir.join("system.toml");
     system.save(&sys).unwrap();
     let log_path = dir.join("launch.log");
-    let mut group = Group::spawn(
-        &mut sf(
-            &cache,
-            &["launch", sys.to_str().unwrap(), "--namespace", ns.name()],
-        ),
+    let mut group = launch_for_bench(
+        &cache,
+        &sys,
+        ns.name(),
+        &["reach", "roll", "limits"],
         &log_path,
     );
     let status = |c: &Path| -> Option<serde_json::Value> {
         let (s, out, _) = run(
-            &mut sf(c, &["status", "--json", "--namespace", ns.name()]),
+            &mut skillfield_in(c, &["status", "--json", "--namespace", ns.name()]),
             Duration::from_secs(30),
         );
         s.success().then(|| serde_json::from_str(&out).unwrap())
     };
-    wait_for(Duration::from_secs(120), "the system", || {
-        let s = status(&cache)?;
-        let names: Vec<&str> = s["skills"]
-            .as_array()?
-            .iter()
-            .filter_map(|k| k["name"].as_str())
-            .collect();
-        ["reach", "roll", "limits"]
-            .iter()
-            .all(|n| names.contains(n))
-            .then_some(())
-    });
-    ok(
-        &cache,
-        &[
-            "task",
-            "set",
-            "hand=-0.2884,0.2777,0.1888",
-            "--namespace",
-            ns.name(),
-        ],
-    );
-    ok(
-        &cache,
-        &["task", "set", "shoulder_roll=1.2", "--namespace", ns.name()],
-    );
-    std::thread::sleep(Duration::from_secs(2));
 
     let roles: BTreeMap<&str, Vec<&str>> = BTreeMap::from([
         ("simulator", vec!["service", "simulator", ns.name()]),
@@ -167,7 +126,7 @@ fn measure(dir: &TempDir, realtime: Option<i32>) -> Vec<(String, String)> {
         .map(|e| e.path())
         .find(|p| p.to_string_lossy().contains("icub_joint_limits"))
         .unwrap();
-    ok(
+    ok_in(
         &cache,
         &[
             "skill",

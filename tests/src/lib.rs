@@ -430,3 +430,64 @@ pub fn recorded_seq(topic: &str, bytes: &[u8]) -> u64 {
         u64::from_le_bytes(b)
     }
 }
+
+/// `skillfield ARGS` with the skill cache `cache` and info logs (the benchmarks' runs).
+pub fn skillfield_in(cache: &Path, args: &[&str]) -> Command {
+    let mut c = skillfield();
+    c.env("SKILLFIELD_CACHE", cache)
+        .env("RUST_LOG", "info")
+        .args(args);
+    c
+}
+
+/// [`skillfield_in`], asserting success within two minutes; its stdout.
+pub fn ok_in(cache: &Path, args: &[&str]) -> String {
+    let (s, out, err) = run(&mut skillfield_in(cache, args), Duration::from_secs(120));
+    assert!(s.success(), "skillfield {args:?}: {err}");
+    out
+}
+
+/// Launches system file `system` in `namespace` (logging to `log`), waits until its skills
+/// `skills` are listed, gives the benchmarks' tasks (the reach target, the shoulder roll) and
+/// lets it settle for two seconds.
+pub fn launch_for_bench(
+    cache: &Path,
+    system: &Path,
+    namespace: &str,
+    skills: &[&str],
+    log: &Path,
+) -> Group {
+    let sys = system.to_str().expect("a UTF-8 path");
+    let group = Group::spawn(
+        &mut skillfield_in(cache, &["launch", sys, "--namespace", namespace]),
+        log,
+    );
+    wait_for(Duration::from_secs(300), "the system", || {
+        let (s, out, _) = run(
+            &mut skillfield_in(
+                cache,
+                &["skill", "list", "--json", "--namespace", namespace],
+            ),
+            Duration::from_secs(30),
+        );
+        (s.success() && skills.iter().all(|n| out.contains(&format!("\"{n}\"")))).then_some(())
+    });
+    ok_in(
+        cache,
+        &[
+            "task",
+            "set",
+            "hand=-0.2884,0.2777,0.1888",
+            "--namespace",
+            namespace,
+        ],
+    );
+    if skills.contains(&"roll") {
+        ok_in(
+            cache,
+            &["task", "set", "shoulder_roll=1.2", "--namespace", namespace],
+        );
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    group
+}

@@ -243,12 +243,7 @@ fn a_recording_holds_every_topic_and_replays_exactly() {
     let bus = Bus::open(ns2.name(), "test").unwrap();
     // The reader exists before the replay (the topic is made here, the replay opens it).
     let _make = bus.subscriber::<State>().unwrap();
-    let live = bus
-        .topics()
-        .unwrap()
-        .into_iter()
-        .find(|t| t.service == "state")
-        .unwrap();
+    let live = bus.topic("state").unwrap().unwrap();
     let reader = bus.raw_subscriber(&live).unwrap();
     let mut replay = Group::spawn(
         &mut sf(&["replay", file.to_str().unwrap(), "--namespace", ns2.name()]),

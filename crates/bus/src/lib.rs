@@ -35,6 +35,7 @@ mod ports;
 pub mod process;
 pub mod raw;
 pub mod topics;
+pub mod view;
 
 pub use error::{BusError, IpcError};
 pub use messages::*;
@@ -433,6 +434,11 @@ impl Bus {
     /// Every topic of this namespace that exists now, with its skill and type.
     pub fn topics(&self) -> Result<Vec<LiveTopic>, BusError> {
         self.housekeeper().topics()
+    }
+
+    /// The topic of service `service` (`state`, `skills/reach/response`), if it exists now.
+    pub fn topic(&self, service: &str) -> Result<Option<LiveTopic>, BusError> {
+        Ok(self.topics()?.into_iter().find(|t| t.service == service))
     }
 
     /// Reads skill `skill`'s description, if it is running.

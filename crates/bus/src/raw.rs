@@ -370,12 +370,7 @@ mod tests {
         let _cleanup = crate::tests::Cleanup(ns.clone());
         let bus = Bus::open(&ns, "probe").unwrap();
         let typed = bus.subscriber::<State>().unwrap();
-        let live = bus
-            .topics()
-            .unwrap()
-            .into_iter()
-            .find(|t| t.service == "state")
-            .unwrap();
+        let live = bus.topic("state").unwrap().unwrap();
         let raw_in = bus.raw_subscriber(&live).unwrap();
         let mut out = bus.raw_publisher(&crate::topics::STATE, None).unwrap();
         let s = State {
@@ -421,12 +416,7 @@ mod tests {
         sample.extend_from_slice(bytemuck::cast_slice(&[1.0f32, 0.0, 0.25]));
         resp.send(&sample[..sample.len() - 2]).unwrap_err();
         resp.send(&sample).unwrap();
-        let live = bus
-            .topics()
-            .unwrap()
-            .into_iter()
-            .find(|t| t.service == "skills/probe/response")
-            .unwrap();
+        let live = bus.topic("skills/probe/response").unwrap().unwrap();
         let r_in = bus.raw_subscriber(&live).unwrap();
         resp.send(&sample).unwrap();
         assert_eq!(r_in.next().unwrap().unwrap().bytes, sample);

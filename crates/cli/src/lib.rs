@@ -17,7 +17,7 @@ mod results;
 mod robot;
 mod runtime;
 mod skills;
-pub mod view;
+pub use skillfield_bus::view;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

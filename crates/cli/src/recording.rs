@@ -40,7 +40,7 @@ pub fn view(args: &ViewArgs, out: &mut dyn Write) -> Result<()> {
              open it in Foxglove (Open connection > Foxglove WebSocket) or Lichtblick, with the layout config/foxglove/skillfield.json;\n\
              Foxglove in a browser: https://app.foxglove.dev/view?ds=foxglove-websocket&ds.url={url}\n\
              Ctrl-C stops",
-            args.namespace
+            args.tap.namespace
         )
         .and_then(|()| out.flush());
     })?;

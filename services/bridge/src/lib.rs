@@ -20,7 +20,7 @@
 //! sending host (as the peer declares itself) and the topic.
 
 use anyhow::{Context as _, Result, bail};
-use skillfield_bus::raw::{RawInbox, RawOutbox, layout};
+use skillfield_bus::raw::{RawInbox, RawOutbox};
 use skillfield_bus::topics::{self, TopicDecl};
 use skillfield_bus::{Bus, DEFAULT_NAMESPACE, Notification, Wake, wait_once};
 use std::collections::{BTreeMap, HashSet};
@@ -355,7 +355,6 @@ pub(crate) fn finite(decl: &TopicDecl, bytes: &[u8]) -> bool {
     } else if p == topics::DNF_INPUT.pattern {
         values_ok(size_of::<skillfield_bus::DnfInputHeader>())
     } else {
-        let _ = layout(decl);
         true
     }
 }

@@ -26,6 +26,7 @@ use nalgebra::{Matrix4, Rotation3, UnitQuaternion};
 use serde::Serialize;
 use skillfield_bus::raw::{Layout, RawMessage, layout};
 use skillfield_bus::topics::{self, TopicDecl};
+use skillfield_bus::view::{LauncherView, StatusView};
 use skillfield_bus::{
     Command, DnfInputHeader, ResponseHeader, SelectionHeader, State, Status, SystemInfo, TaskTable,
     name_str,
@@ -118,9 +119,9 @@ fn log_json(ch: &RawChannel, value: &impl Serialize, t: u64) {
 
 const JOINTS_SCHEMA: &str = r#"{"type":"object","title":"skillfield.Joints","properties":{"seq":{"type":"integer"},"joints":{"type":"object","additionalProperties":{"type":"number"},"description":"learned joints (rad) by name"},"hand":{"type":"array","items":{"type":"number"},"description":"hand position (m)"},"moving":{"type":"boolean"},"quality":{"type":"number"}},"required":["seq","joints"]}"#;
 const ERROR_SCHEMA: &str = r#"{"type":"object","title":"skillfield.HandError","properties":{"error_mm":{"type":"number"},"target":{"type":"array","items":{"type":"number"}},"field":{"type":"string"}},"required":["error_mm","target"]}"#;
-const SKILLS_SCHEMA: &str = r#"{"type":"object","title":"skillfield.Skills","properties":{"skills":{"type":"array","items":{"type":"object","properties":{"name":{"type":"string"},"state":{"type":"string"},"priority":{"type":"number"},"rate_hz":{"type":"number"},"age_ms":{"type":"number"},"task_error":{"type":"number"}}}}},"required":["skills"]}"#;
-const STATUS_SCHEMA: &str = r#"{"type":"object","title":"skillfield.Status","properties":{"seq":{"type":"integer"},"rate_hz":{"type":"number","description":"arbiter ticks per second"},"state_age_ms":{"type":"number"},"has_solution":{"type":"boolean"},"weighted":{"type":"boolean"},"commands":{"type":"integer"},"skill_count":{"type":"integer"}},"required":["seq","rate_hz"]}"#;
-const SYSTEM_SCHEMA: &str = r#"{"type":"object","title":"skillfield.System","properties":{"name":{"type":"string"},"launcher_pid":{"type":"integer"},"processes":{"type":"array","items":{"type":"object","properties":{"name":{"type":"string"},"kind":{"type":"string"},"state":{"type":"string"},"pid":{"type":"integer"},"restarts":{"type":"integer"}}}}},"required":["processes"]}"#;
+const SKILLS_SCHEMA: &str = r#"{"type":"object","title":"skillfield.Skills","description":"the skill table as `skill list --json` prints it","properties":{"skills":{"type":"array","items":{"type":"object","properties":{"name":{"type":"string"},"host":{"type":"string"},"state":{"type":"string"},"priority":{"type":"number"},"rate_hz":{"type":"number"},"age_ms":{"type":["number","null"]},"task_error":{"type":"number"},"field_hash":{"type":"string"}}}}},"required":["skills"]}"#;
+const STATUS_SCHEMA: &str = r#"{"type":"object","title":"skillfield.Status","description":"the arbiter as `status --json` prints it","properties":{"rate_hz":{"type":"number","description":"arbiter ticks per second"},"field_hash":{"type":"string"},"solution":{"type":"boolean"},"commands":{"type":"integer"},"regime":{"type":"string"}},"required":["rate_hz"]}"#;
+const SYSTEM_SCHEMA: &str = r#"{"type":"object","title":"skillfield.System","description":"the launcher as `status --json` prints it","properties":{"system":{"type":"string"},"pid":{"type":"integer"},"processes":{"type":"array","items":{"type":"object","properties":{"name":{"type":"string"},"kind":{"type":"string"},"state":{"type":"string"},"pid":{"type":["integer","null"]},"restarts":{"type":"integer"}}}}},"required":["processes"]}"#;
 
 #[derive(Serialize)]
 struct JointsJson<'a> {
@@ -149,7 +150,9 @@ struct Arm {
 /// The channels of one recording or view, and what is needed to derive the viewer's.
 pub struct Channels {
     ctx: Arc<Context>,
-    raw: BTreeMap<String, Arc<RawChannel>>,
+    namespace: String,
+    /// Each bus service's raw channel and the messages logged on it.
+    raw: BTreeMap<String, (Arc<RawChannel>, u64)>,
     arm: Option<Arm>,
     joints: Every<Arc<RawChannel>>,
     command: Every<Arc<RawChannel>>,
@@ -164,8 +167,6 @@ pub struct Channels {
     shape: Option<Vec<usize>>,
     /// The last hand position (from the state).
     hand: Option<[f64; 3]>,
-    /// Messages logged per channel topic.
-    counts: BTreeMap<String, u64>,
 }
 
 /// Parses a log time into a protobuf timestamp.
@@ -182,8 +183,8 @@ fn colour(r: f64, g: f64, b: f64, a: f64) -> Color {
 }
 
 impl Channels {
-    /// The channels on `ctx`; with `robot`, the arm's too.
-    pub fn new(ctx: &Arc<Context>, robot: Option<Robot>) -> Self {
+    /// The channels of namespace `namespace` on `ctx`; with `robot`, the arm's too.
+    pub fn new(ctx: &Arc<Context>, namespace: &str, robot: Option<Robot>) -> Self {
         let arm = robot.map(|robot| {
             let mut frames = vec!["base".to_string()];
             frames.extend(robot.joints().iter().map(|j| j.name.clone()));
@@ -226,20 +227,21 @@ impl Channels {
             responses: BTreeMap::new(),
             shape: None,
             hand: None,
-            counts: BTreeMap::new(),
+            namespace: namespace.to_string(),
             ctx: ctx.clone(),
         }
     }
 
     /// Messages logged so far per raw bus service.
-    pub fn counts(&self) -> &BTreeMap<String, u64> {
-        &self.counts
+    pub fn counts(&self) -> BTreeMap<String, u64> {
+        self.raw.iter().map(|(s, (_, n))| (s.clone(), *n)).collect()
     }
 
     /// Logs one bus message of `service` (topic `t`) at log time `t_ns`, raw and into the
     /// viewer channels it feeds.
     pub fn on_message(&mut self, t: &'static TopicDecl, service: &str, m: &RawMessage, t_ns: u64) {
-        let ch = self.raw.entry(service.to_string()).or_insert_with(|| {
+        // A service's channel and count are made once; later messages allocate nothing here.
+        if !self.raw.contains_key(service) {
             let mut b = self
                 .ctx
                 .channel_builder(format!("{RAW_PREFIX}{service}"))
@@ -248,10 +250,13 @@ impl Channels {
             if let Some(s) = raw_schema(t) {
                 b = b.schema(s);
             }
-            b.build_raw().expect("a raw channel with a schema is valid")
-        });
-        ch.log_with_meta(&m.bytes, PartialMetadata::with_log_time(t_ns));
-        *self.counts.entry(service.to_string()).or_default() += 1;
+            let ch = b.build_raw().expect("a raw channel with a schema is valid");
+            self.raw.insert(service.to_string(), (ch, 0));
+        }
+        if let Some((ch, n)) = self.raw.get_mut(service) {
+            ch.log_with_meta(&m.bytes, PartialMetadata::with_log_time(t_ns));
+            *n += 1;
+        }
         self.derive(t, service, &m.bytes, t_ns);
     }
 
@@ -299,7 +304,7 @@ impl Channels {
             }
             p if p == topics::SYSTEM.pattern => {
                 if let Some(si) = read::<SystemInfo>(bytes) {
-                    log_json(&self.system, &crate::tap::system_json(&si), t_ns);
+                    log_json(&self.system, &LauncherView::new(&si), t_ns);
                 }
             }
             p if p == topics::DNF_INPUT.pattern => {
@@ -466,34 +471,21 @@ impl Channels {
         }
     }
 
+    /// The status and the skill table, as `status --json` and `skill list --json` print
+    /// them ([`skillfield_bus::view`]).
     fn on_status(&mut self, st: &Status, t_ns: u64) {
-        if self.status.due(t_ns) {
-            log_json(
-                &self.status.channel,
-                &serde_json::json!({
-                    "seq": st.seq, "rate_hz": st.rate_hz, "state_age_ms": st.state_age_ms,
-                    "has_solution": st.has_solution.get(), "weighted": st.weighted.get(),
-                    "commands": st.commands, "skill_count": st.skill_count,
-                }),
-                t_ns,
-            );
+        let (status_due, skills_due) = (self.status.due(t_ns), self.skills.due(t_ns));
+        if !(status_due || skills_due) {
+            return;
         }
-        if self.skills.due(t_ns) {
-            let n = (st.skill_count as usize).min(st.skills.len());
-            let skills: Vec<_> = st.skills[..n]
-                .iter()
-                .map(|k| {
-                    serde_json::json!({
-                        "name": name_str(&k.name),
-                        "state": k.state.get().map_or("unknown", |s| s.describe()),
-                        "priority": k.priority, "rate_hz": k.rate_hz, "age_ms": k.age_ms,
-                        "task_error": k.task_error,
-                    })
-                })
-                .collect();
+        let v = StatusView::new(&self.namespace, st, None);
+        if status_due {
+            log_json(&self.status.channel, &v.arbiter, t_ns);
+        }
+        if skills_due {
             log_json(
                 &self.skills.channel,
-                &serde_json::json!({ "skills": skills }),
+                &serde_json::json!({ "skills": v.skills }),
                 t_ns,
             );
         }

@@ -26,7 +26,7 @@ mod replay;
 mod tap;
 
 pub use replay::{ReplayArgs, ReplayReport, replay};
-pub use tap::{RecordArgs, RecordReport, ViewArgs, record, view};
+pub use tap::{RecordArgs, RecordReport, TapArgs, ViewArgs, record, view};
 
 /// Message encoding of the raw bus channels.
 pub const RAW_ENCODING: &str = "skillfield-bus";

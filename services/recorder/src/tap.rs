@@ -6,7 +6,7 @@ use foxglove::{Context, WebSocketServer};
 use skillfield_bus::raw::{RawInbox, RawMessage};
 use skillfield_bus::topics::{self, TOPICS, TopicDecl};
 use skillfield_bus::{
-    Bus, DEFAULT_NAMESPACE, LiveTopic, Notification, SystemInfo, Wake, name_str, now_ns, wait_once,
+    Bus, DEFAULT_NAMESPACE, LiveTopic, Notification, SystemInfo, Wake, now_ns, wait_once,
 };
 use skillfield_kinematics::Robot;
 use std::collections::BTreeMap;
@@ -21,16 +21,13 @@ use std::time::{Duration, Instant};
 /// priority, so that it empties the subscriber buffers in time.
 const OBSERVER_NICE: i32 = 10;
 
-/// Options of `skillfield record`.
+/// What `record` and `view` read, and for how long.
 #[derive(Debug, Clone, clap::Args)]
-pub struct RecordArgs {
+pub struct TapArgs {
     /// Namespace of the running system.
     #[arg(long, default_value = DEFAULT_NAMESPACE)]
     pub namespace: String,
-    /// The MCAP file to write (written as FILE.part, renamed when closed).
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Topics to record, comma-separated (`state`, `skills/*/response`, `skills/reach/info`;
+    /// Topics to take, comma-separated (`state`, `skills/*/response`, `skills/reach/info`;
     /// default: all).
     #[arg(long, value_delimiter = ',')]
     pub topics: Vec<String>,
@@ -43,24 +40,26 @@ pub struct RecordArgs {
     pub system: Option<PathBuf>,
 }
 
+/// Options of `skillfield record`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RecordArgs {
+    /// The MCAP file to write (written as FILE.part, renamed when closed).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// What to read.
+    #[command(flatten)]
+    pub tap: TapArgs,
+}
+
 /// Options of `skillfield view`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ViewArgs {
-    /// Namespace of the running system.
-    #[arg(long, default_value = DEFAULT_NAMESPACE)]
-    pub namespace: String,
     /// Port of the WebSocket server on 127.0.0.1 (0: any free one).
     #[arg(long, default_value_t = 8765)]
     pub port: u16,
-    /// Topics to serve, comma-separated, as for `record` (default: all).
-    #[arg(long, value_delimiter = ',')]
-    pub topics: Vec<String>,
-    /// Stop after this many seconds (default: at SIGINT or SIGTERM).
-    #[arg(long)]
-    pub duration: Option<f64>,
-    /// System file whose robot draws the arm (default: the launcher's).
-    #[arg(long)]
-    pub system: Option<PathBuf>,
+    /// What to read.
+    #[command(flatten)]
+    pub tap: TapArgs,
 }
 
 /// What a recording holds when it ends.
@@ -156,25 +155,6 @@ fn robot(bus: &Bus, system: Option<&Path>) -> Result<Option<Robot>> {
     let robot = Robot::load(&sys.robot)
         .with_context(|| format!("{}: robot {}", file.display(), sys.robot.display()))?;
     Ok(Some(robot))
-}
-
-/// The JSON of the `/system` channel.
-pub(crate) fn system_json(si: &SystemInfo) -> serde_json::Value {
-    let n = (si.count as usize).min(si.processes.len());
-    let procs: Vec<_> = si.processes[..n]
-        .iter()
-        .map(|p| {
-            serde_json::json!({
-                "name": name_str(&p.name),
-                "kind": p.kind.get().map_or("unknown".to_string(), |k| format!("{k:?}").to_lowercase()),
-                "state": p.state.get().map_or("unknown".to_string(), |s| format!("{s:?}").to_lowercase()),
-                "pid": p.pid, "restarts": p.restarts,
-            })
-        })
-        .collect();
-    serde_json::json!({
-        "name": name_str(&si.name), "launcher_pid": si.launcher_pid, "processes": procs,
-    })
 }
 
 /// A live topic's reader and its service name (shared with the messages it hands on).
@@ -366,13 +346,13 @@ fn part_path(out: &Path) -> PathBuf {
 /// renamed to `OUT` when closed: a killed recorder leaves `OUT.part`, readable up to its
 /// last flushed chunk.
 pub fn record(args: &RecordArgs) -> Result<RecordReport> {
-    let filter = Filter::new(&args.topics)?;
+    let filter = Filter::new(&args.tap.topics)?;
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("{}: cannot create", dir.display()))?;
     }
-    let mut tap = Tap::new(&args.namespace, "recorder", filter)?;
-    let robot = robot(&tap.bus, args.system.as_deref())?;
+    let mut tap = Tap::new(&args.tap.namespace, "recorder", filter)?;
+    let robot = robot(&tap.bus, args.tap.system.as_deref())?;
     let part = part_path(&args.out);
     let file = std::fs::File::create(&part)
         .with_context(|| format!("{}: cannot create", part.display()))?;
@@ -386,14 +366,14 @@ pub fn record(args: &RecordArgs) -> Result<RecordReport> {
         .create(BufWriter::new(file))
         .with_context(|| format!("{}: cannot start an MCAP file", part.display()))?;
     let mut meta = BTreeMap::new();
-    meta.insert("namespace".to_string(), args.namespace.clone());
+    meta.insert("namespace".to_string(), args.tap.namespace.clone());
     meta.insert(
         "skillfield".to_string(),
         env!("CARGO_PKG_VERSION").to_string(),
     );
     writer.write_metadata("skillfield", meta)?;
-    let mut channels = Channels::new(&ctx, robot);
-    let pumped = pump(&mut tap, &mut channels, args.duration, || {
+    let mut channels = Channels::new(&ctx, &args.tap.namespace, robot);
+    let pumped = pump(&mut tap, &mut channels, args.tap.duration, || {
         writer.flush().context("flushing the MCAP file")
     });
     let closed = writer
@@ -416,7 +396,7 @@ pub fn record(args: &RecordArgs) -> Result<RecordReport> {
     let bytes = std::fs::metadata(&args.out).map_or(0, |m| m.len());
     Ok(RecordReport {
         path: args.out.clone(),
-        counts: channels.counts().clone(),
+        counts: channels.counts(),
         seconds,
         bytes,
     })
@@ -425,9 +405,9 @@ pub fn record(args: &RecordArgs) -> Result<RecordReport> {
 /// `skillfield view`: the namespace's channels live over the Foxglove WebSocket protocol on
 /// 127.0.0.1 until `--duration` or SIGINT/SIGTERM. `on_ready` gets the URL once it listens.
 pub fn view(args: &ViewArgs, on_ready: impl FnOnce(&str)) -> Result<()> {
-    let filter = Filter::new(&args.topics)?;
-    let mut tap = Tap::new(&args.namespace, "viewer", filter)?;
-    let robot = robot(&tap.bus, args.system.as_deref())?;
+    let filter = Filter::new(&args.tap.topics)?;
+    let mut tap = Tap::new(&args.tap.namespace, "viewer", filter)?;
+    let robot = robot(&tap.bus, args.tap.system.as_deref())?;
     let ctx = Context::new();
     // The server's threads are started by a thread of lower priority, whose priority they
     // inherit.
@@ -435,7 +415,7 @@ pub fn view(args: &ViewArgs, on_ready: impl FnOnce(&str)) -> Result<()> {
         s.spawn(|| {
             skillfield_bus::process::yield_to_control(OBSERVER_NICE);
             WebSocketServer::new()
-                .name(format!("skillfield {}", args.namespace))
+                .name(format!("skillfield {}", args.tap.namespace))
                 .bind("127.0.0.1", args.port)
                 .context(&ctx)
                 .start_blocking()
@@ -452,8 +432,8 @@ pub fn view(args: &ViewArgs, on_ready: impl FnOnce(&str)) -> Result<()> {
     })?;
     let url = format!("ws://127.0.0.1:{}", server.port());
     on_ready(&url);
-    let mut channels = Channels::new(&ctx, robot);
-    pump(&mut tap, &mut channels, args.duration, || Ok(()))?;
+    let mut channels = Channels::new(&ctx, &args.tap.namespace, robot);
+    pump(&mut tap, &mut channels, args.tap.duration, || Ok(()))?;
     server.stop().wait_blocking();
     Ok(())
 }

@@ -1,8 +1,9 @@
-//! The arbiter's status as one typed document: what `status --json` and `skill list --json`
-//! print (serde), and what the text views are printed from.
+//! The arbiter's status and the launcher's report as typed documents (serde): what
+//! `status --json` and `skill list --json` print, what the text views are printed from, and
+//! the JSON a recorder or a viewer shows.
 
+use crate::{ProcessKind, ProcessState, SkillState, Status, SystemInfo, name_str};
 use serde::Serialize;
-use skillfield_bus::{ProcessKind, ProcessState, SkillState, Status, SystemInfo, name_str};
 
 /// The running system as the arbiter reports it.
 #[derive(Debug, Clone, Serialize)]
