@@ -179,5 +179,302 @@ fn a_skill_on_another_host_joins_reaches_and_drops_out_with_its_link() {
             .map(|_| ())
     });
     reach_target(a.name(), targets()[1]);
+
+    // `skill stop` on host A reaches the skill on host B: it stops there and leaves host A
+    // at once (its bridge says so), not after the stale time.
+    let stop = ok(&["skill", "stop", "reach", "--namespace", a.name()]);
+    assert!(stop.contains("skill `reach` stopped"), "{stop}");
+    wait_for(
+        Duration::from_secs(2),
+        "the skill gone from host A's list",
+        || listed(&skills(a.name()), "reach").is_none().then_some(()),
+    );
+    let log = std::fs::read_to_string(skill_log(&out)).unwrap_or_default();
+    assert!(log.contains("asked to stop over the bus"), "{log}");
+    host_a.stop(Duration::from_secs(10));
+}
+
+/// Two network namespaces ("hosts") joined by a veth pair, made for one test and deleted
+/// when it ends (with the veth pair: deleting a namespace deletes its end of it).
+struct Hosts {
+    names: [String; 2],
+}
+
+impl Hosts {
+    /// Creates them, or says why it may not (not root, no `ip`, no permission).
+    fn create(a: &str, b: &str, net: &str) -> Result<Self, String> {
+        if !nix::unistd::geteuid().is_root() {
+            return Err("not root".into());
+        }
+        let hosts = Self {
+            names: [a.into(), b.into()],
+        };
+        let (va, vb) = (format!("v{a}"), format!("v{b}"));
+        let steps: Vec<Vec<String>> = [
+            vec!["netns", "add", a],
+            vec!["netns", "add", b],
+            vec!["link", "add", &va, "type", "veth", "peer", "name", &vb],
+            vec!["link", "set", &va, "netns", a],
+            vec!["link", "set", &vb, "netns", b],
+            vec!["-n", a, "addr", "add", &format!("{net}.1/24"), "dev", &va],
+            vec!["-n", b, "addr", "add", &format!("{net}.2/24"), "dev", &vb],
+            vec!["-n", a, "link", "set", &va, "up"],
+            vec!["-n", b, "link", "set", &vb, "up"],
+            vec!["-n", a, "link", "set", "lo", "up"],
+            vec!["-n", b, "link", "set", "lo", "up"],
+        ]
+        .iter()
+        .map(|s| s.iter().map(|x| x.to_string()).collect())
+        .collect();
+        for s in steps {
+            ip(&s)?;
+        }
+        Ok(hosts)
+    }
+}
+
+impl Drop for Hosts {
+    fn drop(&mut self) {
+        for n in &self.names {
+            let _ = ip(&["netns".into(), "del".into(), n.clone()]);
+        }
+    }
+}
+
+/// `ip ARGS`, its stderr as the error.
+fn ip(args: &[String]) -> Result<(), String> {
+    let out = std::process::Command::new("ip")
+        .args(args)
+        .output()
+        .map_err(|e| format!("ip: {e}"))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "ip {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+    }
+}
+
+/// `skillfield ARGS` as the first process of a host: in network namespace `netns`, with its
+/// own /dev/shm and /tmp/iceoryx2 (`ip netns exec` gives each call its own mount namespace;
+/// every process the command starts shares them).
+fn on_new_host(netns: &str, args: &[&str]) -> std::process::Command {
+    let mut c = std::process::Command::new("ip");
+    c.args(["netns", "exec", netns, "sh", "-c"])
+        .arg(
+            "mount -t tmpfs tmpfs /dev/shm && mkdir -p /tmp/iceoryx2 && \
+             mount -t tmpfs tmpfs /tmp/iceoryx2 && exec \"$0\" \"$@\"",
+        )
+        .arg(skillfield_tests::skillfield_bin())
+        .args(args)
+        .env("SKILLFIELD_CACHE", cache())
+        .env("RUST_LOG", "info");
+    c
+}
+
+/// Waits until the first process of a host ([`on_new_host`]) runs skillfield: from then on
+/// its mounts are in place. (A command entering its namespaces earlier, between the two
+/// mounts, would leave half a service there: files in one of the machine's folders and
+/// shared memory in the host's.)
+fn host_ready(pid: u32) -> u32 {
+    let bin = std::fs::canonicalize(skillfield_tests::skillfield_bin()).unwrap();
+    wait_for(DEADLINE, "the host's first process to start", || {
+        (std::fs::read_link(format!("/proc/{pid}/exe")).ok()? == bin).then_some(pid)
+    })
+}
+
+/// `skillfield ARGS` on the host of process `pid` (its network and mount namespaces).
+fn on_host(pid: u32, args: &[&str]) -> std::process::Command {
+    let mut c = std::process::Command::new("nsenter");
+    c.args(["-t", &pid.to_string(), "-m", "-n", "--"])
+        .arg(skillfield_tests::skillfield_bin())
+        .args(args)
+        .env("SKILLFIELD_CACHE", cache())
+        .env("RUST_LOG", "info");
+    c
+}
+
+/// `skillfield ARGS --json` on host `pid`, parsed; `None` if it fails.
+fn json_on(pid: u32, args: &[&str]) -> Option<serde_json::Value> {
+    let (s, out, _) = skillfield_tests::run(&mut on_host(pid, args), DEADLINE);
+    s.success()
+        .then(|| serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {out}")))
+}
+
+#[test]
+fn hosts_in_two_network_namespaces_joined_by_veth() {
+    let _serial = serial();
+    let pid = std::process::id();
+    let net = format!("10.213.{}", 20 + pid % 200);
+    let ns = Namespace::new("veth"); // the same name on both hosts: they share nothing
+    let hosts = match Hosts::create(&format!("sfA{pid}"), &format!("sfB{pid}"), &net) {
+        Ok(h) => h,
+        Err(why) => {
+            eprintln!("skipped: cannot create network namespaces here ({why})");
+            return;
+        }
+    };
+    let dir = TempDir::new("veth");
+    let endpoint = format!("tcp/{net}.1:7447");
+    // Host A: simulator, arbiter and a bridge listening on its veth address.
+    let sys = system_with(&dir, |s| {
+        s.skills.clear();
+        s.bridge = Some(skillfield_system::BridgeSection {
+            domain: Some("veth".into()),
+            listen: vec![endpoint.clone()],
+            connect: Vec::new(),
+            host: Some("hostA".into()),
+            restart: Default::default(),
+        });
+    });
+    let mut host_a = Group::spawn(
+        &mut on_new_host(
+            &hosts.names[0],
+            &["launch", sys.to_str().unwrap(), "--namespace", ns.name()],
+        ),
+        &dir.join("hostA.log"),
+    );
+    let a = host_ready(host_a.pid());
+    let status_a = || json_on(a, &["status", "--json", "--namespace", ns.name()]);
+    let up = Instant::now();
+    while status_a().is_none_or(|d| d["simulator"].is_null()) {
+        assert!(
+            up.elapsed() < DEADLINE,
+            "host A's system did not come up; status: {:?}; {:?} {:?} {:?}; its log:\n{}",
+            skillfield_tests::run(
+                &mut on_host(a, &["status", "--namespace", ns.name()]),
+                DEADLINE
+            ),
+            std::fs::read_to_string(format!("/proc/{a}/cmdline")),
+            std::fs::read_link(format!("/proc/{a}/ns/mnt")),
+            std::process::Command::new("nsenter")
+                .args([
+                    "-t",
+                    &a.to_string(),
+                    "-m",
+                    "ls",
+                    "/dev/shm",
+                    "/tmp/iceoryx2"
+                ])
+                .output(),
+            std::fs::read_to_string(dir.join("hostA.log")).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // Its shared memory is its own: the machine's /dev/shm has no such system.
+    let (s, _, _) = skillfield_tests::run(
+        &mut sf(&["status", "--json", "--namespace", ns.name()]),
+        DEADLINE,
+    );
+    assert!(
+        !s.success(),
+        "host A's bus is visible outside its mount namespace"
+    );
+
+    // Host B: a bridge to A's address, then the skill.
+    let host_b = Group::spawn(
+        &mut on_new_host(
+            &hosts.names[1],
+            &[
+                "bridge",
+                "--namespace",
+                ns.name(),
+                "--domain",
+                "veth",
+                "--connect",
+                &endpoint,
+                "--host",
+                "hostB",
+            ],
+        ),
+        &dir.join("hostB.log"),
+    );
+    let b = host_ready(host_b.pid());
+    let file = babble_and_train(
+        &dir,
+        &repo("config/skills/icub_kinematics.toml"),
+        "reach",
+        10,
+    );
+    let mut start = on_host(
+        b,
+        &[
+            "skill",
+            "start",
+            file.to_str().unwrap(),
+            "--name",
+            "reach",
+            "--namespace",
+            ns.name(),
+        ],
+    );
+    start.env("SKILLFIELD_HOST", "hostB");
+    let out = skillfield_tests::expect_success(&mut start, DEADLINE);
+    let _skill = KillOnDrop(skill_pid(&out));
+    let skills_a = || json_on(a, &["skill", "list", "--json", "--namespace", ns.name()]).unwrap();
+    let k = wait_for(DEADLINE, "the skill of host B listed on host A", || {
+        listed(&skills_a(), "reach").cloned()
+    });
+    assert_eq!(k["host"], "hostB", "{k}");
+    let reach_on_a = |t: [f64; 3]| {
+        let task = format!("hand={},{},{}", t[0], t[1], t[2]);
+        let t0 = Instant::now();
+        loop {
+            let (s, out, err) = skillfield_tests::run(
+                &mut on_host(a, &["task", "set", &task, "--namespace", ns.name()]),
+                DEADLINE,
+            );
+            if s.success() {
+                break;
+            }
+            assert!(t0.elapsed() < DEADLINE, "task set on host A: {out}{err}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        wait_for(DEADLINE, "the arm on host A to reach", || {
+            let d = status_a()?;
+            let h = floats(&d["simulator"]["hand"]);
+            (dist([h[0], h[1], h[2]], t) < 1e-3).then_some(())
+        });
+    };
+    reach_on_a(targets()[0]);
+
+    // The link breaks: the skill drops out within the stale limit; the link returns: it
+    // rejoins and the arm reaches again.
+    let vb = format!("v{}", hosts.names[1]);
+    ip(&["-n", &hosts.names[1], "link", "set", &vb, "down"].map(String::from)).unwrap();
+    let cut = Instant::now();
+    wait_for(
+        Duration::from_secs(5),
+        "the skill to drop out on host A",
+        || listed(&skills_a(), "reach").is_none().then_some(()),
+    );
+    let dropped = cut.elapsed();
+    ip(&["-n", &hosts.names[1], "link", "set", &vb, "up"].map(String::from)).unwrap();
+    assert!(
+        dropped < Duration::from_secs(3),
+        "dropped after {dropped:?}"
+    );
+    wait_for(DEADLINE, "the skill back on host A", || {
+        listed(&skills_a(), "reach")
+            .filter(|k| k["state"] != "stale")
+            .map(|_| ())
+    });
+    reach_on_a(targets()[1]);
+
+    // Stopped on its host, it drops out of host A's system.
+    let (s, out, err) = skillfield_tests::run(
+        &mut on_host(b, &["skill", "stop", "reach", "--namespace", ns.name()]),
+        DEADLINE,
+    );
+    assert!(s.success(), "skill stop on host B: {out}{err}");
+    wait_for(
+        Duration::from_secs(5),
+        "the stopped skill gone from host A",
+        || listed(&skills_a(), "reach").is_none().then_some(()),
+    );
+    drop(host_b);
     host_a.stop(Duration::from_secs(10));
 }

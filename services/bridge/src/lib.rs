@@ -9,10 +9,13 @@
 //! bus message names its publisher), so messages never echo between hosts.
 //!
 //! Not mirrored: `system` (the launcher's pids mean nothing on another host; a skill started
-//! there would take the remote launcher for dead) and the event-only services (`skill stop`
-//! works on the host the skill runs on). A per-skill topic that has heard nothing from the
-//! network for `--stale-ms` loses its publisher here, so a skill whose host died or whose
-//! link broke leaves the system; its next message brings it back.
+//! there would take the remote launcher for dead) and the event services. Two of their uses
+//! cross hosts as bridge messages of their own (`skillfield/<domain>/bridge/<verb>/<skill>`):
+//! for each remote skill the bridge listens on that skill's control service here, so
+//! `skill stop` on any host reaches it (`stop`), and a bridge whose local skill stopped says
+//! so (`left`), so it leaves the other hosts at once. A per-skill topic that has heard nothing
+//! from the network for `--stale-ms` loses its publisher here, so a skill whose host died or
+//! whose link broke leaves the system; its next message brings it back.
 //!
 //! What arrives is checked before it is published: the key must name a declared topic, the
 //! frame must carry this build's type name and version for it, the size must be the type's
@@ -66,6 +69,18 @@ pub fn key(domain: &str, service: &str) -> String {
     format!("skillfield/{domain}/{service}")
 }
 
+/// The key of a bridge message (`stop`, `left`) about skill `skill`.
+fn bridge_key(domain: &str, verb: &str, skill: &str) -> String {
+    format!("skillfield/{domain}/bridge/{verb}/{skill}")
+}
+
+/// Whether `map` (by service) holds skill `skill`'s response (false for a name that is none).
+fn has<V>(map: &BTreeMap<String, V>, skill: &str) -> bool {
+    topics::RESPONSE
+        .service(Some(skill))
+        .is_ok_and(|s| map.contains_key(&s))
+}
+
 /// Whether a topic is mirrored.
 fn mirrored(t: &TopicDecl) -> bool {
     t.pattern != topics::SYSTEM.pattern
@@ -96,7 +111,15 @@ fn config(args: &Args) -> Result<zenoh::Config> {
 struct Export {
     inbox: RawInbox,
     publisher: zenoh::pubsub::Publisher<'static>,
+    /// For a topic with history: its last frame and when it went out.
+    last: Option<(zenoh::bytes::ZBytes, Instant)>,
 }
+
+/// A topic with history that has been quiet this long has its last message put again, so a
+/// peer that connected (or reconnected) since gets it: a skill's description is published
+/// once, the task table only when it changes. Receivers take it as what it is, the newest
+/// message of that topic.
+const REPEAT_QUIET: Duration = Duration::from_secs(1);
 
 /// A remote topic published here.
 struct Import<'b> {
@@ -159,6 +182,8 @@ pub fn run(args: &Args) -> Result<Report> {
     let mut exports: BTreeMap<String, Export> = BTreeMap::new();
     let mut imports: BTreeMap<String, Import<'_>> = BTreeMap::new();
     let mut own: HashSet<u128> = HashSet::new();
+    // Remote skills' control services here (`skill stop` on this host), by skill.
+    let mut controls: BTreeMap<String, skillfield_bus::EventListener> = BTreeMap::new();
     let mut report = Report::default();
     let mut last_scan: Option<Instant> = None;
     let mut last_connect = Instant::now();
@@ -190,21 +215,42 @@ pub fn run(args: &Args) -> Result<Report> {
                     .declare_publisher(key(&domain, &t.service))
                     .wait()
                     .map_err(|e| anyhow::anyhow!("declaring {}: {e}", t.service))?;
-                exports.insert(t.service.clone(), Export { inbox, publisher });
+                exports.insert(
+                    t.service.clone(),
+                    Export {
+                        inbox,
+                        publisher,
+                        last: None,
+                    },
+                );
             }
         }
         // Local messages out (not those this bridge published).
         let mut gone = Vec::new();
-        for (service, e) in &exports {
+        for (service, e) in &mut exports {
+            let latched = e.inbox.topic().qos.history > 0;
             while let Some(m) = e.inbox.next()? {
                 if own.contains(&m.publisher) {
                     continue;
                 }
-                let frame = Frame::encode(&host, e.inbox.topic().type_name, &m.bytes);
-                if let Err(err) = e.publisher.put(frame).wait() {
+                let frame = zenoh::bytes::ZBytes::from(Frame::encode(
+                    &host,
+                    e.inbox.topic().type_name,
+                    &m.bytes,
+                ));
+                if let Err(err) = e.publisher.put(frame.clone()).wait() {
                     tracing::warn!(service, "putting a message: {err}");
                 }
+                if latched {
+                    e.last = Some((frame, Instant::now()));
+                }
                 *report.sent.entry(service.clone()).or_default() += 1;
+            }
+            if let Some((frame, at)) = &mut e.last
+                && at.elapsed() >= REPEAT_QUIET
+            {
+                let _ = e.publisher.put(frame.clone()).wait();
+                *at = Instant::now();
             }
             if e.inbox.topic().per_skill() && !e.inbox.has_publisher() {
                 gone.push(service.clone());
@@ -212,7 +258,26 @@ pub fn run(args: &Args) -> Result<Report> {
         }
         for s in gone {
             exports.remove(&s);
+            // A local skill stopped: the other hosts withdraw it now, not after the stale time.
+            if let Some(Some(skill)) = topics::RESPONSE.instance_of(&s) {
+                let _ = session
+                    .put(
+                        bridge_key(&domain, "left", &skill),
+                        host.as_bytes().to_vec(),
+                    )
+                    .wait();
+            }
         }
+        // `skill stop` here for a remote skill: ask its host.
+        for (skill, l) in &controls {
+            if skillfield_bus::stop_requested(l) {
+                tracing::info!(skill, "stop requested here: forwarded to the skill's host");
+                let _ = session
+                    .put(bridge_key(&domain, "stop", skill), host.as_bytes().to_vec())
+                    .wait();
+            }
+        }
+        let mut withdraw: Vec<String> = Vec::new();
         // Remote messages in.
         while let Ok(Some(sample)) = remote.try_recv() {
             let k = sample.key_expr().as_str();
@@ -220,6 +285,29 @@ pub fn run(args: &Args) -> Result<Report> {
             let Some(service) = k.strip_prefix(&prefix) else {
                 continue;
             };
+            if let Some(rest) = service.strip_prefix("bridge/") {
+                let peer = String::from_utf8_lossy(&bytes[..bytes.len().min(64)]).to_string();
+                match rest.split_once('/') {
+                    // Only the skill's own host acts on a stop; a skill of that name that is
+                    // local here is the one meant (remote ones have their own host).
+                    Some(("stop", skill)) if has(&exports, skill) => {
+                        tracing::info!(skill, peer, "stop request from the network");
+                        if let Err(err) = bus.stop_skill(skill) {
+                            tracing::warn!(skill, "stopping: {err}");
+                        }
+                    }
+                    Some(("left", skill)) if has(&imports, skill) => {
+                        tracing::info!(skill, peer, "the skill stopped on its host");
+                        withdraw.push(skill.to_string());
+                    }
+                    Some(("stop" | "left", _)) => {}
+                    _ => {
+                        report.dropped += 1;
+                        tracing::warn!(peer, key = k, "dropped a bridge message: unknown");
+                    }
+                }
+                continue;
+            }
             let (decl, skill) = match topics::topic_of(service) {
                 Some(x) if mirrored(x.0) => x,
                 _ => {
@@ -248,6 +336,12 @@ pub fn run(args: &Args) -> Result<Report> {
                 std::collections::btree_map::Entry::Occupied(o) => o.into_mut(),
                 std::collections::btree_map::Entry::Vacant(v) => {
                     tracing::info!(peer = frame.host, topic = service, "importing");
+                    if decl.pattern == topics::RESPONSE.pattern
+                        && let Some(skill) = skill.as_deref()
+                    {
+                        controls
+                            .insert(skill.to_string(), bus.listener_of(&topics::CONTROL, skill)?);
+                    }
                     v.insert(Import {
                         outbox: bus.raw_publisher(decl, skill.as_deref())?,
                         last: Instant::now(),
@@ -278,7 +372,16 @@ pub fn run(args: &Args) -> Result<Report> {
             })
             .filter_map(|(s, _)| topics::RESPONSE.instance_of(s).flatten())
             .collect();
-        for skill in quiet {
+        for skill in &quiet {
+            tracing::info!(
+                skill,
+                "no response from the network for {} ms: withdrawn",
+                args.stale_ms
+            );
+        }
+        withdraw.extend(quiet);
+        for skill in withdraw {
+            controls.remove(&skill);
             let theirs: Vec<String> = imports
                 .keys()
                 .filter(|s| {
@@ -293,11 +396,6 @@ pub fn run(args: &Args) -> Result<Report> {
                     own.remove(&id);
                 }
             }
-            tracing::info!(
-                skill,
-                "no response from the network for {} ms: withdrawn",
-                args.stale_ms
-            );
         }
         // Readers that appeared late get the history of the rarely published topics.
         if last_connect.elapsed() >= Duration::from_millis(100) {

@@ -1,0 +1,521 @@
+//! Bridge benchmark harness: what a skill on another host costs, through the real
+//! `skillfield bridge` binaries and two namespaces bridged over zenoh on 127.0.0.1.
+//!
+//! `cargo bench -p skillfield-tests --bench bridge` measures, in one session:
+//! 1. **Response latency.** Fake skills in namespace A publish a 248 KB response (61 992 `f32`,
+//!    the iCub field of the transport bench) at 100 Hz; a reader in A (local iceoryx2) and one
+//!    in B (through bridge A -> zenoh -> bridge B) wait on the arbiter's wake-up event, as the
+//!    arbiter does, and copy each response out. Latency = the reader's wall clock after the
+//!    copy minus the `sent_ns` the publisher stamped just before sending: p50 / p99 / max
+//!    side by side, and messages lost.
+//! 2. **Bridge CPU per forwarded skill.** Both bridges' CPU (% of one core, from
+//!    `/proc/<pid>/stat`) with nothing to forward, with 1 and with 3 such skills at 100 Hz;
+//!    per skill = (CPU with N - idle) / N.
+//! 3. **The closed loop, remote against local.** The same trained reach skill and the same
+//!    random reachable targets (`babble --random`), first in one namespace with the skill
+//!    local (`launch`), then with the skill on "host B" (namespace B: a bridge and
+//!    `skill start`), the simulator and the arbiter on "host A" (`launch` with a `[bridge]`
+//!    section); `reach --attach` on A in both runs: errors, converged, reach time per target
+//!    (`arrived_s`, and `seconds` with the settle window) and the ratio remote / local.
+//!
+//! `SKILLFIELD_BENCH_WINDOW` (s, default 20) is each latency/CPU window; `SKILLFIELD_BENCH_TARGETS`
+//! (default 30) the closed loop's target count. Prints a table and writes
+//! `target/bridge-bench.csv`.
+#![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
+
+use skillfield_bus::{Bus, ResponseHeader, Wake, drain, now_ns, topics, wait_once};
+use skillfield_tests::{
+    Group, Namespace, TempDir, babble_and_train, ok_in, proc_usage, repo, skillfield_in, wait_for,
+};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// Units of the response (248 KB of values).
+const UNITS: usize = 61_992;
+/// Each fake skill's response rate.
+const RATE_HZ: f64 = 100.0;
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// `skillfield bridge` for `ns` (`--listen` or `--connect` on `port`).
+fn bridge(
+    cache: &std::path::Path,
+    ns: &str,
+    domain: &str,
+    flag: &str,
+    port: u16,
+    host: &str,
+    log: &std::path::Path,
+) -> Group {
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    Group::spawn(
+        &mut skillfield_in(
+            cache,
+            &[
+                "bridge",
+                "--namespace",
+                ns,
+                "--domain",
+                domain,
+                flag,
+                &endpoint,
+                "--host",
+                host,
+            ],
+        ),
+        log,
+    )
+}
+
+/// CPU ticks of a process so far.
+fn ticks(pid: u32) -> u64 {
+    proc_usage(pid).map_or(0, |u| u.0)
+}
+
+/// % of one core used by `pids` (summed, and each) while `f` runs.
+fn cpu_during(pids: &[u32], f: impl FnOnce()) -> Vec<f64> {
+    let before: Vec<u64> = pids.iter().map(|&p| ticks(p)).collect();
+    let t0 = Instant::now();
+    f();
+    let dt = t0.elapsed().as_secs_f64();
+    pids.iter()
+        .zip(before)
+        .map(|(&p, b)| 100.0 * (ticks(p) - b) as f64 / 100.0 / dt)
+        .collect()
+}
+
+/// Publishes `skills` fake responses at [`RATE_HZ`] into `ns` until `stop`; returns the count sent per skill.
+fn publish(ns: String, skills: Vec<String>, stop: Arc<AtomicBool>) -> u64 {
+    let bus = Bus::open(&ns, "benchpub").unwrap();
+    let outs: Vec<_> = skills
+        .iter()
+        .map(|s| bus.slice_publisher_of::<ResponseHeader>(s, UNITS).unwrap())
+        .collect();
+    let values: Vec<f32> = (0..UNITS).map(|i| (i % 97) as f32 / 97.0).collect();
+    let period = Duration::from_secs_f64(1.0 / RATE_HZ);
+    let mut next = Instant::now();
+    let mut seq = 0;
+    while !stop.load(Ordering::Relaxed) {
+        seq += 1;
+        for (s, out) in skills.iter().zip(&outs) {
+            let h = ResponseHeader {
+                name: skillfield_bus::name(s).unwrap(),
+                host: skillfield_bus::name("benchA").unwrap(),
+                seq,
+                units: UNITS as u32,
+                priority: 1.0,
+                sent_ns: now_ns(),
+                ..Default::default()
+            };
+            out.send(&h, &values).unwrap();
+        }
+        next += period;
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        } else {
+            next = now;
+        }
+    }
+    seq
+}
+
+/// Reads every response of `skills` in `ns` on the arbiter's wake-up event (as the arbiter
+/// does) until `stop`; returns the latencies (us) of those sent after `from_ns`.
+fn read(ns: String, skills: Vec<String>, from_ns: u64, stop: Arc<AtomicBool>) -> Vec<f64> {
+    let bus = Bus::open(&ns, "benchrx").unwrap();
+    let wake = bus.listener(&topics::ARBITER_WAKE).unwrap();
+    let ws = bus.wait_set().unwrap();
+    let _g = ws.attach_notification(&wake).unwrap();
+    let inboxes: Vec<_> = skills
+        .iter()
+        .map(|s| {
+            wait_for(Duration::from_secs(30), "the response topic", || {
+                bus.slice_subscriber_of::<ResponseHeader>(s).ok()
+            })
+        })
+        .collect();
+    let mut copy = vec![0f32; UNITS];
+    let mut lat = Vec::new();
+    while !stop.load(Ordering::Relaxed) {
+        if wait_once(&ws, Duration::from_millis(50), |_| {}).unwrap() == Wake::Stop {
+            break;
+        }
+        drain(&wake);
+        for i in &inboxes {
+            while let Some(sent) = i
+                .next_with(|h, v, _| {
+                    copy.copy_from_slice(v);
+                    h.sent_ns
+                })
+                .unwrap()
+            {
+                if sent >= from_ns {
+                    lat.push(now_ns().saturating_sub(sent) as f64 / 1e3);
+                }
+            }
+        }
+    }
+    lat
+}
+
+/// p50 / p99 / max of `v` (sorted in place).
+fn quantiles(v: &mut [f64]) -> (f64, f64, f64) {
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN, f64::NAN);
+    }
+    v.sort_by(f64::total_cmp);
+    let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+    (q(0.5), q(0.99), v[v.len() - 1])
+}
+
+type Rows = Vec<(String, String)>;
+
+/// Parts 1 and 2.
+fn transport(dir: &TempDir, window: Duration, rows: &mut Rows) {
+    let cache = dir.join("cache");
+    let (a, b) = (Namespace::new("brA"), Namespace::new("brB"));
+    let domain = format!("bench{}", std::process::id());
+    let port = free_port();
+    let mut ba = bridge(
+        &cache,
+        a.name(),
+        &domain,
+        "--listen",
+        port,
+        "hostA",
+        &dir.join("bridgeA.log"),
+    );
+    let mut bb = bridge(
+        &cache,
+        b.name(),
+        &domain,
+        "--connect",
+        port,
+        "hostB",
+        &dir.join("bridgeB.log"),
+    );
+    let pids = [ba.pid(), bb.pid()];
+    std::thread::sleep(Duration::from_secs(2));
+    let idle = cpu_during(&pids, || std::thread::sleep(window / 2));
+    rows.push((
+        "bridge CPU idle, A / B (% of a core)".into(),
+        format!("{:.1} / {:.1}", idle[0], idle[1]),
+    ));
+    for n in [1usize, 3] {
+        let skills: Vec<String> = (0..n).map(|k| format!("fake{n}x{k}")).collect();
+        let stop = Arc::new(AtomicBool::new(false));
+        let publisher = {
+            let (ns, s, stop) = (a.name().to_string(), skills.clone(), stop.clone());
+            std::thread::spawn(move || publish(ns, s, stop))
+        };
+        // Measure from 2 s after the start: the far side's topics exist, connections are made.
+        let from = now_ns() + 2_000_000_000;
+        let readers: Vec<_> = [a.name(), b.name()]
+            .into_iter()
+            .map(|ns| {
+                let (ns, s, stop) = (ns.to_string(), skills.clone(), stop.clone());
+                std::thread::spawn(move || read(ns, s, from, stop))
+            })
+            .collect();
+        std::thread::sleep(Duration::from_secs(2));
+        let cpu = cpu_during(&pids, || std::thread::sleep(window));
+        stop.store(true, Ordering::Relaxed);
+        let sent = publisher.join().unwrap();
+        let mut lat: Vec<Vec<f64>> = readers.into_iter().map(|r| r.join().unwrap()).collect();
+        let expected = (window.as_secs_f64() * RATE_HZ) as usize * n;
+        for (where_, l) in ["local iceoryx2 (A)", "over the bridge (B)"]
+            .iter()
+            .zip(&mut lat)
+        {
+            let count = l.len();
+            let (p50, p99, max) = quantiles(l);
+            rows.push((
+                format!("{n} skill(s) x 248 KB at 100 Hz, {where_}: latency p50 / p99 / max (us), received"),
+                format!("{p50:.0} / {p99:.0} / {max:.0}, {count} (about {expected} sent in the window)"),
+            ));
+        }
+        rows.push((
+            format!("{n} skill(s): bridge CPU A / B (% of a core), per skill (A+B - idle) / {n}"),
+            format!(
+                "{:.1} / {:.1}, {:.1}",
+                cpu[0],
+                cpu[1],
+                (cpu[0] + cpu[1] - idle[0] - idle[1]) / n as f64
+            ),
+        ));
+        let _ = sent;
+        // Let the far side withdraw these skills before the next round.
+        std::thread::sleep(Duration::from_secs(1));
+    }
+    ba.stop(Duration::from_secs(5));
+    bb.stop(Duration::from_secs(5));
+}
+
+/// The targets CSV (x,y,z) of `n` random reachable postures.
+fn random_targets(dir: &TempDir, n: usize) -> std::path::PathBuf {
+    let data = dir.join("random.csv");
+    ok_in(
+        &dir.join("cache"),
+        &[
+            "babble",
+            "--robot",
+            repo("config/robots/icub_right_arm.toml").to_str().unwrap(),
+            "--random",
+            &n.to_string(),
+            "--seed",
+            "41",
+            "--out",
+            data.to_str().unwrap(),
+        ],
+    );
+    let text = std::fs::read_to_string(&data).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |c: &str| header.iter().position(|h| *h == c).unwrap();
+    let (x, y, z) = (col("x"), col("y"), col("z"));
+    let mut out = String::from("x,y,z\n");
+    for l in lines {
+        let v: Vec<&str> = l.split(',').collect();
+        out.push_str(&format!("{},{},{}\n", v[x], v[y], v[z]));
+    }
+    let p = dir.join("targets.csv");
+    std::fs::write(&p, out).unwrap();
+    p
+}
+
+/// Per-target results of `reach --out`: (error m, arrived s, seconds, converged).
+fn results(path: &std::path::Path) -> Vec<(f64, f64, f64, bool)> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |c: &str| header.iter().position(|h| *h == c).unwrap();
+    let (e, a, s, st) = (
+        col("error_m"),
+        col("arrived_s"),
+        col("seconds"),
+        col("status"),
+    );
+    lines
+        .map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            (
+                v[e].parse().unwrap_or(f64::NAN),
+                v[a].parse().unwrap_or(f64::NAN),
+                v[s].parse().unwrap_or(f64::NAN),
+                v[st] == "converged",
+            )
+        })
+        .collect()
+}
+
+/// Waits until `ns` lists skill `name`.
+fn wait_listed(cache: &std::path::Path, ns: &str, name: &str) {
+    wait_for(Duration::from_secs(300), "the skill listed", || {
+        let (s, out, _) = skillfield_tests::run(
+            &mut skillfield_in(cache, &["skill", "list", "--json", "--namespace", ns]),
+            Duration::from_secs(30),
+        );
+        (s.success() && out.contains(&format!("\"{name}\""))).then_some(())
+    });
+}
+
+/// Part 3: `reach --attach` over the same targets with the skill local, then remote.
+fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
+    let cache = dir.join("cache");
+    let targets = random_targets(dir, n);
+    let file = babble_and_train(
+        dir,
+        &repo("config/skills/icub_kinematics.toml"),
+        "reach",
+        10,
+    );
+    let mut sys = skillfield_system::System::load(&repo("config/systems/icub_reach.toml")).unwrap();
+    sys.skills[0].file = Some(file.clone());
+    let local_sys = dir.join("local.toml");
+    sys.save(&local_sys).unwrap();
+    let reach = |sys: &std::path::Path, ns: &str, out: &std::path::Path| {
+        ok_in(
+            &cache,
+            &[
+                "reach",
+                "--system",
+                sys.to_str().unwrap(),
+                "--attach",
+                "--namespace",
+                ns,
+                "--targets",
+                targets.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+        );
+        results(out)
+    };
+    // Local.
+    let local = {
+        let ns = Namespace::new("loopL");
+        let mut g = Group::spawn(
+            &mut skillfield_in(
+                &cache,
+                &[
+                    "launch",
+                    local_sys.to_str().unwrap(),
+                    "--namespace",
+                    ns.name(),
+                ],
+            ),
+            &dir.join("local-launch.log"),
+        );
+        wait_listed(&cache, ns.name(), "reach");
+        let r = reach(&local_sys, ns.name(), &dir.join("local.csv"));
+        g.stop(Duration::from_secs(10));
+        r
+    };
+    // Remote: the skill on host B.
+    let remote = {
+        let (a, b) = (Namespace::new("loopA"), Namespace::new("loopB"));
+        let port = free_port();
+        let domain = format!("loop{}", std::process::id());
+        let mut sys_a = sys.clone();
+        sys_a.skills.clear();
+        sys_a.bridge = Some(skillfield_system::BridgeSection {
+            domain: Some(domain.clone()),
+            listen: vec![format!("tcp/127.0.0.1:{port}")],
+            connect: Vec::new(),
+            host: Some("hostA".into()),
+            restart: Default::default(),
+        });
+        let sys_a_path = dir.join("hostA.toml");
+        sys_a.save(&sys_a_path).unwrap();
+        let mut ga = Group::spawn(
+            &mut skillfield_in(
+                &cache,
+                &[
+                    "launch",
+                    sys_a_path.to_str().unwrap(),
+                    "--namespace",
+                    a.name(),
+                ],
+            ),
+            &dir.join("remote-launch.log"),
+        );
+        let mut gb = bridge(
+            &cache,
+            b.name(),
+            &domain,
+            "--connect",
+            port,
+            "hostB",
+            &dir.join("loop-bridgeB.log"),
+        );
+        let mut start = skillfield_in(
+            &cache,
+            &[
+                "skill",
+                "start",
+                file.to_str().unwrap(),
+                "--name",
+                "reach",
+                "--namespace",
+                b.name(),
+            ],
+        );
+        start.env("SKILLFIELD_HOST", "hostB");
+        let out = skillfield_tests::expect_success(&mut start, Duration::from_secs(120));
+        wait_listed(&cache, a.name(), "reach");
+        let r = reach(&sys_a_path, a.name(), &dir.join("remote.csv"));
+        let pid: Option<u32> = out
+            .split("pid ")
+            .nth(1)
+            .and_then(|s| s.split(|c: char| !c.is_ascii_digit()).next())
+            .and_then(|s| s.parse().ok());
+        if let Some(p) = pid {
+            skillfield_tests::signal(p, nix::sys::signal::Signal::SIGTERM);
+        }
+        gb.stop(Duration::from_secs(5));
+        ga.stop(Duration::from_secs(10));
+        r
+    };
+    let summary = |r: &[(f64, f64, f64, bool)]| {
+        let mut err: Vec<f64> = r.iter().map(|x| x.0 * 1e3).collect();
+        let mut arr: Vec<f64> = r.iter().map(|x| x.1).collect();
+        let mut sec: Vec<f64> = r.iter().map(|x| x.2).collect();
+        let conv = r.iter().filter(|x| x.3).count();
+        let e = quantiles(&mut err);
+        let mut e95 = err.clone();
+        e95.sort_by(f64::total_cmp);
+        let p95 = e95[((e95.len() - 1) as f64 * 0.95).round() as usize];
+        let a = quantiles(&mut arr);
+        let s = quantiles(&mut sec);
+        (
+            conv,
+            e.0,
+            p95,
+            e.2,
+            a.0,
+            s.0,
+            arr.iter().sum::<f64>() / arr.len() as f64,
+        )
+    };
+    let (l, r) = (summary(&local), summary(&remote));
+    for (name, s) in [("local", l), ("remote", r)] {
+        rows.push((
+            format!("closed loop, reach skill {name}: converged / error median, p95, max (mm) / arrived_s median, mean / seconds median"),
+            format!(
+                "{}/{n} / {:.3}, {:.3}, {:.3} / {:.3}, {:.3} / {:.3}",
+                s.0, s.1, s.2, s.3, s.4, s.6, s.5
+            ),
+        ));
+    }
+    // Per target, same target: remote time over local time.
+    let mut ratio: Vec<f64> = local
+        .iter()
+        .zip(&remote)
+        .filter(|(a, b)| a.3 && b.3 && a.1 > 0.0)
+        .map(|(a, b)| b.1 / a.1)
+        .collect();
+    let q = quantiles(&mut ratio);
+    rows.push((
+        "closed loop: remote / local arrived_s per target (median, p99, max); mean over mean"
+            .into(),
+        format!("{:.2}, {:.2}, {:.2}; {:.2}", q.0, q.1, q.2, r.6 / l.6),
+    ));
+}
+
+fn main() {
+    if std::env::args().any(|a| a == "--list") {
+        return; // `cargo bench -- --list` and test discovery
+    }
+    let env = |k: &str, d: u64| {
+        std::env::var(k)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(d)
+    };
+    let window = Duration::from_secs(env("SKILLFIELD_BENCH_WINDOW", 20));
+    let n = env("SKILLFIELD_BENCH_TARGETS", 30) as usize;
+    let dir = TempDir::new("bridge-bench");
+    let mut rows = Rows::new();
+    transport(&dir, window, &mut rows);
+    closed_loop(&dir, n, &mut rows);
+    println!(
+        "bridge benchmark: two namespaces bridged over zenoh on 127.0.0.1, {window:?} windows, {n} targets"
+    );
+    let mut csv = String::from("metric,value\n");
+    for (metric, v) in &rows {
+        println!("  {metric:<100} {v}");
+        csv.push_str(&format!("\"{metric}\",\"{v}\"\n"));
+    }
+    let out = repo("target/bridge-bench.csv");
+    let _ = std::fs::create_dir_all(out.parent().unwrap());
+    let _ = std::fs::write(&out, csv);
+    println!("wrote {}", out.display());
+}
