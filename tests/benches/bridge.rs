@@ -431,6 +431,27 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
         start.env("SKILLFIELD_HOST", "hostB");
         let out = skillfield_tests::expect_success(&mut start, Duration::from_secs(120));
         wait_listed(&cache, a.name(), "reach");
+        // The skill's description (its task fields) follows its first responses.
+        wait_for(
+            Duration::from_secs(30),
+            "host A to know the skill's task fields",
+            || {
+                let (s, _, _) = skillfield_tests::run(
+                    &mut skillfield_in(
+                        &cache,
+                        &[
+                            "task",
+                            "set",
+                            "hand=-0.2884,0.2777,0.1888",
+                            "--namespace",
+                            a.name(),
+                        ],
+                    ),
+                    Duration::from_secs(30),
+                );
+                s.success().then_some(())
+            },
+        );
         let r = reach(&sys_a_path, a.name(), &dir.join("remote.csv"));
         let pid: Option<u32> = out
             .split("pid ")

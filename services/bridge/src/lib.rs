@@ -173,6 +173,22 @@ pub fn run(args: &Args) -> Result<Report> {
     let _guard = ws
         .attach_notification(&announce)
         .context("attaching the announce listener")?;
+    // A local message wakes the bridge at once (the topics' wake-up events); messages from
+    // the network are looked for at least every millisecond.
+    let wakers = [
+        &topics::STATE_WAKE,
+        &topics::COMMAND_WAKE,
+        &topics::TASKS_WAKE,
+        &topics::ARBITER_WAKE,
+    ]
+    .into_iter()
+    .map(|e| bus.listener(e))
+    .collect::<Result<Vec<_>, _>>()?;
+    let _wake_guards = wakers
+        .iter()
+        .map(|l| ws.attach_notification(l))
+        .collect::<Result<Vec<_>, _>>()
+        .context("attaching the wake-up listeners")?;
     let start = Instant::now();
     let until = args
         .duration
@@ -213,6 +229,8 @@ pub fn run(args: &Args) -> Result<Report> {
                 };
                 let publisher = session
                     .declare_publisher(key(&domain, &t.service))
+                    // Sent at once, not batched with what follows.
+                    .express(true)
                     .wait()
                     .map_err(|e| anyhow::anyhow!("declaring {}: {e}", t.service))?;
                 exports.insert(
@@ -413,6 +431,9 @@ pub fn run(args: &Args) -> Result<Report> {
         }
         if wait_once(&ws, Duration::from_millis(1), |_| {})? == Wake::Stop {
             break;
+        }
+        for l in &wakers {
+            skillfield_bus::drain(l);
         }
     }
     drop(remote);
