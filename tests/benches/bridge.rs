@@ -452,7 +452,18 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
                 s.success().then_some(())
             },
         );
-        let r = reach(&sys_a_path, a.name(), &dir.join("remote.csv"));
+        let bridge_a =
+            *skillfield_tests::find_processes(&["skillfield bridge --namespace", a.name()])
+                .first()
+                .unwrap();
+        let mut r = Vec::new();
+        let cpu = cpu_during(&[bridge_a, gb.pid()], || {
+            r = reach(&sys_a_path, a.name(), &dir.join("remote.csv"));
+        });
+        rows.push((
+            "closed loop, reach skill remote (10^4-unit responses at 100 Hz, state and command at 1 kHz): bridge CPU A / B (% of a core)".into(),
+            format!("{:.1} / {:.1}", cpu[0], cpu[1]),
+        ));
         let pid: Option<u32> = out
             .split("pid ")
             .nth(1)
