@@ -25,7 +25,8 @@
 
 use skillfield_bus::{Bus, ResponseHeader, Wake, drain, now_ns, topics, wait_once};
 use skillfield_tests::{
-    Group, Namespace, TempDir, babble_and_train, ok_in, proc_usage, repo, skillfield_in, wait_for,
+    Group, KillOnDrop, Namespace, TempDir, babble_and_train, free_port, ok_in, proc_usage, repo,
+    skill_pid, skillfield_in, wait_for,
 };
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -35,14 +36,6 @@ use std::time::{Duration, Instant};
 const UNITS: usize = 61_992;
 /// Each fake skill's response rate.
 const RATE_HZ: f64 = 100.0;
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
 
 /// `skillfield bridge` for `ns` (`--listen` or `--connect` on `port`).
 fn bridge(
@@ -79,20 +72,27 @@ fn ticks(pid: u32) -> u64 {
     proc_usage(pid).map_or(0, |u| u.0)
 }
 
-/// % of one core used by `pids` (summed, and each) while `f` runs.
+/// % of one core used by each of `pids` while `f` runs (`/proc` counts in USER_HZ, 100 per
+/// second on Linux).
 fn cpu_during(pids: &[u32], f: impl FnOnce()) -> Vec<f64> {
+    const USER_HZ: f64 = 100.0;
     let before: Vec<u64> = pids.iter().map(|&p| ticks(p)).collect();
     let t0 = Instant::now();
     f();
     let dt = t0.elapsed().as_secs_f64();
     pids.iter()
         .zip(before)
-        .map(|(&p, b)| 100.0 * (ticks(p) - b) as f64 / 100.0 / dt)
+        .map(|(&p, b)| {
+            let t = ticks(p);
+            assert!(t >= b, "process {p} ended during the measurement");
+            100.0 * (t - b) as f64 / USER_HZ / dt
+        })
         .collect()
 }
 
-/// Publishes `skills` fake responses at [`RATE_HZ`] into `ns` until `stop`; returns the count sent per skill.
-fn publish(ns: String, skills: Vec<String>, stop: Arc<AtomicBool>) -> u64 {
+/// Publishes `skills` fake responses at [`RATE_HZ`] into `ns` until `stop`; returns how many
+/// it sent stamped at or after `from_ns`, over all skills.
+fn publish(ns: String, skills: Vec<String>, from_ns: u64, stop: Arc<AtomicBool>) -> usize {
     let bus = Bus::open(&ns, "benchpub").unwrap();
     let outs: Vec<_> = skills
         .iter()
@@ -101,17 +101,19 @@ fn publish(ns: String, skills: Vec<String>, stop: Arc<AtomicBool>) -> u64 {
     let values: Vec<f32> = (0..UNITS).map(|i| (i % 97) as f32 / 97.0).collect();
     let period = Duration::from_secs_f64(1.0 / RATE_HZ);
     let mut next = Instant::now();
-    let mut seq = 0;
+    let (mut seq, mut counted) = (0, 0);
     while !stop.load(Ordering::Relaxed) {
         seq += 1;
         for (s, out) in skills.iter().zip(&outs) {
+            let sent_ns = now_ns();
+            counted += usize::from(sent_ns >= from_ns);
             let h = ResponseHeader {
                 name: skillfield_bus::name(s).unwrap(),
                 host: skillfield_bus::name("benchA").unwrap(),
                 seq,
                 units: UNITS as u32,
                 priority: 1.0,
-                sent_ns: now_ns(),
+                sent_ns,
                 ..Default::default()
             };
             out.send(&h, &values).unwrap();
@@ -124,7 +126,7 @@ fn publish(ns: String, skills: Vec<String>, stop: Arc<AtomicBool>) -> u64 {
             next = now;
         }
     }
-    seq
+    counted
 }
 
 /// Reads every response of `skills` in `ns` on the arbiter's wake-up event (as the arbiter
@@ -166,14 +168,18 @@ fn read(ns: String, skills: Vec<String>, from_ns: u64, stop: Arc<AtomicBool>) ->
     lat
 }
 
+/// The `p` quantile of sorted `v` (nearest rank).
+fn quantile(v: &[f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
 /// p50 / p99 / max of `v` (sorted in place).
 fn quantiles(v: &mut [f64]) -> (f64, f64, f64) {
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN, f64::NAN);
-    }
     v.sort_by(f64::total_cmp);
-    let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
-    (q(0.5), q(0.99), v[v.len() - 1])
+    (quantile(v, 0.5), quantile(v, 0.99), quantile(v, 1.0))
 }
 
 type Rows = Vec<(String, String)>;
@@ -211,13 +217,16 @@ fn transport(dir: &TempDir, window: Duration, rows: &mut Rows) {
     ));
     for n in [1usize, 3] {
         let skills: Vec<String> = (0..n).map(|k| format!("fake{n}x{k}")).collect();
-        let stop = Arc::new(AtomicBool::new(false));
-        let publisher = {
-            let (ns, s, stop) = (a.name().to_string(), skills.clone(), stop.clone());
-            std::thread::spawn(move || publish(ns, s, stop))
-        };
+        let (stop_pub, stop) = (
+            Arc::new(AtomicBool::new(false)),
+            Arc::new(AtomicBool::new(false)),
+        );
         // Measure from 2 s after the start: the far side's topics exist, connections are made.
         let from = now_ns() + 2_000_000_000;
+        let publisher = {
+            let (ns, s, stop) = (a.name().to_string(), skills.clone(), stop_pub.clone());
+            std::thread::spawn(move || publish(ns, s, from, stop))
+        };
         let readers: Vec<_> = [a.name(), b.name()]
             .into_iter()
             .map(|ns| {
@@ -227,10 +236,12 @@ fn transport(dir: &TempDir, window: Duration, rows: &mut Rows) {
             .collect();
         std::thread::sleep(Duration::from_secs(2));
         let cpu = cpu_during(&pids, || std::thread::sleep(window));
-        stop.store(true, Ordering::Relaxed);
+        stop_pub.store(true, Ordering::Relaxed);
         let sent = publisher.join().unwrap();
+        // What is on its way arrives before the readers stop.
+        std::thread::sleep(Duration::from_millis(500));
+        stop.store(true, Ordering::Relaxed);
         let mut lat: Vec<Vec<f64>> = readers.into_iter().map(|r| r.join().unwrap()).collect();
-        let expected = (window.as_secs_f64() * RATE_HZ) as usize * n;
         for (where_, l) in ["local iceoryx2 (A)", "over the bridge (B)"]
             .iter()
             .zip(&mut lat)
@@ -238,8 +249,8 @@ fn transport(dir: &TempDir, window: Duration, rows: &mut Rows) {
             let count = l.len();
             let (p50, p99, max) = quantiles(l);
             rows.push((
-                format!("{n} skill(s) x 248 KB at 100 Hz, {where_}: latency p50 / p99 / max (us), received"),
-                format!("{p50:.0} / {p99:.0} / {max:.0}, {count} (about {expected} sent in the window)"),
+                format!("{n} skill(s) x 248 KB at 100 Hz, {where_}: latency p50 / p99 / max (us), received of sent"),
+                format!("{p50:.0} / {p99:.0} / {max:.0}, {count} of {sent}"),
             ));
         }
         rows.push((
@@ -251,7 +262,6 @@ fn transport(dir: &TempDir, window: Duration, rows: &mut Rows) {
                 (cpu[0] + cpu[1] - idle[0] - idle[1]) / n as f64
             ),
         ));
-        let _ = sent;
         // Let the far side withdraw these skills before the next round.
         std::thread::sleep(Duration::from_secs(1));
     }
@@ -430,6 +440,7 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
         );
         start.env("SKILLFIELD_HOST", "hostB");
         let out = skillfield_tests::expect_success(&mut start, Duration::from_secs(120));
+        let _skill = KillOnDrop(skill_pid(&out));
         wait_listed(&cache, a.name(), "reach");
         // The skill's description (its task fields) follows its first responses.
         wait_for(
@@ -464,14 +475,6 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
             "closed loop, reach skill remote (10^4-unit responses at 100 Hz, state and command at 1 kHz): bridge CPU A / B (% of a core)".into(),
             format!("{:.1} / {:.1}", cpu[0], cpu[1]),
         ));
-        let pid: Option<u32> = out
-            .split("pid ")
-            .nth(1)
-            .and_then(|s| s.split(|c: char| !c.is_ascii_digit()).next())
-            .and_then(|s| s.parse().ok());
-        if let Some(p) = pid {
-            skillfield_tests::signal(p, nix::sys::signal::Signal::SIGTERM);
-        }
         gb.stop(Duration::from_secs(5));
         ga.stop(Duration::from_secs(10));
         r
@@ -482,9 +485,7 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
         let mut sec: Vec<f64> = r.iter().map(|x| x.2).collect();
         let conv = r.iter().filter(|x| x.3).count();
         let e = quantiles(&mut err);
-        let mut e95 = err.clone();
-        e95.sort_by(f64::total_cmp);
-        let p95 = e95[((e95.len() - 1) as f64 * 0.95).round() as usize];
+        let p95 = quantile(&err, 0.95);
         let a = quantiles(&mut arr);
         let s = quantiles(&mut sec);
         (
@@ -507,18 +508,22 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
             ),
         ));
     }
-    // Per target, same target: remote time over local time.
-    let mut ratio: Vec<f64> = local
+    // Per target, same target, both converged: remote time over local time.
+    let both: Vec<(f64, f64)> = local
         .iter()
         .zip(&remote)
         .filter(|(a, b)| a.3 && b.3 && a.1 > 0.0)
-        .map(|(a, b)| b.1 / a.1)
+        .map(|(a, b)| (a.1, b.1))
         .collect();
+    let mut ratio: Vec<f64> = both.iter().map(|(a, b)| b / a).collect();
     let q = quantiles(&mut ratio);
+    let sum = |f: fn(&(f64, f64)) -> f64| both.iter().map(f).sum::<f64>();
     rows.push((
-        "closed loop: remote / local arrived_s per target (median, p99, max); mean over mean"
-            .into(),
-        format!("{:.2}, {:.2}, {:.2}; {:.2}", q.0, q.1, q.2, r.6 / l.6),
+        format!(
+            "closed loop, the {} targets both reached: remote / local arrived_s per target (median, max); sum over sum",
+            both.len()
+        ),
+        format!("{:.2}, {:.2}; {:.2}", q.0, q.2, sum(|x| x.1) / sum(|x| x.0)),
     ));
 }
 

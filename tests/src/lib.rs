@@ -491,3 +491,30 @@ pub fn launch_for_bench(
     std::thread::sleep(Duration::from_secs(2));
     group
 }
+
+/// The pid `skill start` names in its output.
+pub fn skill_pid(start_output: &str) -> u32 {
+    start_output
+        .split("pid ")
+        .nth(1)
+        .and_then(|s| s.split(',').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no pid in `skill start`'s output: {start_output}"))
+}
+
+/// SIGKILLs a process when dropped.
+pub struct KillOnDrop(pub u32);
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        signal(self.0, nix::sys::signal::Signal::SIGKILL);
+    }
+}
+
+/// A free TCP port on 127.0.0.1 (bound and released; a bridge binds it right after).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .expect("binding a port on 127.0.0.1")
+        .local_addr()
+        .expect("the bound address")
+        .port()
+}

@@ -6,21 +6,12 @@
 //! that stop every process, one test at a time.
 #![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
-use skillfield_tests::{Group, Namespace, TempDir, babble_and_train, repo, wait_for};
+use skillfield_tests::{Group, Namespace, TempDir, babble_and_train, free_port, repo, wait_for};
 use std::io::Write;
 use std::time::{Duration, Instant};
 
 mod common;
 use common::*;
-
-/// A free TCP port on 127.0.0.1 (bound and released; zenoh binds it right after).
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
 
 fn bridge(
     ns: &str,
@@ -182,6 +173,9 @@ fn a_skill_on_another_host_joins_reaches_and_drops_out_with_its_link() {
 
     // `skill stop` on host A reaches the skill on host B: it stops there and leaves host A
     // at once (its bridge says so), not after the stale time.
+    let before = std::fs::read_to_string(dir.join("bridgeA.log"))
+        .unwrap_or_default()
+        .len();
     let stop = ok(&["skill", "stop", "reach", "--namespace", a.name()]);
     assert!(stop.contains("skill `reach` stopped"), "{stop}");
     wait_for(
@@ -191,6 +185,14 @@ fn a_skill_on_another_host_joins_reaches_and_drops_out_with_its_link() {
     );
     let log = std::fs::read_to_string(skill_log(&out)).unwrap_or_default();
     assert!(log.contains("asked to stop over the bus"), "{log}");
+    // Withdrawn because its host's bridge said it left, not because it went quiet.
+    let log_a = std::fs::read_to_string(dir.join("bridgeA.log")).unwrap_or_default();
+    let log_a = &log_a[before..];
+    assert!(
+        log_a.contains("the skill stopped on its host")
+            && !log_a.contains("no response from the network"),
+        "{log_a}"
+    );
     host_a.stop(Duration::from_secs(10));
 }
 
@@ -201,17 +203,18 @@ struct Hosts {
 }
 
 impl Hosts {
-    /// Creates them, or says why it may not (not root, no `ip`, no permission).
+    /// Creates them; `Err` says why this machine may not (not root, no `ip`, a first
+    /// namespace refused). Any later step that fails is a test failure.
     fn create(a: &str, b: &str, net: &str) -> Result<Self, String> {
         if !nix::unistd::geteuid().is_root() {
             return Err("not root".into());
         }
+        ip(&["netns".into(), "add".into(), a.into()])?;
         let hosts = Self {
             names: [a.into(), b.into()],
         };
         let (va, vb) = (format!("v{a}"), format!("v{b}"));
         let steps: Vec<Vec<String>> = [
-            vec!["netns", "add", a],
             vec!["netns", "add", b],
             vec!["link", "add", &va, "type", "veth", "peer", "name", &vb],
             vec!["link", "set", &va, "netns", a],
@@ -227,7 +230,7 @@ impl Hosts {
         .map(|s| s.iter().map(|x| x.to_string()).collect())
         .collect();
         for s in steps {
-            ip(&s)?;
+            ip(&s).unwrap_or_else(|e| panic!("setting up the hosts: {e}"));
         }
         Ok(hosts)
     }
@@ -237,6 +240,8 @@ impl Drop for Hosts {
     fn drop(&mut self) {
         for n in &self.names {
             let _ = ip(&["netns".into(), "del".into(), n.clone()]);
+            // The veth end, if setting up stopped before moving it.
+            let _ = ip(&["link".into(), "del".into(), format!("v{n}")]);
         }
     }
 }

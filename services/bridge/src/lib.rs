@@ -6,7 +6,9 @@
 //! `skillfield/<domain>/**` from remote peers and publishes what arrives into its namespace
 //! through the typed ports (with their wake-up and announce events, so the arbiter discovers a
 //! remote skill as it discovers a local one). It leaves out what it published itself (every
-//! bus message names its publisher), so messages never echo between hosts.
+//! bus message names its publisher), so messages never echo between hosts, and a bridge
+//! passes on only its own host's messages: in a star of peers around one host, the others
+//! see that host's topics, not each other's.
 //!
 //! Not mirrored: `system` (the launcher's pids mean nothing on another host; a skill started
 //! there would take the remote launcher for dead) and the event services. Two of their uses
@@ -74,11 +76,12 @@ fn bridge_key(domain: &str, verb: &str, skill: &str) -> String {
     format!("skillfield/{domain}/bridge/{verb}/{skill}")
 }
 
-/// Whether `map` (by service) holds skill `skill`'s response (false for a name that is none).
-fn has<V>(map: &BTreeMap<String, V>, skill: &str) -> bool {
+/// `map`'s entry (by service) for skill `skill`'s response (none for a name that is none).
+fn response_of<'m, V>(map: &'m BTreeMap<String, V>, skill: &str) -> Option<&'m V> {
     topics::RESPONSE
         .service(Some(skill))
-        .is_ok_and(|s| map.contains_key(&s))
+        .ok()
+        .and_then(|s| map.get(&s))
 }
 
 /// Whether a topic is mirrored.
@@ -113,6 +116,9 @@ struct Export {
     publisher: zenoh::pubsub::Publisher<'static>,
     /// For a topic with history: its last frame and when it went out.
     last: Option<(zenoh::bytes::ZBytes, Instant)>,
+    /// Whether a process of this host published on it (not only this bridge's imports): a
+    /// skill is this host's when its response export is.
+    local: bool,
 }
 
 /// A topic with history that has been quiet this long has its last message put again, so a
@@ -239,6 +245,7 @@ pub fn run(args: &Args) -> Result<Report> {
                         inbox,
                         publisher,
                         last: None,
+                        local: false,
                     },
                 );
             }
@@ -262,7 +269,12 @@ pub fn run(args: &Args) -> Result<Report> {
                 if latched {
                     e.last = Some((frame, Instant::now()));
                 }
+                e.local = true;
                 *report.sent.entry(service.clone()).or_default() += 1;
+            }
+            // A topic whose publisher is gone (an arbiter that died) is not repeated.
+            if !e.inbox.has_publisher() {
+                e.last = None;
             }
             if let Some((frame, at)) = &mut e.last
                 && at.elapsed() >= REPEAT_QUIET
@@ -274,25 +286,28 @@ pub fn run(args: &Args) -> Result<Report> {
                 gone.push(service.clone());
             }
         }
+        let say = |verb: &str, skill: &str| {
+            if let Err(err) = session
+                .put(bridge_key(&domain, verb, skill), host.as_bytes().to_vec())
+                .wait()
+            {
+                tracing::warn!(skill, verb, "putting a bridge message: {err}");
+            }
+        };
         for s in gone {
-            exports.remove(&s);
             // A local skill stopped: the other hosts withdraw it now, not after the stale time.
-            if let Some(Some(skill)) = topics::RESPONSE.instance_of(&s) {
-                let _ = session
-                    .put(
-                        bridge_key(&domain, "left", &skill),
-                        host.as_bytes().to_vec(),
-                    )
-                    .wait();
+            if let Some(e) = exports.remove(&s)
+                && e.local
+                && let Some(Some(skill)) = topics::RESPONSE.instance_of(&s)
+            {
+                say("left", &skill);
             }
         }
         // `skill stop` here for a remote skill: ask its host.
         for (skill, l) in &controls {
             if skillfield_bus::stop_requested(l) {
                 tracing::info!(skill, "stop requested here: forwarded to the skill's host");
-                let _ = session
-                    .put(bridge_key(&domain, "stop", skill), host.as_bytes().to_vec())
-                    .wait();
+                say("stop", skill);
             }
         }
         let mut withdraw: Vec<String> = Vec::new();
@@ -306,15 +321,17 @@ pub fn run(args: &Args) -> Result<Report> {
             if let Some(rest) = service.strip_prefix("bridge/") {
                 let peer = String::from_utf8_lossy(&bytes[..bytes.len().min(64)]).to_string();
                 match rest.split_once('/') {
-                    // Only the skill's own host acts on a stop; a skill of that name that is
-                    // local here is the one meant (remote ones have their own host).
-                    Some(("stop", skill)) if has(&exports, skill) => {
+                    // Only the skill's own host acts on a stop (a bridge that mirrors the
+                    // skill has its export too, but never published on it itself).
+                    Some(("stop", skill))
+                        if response_of(&exports, skill).is_some_and(|e| e.local) =>
+                    {
                         tracing::info!(skill, peer, "stop request from the network");
                         if let Err(err) = bus.stop_skill(skill) {
                             tracing::warn!(skill, "stopping: {err}");
                         }
                     }
-                    Some(("left", skill)) if has(&imports, skill) => {
+                    Some(("left", skill)) if response_of(&imports, skill).is_some() => {
                         tracing::info!(skill, peer, "the skill stopped on its host");
                         withdraw.push(skill.to_string());
                     }
@@ -353,15 +370,36 @@ pub fn run(args: &Args) -> Result<Report> {
             let import = match imports.entry(service.to_string()) {
                 std::collections::btree_map::Entry::Occupied(o) => o.into_mut(),
                 std::collections::btree_map::Entry::Vacant(v) => {
+                    // What the network sends never ends the bridge: a topic that cannot be
+                    // published here (no room for another publisher, a skill of that name
+                    // with other settings) is dropped like a malformed message.
+                    let outbox = match bus.raw_publisher(decl, skill.as_deref()) {
+                        Ok(o) => o,
+                        Err(err) => {
+                            report.dropped += 1;
+                            tracing::warn!(
+                                peer = frame.host,
+                                topic = service,
+                                "dropped a message: cannot publish it here: {err}"
+                            );
+                            continue;
+                        }
+                    };
                     tracing::info!(peer = frame.host, topic = service, "importing");
                     if decl.pattern == topics::RESPONSE.pattern
                         && let Some(skill) = skill.as_deref()
                     {
-                        controls
-                            .insert(skill.to_string(), bus.listener_of(&topics::CONTROL, skill)?);
+                        match bus.listener_of(&topics::CONTROL, skill) {
+                            Ok(l) => {
+                                controls.insert(skill.to_string(), l);
+                            }
+                            Err(err) => {
+                                tracing::warn!(skill, "`skill stop` here will not reach it: {err}")
+                            }
+                        }
                     }
                     v.insert(Import {
-                        outbox: bus.raw_publisher(decl, skill.as_deref())?,
+                        outbox,
                         last: Instant::now(),
                     })
                 }
@@ -381,14 +419,25 @@ pub fn run(args: &Args) -> Result<Report> {
             }
             *report.received.entry(service.to_string()).or_default() += 1;
         }
-        // Remote skills gone quiet (no response for the stale time): all their topics lose
-        // their publisher here, so the skill leaves as a stopped local one does.
-        let quiet: Vec<String> = imports
-            .iter()
-            .filter(|(_, i)| {
-                i.outbox.topic().pattern == topics::RESPONSE.pattern && i.last.elapsed() > stale
-            })
-            .filter_map(|(s, _)| topics::RESPONSE.instance_of(s).flatten())
+        // Remote skills gone quiet (no response for the stale time; for one with no response
+        // here, none of its topics for that long): all their topics lose their publisher
+        // here, so the skill leaves as a stopped local one does.
+        let mut heard: BTreeMap<String, (Instant, bool)> = BTreeMap::new();
+        for (s, i) in &imports {
+            if let Some((_, Some(skill))) = topics::topic_of(s) {
+                let response = i.outbox.topic().pattern == topics::RESPONSE.pattern;
+                let e = heard.entry(skill).or_insert((i.last, response));
+                if response {
+                    *e = (i.last, true);
+                } else if !e.1 {
+                    e.0 = e.0.max(i.last);
+                }
+            }
+        }
+        let quiet: Vec<String> = heard
+            .into_iter()
+            .filter(|(_, (last, _))| last.elapsed() > stale)
+            .map(|(skill, _)| skill)
             .collect();
         for skill in &quiet {
             tracing::info!(

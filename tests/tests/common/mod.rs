@@ -5,9 +5,10 @@
 
 use skillfield_system::System;
 use skillfield_tests::{
-    Group, Namespace, TempDir, expect_failure, expect_success, repo, run, signal, skillfield,
-    wait_for,
+    Group, Namespace, TempDir, expect_failure, expect_success, repo, run, skillfield, wait_for,
 };
+#[allow(unused_imports)] // each test binary uses some of them
+pub use skillfield_tests::{KillOnDrop, skill_pid};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::{Mutex, OnceLock};
@@ -198,23 +199,4 @@ pub fn targets() -> Vec<[f64; 3]> {
 /// The log file `skill start` names in its output ("...; log: PATH").
 pub fn skill_log(start_output: &str) -> PathBuf {
     PathBuf::from(start_output.rsplit("log: ").next().unwrap().trim())
-}
-
-/// The pid `skill start` names in its output.
-pub fn skill_pid(start_output: &str) -> u32 {
-    start_output
-        .split("pid ")
-        .nth(1)
-        .and_then(|s| s.split(',').next())
-        .unwrap()
-        .parse()
-        .unwrap()
-}
-
-/// SIGKILLs a process when dropped.
-pub struct KillOnDrop(pub u32);
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
-        signal(self.0, nix::sys::signal::Signal::SIGKILL);
-    }
 }
