@@ -51,6 +51,7 @@ enum Spawn {
         priority: f32,
         tasks: Vec<Target>,
         climb: bool,
+        climb_slope: skillfield_system::ClimbSlope,
     },
     Bridge(skillfield_system::BridgeSection),
 }
@@ -221,6 +222,7 @@ impl Launcher {
                     priority: entry.priority,
                     tasks: entry.targets(),
                     climb: entry.climb,
+                    climb_slope: entry.climb_slope,
                 },
                 entry.restart,
             );
@@ -282,6 +284,7 @@ impl Launcher {
                 priority,
                 tasks,
                 climb,
+                climb_slope,
             } => {
                 let mut c = crate::runtime::skill_command(ns, file, &p.name, *priority)?;
                 for t in tasks {
@@ -289,6 +292,9 @@ impl Launcher {
                 }
                 if *climb {
                     c.arg("--climb");
+                }
+                if !climb_slope.is_learned() {
+                    c.args(["--climb-slope", climb_slope.as_str()]);
                 }
                 c
             }

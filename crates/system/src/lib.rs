@@ -24,6 +24,9 @@
 //! priority = 50
 //! [arbiter]
 //! lookahead = 1.0         # refine the command while the arm moves (grid steps; 0: off)
+//! # lower_step = 0.1      # optional: longest increment of the tasks below the highest
+//! # lower_gate = 0.02     # optional: they step only while the highest task's error is below
+//! # top_halves_alone = true  # optional: the highest task halves only when the lower ones rest
 //! [[skill]]
 //! name = "reach"
 //! spec = "../skills/icub_kinematics.toml"
@@ -190,6 +193,22 @@ pub struct ArbiterSection {
     /// 0: refine only once the arm has reached the command (default 1).
     #[serde(default = "default_lookahead")]
     pub lookahead: f64,
+    /// The longest increment (motor grid steps, Euclidean) of each task below the highest in
+    /// a refinement step; default: as long as the highest task's (0.5). A climb in the highest
+    /// task's null space then walks by at most this per step.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lower_step: Option<f64>,
+    /// With the lookahead: the tasks below the highest take part in a refinement step only
+    /// while the highest task's error at the command is at most this (its task grid steps,
+    /// Euclidean), so that a climb in its null space waits while it lags; default: always.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lower_gate: Option<f64>,
+    /// With the lookahead: the highest task halves its steps (on a reversal with the arm at
+    /// the command) only in steps where no lower task moved the command (their increments
+    /// below 1e-3 grid steps): while a lower task climbs in its null space, the highest task's
+    /// corrections reverse with the climb, not because it oscillates (default false).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub top_halves_alone: bool,
     /// What the launcher does when the arbiter ends.
     #[serde(default)]
     pub restart: Restart,
@@ -203,6 +222,9 @@ impl Default for ArbiterSection {
     fn default() -> Self {
         Self {
             lookahead: default_lookahead(),
+            lower_step: None,
+            lower_gate: None,
+            top_halves_alone: false,
             restart: Restart::default(),
         }
     }
@@ -253,6 +275,38 @@ pub struct SkillEntry {
     /// higher tasks let it rather than stopping at the bound (default false).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub climb: bool,
+    /// Where a climbing target's slope along the arm's motion comes from
+    /// (`skill --climb-slope`): the skill's network (`"learned"`, the default) or the task
+    /// value the skill observes on the bus as the arm moves (`"observed"`).
+    #[serde(default, skip_serializing_if = "ClimbSlope::is_learned")]
+    pub climb_slope: ClimbSlope,
+}
+
+/// Where a climbing target's slope comes from (see [`SkillEntry::climb_slope`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ClimbSlope {
+    /// The slope of the skill's network (its finite-difference Jacobian).
+    #[default]
+    Learned,
+    /// The observed climb: the network's slope, corrected along the arm's motion by the
+    /// observed change of the task value (a secant), near the command only.
+    Observed,
+}
+
+impl ClimbSlope {
+    /// Whether this is the default, [`ClimbSlope::Learned`].
+    pub fn is_learned(&self) -> bool {
+        *self == ClimbSlope::Learned
+    }
+
+    /// The value of `skill --climb-slope`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            ClimbSlope::Learned => "learned",
+            ClimbSlope::Observed => "observed",
+        }
+    }
 }
 
 /// A default task target in a system file.
@@ -423,6 +477,16 @@ impl System {
                 "arbiter.lookahead {} must be >= 0",
                 raw.arbiter.lookahead
             )));
+        }
+        if let Some(l) = raw.arbiter.lower_step
+            && !(l.is_finite() && l > 0.0)
+        {
+            return Err(bad(format!("arbiter.lower_step {l} must be > 0")));
+        }
+        if let Some(g) = raw.arbiter.lower_gate
+            && !(g.is_finite() && g >= 0.0)
+        {
+            return Err(bad(format!("arbiter.lower_gate {g} must be >= 0")));
         }
         let motor = field_from_decl(&raw.motor).map_err(|e| bad(format!("[motor] {e}")))?;
         let mut dnf = match raw.dnf.preset.as_deref() {

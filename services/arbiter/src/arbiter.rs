@@ -81,6 +81,11 @@ pub struct Config {
     /// at most this many grid steps from the command in every joint (each carried to the
     /// command along its Jacobian); `None`: refine only once the arm has reached it.
     pub lookahead: Option<f64>,
+    /// With the lookahead: lower tasks step only while the highest task's error at the
+    /// command is at most this (task grid steps); `None`: always.
+    pub lower_gate: Option<f64>,
+    /// With the lookahead: the highest task halves only in steps no lower task moved.
+    pub top_halves_alone: bool,
 }
 
 impl Config {
@@ -91,10 +96,18 @@ impl Config {
             dnf: sys.dnf,
             plateau: sys.plateau,
             stale: Duration::from_secs_f64(sys.stale_ms / 1e3),
-            compose: ComposeOptions::default(),
+            compose: ComposeOptions {
+                lower_max_step: sys
+                    .arbiter
+                    .lower_step
+                    .unwrap_or(ComposeOptions::default().lower_max_step),
+                ..ComposeOptions::default()
+            },
             reselect: 1.5,
             settle: 0.002,
             lookahead: (sys.arbiter.lookahead > 0.0).then_some(sys.arbiter.lookahead),
+            lower_gate: sys.arbiter.lower_gate,
+            top_halves_alone: sys.arbiter.top_halves_alone,
         }
     }
 }
@@ -163,7 +176,10 @@ impl Arbiter {
             input: vec![0.0; units],
             skills: Skills::new(units, motor_hash, motor.name()),
             tasks: TaskBook::new(),
-            refiner: Refiner::new(motor, cfg.compose, cfg.settle).with_lookahead(cfg.lookahead),
+            refiner: Refiner::new(motor, cfg.compose, cfg.settle)
+                .with_lookahead(cfg.lookahead)
+                .with_lower_gate(cfg.lower_gate)
+                .with_top_halves_alone(cfg.top_halves_alone),
             forming: Forming::default(),
             state: None,
             command: None,

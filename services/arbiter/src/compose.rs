@@ -46,6 +46,9 @@ pub struct ComposeOptions {
     pub gain: f64,
     /// Longest step (Euclidean, motor grid steps).
     pub max_step: f64,
+    /// Strict priorities: the longest increment of each task below the highest (Euclidean,
+    /// motor grid steps; the highest task's is `max_step`).
+    pub lower_max_step: f64,
 }
 
 impl Default for ComposeOptions {
@@ -55,6 +58,7 @@ impl Default for ComposeOptions {
             lambda: 0.05,
             gain: 0.7,
             max_step: 0.5,
+            lower_max_step: 0.5,
         }
     }
 }
@@ -84,14 +88,19 @@ fn solve(
     let mut dq = DVector::zeros(n);
     if strict {
         let mut null = mask.clone();
-        for t in tasks {
+        for (k, t) in tasks.iter().enumerate() {
             let j = &t.jacobian * &mask;
             let a = &j * &null;
+            let longest = if k == 0 {
+                opts.max_step
+            } else {
+                opts.lower_max_step
+            };
             // Each task's increment is capped on its own, so that a lower task that asks for a
             // lot does not shrink the higher task's step.
             let inc = cap(
                 damped_pinv(&a, lambda) * (&t.error - &j * &dq) * (opts.gain * t.scale),
-                opts.max_step,
+                longest,
             );
             dq += &inc;
             increments.push(inc);
@@ -189,6 +198,7 @@ mod tests {
         lambda: 1e-6,
         gain: 1.0,
         max_step: 100.0,
+        lower_max_step: 100.0,
     };
 
     #[test]
@@ -232,6 +242,7 @@ mod tests {
             true,
             &ComposeOptions {
                 max_step: 100.0,
+                lower_max_step: 100.0,
                 gain: 1.0,
                 lambda: 0.05,
             },
@@ -253,6 +264,23 @@ mod tests {
             (dq[1] + 1.0).abs() < 1e-4,
             "the free joint does the work: {dq:?}"
         );
+    }
+
+    #[test]
+    fn a_lower_task_walks_at_most_its_own_longest_step() {
+        // The higher task moves q0 by 0.4; the lower one wants q1 3 grid steps away and gets
+        // `lower_max_step` of it, while the higher task's increment is not capped by it.
+        let hi = [10.0, 10.0];
+        let p = [5.0, 5.0];
+        let high = task(0.7, &[&[1.0, 0.0]], &[0.4]);
+        let low = task(0.3, &[&[0.0, 1.0]], &[3.0]);
+        let opts = ComposeOptions {
+            lower_max_step: 0.1,
+            ..OPTS
+        };
+        let (dq, _) = compose(&[low, high], &p, &hi, true, &opts);
+        assert!((dq[0] - 0.4).abs() < 1e-4, "{dq:?}");
+        assert!((dq[1] - 0.1).abs() < 1e-9, "{dq:?}");
     }
 
     #[test]

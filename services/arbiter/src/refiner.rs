@@ -11,6 +11,9 @@ use std::collections::{HashMap, VecDeque};
 /// computed at (a skill's model lags the newest state by up to its period, 10 ms at 100 Hz).
 const HISTORY: usize = 256;
 
+/// A lower task's increment shorter than this (motor grid steps) leaves the command still.
+const LOWER_STILL: f64 = 1e-3;
+
 /// What the refinement remembers between ticks.
 pub struct Refiner {
     motor: FieldSpec,
@@ -39,6 +42,11 @@ pub struct Refiner {
     /// (`e - J (cmd - q)`), and the step moves the command. `None`: refine only once the arm
     /// has reached the command.
     lookahead: Option<f64>,
+    /// With the lookahead: the tasks below the highest step only while the highest task's
+    /// error at the command is at most this (task grid steps); `None`: always.
+    lower_gate: Option<f64>,
+    /// With the lookahead: the highest task halves only in steps no lower task moved.
+    top_halves_alone: bool,
 }
 
 impl Refiner {
@@ -59,6 +67,8 @@ impl Refiner {
             commands: VecDeque::with_capacity(HISTORY),
             used: 0,
             lookahead: None,
+            lower_gate: None,
+            top_halves_alone: false,
         }
     }
 
@@ -66,6 +76,20 @@ impl Refiner {
     /// the `lookahead` field).
     pub fn with_lookahead(mut self, grid_steps: Option<f64>) -> Self {
         self.lookahead = grid_steps;
+        self
+    }
+
+    /// Lets the tasks below the highest step only while the highest task's error at the
+    /// command is at most `gate` (see the `lower_gate` field).
+    pub fn with_lower_gate(mut self, gate: Option<f64>) -> Self {
+        self.lower_gate = gate;
+        self
+    }
+
+    /// Lets the highest task halve only in steps where no lower task moved the command (see
+    /// the `top_halves_alone` field).
+    pub fn with_top_halves_alone(mut self, alone: bool) -> Self {
+        self.top_halves_alone = alone;
         self
     }
 
@@ -226,6 +250,18 @@ impl Refiner {
             tasks.push(t);
         }
         self.used = with_model.iter().map(|h| h.state_seq).min().unwrap_or(0);
+        // While the highest task lags by more than the gate, the lower ones wait: a climb in
+        // its null space walks only as fast as it follows.
+        if let Some(gate) = self.lower_gate {
+            let top_error = tasks
+                .iter()
+                .filter(|t| t.priority >= top)
+                .map(|t| t.error.norm())
+                .fold(0.0, f64::max);
+            if top_error > gate {
+                tasks.retain(|t| t.priority >= top);
+            }
+        }
         let (step, increments) = compose(&tasks, &g_cmd, &self.grid_hi, strict, &self.opts);
         tracing::debug!(
             posture = ?&s.joints[..dof],
@@ -242,14 +278,18 @@ impl Refiner {
             .iter()
             .zip(&s.joints[..dof])
             .all(|(c, q)| (c - q).abs() <= self.settle);
+        let is_lower = |id: u64| {
+            with_model
+                .iter()
+                .any(|h| h.skill_id == id && h.priority < top)
+        };
+        let lower_moved = increments.iter().any(|(id, inc)| {
+            is_lower(*id) && inc.iter().map(|x| x * x).sum::<f64>().sqrt() > LOWER_STILL
+        });
+        let top_halves = settled && !(self.top_halves_alone && lower_moved);
         let counted: Vec<(u64, Vec<f64>)> = increments
             .into_iter()
-            .filter(|(id, _)| {
-                settled
-                    || with_model
-                        .iter()
-                        .any(|h| h.skill_id == *id && h.priority < top)
-            })
+            .filter(|(id, _)| top_halves || is_lower(*id))
             .collect();
         self.rescale(counted);
         for (k, c) in cmd.iter_mut().enumerate() {

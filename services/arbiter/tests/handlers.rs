@@ -31,6 +31,8 @@ fn config() -> Config {
         reselect: 1.5,
         settle: 0.002,
         lookahead: None,
+        lower_gate: None,
+        top_halves_alone: false,
     }
 }
 

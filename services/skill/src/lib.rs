@@ -17,6 +17,7 @@ use skillfield_bus::{
 };
 use skillfield_skill::refine::{self, RefineOptions};
 use skillfield_skill::{Relation, Skill, Target};
+pub use skillfield_system::ClimbSlope;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -52,6 +53,98 @@ pub struct Args {
     /// is that of the at-least target).
     #[arg(long)]
     pub climb: bool,
+    /// Where the climb's slope comes from: `learned` (the network's Jacobian, toward the top
+    /// of the field) or `observed`: where the arm is near the command, the network's slope
+    /// along the arm's latest motion is replaced by the observed change of the task value over
+    /// that motion (a secant on what the state reports) and the row asks for the gain that
+    /// slope promises over a short step; elsewhere the row holds the bound; the climb ends
+    /// once the observed value stops rising, until the next selection (issue 14's V10).
+    #[arg(long, default_value = "learned", value_parser = parse_climb_slope)]
+    pub climb_slope: ClimbSlope,
+}
+
+fn parse_climb_slope(s: &str) -> Result<ClimbSlope, String> {
+    match s {
+        "learned" => Ok(ClimbSlope::Learned),
+        "observed" => Ok(ClimbSlope::Observed),
+        other => Err(format!("`{other}`: expected `learned` or `observed`")),
+    }
+}
+
+/// An observed climb asks per step for the gain in task value that the observed slope
+/// promises over this many motor grid steps along the arm's motion.
+const CLIMB_STEP: f64 = 0.1;
+/// The arm has moved when its posture changed by at least this (motor grid steps, Euclidean)
+/// since the start of the chord: shorter motions extend the chord.
+const MIN_CHORD: f64 = 1e-3;
+/// An observed slope is used for a model computed at most this far (motor grid steps, in
+/// every joint) from the observed posture and the chord's end; farther, the row holds the
+/// bound (the network's slope alone).
+const OBSERVED_NEAR: f64 = 0.15;
+
+/// A command farther than this from the arm (motor grid steps, in some joint) starts a new
+/// observed climb.
+const CLIMB_AGAIN: f64 = 1.0;
+/// An observed climb ends when the observed task value (task grid steps) has not risen by
+/// more than [`CLIMB_GAIN`] above its best for [`CLIMB_PATIENCE`] responses in a row.
+const CLIMB_GAIN: f64 = 0.01;
+/// See [`CLIMB_GAIN`] (20 responses: 0.2 s at the default rate).
+const CLIMB_PATIENCE: u32 = 20;
+
+/// The progress of one observed climb.
+#[derive(Debug, Clone, Copy)]
+struct Episode {
+    /// The best task value observed in it (task grid steps).
+    best: f64,
+    /// Climbing responses in a row without a new best.
+    stale: u32,
+    /// It has ended: the row holds the bound until the next selection.
+    done: bool,
+}
+
+impl Default for Episode {
+    fn default() -> Self {
+        Self {
+            best: f64::NEG_INFINITY,
+            stale: 0,
+            done: false,
+        }
+    }
+}
+
+impl Episode {
+    /// A climbing response observed `value`.
+    fn climbed(&mut self, value: f64) {
+        if value > self.best + CLIMB_GAIN {
+            self.best = value;
+            self.stale = 0;
+        } else {
+            self.stale += 1;
+            self.done = self.stale >= CLIMB_PATIENCE;
+        }
+    }
+}
+
+/// The task values observed along the arm's motion: the chord from `anchor` to the newest
+/// state and the slope over it.
+#[derive(Debug, Clone, Default)]
+struct Secant {
+    /// Where the current chord starts: the state's sequence number, its posture (motor grid
+    /// coordinates) and the observed value of every task field (task grid coordinates).
+    anchor: Option<(u64, Vec<f64>, Vec<Vec<f64>>)>,
+    /// The last chord.
+    slope: Option<Chord>,
+}
+
+/// A chord of the arm's motion.
+#[derive(Debug, Clone)]
+struct Chord {
+    /// The posture it ends at (motor grid coordinates).
+    end: Vec<f64>,
+    /// Its unit direction.
+    u: Vec<f64>,
+    /// Per task field, the observed slope along it (task grid steps per motor grid step).
+    slopes: Vec<Vec<f64>>,
 }
 
 /// Where a task field's observed value comes from in the simulator's state.
@@ -136,6 +229,9 @@ pub struct SkillNode {
     task_fields: Vec<TaskField>,
     no_refine: bool,
     climb: bool,
+    climb_slope: ClimbSlope,
+    secant: Secant,
+    episode: Episode,
     opts: RefineOptions,
     table: TaskTable,
     table_new: bool,
@@ -240,6 +336,9 @@ impl SkillNode {
             task_fields,
             no_refine,
             climb: false,
+            climb_slope: ClimbSlope::Learned,
+            secant: Secant::default(),
+            episode: Episode::default(),
             opts: RefineOptions::default(),
             table: TaskTable::default(),
             table_new: true,
@@ -254,6 +353,12 @@ impl SkillNode {
     /// the top of their field (see [`Args::climb`]).
     pub fn with_climb(mut self, climb: bool) -> Self {
         self.climb = climb;
+        self
+    }
+
+    /// The same node whose climb takes its slope from `slope` (see [`Args::climb_slope`]).
+    pub fn with_climb_slope(mut self, slope: ClimbSlope) -> Self {
+        self.climb_slope = slope;
         self
     }
 
@@ -297,7 +402,61 @@ impl SkillNode {
 
     /// A new simulator state.
     pub fn on_state(&mut self, s: State) {
+        if self.climb && self.climb_slope == ClimbSlope::Observed {
+            self.observe_chord(&s);
+        }
         self.state = Some(s);
+    }
+
+    /// Extends the chord of the arm's motion to state `s` and, once the arm has moved
+    /// [`MIN_CHORD`], takes the observed slope of every task field over it.
+    fn observe_chord(&mut self, s: &State) {
+        let motor = self.skill.motor();
+        let n = motor.ndim();
+        let posture = motor.value_to_grid(&s.joints[..n]);
+        let values: Vec<Vec<f64>> = self
+            .task_fields
+            .iter()
+            .map(|t| {
+                let f = &self.skill.net.fields()[t.index];
+                observe(&t.sources, s)
+                    .iter()
+                    .zip(f.dims())
+                    .map(|(v, d)| (v - d.lo) / d.spacing())
+                    .collect()
+            })
+            .collect();
+        let restart = match &self.secant.anchor {
+            Some((seq, _, _)) => *seq >= s.seq,
+            None => true,
+        };
+        if restart {
+            self.secant = Secant {
+                anchor: Some((s.seq, posture, values)),
+                slope: None,
+            };
+            return;
+        }
+        let Some((_, from, was)) = &self.secant.anchor else {
+            return;
+        };
+        let d: Vec<f64> = posture.iter().zip(from).map(|(a, b)| a - b).collect();
+        let len = d.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if len < MIN_CHORD {
+            return;
+        }
+        let u: Vec<f64> = d.iter().map(|x| x / len).collect();
+        let slopes: Vec<Vec<f64>> = values
+            .iter()
+            .zip(was)
+            .map(|(now, then)| now.iter().zip(then).map(|(a, b)| (a - b) / len).collect())
+            .collect();
+        self.secant.slope = Some(Chord {
+            end: posture.clone(),
+            u,
+            slopes,
+        });
+        self.secant.anchor = Some((s.seq, posture, values));
     }
 
     /// The arbiter's command (rad) and its `seq`, or `None` (no command): the local models
@@ -384,16 +543,20 @@ impl SkillNode {
                     };
                     // Climbing: an at-least target steers toward the top of its field
                     // (below the bound too: the same direction, the same climb).
-                    let target_there = if self.climb && *relation == Relation::AtLeast {
-                        self.skill.net.fields()[t.index]
-                            .dims()
-                            .iter()
-                            .map(|d| d.hi)
-                            .collect()
-                    } else {
-                        target_there
-                    };
-                    let model = refine::local_model(
+                    let observed_climb = self.climb
+                        && self.climb_slope == ClimbSlope::Observed
+                        && *relation == Relation::AtLeast;
+                    let target_there =
+                        if self.climb && *relation == Relation::AtLeast && !observed_climb {
+                            self.skill.net.fields()[t.index]
+                                .dims()
+                                .iter()
+                                .map(|d| d.hi)
+                                .collect()
+                        } else {
+                            target_there
+                        };
+                    let mut model = refine::local_model(
                         &self.skill,
                         t.index,
                         &target_there,
@@ -401,6 +564,35 @@ impl SkillNode {
                         model_at,
                         &self.opts,
                     )?;
+                    if observed_climb {
+                        let k = self
+                            .task_fields
+                            .iter()
+                            .position(|f| f.index == t.index)
+                            .unwrap_or(0);
+                        let motor = self.skill.motor();
+                        let (g_at, g_q) =
+                            (motor.value_to_grid(model_at), motor.value_to_grid(posture));
+                        // A command far from the arm is a new selection: a new climb.
+                        if g_at
+                            .iter()
+                            .zip(&g_q)
+                            .any(|(a, b)| (a - b).abs() > CLIMB_AGAIN)
+                        {
+                            self.episode = Episode::default();
+                        }
+                        if !self.episode.done
+                            && observed_slope(&mut model, &self.secant, k, &g_at, &g_q)
+                        {
+                            let f = &self.skill.net.fields()[t.index];
+                            let value: f64 = observed
+                                .iter()
+                                .zip(f.dims())
+                                .map(|(v, d)| (v - d.lo) / d.spacing())
+                                .sum();
+                            self.episode.climbed(value);
+                        }
+                    }
                     if rows + model.task_dims <= MAX_TASK_DIMS {
                         for k in 0..model.task_dims {
                             header.error[rows + k] = model.error[k] as f32;
@@ -427,6 +619,51 @@ impl SkillNode {
     }
 }
 
+/// The observed climb (a line search on the observed task value along the null space of the
+/// higher tasks): where the arm is within [`OBSERVED_NEAR`] of the point `at` the model is
+/// computed at (the command; `posture` is the observed one, both motor grid coordinates) and
+/// its latest motion ended there, the network's slope along that motion is replaced by the
+/// observed one, a rank-one (Broyden) secant correction `J + (s - J u) u^T` with `u` the
+/// motion's unit direction and `s` the observed change of the task value per motor grid step
+/// along it, and the row asks for the gain that slope promises over [`CLIMB_STEP`]
+/// (`|s| CLIMB_STEP`, at least its error toward the bound). Where the arm moves along the null
+/// space of the higher tasks, the composed step (Eq. 18 through the skills' local models) then
+/// goes on in the direction the observed value rose, turns back where it fell, and shrinks with
+/// the observed slope at a maximum. Elsewhere (the arm still far from the command) the row is
+/// left as it is, that of the at-least target: it holds a met bound. Returns whether it
+/// climbed.
+fn observed_slope(
+    model: &mut refine::LocalModel,
+    secant: &Secant,
+    field: usize,
+    at: &[f64],
+    posture: &[f64],
+) -> bool {
+    let Some(Chord { end, u, slopes }) = &secant.slope else {
+        return false;
+    };
+    let Some(s) = slopes.get(field) else {
+        return false;
+    };
+    let n = model.motor_dims;
+    if end.len() != n || at.len() != n || posture.len() != n || s.len() != model.task_dims {
+        return false;
+    }
+    let near = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= OBSERVED_NEAR);
+    if !near(end, at) || !near(posture, at) {
+        return false;
+    }
+    for (k, sk) in s.iter().enumerate() {
+        let row = &mut model.jacobian[k * n..(k + 1) * n];
+        let ju: f64 = row.iter().zip(u).map(|(j, ui)| j * ui).sum();
+        for (j, ui) in row.iter_mut().zip(u) {
+            *j += (sk - ju) * ui;
+        }
+        model.error[k] = model.error[k].max(sk.abs() * CLIMB_STEP);
+    }
+    true
+}
+
 /// Runs the skill until SIGINT, SIGTERM or a stop request.
 pub fn run(args: &Args) -> Result<()> {
     let skill = skillfield_skill::file::load(&args.file)?;
@@ -448,7 +685,8 @@ pub fn run(args: &Args) -> Result<()> {
         args.no_refine,
         &origin,
     )?
-    .with_climb(args.climb);
+    .with_climb(args.climb)
+    .with_climb_slope(args.climb_slope);
 
     let bus = Bus::open(&args.namespace, &format!("skill-{name_s}"))?;
     let running = bus.list_skills()?;

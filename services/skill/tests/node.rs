@@ -5,7 +5,7 @@
 
 use skillfield_bus::{MAX_DOF, State, Task, TaskTable, name};
 use skillfield_skill::{Dataset, Relation, Skill, SkillSpec, Target};
-use skillfield_skill_service::SkillNode;
+use skillfield_skill_service::{ClimbSlope, SkillNode};
 
 const SPEC: &str = r#"
 name = "tiny"
@@ -193,4 +193,37 @@ fn a_climbing_at_least_target_keeps_steering_up_once_met() {
     n.on_state(state(0.5, 0.6));
     let (h, _) = n.on_tick().unwrap();
     assert!((h.error[0] - 0.9).abs() < 0.5, "{}", h.error[0]);
+}
+
+/// With `--climb-slope observed` a climbing row takes its slope along the arm's latest motion
+/// from the observed task value and asks for the gain that slope promises over a short step
+/// (`CLIMB_STEP`, 0.1 motor grid steps); once the observed value stops rising (20 responses
+/// without a new best) the climb ends and the row holds the bound again.
+#[test]
+fn an_observed_climb_follows_the_observed_value_and_ends_where_it_stops_rising() {
+    let mut n = node(&[], false)
+        .with_climb(true)
+        .with_climb_slope(ClimbSlope::Observed);
+    n.on_tasks(table(&[("b_only", &[0.3], Relation::AtLeast)]));
+    let at = |seq: u64, a: f64, b: f64| State { seq, ..state(a, b) };
+    n.on_state(at(1, 0.5, 0.5));
+    let (h, _) = n.on_tick().unwrap();
+    assert!(h.flags.has_model());
+    assert_eq!(
+        h.error[0], 0.0,
+        "no motion observed yet: the met bound holds"
+    );
+    // The arm moved 0.05 along b (0.45 motor grid steps) and the observed b rose 0.45 task
+    // grid steps: slope 1 along b, and the row asks for 1 x 0.1.
+    n.on_state(at(2, 0.5, 0.55));
+    let (h, _) = n.on_tick().unwrap();
+    assert!((h.error[0] - 0.1).abs() < 1e-6, "{}", h.error[0]);
+    assert!((h.jacobian[0][1] - 1.0).abs() < 1e-4, "{:?}", h.jacobian[0]);
+    // The arm stays where it is: no new best, and after 20 responses the climb has ended.
+    let mut last = f32::NAN;
+    for k in 0..25 {
+        n.on_state(at(3 + k, 0.5, 0.55));
+        last = n.on_tick().unwrap().0.error[0];
+    }
+    assert_eq!(last, 0.0, "the climb ended: the row holds the bound");
 }
