@@ -24,10 +24,13 @@
 #![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
 
 use skillfield_bus::{Bus, ResponseHeader, Wake, drain, now_ns, topics, wait_once};
+use skillfield_skill::dataset::Dataset;
 use skillfield_tests::{
-    Group, KillOnDrop, Namespace, TempDir, babble_and_train, free_port, ok_in, proc_usage, repo,
-    skill_pid, skillfield_in, wait_for,
+    Group, Namespace, TempDir, babble_and_train, free_port, ok_in, proc_usage, repo,
+    set_task_when_known, skillfield_in, spawn_bridge as bridge, start_remote_reach, wait_for,
+    wait_listed,
 };
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -36,36 +39,6 @@ use std::time::{Duration, Instant};
 const UNITS: usize = 61_992;
 /// Each fake skill's response rate.
 const RATE_HZ: f64 = 100.0;
-
-/// `skillfield bridge` for `ns` (`--listen` or `--connect` on `port`).
-fn bridge(
-    cache: &std::path::Path,
-    ns: &str,
-    domain: &str,
-    flag: &str,
-    port: u16,
-    host: &str,
-    log: &std::path::Path,
-) -> Group {
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    Group::spawn(
-        &mut skillfield_in(
-            cache,
-            &[
-                "bridge",
-                "--namespace",
-                ns,
-                "--domain",
-                domain,
-                flag,
-                &endpoint,
-                "--host",
-                host,
-            ],
-        ),
-        log,
-    )
-}
 
 /// CPU ticks of a process so far.
 fn ticks(pid: u32) -> u64 {
@@ -270,7 +243,7 @@ fn transport(dir: &TempDir, window: Duration, rows: &mut Rows) {
 }
 
 /// The targets CSV (x,y,z) of `n` random reachable postures.
-fn random_targets(dir: &TempDir, n: usize) -> std::path::PathBuf {
+fn random_targets(dir: &TempDir, n: usize) -> PathBuf {
     let data = dir.join("random.csv");
     ok_in(
         &dir.join("cache"),
@@ -286,23 +259,19 @@ fn random_targets(dir: &TempDir, n: usize) -> std::path::PathBuf {
             data.to_str().unwrap(),
         ],
     );
-    let text = std::fs::read_to_string(&data).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |c: &str| header.iter().position(|h| *h == c).unwrap();
-    let (x, y, z) = (col("x"), col("y"), col("z"));
-    let mut out = String::from("x,y,z\n");
-    for l in lines {
-        let v: Vec<&str> = l.split(',').collect();
-        out.push_str(&format!("{},{},{}\n", v[x], v[y], v[z]));
+    let babbled = Dataset::read_csv(&data).unwrap();
+    let cols = ["x", "y", "z"].map(|c| babbled.require_column(c).unwrap());
+    let mut targets = Dataset::new(vec!["x".into(), "y".into(), "z".into()], "targets");
+    for r in 0..babbled.rows() {
+        targets.push_row(&cols.map(|c| babbled.row(r)[c]));
     }
     let p = dir.join("targets.csv");
-    std::fs::write(&p, out).unwrap();
+    targets.write_csv_atomic(&p).unwrap();
     p
 }
 
 /// Per-target results of `reach --out`: (error m, arrived s, seconds, converged).
-fn results(path: &std::path::Path) -> Vec<(f64, f64, f64, bool)> {
+fn results(path: &Path) -> Vec<(f64, f64, f64, bool)> {
     let text = std::fs::read_to_string(path).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -326,17 +295,6 @@ fn results(path: &std::path::Path) -> Vec<(f64, f64, f64, bool)> {
         .collect()
 }
 
-/// Waits until `ns` lists skill `name`.
-fn wait_listed(cache: &std::path::Path, ns: &str, name: &str) {
-    wait_for(Duration::from_secs(300), "the skill listed", || {
-        let (s, out, _) = skillfield_tests::run(
-            &mut skillfield_in(cache, &["skill", "list", "--json", "--namespace", ns]),
-            Duration::from_secs(30),
-        );
-        (s.success() && out.contains(&format!("\"{name}\""))).then_some(())
-    });
-}
-
 /// Part 3: `reach --attach` over the same targets with the skill local, then remote.
 fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
     let cache = dir.join("cache");
@@ -351,7 +309,16 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
     sys.skills[0].file = Some(file.clone());
     let local_sys = dir.join("local.toml");
     sys.save(&local_sys).unwrap();
-    let reach = |sys: &std::path::Path, ns: &str, out: &std::path::Path| {
+    let launch = |sys: &Path, ns: &str, log: &Path| {
+        Group::spawn(
+            &mut skillfield_in(
+                &cache,
+                &["launch", sys.to_str().unwrap(), "--namespace", ns],
+            ),
+            log,
+        )
+    };
+    let reach = |sys: &Path, ns: &str, out: &Path| {
         ok_in(
             &cache,
             &[
@@ -372,19 +339,8 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
     // Local.
     let local = {
         let ns = Namespace::new("loopL");
-        let mut g = Group::spawn(
-            &mut skillfield_in(
-                &cache,
-                &[
-                    "launch",
-                    local_sys.to_str().unwrap(),
-                    "--namespace",
-                    ns.name(),
-                ],
-            ),
-            &dir.join("local-launch.log"),
-        );
-        wait_listed(&cache, ns.name(), "reach");
+        let mut g = launch(&local_sys, ns.name(), &dir.join("local-launch.log"));
+        wait_listed(&cache, ns.name(), &["reach"]);
         let r = reach(&local_sys, ns.name(), &dir.join("local.csv"));
         g.stop(Duration::from_secs(10));
         r
@@ -405,18 +361,7 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
         });
         let sys_a_path = dir.join("hostA.toml");
         sys_a.save(&sys_a_path).unwrap();
-        let mut ga = Group::spawn(
-            &mut skillfield_in(
-                &cache,
-                &[
-                    "launch",
-                    sys_a_path.to_str().unwrap(),
-                    "--namespace",
-                    a.name(),
-                ],
-            ),
-            &dir.join("remote-launch.log"),
-        );
+        let mut ga = launch(&sys_a_path, a.name(), &dir.join("remote-launch.log"));
         let mut gb = bridge(
             &cache,
             b.name(),
@@ -426,42 +371,13 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
             "hostB",
             &dir.join("loop-bridgeB.log"),
         );
-        let mut start = skillfield_in(
-            &cache,
-            &[
-                "skill",
-                "start",
-                file.to_str().unwrap(),
-                "--name",
-                "reach",
-                "--namespace",
-                b.name(),
-            ],
-        );
-        start.env("SKILLFIELD_HOST", "hostB");
-        let out = skillfield_tests::expect_success(&mut start, Duration::from_secs(120));
-        let _skill = KillOnDrop(skill_pid(&out));
-        wait_listed(&cache, a.name(), "reach");
-        // The skill's description (its task fields) follows its first responses.
-        wait_for(
+        let (_, _skill) = start_remote_reach(|args| skillfield_in(&cache, args), &file, b.name());
+        wait_listed(&cache, a.name(), &["reach"]);
+        set_task_when_known(
+            |args| skillfield_in(&cache, args),
+            a.name(),
+            "hand=-0.2884,0.2777,0.1888",
             Duration::from_secs(30),
-            "host A to know the skill's task fields",
-            || {
-                let (s, _, _) = skillfield_tests::run(
-                    &mut skillfield_in(
-                        &cache,
-                        &[
-                            "task",
-                            "set",
-                            "hand=-0.2884,0.2777,0.1888",
-                            "--namespace",
-                            a.name(),
-                        ],
-                    ),
-                    Duration::from_secs(30),
-                );
-                s.success().then_some(())
-            },
         );
         let bridge_a =
             *skillfield_tests::find_processes(&["skillfield bridge --namespace", a.name()])

@@ -462,16 +462,7 @@ pub fn launch_for_bench(
         &mut skillfield_in(cache, &["launch", sys, "--namespace", namespace]),
         log,
     );
-    wait_for(Duration::from_secs(300), "the system", || {
-        let (s, out, _) = run(
-            &mut skillfield_in(
-                cache,
-                &["skill", "list", "--json", "--namespace", namespace],
-            ),
-            Duration::from_secs(30),
-        );
-        (s.success() && skills.iter().all(|n| out.contains(&format!("\"{n}\"")))).then_some(())
-    });
+    wait_listed(cache, namespace, skills);
     ok_in(
         cache,
         &[
@@ -517,4 +508,101 @@ pub fn free_port() -> u16 {
         .local_addr()
         .expect("the bound address")
         .port()
+}
+
+/// Waits (up to 300 s) until the arbiter of `namespace` answers and lists every skill of
+/// `skills`.
+pub fn wait_listed(cache: &Path, namespace: &str, skills: &[&str]) {
+    wait_for(
+        Duration::from_secs(300),
+        "the system and its skills",
+        || {
+            let (s, out, _) = run(
+                &mut skillfield_in(
+                    cache,
+                    &["skill", "list", "--json", "--namespace", namespace],
+                ),
+                Duration::from_secs(30),
+            );
+            (s.success() && skills.iter().all(|n| out.contains(&format!("\"{n}\"")))).then_some(())
+        },
+    );
+}
+
+/// `skillfield bridge` for `namespace` in `domain`, `flag` (`--listen` or `--connect`)
+/// `tcp/127.0.0.1:PORT`, sending as `host`; its output to `log`.
+pub fn spawn_bridge(
+    cache: &Path,
+    namespace: &str,
+    domain: &str,
+    flag: &str,
+    port: u16,
+    host: &str,
+    log: &Path,
+) -> Group {
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    Group::spawn(
+        &mut skillfield_in(
+            cache,
+            &[
+                "bridge",
+                "--namespace",
+                namespace,
+                "--domain",
+                domain,
+                flag,
+                &endpoint,
+                "--host",
+                host,
+            ],
+        ),
+        log,
+    )
+}
+
+/// `skill start FILE --name reach --namespace NAMESPACE` as host `hostB`
+/// (`SKILLFIELD_HOST`), the command made by `cli` (here, or on another host); its output and a
+/// guard that kills the skill.
+pub fn start_remote_reach(
+    cli: impl FnOnce(&[&str]) -> Command,
+    file: &Path,
+    namespace: &str,
+) -> (String, KillOnDrop) {
+    let file = file.to_str().expect("a UTF-8 path");
+    let mut start = cli(&[
+        "skill",
+        "start",
+        file,
+        "--name",
+        "reach",
+        "--namespace",
+        namespace,
+    ]);
+    start.env("SKILLFIELD_HOST", "hostB");
+    let out = expect_success(&mut start, Duration::from_secs(120));
+    let guard = KillOnDrop(skill_pid(&out));
+    (out, guard)
+}
+
+/// Runs `task set TASK --namespace NAMESPACE` (made by `cli`) until it is taken: a remote
+/// skill's description (its task fields) follows its first responses. Panics with the last
+/// error after `deadline`.
+pub fn set_task_when_known(
+    cli: impl Fn(&[&str]) -> Command,
+    namespace: &str,
+    task: &str,
+    deadline: Duration,
+) {
+    let t0 = Instant::now();
+    loop {
+        let (s, out, err) = run(
+            &mut cli(&["task", "set", task, "--namespace", namespace]),
+            deadline,
+        );
+        if s.success() {
+            return;
+        }
+        assert!(t0.elapsed() < deadline, "task set {task}: {out}{err}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
 }

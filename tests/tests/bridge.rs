@@ -6,35 +6,20 @@
 //! that stop every process, one test at a time.
 #![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
-use skillfield_tests::{Group, Namespace, TempDir, babble_and_train, free_port, repo, wait_for};
+use skillfield_tests::{
+    Group, Namespace, TempDir, babble_and_train, free_port, repo, set_task_when_known,
+    spawn_bridge, start_remote_reach, wait_for,
+};
 use std::io::Write;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 mod common;
 use common::*;
 
-fn bridge(
-    ns: &str,
-    domain: &str,
-    flag: &str,
-    port: u16,
-    host: &str,
-    log: &std::path::Path,
-) -> Group {
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let mut c = sf(&[
-        "bridge",
-        "--namespace",
-        ns,
-        "--domain",
-        domain,
-        flag,
-        &endpoint,
-        "--host",
-        host,
-    ]);
-    c.env("RUST_LOG", "info");
-    Group::spawn(&mut c, log)
+/// A bridge of this test binary (its skill cache).
+fn bridge(ns: &str, domain: &str, flag: &str, port: u16, host: &str, log: &Path) -> Group {
+    spawn_bridge(cache(), ns, domain, flag, port, host, log)
 }
 
 /// The skill list of `ns` as JSON.
@@ -86,19 +71,8 @@ fn a_skill_on_another_host_joins_reaches_and_drops_out_with_its_link() {
         "reach",
         10,
     );
-    let mut start = sf(&[
-        "skill",
-        "start",
-        file.to_str().unwrap(),
-        "--name",
-        "reach",
-        "--namespace",
-        b.name(),
-    ]);
-    start.env("SKILLFIELD_HOST", "hostB");
-    let out = skillfield_tests::expect_success(&mut start, DEADLINE);
+    let (out, _skill) = start_remote_reach(sf, &file, b.name());
     assert!(out.contains("skill `reach` joined"), "{out}");
-    let _skill = KillOnDrop(skill_pid(&out));
     let k = wait_for(DEADLINE, "the remote skill listed on host A", || {
         listed(&skills(a.name()), "reach").cloned()
     });
@@ -116,13 +90,7 @@ fn a_skill_on_another_host_joins_reaches_and_drops_out_with_its_link() {
     // bridges' scan period.
     let t = targets()[0];
     let task = format!("hand={},{},{}", t[0], t[1], t[2]);
-    wait_for(DEADLINE, "host A to know the skill's task fields", || {
-        let (s, _, _) = skillfield_tests::run(
-            &mut sf(&["task", "set", &task, "--namespace", a.name()]),
-            DEADLINE,
-        );
-        s.success().then_some(())
-    });
+    set_task_when_known(sf, a.name(), &task, DEADLINE);
     // The arm on host A reaches with the remote skill alone.
     reach_target(a.name(), t);
     assert!(dist(state(a.name()).1, t) < 1e-3);
@@ -348,23 +316,11 @@ fn hosts_in_two_network_namespaces_joined_by_veth() {
     while status_a().is_none_or(|d| d["simulator"].is_null()) {
         assert!(
             up.elapsed() < DEADLINE,
-            "host A's system did not come up; status: {:?}; {:?} {:?} {:?}; its log:\n{}",
+            "host A's system did not come up; status: {:?}; its log:\n{}",
             skillfield_tests::run(
                 &mut on_host(a, &["status", "--namespace", ns.name()]),
                 DEADLINE
             ),
-            std::fs::read_to_string(format!("/proc/{a}/cmdline")),
-            std::fs::read_link(format!("/proc/{a}/ns/mnt")),
-            std::process::Command::new("nsenter")
-                .args([
-                    "-t",
-                    &a.to_string(),
-                    "-m",
-                    "ls",
-                    "/dev/shm",
-                    "/tmp/iceoryx2"
-                ])
-                .output(),
             std::fs::read_to_string(dir.join("hostA.log")).unwrap_or_default()
         );
         std::thread::sleep(Duration::from_millis(100));
@@ -404,21 +360,7 @@ fn hosts_in_two_network_namespaces_joined_by_veth() {
         "reach",
         10,
     );
-    let mut start = on_host(
-        b,
-        &[
-            "skill",
-            "start",
-            file.to_str().unwrap(),
-            "--name",
-            "reach",
-            "--namespace",
-            ns.name(),
-        ],
-    );
-    start.env("SKILLFIELD_HOST", "hostB");
-    let out = skillfield_tests::expect_success(&mut start, DEADLINE);
-    let _skill = KillOnDrop(skill_pid(&out));
+    let (_, _skill) = start_remote_reach(|args| on_host(b, args), &file, ns.name());
     let skills_a = || json_on(a, &["skill", "list", "--json", "--namespace", ns.name()]).unwrap();
     let k = wait_for(DEADLINE, "the skill of host B listed on host A", || {
         listed(&skills_a(), "reach").cloned()
@@ -426,18 +368,7 @@ fn hosts_in_two_network_namespaces_joined_by_veth() {
     assert_eq!(k["host"], "hostB", "{k}");
     let reach_on_a = |t: [f64; 3]| {
         let task = format!("hand={},{},{}", t[0], t[1], t[2]);
-        let t0 = Instant::now();
-        loop {
-            let (s, out, err) = skillfield_tests::run(
-                &mut on_host(a, &["task", "set", &task, "--namespace", ns.name()]),
-                DEADLINE,
-            );
-            if s.success() {
-                break;
-            }
-            assert!(t0.elapsed() < DEADLINE, "task set on host A: {out}{err}");
-            std::thread::sleep(Duration::from_millis(100));
-        }
+        set_task_when_known(|args| on_host(a, args), ns.name(), &task, DEADLINE);
         wait_for(DEADLINE, "the arm on host A to reach", || {
             let d = status_a()?;
             let h = floats(&d["simulator"]["hand"]);

@@ -309,6 +309,17 @@ impl ClimbSlope {
     }
 }
 
+impl std::str::FromStr for ClimbSlope {
+    type Err = String;
+    /// The inverse of [`ClimbSlope::as_str`] (`skill --climb-slope`).
+    fn from_str(s: &str) -> Result<Self, String> {
+        [ClimbSlope::Learned, ClimbSlope::Observed]
+            .into_iter()
+            .find(|c| c.as_str() == s)
+            .ok_or_else(|| format!("`{s}`: expected `learned` or `observed`"))
+    }
+}
+
 /// A default task target in a system file.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(untagged)]

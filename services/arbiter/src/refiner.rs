@@ -283,10 +283,12 @@ impl Refiner {
                 .iter()
                 .any(|h| h.skill_id == id && h.priority < top)
         };
-        let lower_moved = increments.iter().any(|(id, inc)| {
-            is_lower(*id) && inc.iter().map(|x| x * x).sum::<f64>().sqrt() > LOWER_STILL
-        });
-        let top_halves = settled && !(self.top_halves_alone && lower_moved);
+        let lower_moved = || {
+            increments.iter().any(|(id, inc)| {
+                is_lower(*id) && inc.iter().map(|x| x * x).sum::<f64>().sqrt() > LOWER_STILL
+            })
+        };
+        let top_halves = settled && !(self.top_halves_alone && lower_moved());
         let counted: Vec<(u64, Vec<f64>)> = increments
             .into_iter()
             .filter(|(id, _)| top_halves || is_lower(*id))

@@ -131,6 +131,43 @@ const REPEAT_QUIET: Duration = Duration::from_secs(1);
 struct Import<'b> {
     outbox: RawOutbox<'b>,
     last: Instant,
+    /// The skill, for a per-skill topic.
+    skill: Option<String>,
+}
+
+impl Import<'_> {
+    fn is_response(&self) -> bool {
+        self.outbox.topic().pattern == topics::RESPONSE.pattern
+    }
+}
+
+/// Remote skills gone quiet: no response for `stale` (for one with no response here, none
+/// of its topics for that long).
+fn quiet(imports: &BTreeMap<String, Import<'_>>, stale: Duration) -> Vec<String> {
+    let mut heard: BTreeMap<&str, (Instant, bool)> = BTreeMap::new();
+    for i in imports.values() {
+        let Some(skill) = i.skill.as_deref() else {
+            continue;
+        };
+        let e = heard.entry(skill).or_insert((i.last, i.is_response()));
+        if i.is_response() {
+            *e = (i.last, true);
+        } else if !e.1 {
+            e.0 = e.0.max(i.last);
+        }
+    }
+    heard
+        .into_iter()
+        .filter(|(_, (last, _))| last.elapsed() > stale)
+        .map(|(skill, _)| skill.to_string())
+        .collect()
+}
+
+/// Counts a message from the network that is not published here and says why, naming the
+/// sending host and the topic (or key).
+fn dropped(report: &mut Report, peer: &str, topic: &str, why: impl std::fmt::Display) {
+    report.dropped += 1;
+    tracing::warn!(peer, topic, "dropped a message: {why}");
 }
 
 /// Counters of one run.
@@ -286,9 +323,13 @@ pub fn run(args: &Args) -> Result<Report> {
                 gone.push(service.clone());
             }
         }
+        // A bridge message is a frame with the verb as its type and nothing in it.
         let say = |verb: &str, skill: &str| {
             if let Err(err) = session
-                .put(bridge_key(&domain, verb, skill), host.as_bytes().to_vec())
+                .put(
+                    bridge_key(&domain, verb, skill),
+                    Frame::encode(&host, verb, &[]),
+                )
                 .wait()
             {
                 tracing::warn!(skill, verb, "putting a bridge message: {err}");
@@ -318,8 +359,8 @@ pub fn run(args: &Args) -> Result<Report> {
             let Some(service) = k.strip_prefix(&prefix) else {
                 continue;
             };
+            let peer = Frame::peer_of(&bytes);
             if let Some(rest) = service.strip_prefix("bridge/") {
-                let peer = String::from_utf8_lossy(&bytes[..bytes.len().min(64)]).to_string();
                 match rest.split_once('/') {
                     // Only the skill's own host acts on a stop (a bridge that mirrors the
                     // skill has its export too, but never published on it itself).
@@ -336,34 +377,21 @@ pub fn run(args: &Args) -> Result<Report> {
                         withdraw.push(skill.to_string());
                     }
                     Some(("stop" | "left", _)) => {}
-                    _ => {
-                        report.dropped += 1;
-                        tracing::warn!(peer, key = k, "dropped a bridge message: unknown");
-                    }
+                    _ => dropped(&mut report, &peer, k, "an unknown bridge message"),
                 }
                 continue;
             }
             let (decl, skill) = match topics::topic_of(service) {
                 Some(x) if mirrored(x.0) => x,
                 _ => {
-                    report.dropped += 1;
-                    tracing::warn!(
-                        peer = Frame::peer_of(&bytes),
-                        key = k,
-                        "dropped a message: no such topic in this build"
-                    );
+                    dropped(&mut report, &peer, k, "no such topic in this build");
                     continue;
                 }
             };
             let frame = match Frame::decode(&bytes, decl) {
                 Ok(f) => f,
                 Err(err) => {
-                    report.dropped += 1;
-                    tracing::warn!(
-                        peer = Frame::peer_of(&bytes),
-                        topic = service,
-                        "dropped a message: {err}"
-                    );
+                    dropped(&mut report, &peer, service, err);
                     continue;
                 }
             };
@@ -376,11 +404,11 @@ pub fn run(args: &Args) -> Result<Report> {
                     let outbox = match bus.raw_publisher(decl, skill.as_deref()) {
                         Ok(o) => o,
                         Err(err) => {
-                            report.dropped += 1;
-                            tracing::warn!(
-                                peer = frame.host,
-                                topic = service,
-                                "dropped a message: cannot publish it here: {err}"
+                            dropped(
+                                &mut report,
+                                &peer,
+                                service,
+                                format_args!("cannot publish it here: {err}"),
                             );
                             continue;
                         }
@@ -401,17 +429,13 @@ pub fn run(args: &Args) -> Result<Report> {
                     v.insert(Import {
                         outbox,
                         last: Instant::now(),
+                        skill,
                     })
                 }
             };
             import.last = Instant::now();
             if let Err(err) = import.outbox.send(frame.payload) {
-                report.dropped += 1;
-                tracing::warn!(
-                    peer = frame.host,
-                    topic = service,
-                    "dropped a message: {err}"
-                );
+                dropped(&mut report, &peer, service, err);
                 continue;
             }
             if let Some(id) = import.outbox.publisher_id() {
@@ -419,54 +443,32 @@ pub fn run(args: &Args) -> Result<Report> {
             }
             *report.received.entry(service.to_string()).or_default() += 1;
         }
-        // Remote skills gone quiet (no response for the stale time; for one with no response
-        // here, none of its topics for that long): all their topics lose their publisher
-        // here, so the skill leaves as a stopped local one does.
-        let mut heard: BTreeMap<String, (Instant, bool)> = BTreeMap::new();
-        for (s, i) in &imports {
-            if let Some((_, Some(skill))) = topics::topic_of(s) {
-                let response = i.outbox.topic().pattern == topics::RESPONSE.pattern;
-                let e = heard.entry(skill).or_insert((i.last, response));
-                if response {
-                    *e = (i.last, true);
-                } else if !e.1 {
-                    e.0 = e.0.max(i.last);
-                }
+        // Now and then: remote skills gone quiet (no response for the stale time) lose all
+        // their topics here, so they leave as a stopped local skill does; readers that
+        // appeared late get the history of the rarely published topics.
+        let periodic = last_connect.elapsed() >= Duration::from_millis(100);
+        if periodic {
+            last_connect = Instant::now();
+            for skill in quiet(&imports, stale) {
+                tracing::info!(
+                    skill,
+                    "no response from the network for {} ms: withdrawn",
+                    args.stale_ms
+                );
+                withdraw.push(skill);
             }
         }
-        let quiet: Vec<String> = heard
-            .into_iter()
-            .filter(|(_, (last, _))| last.elapsed() > stale)
-            .map(|(skill, _)| skill)
-            .collect();
-        for skill in &quiet {
-            tracing::info!(
-                skill,
-                "no response from the network for {} ms: withdrawn",
-                args.stale_ms
-            );
-        }
-        withdraw.extend(quiet);
         for skill in withdraw {
             controls.remove(&skill);
-            let theirs: Vec<String> = imports
-                .keys()
-                .filter(|s| {
-                    topics::topic_of(s).is_some_and(|(_, k)| k.as_deref() == Some(skill.as_str()))
-                })
-                .cloned()
-                .collect();
-            for s in theirs {
-                if let Some(i) = imports.remove(&s)
-                    && let Some(id) = i.outbox.publisher_id()
-                {
+            imports.retain(|_, i| {
+                let theirs = i.skill.as_deref() == Some(skill.as_str());
+                if theirs && let Some(id) = i.outbox.publisher_id() {
                     own.remove(&id);
                 }
-            }
+                !theirs
+            });
         }
-        // Readers that appeared late get the history of the rarely published topics.
-        if last_connect.elapsed() >= Duration::from_millis(100) {
-            last_connect = Instant::now();
+        if periodic {
             for i in imports.values() {
                 i.outbox.update_connections()?;
             }

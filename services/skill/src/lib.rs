@@ -59,16 +59,8 @@ pub struct Args {
     /// that motion (a secant on what the state reports) and the row asks for the gain that
     /// slope promises over a short step; elsewhere the row holds the bound; the climb ends
     /// once the observed value stops rising, until the next selection (issue 14's V10).
-    #[arg(long, default_value = "learned", value_parser = parse_climb_slope)]
+    #[arg(long, default_value = "learned")]
     pub climb_slope: ClimbSlope,
-}
-
-fn parse_climb_slope(s: &str) -> Result<ClimbSlope, String> {
-    match s {
-        "learned" => Ok(ClimbSlope::Learned),
-        "observed" => Ok(ClimbSlope::Observed),
-        other => Err(format!("`{other}`: expected `learned` or `observed`")),
-    }
 }
 
 /// An observed climb asks per step for the gain in task value that the observed slope
@@ -417,19 +409,13 @@ impl SkillNode {
         let values: Vec<Vec<f64>> = self
             .task_fields
             .iter()
-            .map(|t| {
-                let f = &self.skill.net.fields()[t.index];
-                observe(&t.sources, s)
-                    .iter()
-                    .zip(f.dims())
-                    .map(|(v, d)| (v - d.lo) / d.spacing())
-                    .collect()
-            })
+            .map(|t| self.skill.net.fields()[t.index].value_to_grid(&observe(&t.sources, s)))
             .collect();
-        let restart = match &self.secant.anchor {
-            Some((seq, _, _)) => *seq >= s.seq,
-            None => true,
-        };
+        let restart = self
+            .secant
+            .anchor
+            .as_ref()
+            .is_none_or(|(seq, _, _)| *seq >= s.seq);
         if restart {
             self.secant = Secant {
                 anchor: Some((s.seq, posture, values)),
@@ -584,11 +570,9 @@ impl SkillNode {
                         if !self.episode.done
                             && observed_slope(&mut model, &self.secant, k, &g_at, &g_q)
                         {
-                            let f = &self.skill.net.fields()[t.index];
-                            let value: f64 = observed
+                            let value: f64 = self.skill.net.fields()[t.index]
+                                .value_to_grid(&observed)
                                 .iter()
-                                .zip(f.dims())
-                                .map(|(v, d)| (v - d.lo) / d.spacing())
                                 .sum();
                             self.episode.climbed(value);
                         }
