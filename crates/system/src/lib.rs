@@ -27,6 +27,7 @@
 //! # lower_step = 0.1      # optional: longest increment of the tasks below the highest
 //! # lower_gate = 0.02     # optional: they step only while the highest task's error is below
 //! # top_halves_alone = true  # optional: the highest task halves only when the lower ones rest
+//! # lead_damping = 0.4    # optional: damping per grid step the command leads the arm
 //! [[skill]]
 //! name = "reach"
 //! spec = "../skills/icub_kinematics.toml"
@@ -209,6 +210,12 @@ pub struct ArbiterSection {
     /// corrections reverse with the climb, not because it oscillates (default false).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub top_halves_alone: bool,
+    /// With the lookahead: damping (task grid steps) added to the refinement's least squares
+    /// per motor grid step the command leads the arm, so that an error carried to a command
+    /// far from the arm does not walk it along a direction the arm controls weakly; it falls
+    /// to the composition's own damping as the arm arrives (default 0: off).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub lead_damping: f64,
     /// What the launcher does when the arbiter ends.
     #[serde(default)]
     pub restart: Restart,
@@ -218,6 +225,10 @@ fn default_lookahead() -> f64 {
     1.0
 }
 
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
 impl Default for ArbiterSection {
     fn default() -> Self {
         Self {
@@ -225,6 +236,7 @@ impl Default for ArbiterSection {
             lower_step: None,
             lower_gate: None,
             top_halves_alone: false,
+            lead_damping: 0.0,
             restart: Restart::default(),
         }
     }
@@ -499,6 +511,10 @@ impl System {
         {
             return Err(bad(format!("arbiter.lower_gate {g} must be >= 0")));
         }
+        let d = raw.arbiter.lead_damping;
+        if !(d.is_finite() && d >= 0.0) {
+            return Err(bad(format!("arbiter.lead_damping {d} must be >= 0")));
+        }
         let motor = field_from_decl(&raw.motor).map_err(|e| bad(format!("[motor] {e}")))?;
         let mut dnf = match raw.dnf.preset.as_deref() {
             None | Some("selective") => DnfParams::selective(),
@@ -689,6 +705,7 @@ mod tests {
         assert!(back.robot.exists(), "{}", back.robot.display());
         assert_eq!((back.rate_hz, back.skills[0].priority), (500.0, 0.65));
         assert_eq!(back.bridge, sys.bridge);
+        assert_eq!(back.arbiter.lead_damping, sys.arbiter.lead_damping);
         assert_eq!(back.motor, sys.motor);
         assert_eq!(back.dnf, sys.dnf);
         assert_eq!(back.skills.len(), sys.skills.len());
@@ -716,6 +733,24 @@ mod tests {
         let sys = exp2_with("task = { quality = [1.0] }", "eq").unwrap();
         let limits = sys.skills.iter().find(|s| s.name == "limits").unwrap();
         assert_eq!(limits.targets()[0].relation, Relation::Equal);
+    }
+
+    #[test]
+    fn a_negative_lead_damping_is_refused_naming_the_field() {
+        let systems = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/systems");
+        let text = std::fs::read_to_string(systems.join("icub_exp2.toml")).unwrap();
+        assert!(text.contains("lead_damping = 0.4"));
+        let origin = PathBuf::from("bad/exp2.toml");
+        let ok = System::from_toml_str(&text, &origin, &systems).unwrap();
+        assert_eq!(ok.arbiter.lead_damping, 0.4);
+        let bad = text.replace("lead_damping = 0.4", "lead_damping = -0.4");
+        let e = System::from_toml_str(&bad, &origin, &systems)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("arbiter.lead_damping -0.4 must be >= 0") && e.contains("exp2.toml"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -86,6 +86,9 @@ pub struct Config {
     pub lower_gate: Option<f64>,
     /// With the lookahead: the highest task halves only in steps no lower task moved.
     pub top_halves_alone: bool,
+    /// With the lookahead: damping added per motor grid step the command leads the arm
+    /// (task grid steps; 0: off; see [`Refiner::with_lead_damping`]).
+    pub lead_damping: f64,
 }
 
 impl Config {
@@ -108,6 +111,7 @@ impl Config {
             lookahead: (sys.arbiter.lookahead > 0.0).then_some(sys.arbiter.lookahead),
             lower_gate: sys.arbiter.lower_gate,
             top_halves_alone: sys.arbiter.top_halves_alone,
+            lead_damping: sys.arbiter.lead_damping,
         }
     }
 }
@@ -179,7 +183,8 @@ impl Arbiter {
             refiner: Refiner::new(motor, cfg.compose, cfg.settle)
                 .with_lookahead(cfg.lookahead)
                 .with_lower_gate(cfg.lower_gate)
-                .with_top_halves_alone(cfg.top_halves_alone),
+                .with_top_halves_alone(cfg.top_halves_alone)
+                .with_lead_damping(cfg.lead_damping),
             forming: Forming::default(),
             state: None,
             command: None,

@@ -47,6 +47,9 @@ pub struct Refiner {
     lower_gate: Option<f64>,
     /// With the lookahead: the highest task halves only in steps no lower task moved.
     top_halves_alone: bool,
+    /// With the lookahead: damping added to the least squares per motor grid step that the
+    /// command leads the arm (the largest joint distance): see [`Refiner::with_lead_damping`].
+    lead_damping: f64,
 }
 
 impl Refiner {
@@ -69,6 +72,7 @@ impl Refiner {
             lookahead: None,
             lower_gate: None,
             top_halves_alone: false,
+            lead_damping: 0.0,
         }
     }
 
@@ -90,6 +94,21 @@ impl Refiner {
     /// the `top_halves_alone` field).
     pub fn with_top_halves_alone(mut self, alone: bool) -> Self {
         self.top_halves_alone = alone;
+        self
+    }
+
+    /// Adds `per_step` damping (task grid steps) to the least squares of a step with the
+    /// lookahead for every motor grid step the command leads the arm (the largest joint
+    /// distance from the arm's posture to the command). A model at a command far from the
+    /// arm carries the arm's observation there through the skill's network, and that carried
+    /// error is off by the network's error between the two postures; where the arm controls
+    /// the task weakly (a small singular value of the task's Jacobian), an undamped step turns
+    /// a few millimetres of it into a long walk of the command, which the arm follows and
+    /// then walks back. Damping shortens exactly those steps while the arm is far, and falls
+    /// back to the composition's own `lambda` as the arm arrives, so where the command ends is
+    /// unchanged (0: off).
+    pub fn with_lead_damping(mut self, per_step: f64) -> Self {
+        self.lead_damping = per_step;
         self
     }
 
@@ -262,10 +281,21 @@ impl Refiner {
                 tasks.retain(|t| t.priority >= top);
             }
         }
-        let (step, increments) = compose(&tasks, &g_cmd, &self.grid_hi, strict, &self.opts);
+        let mut opts = self.opts;
+        if self.lead_damping > 0.0 {
+            let g_q = self.motor.value_to_grid(&s.joints[..dof]);
+            let lead = g_cmd
+                .iter()
+                .zip(&g_q)
+                .map(|(c, q)| (c - q).abs())
+                .fold(0.0, f64::max);
+            opts.lambda += self.lead_damping * lead;
+        }
+        let (step, increments) = compose(&tasks, &g_cmd, &self.grid_hi, strict, &opts);
         tracing::debug!(
             posture = ?&s.joints[..dof],
             command = ?cmd,
+            lambda = opts.lambda,
             ?step,
             errors = ?tasks.iter().map(|t| t.error.as_slice().to_vec()).collect::<Vec<_>>(),
             "refinement step (ahead)"

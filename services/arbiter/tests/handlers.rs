@@ -33,6 +33,7 @@ fn config() -> Config {
         lookahead: None,
         lower_gate: None,
         top_halves_alone: false,
+        lead_damping: 0.0,
     }
 }
 
@@ -398,5 +399,62 @@ fn a_lookahead_refines_the_command_while_the_arm_moves() {
     assert!(
         ticks_with <= 130 && ticks_without >= 150,
         "with {ticks_with} ticks, without {ticks_without}"
+    );
+}
+
+/// With lead damping a command far ahead of the arm walks less far along a direction the task
+/// controls weakly (where an error carried from the arm's posture to the command would move it
+/// a long way), and once the arm follows, the command ends where it does without.
+#[test]
+fn lead_damping_shortens_a_far_command_walk_and_keeps_where_it_ends() {
+    // One task on joint a with a weak slope (0.2 task grid steps per motor grid step); the
+    // skill computes its model at the command, as skill processes do. The selection is at
+    // a = 4 grid steps, the arm held at 0 for the first 30 commands, then following.
+    let (slope, goal) = (0.2f32, 0.75);
+    let run = |lead_damping: f64| -> (f64, f64) {
+        // Returns how far the command walked while the arm was held, and where the arm ends.
+        let mut rig = Rig::with(Config {
+            lookahead: Some(1.0),
+            lead_damping,
+            ..config()
+        });
+        rig.joints = [0.0, 0.0];
+        rig.speed = 0.0;
+        let mut a =
+            Script::new("a", [4.0 * STEP, 4.0 * STEP], 1.0).with_model(&[[slope, 0.0]], &[0.0]);
+        rig.join(&a);
+        let mut last: Option<(u64, f64)> = None;
+        let mut first: Option<f64> = None;
+        let mut walked = 0.0f64;
+        let mut held = 0;
+        for _ in 0..5000u64 {
+            let (seq, at) = last.unwrap_or((0, rig.joints[0]));
+            a.header.command_seq = seq;
+            a.header.error[0] = slope * ((goal - at) / STEP) as f32;
+            let Some(c) = rig.tick(&mut [&mut a]) else {
+                continue;
+            };
+            let cmd = c.joints[0];
+            last = Some((c.seq, cmd));
+            if held < 30 {
+                let from = *first.get_or_insert(cmd);
+                walked = walked.max((cmd - from).abs());
+                held += 1;
+                if held == 30 {
+                    rig.speed = 0.002;
+                }
+            }
+        }
+        (walked, rig.joints[0])
+    };
+    let (walk_plain, end_plain) = run(0.0);
+    let (walk_damped, end_damped) = run(0.4);
+    assert!(
+        walk_plain > 0.1 && walk_damped < 0.5 * walk_plain,
+        "the command walked {walk_plain:.3} rad without and {walk_damped:.3} rad with lead damping"
+    );
+    assert!(
+        (end_plain - goal).abs() < 0.002 && (end_damped - goal).abs() < 0.002,
+        "ends at {end_plain:.4} without and {end_damped:.4} with lead damping (goal {goal})"
     );
 }
