@@ -86,8 +86,10 @@ pub struct Config {
     pub lower_gate: Option<f64>,
     /// With the lookahead: the highest task halves only in steps no lower task moved.
     pub top_halves_alone: bool,
-    /// With the lookahead: damping added per motor grid step the command leads the arm
-    /// (task grid steps; 0: off; see [`Refiner::with_lead_damping`]).
+    /// With the lookahead: damping (task grid steps) added to the least squares per motor grid
+    /// step the command leads the arm, so that an error carried to a command far from the arm
+    /// does not walk it along a direction the arm controls weakly; it falls back to the
+    /// composition's own damping as the arm arrives (0: off).
     pub lead_damping: f64,
 }
 
