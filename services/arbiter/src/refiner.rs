@@ -104,11 +104,17 @@ impl Refiner {
     /// error is off by the network's error between the two postures; where the arm controls
     /// the task weakly (a small singular value of the task's Jacobian), an undamped step turns
     /// a few millimetres of it into a long walk of the command, which the arm follows and
-    /// then walks back. Damping shortens exactly those steps while the arm is far, and falls
-    /// back to the composition's own `lambda` as the arm arrives, so where the command ends is
-    /// unchanged (0: off).
+    /// then walks back. Damping shortens every step while the arm is far, most of all those
+    /// where the arm controls a task weakly, and falls back to the composition's own `lambda`
+    /// once the arm is at the command, so the tasks are still met there (with a lower task
+    /// climbing in a higher one's null space, the posture they end at may differ). 0 is off; a
+    /// negative or non-finite value counts as 0 (system files refuse them).
     pub fn with_lead_damping(mut self, per_step: f64) -> Self {
-        self.lead_damping = per_step;
+        self.lead_damping = if per_step.is_finite() && per_step > 0.0 {
+            per_step
+        } else {
+            0.0
+        };
         self
     }
 

@@ -402,59 +402,55 @@ fn a_lookahead_refines_the_command_while_the_arm_moves() {
     );
 }
 
-/// With lead damping a command far ahead of the arm walks less far along a direction the task
-/// controls weakly (where an error carried from the arm's posture to the command would move it
-/// a long way), and once the arm follows, the command ends where it does without.
+/// A skill's error carried to a command far from the arm is off by its network's error between
+/// the two postures. With lead damping the command does not follow that error out and back
+/// while the arm is far, so the arm's path is shorter, and the task is still met at the end.
 #[test]
-fn lead_damping_shortens_a_far_command_walk_and_keeps_where_it_ends() {
+fn lead_damping_keeps_a_far_command_from_walking_out_and_back() {
     // One task on joint a with a weak slope (0.2 task grid steps per motor grid step); the
-    // skill computes its model at the command, as skill processes do. The selection is at
-    // a = 4 grid steps, the arm held at 0 for the first 30 commands, then following.
+    // skill computes its model at the command, as skill processes do, and its error there is
+    // off by `bias(arm) - bias(command)` (zero once the arm is at the command). The selection
+    // is at a = 4 grid steps, the arm starts at 0 and moves 2 mrad per tick.
     let (slope, goal) = (0.2f32, 0.75);
+    let bias = |a: f64| 0.3 * (25.0 * a).sin();
     let run = |lead_damping: f64| -> (f64, f64) {
-        // Returns how far the command walked while the arm was held, and where the arm ends.
+        // Returns the length of the arm's path in joint a and where it ends.
         let mut rig = Rig::with(Config {
             lookahead: Some(1.0),
             lead_damping,
             ..config()
         });
         rig.joints = [0.0, 0.0];
-        rig.speed = 0.0;
+        rig.speed = 0.002;
         let mut a =
             Script::new("a", [4.0 * STEP, 4.0 * STEP], 1.0).with_model(&[[slope, 0.0]], &[0.0]);
         rig.join(&a);
         let mut last: Option<(u64, f64)> = None;
-        let mut first: Option<f64> = None;
-        let mut walked = 0.0f64;
-        let mut held = 0;
+        let mut path = 0.0;
         for _ in 0..5000u64 {
-            let (seq, at) = last.unwrap_or((0, rig.joints[0]));
+            let arm = rig.joints[0];
+            let (seq, at) = last.unwrap_or((0, arm));
             a.header.command_seq = seq;
-            a.header.error[0] = slope * ((goal - at) / STEP) as f32;
-            let Some(c) = rig.tick(&mut [&mut a]) else {
-                continue;
-            };
-            let cmd = c.joints[0];
-            last = Some((c.seq, cmd));
-            if held < 30 {
-                let from = *first.get_or_insert(cmd);
-                walked = walked.max((cmd - from).abs());
-                held += 1;
-                if held == 30 {
-                    rig.speed = 0.002;
-                }
+            a.header.error[0] = (slope as f64 * (goal - at) / STEP + bias(arm) - bias(at)) as f32;
+            let c = rig.tick(&mut [&mut a]);
+            path += (rig.joints[0] - arm).abs();
+            if let Some(c) = c {
+                last = Some((c.seq, c.joints[0]));
             }
         }
-        (walked, rig.joints[0])
+        (path, rig.joints[0])
     };
-    let (walk_plain, end_plain) = run(0.0);
-    let (walk_damped, end_damped) = run(0.4);
+    let (path_plain, _) = run(0.0);
+    let (path_damped, end_damped) = run(0.4);
+    // Damped: straight to the goal (0.75 rad from the start) and on it. Undamped, the command
+    // follows the carried error's swings faster than the arm can, and the arm goes back and
+    // forth (in this toy it is still swinging after 5 s).
     assert!(
-        walk_plain > 0.1 && walk_damped < 0.5 * walk_plain,
-        "the command walked {walk_plain:.3} rad without and {walk_damped:.3} rad with lead damping"
+        (end_damped - goal).abs() < 0.002 && path_damped < 1.05 * goal,
+        "with lead damping the arm ends at {end_damped:.4} (goal {goal}) after {path_damped:.3} rad"
     );
     assert!(
-        (end_plain - goal).abs() < 0.002 && (end_damped - goal).abs() < 0.002,
-        "ends at {end_plain:.4} without and {end_damped:.4} with lead damping (goal {goal})"
+        path_plain > 2.0 * path_damped,
+        "the arm's path: {path_plain:.3} rad without lead damping, {path_damped:.3} with"
     );
 }
