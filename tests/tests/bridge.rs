@@ -7,7 +7,7 @@
 #![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
 use skillfield_tests::{
-    Group, Namespace, TempDir, babble_and_train, free_port, repo, set_task_when_known,
+    Group, Namespace, TempDir, babble_and_train, free_port, repo, run, set_task_when_known,
     spawn_bridge, start_remote_reach, wait_for,
 };
 use std::io::Write;
@@ -144,7 +144,19 @@ fn a_skill_on_another_host_joins_reaches_and_drops_out_with_its_link() {
     let before = std::fs::read_to_string(dir.join("bridgeA.log"))
         .unwrap_or_default()
         .len();
-    let stop = ok(&["skill", "stop", "reach", "--namespace", a.name()]);
+    let (status, stop, err) = run(
+        &mut sf(&["skill", "stop", "reach", "--namespace", a.name()]),
+        DEADLINE,
+    );
+    if !status.success() {
+        let read = |p: &Path| std::fs::read_to_string(p).unwrap_or_default();
+        panic!(
+            "skill stop failed: {err}\nbridge A:\n{}\nbridge B (restarted):\n{}\nskill:\n{}",
+            &read(&dir.join("bridgeA.log"))[before..],
+            read(&dir.join("bridgeB2.log")),
+            read(&skill_log(&out))
+        );
+    }
     assert!(stop.contains("skill `reach` stopped"), "{stop}");
     wait_for(
         Duration::from_secs(2),

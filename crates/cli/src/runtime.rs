@@ -495,9 +495,17 @@ pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
                 ),
             }
             let deadline = Instant::now() + Duration::from_secs(5);
+            let mut asked = Instant::now();
             while bus.list_skills()?.contains(n) {
                 if Instant::now() > deadline {
                     bail!("skill `{n}` was asked to stop but is still running after 5 s");
+                }
+                // A skill on another host gets the request through the bridges, where a
+                // message can be lost: ask again every second while it is still listed
+                // (a second request to a skill already stopping changes nothing).
+                if asked.elapsed() >= Duration::from_secs(1) {
+                    let _ = bus.stop_skill(n)?;
+                    asked = Instant::now();
                 }
                 std::thread::sleep(Duration::from_millis(20));
             }
