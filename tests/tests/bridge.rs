@@ -141,15 +141,13 @@ fn a_skill_on_another_host_joins_reaches_and_drops_out_with_its_link() {
 
     // `skill stop` on host A reaches the skill on host B: it stops there and leaves host A
     // at once (its bridge says so), not after the stale time.
-    let before = std::fs::read_to_string(dir.join("bridgeA.log"))
-        .unwrap_or_default()
-        .len();
+    let read = |p: &Path| std::fs::read_to_string(p).unwrap_or_default();
+    let before = read(&dir.join("bridgeA.log")).len();
     let (status, stop, err) = run(
         &mut sf(&["skill", "stop", "reach", "--namespace", a.name()]),
         DEADLINE,
     );
     if !status.success() {
-        let read = |p: &Path| std::fs::read_to_string(p).unwrap_or_default();
         panic!(
             "skill stop failed: {err}\nbridge A:\n{}\nbridge B (restarted):\n{}\nskill:\n{}",
             &read(&dir.join("bridgeA.log"))[before..],
@@ -163,10 +161,10 @@ fn a_skill_on_another_host_joins_reaches_and_drops_out_with_its_link() {
         "the skill gone from host A's list",
         || listed(&skills(a.name()), "reach").is_none().then_some(()),
     );
-    let log = std::fs::read_to_string(skill_log(&out)).unwrap_or_default();
+    let log = read(&skill_log(&out));
     assert!(log.contains("asked to stop over the bus"), "{log}");
     // Withdrawn because its host's bridge said it left, not because it went quiet.
-    let log_a = std::fs::read_to_string(dir.join("bridgeA.log")).unwrap_or_default();
+    let log_a = read(&dir.join("bridgeA.log"));
     let log_a = &log_a[before..];
     assert!(
         log_a.contains("the skill stopped on its host")

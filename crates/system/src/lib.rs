@@ -736,21 +736,27 @@ mod tests {
     }
 
     #[test]
-    fn a_negative_lead_damping_is_refused_naming_the_field() {
+    fn bad_arbiter_options_are_refused_naming_the_field() {
         let systems = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/systems");
         let text = std::fs::read_to_string(systems.join("icub_exp2.toml")).unwrap();
         assert!(text.contains("lead_damping = 0.4"));
         let origin = PathBuf::from("bad/exp2.toml");
         let ok = System::from_toml_str(&text, &origin, &systems).unwrap();
         assert_eq!(ok.arbiter.lead_damping, 0.4);
-        let bad = text.replace("lead_damping = 0.4", "lead_damping = -0.4");
-        let e = System::from_toml_str(&bad, &origin, &systems)
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("arbiter.lead_damping -0.4 must be >= 0") && e.contains("exp2.toml"),
-            "{e}"
-        );
+        for (option, says) in [
+            (
+                "lead_damping = -0.4",
+                "arbiter.lead_damping -0.4 must be >= 0",
+            ),
+            ("lower_step = 0.0", "arbiter.lower_step 0 must be > 0"),
+            ("lower_gate = -1.0", "arbiter.lower_gate -1 must be >= 0"),
+        ] {
+            let bad = text.replace("lead_damping = 0.4", option);
+            let e = System::from_toml_str(&bad, &origin, &systems)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(says) && e.contains("exp2.toml"), "{option}: {e}");
+        }
     }
 
     #[test]

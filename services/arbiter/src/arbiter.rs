@@ -4,7 +4,7 @@
 
 use crate::compose::ComposeOptions;
 use crate::rate::RateMeter;
-use crate::refiner::Refiner;
+use crate::refiner::{RefineSettings, Refiner};
 use crate::skills::{JoinRefusal, Skills};
 use crate::tasks::{TaskBook, TaskRefusal};
 use anyhow::{Context, Result};
@@ -77,20 +77,8 @@ pub struct Config {
     pub reselect: f64,
     /// The arm counts as having reached the command when every joint is within this (rad).
     pub settle: f64,
-    /// Refine the command while the arm still moves toward it, with local models computed
-    /// at most this many grid steps from the command in every joint (each carried to the
-    /// command along its Jacobian); `None`: refine only once the arm has reached it.
-    pub lookahead: Option<f64>,
-    /// With the lookahead: lower tasks step only while the highest task's error at the
-    /// command is at most this (task grid steps); `None`: always.
-    pub lower_gate: Option<f64>,
-    /// With the lookahead: the highest task halves only in steps no lower task moved.
-    pub top_halves_alone: bool,
-    /// With the lookahead: damping (task grid steps) added to the least squares per motor grid
-    /// step the command leads the arm, so that an error carried to a command far from the arm
-    /// does not walk it along a direction the arm controls weakly; it falls back to the
-    /// composition's own damping as the arm arrives (0: off).
-    pub lead_damping: f64,
+    /// How the refinement moves the command (`[arbiter]` of the system file).
+    pub refine: RefineSettings,
 }
 
 impl Config {
@@ -110,10 +98,12 @@ impl Config {
             },
             reselect: 1.5,
             settle: 0.002,
-            lookahead: (sys.arbiter.lookahead > 0.0).then_some(sys.arbiter.lookahead),
-            lower_gate: sys.arbiter.lower_gate,
-            top_halves_alone: sys.arbiter.top_halves_alone,
-            lead_damping: sys.arbiter.lead_damping,
+            refine: RefineSettings {
+                lookahead: (sys.arbiter.lookahead > 0.0).then_some(sys.arbiter.lookahead),
+                lower_gate: sys.arbiter.lower_gate,
+                top_halves_alone: sys.arbiter.top_halves_alone,
+                lead_damping: sys.arbiter.lead_damping,
+            },
         }
     }
 }
@@ -182,11 +172,7 @@ impl Arbiter {
             input: vec![0.0; units],
             skills: Skills::new(units, motor_hash, motor.name()),
             tasks: TaskBook::new(),
-            refiner: Refiner::new(motor, cfg.compose, cfg.settle)
-                .with_lookahead(cfg.lookahead)
-                .with_lower_gate(cfg.lower_gate)
-                .with_top_halves_alone(cfg.top_halves_alone)
-                .with_lead_damping(cfg.lead_damping),
+            refiner: Refiner::new(motor, cfg.compose, cfg.settle, cfg.refine),
             forming: Forming::default(),
             state: None,
             command: None,

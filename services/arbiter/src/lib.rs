@@ -19,6 +19,7 @@ mod tasks;
 pub use arbiter::{Arbiter, Config, Tick};
 pub use compose::{ComposeOptions, TaskModel, compose};
 pub use rate::RateMeter;
+pub use refiner::RefineSettings;
 pub use skills::{JoinRefusal, Skills, Slot};
 pub use tasks::{TaskBook, TaskRefusal};
 

@@ -36,25 +36,48 @@ pub struct Refiner {
     commands: VecDeque<(u64, Vec<f64>)>,
     /// The newest state a step used: the next step waits for models computed after it.
     used: u64,
-    /// With `Some(d)`, the command is refined while the arm still moves toward it, once it is
-    /// within `d` grid steps in every joint: each task's observed error is carried from the
-    /// posture its model was computed at to the command along its Jacobian
-    /// (`e - J (cmd - q)`), and the step moves the command. `None`: refine only once the arm
-    /// has reached the command.
-    lookahead: Option<f64>,
+    /// How the command is refined while the arm moves (see [`RefineSettings`]).
+    settings: RefineSettings,
+}
+
+/// How the refinement moves the command: the system file's `[arbiter]` options.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RefineSettings {
+    /// With `Some(d)`, the command is refined while the arm still moves toward it, with local
+    /// models computed at most `d` grid steps from the command in every joint: each task's
+    /// observed error is carried from the posture (or command) its model was computed at to
+    /// the command along its Jacobian (`e - J (cmd - q)`), and the step moves the command.
+    /// `None`: refine only once the arm has reached the command.
+    pub lookahead: Option<f64>,
     /// With the lookahead: the tasks below the highest step only while the highest task's
-    /// error at the command is at most this (task grid steps); `None`: always.
-    lower_gate: Option<f64>,
+    /// error at the command is at most this (task grid steps), so that a climb in its null
+    /// space waits while it lags; `None`: always.
+    pub lower_gate: Option<f64>,
     /// With the lookahead: the highest task halves only in steps no lower task moved.
-    top_halves_alone: bool,
-    /// With the lookahead: damping added to the least squares per motor grid step that the
-    /// command leads the arm (the largest joint distance): see [`Refiner::with_lead_damping`].
-    lead_damping: f64,
+    pub top_halves_alone: bool,
+    /// With the lookahead: damping (task grid steps) added to the least squares for every
+    /// motor grid step the command leads the arm (the largest joint distance from the arm's
+    /// posture to the command). A model at a command far from the arm carries the arm's
+    /// observation there through the skill's network, and that carried error is off by the
+    /// network's error between the two postures; where the arm controls the task weakly (a
+    /// small singular value of the task's Jacobian), an undamped step turns a few millimetres
+    /// of it into a long walk of the command, which the arm follows and then walks back.
+    /// Damping shortens every step while the arm is far, most of all those where the arm
+    /// controls a task weakly, and falls back to the composition's own `lambda` once the arm
+    /// is at the command, so the tasks are still met there (with a lower task climbing in a
+    /// higher one's null space, the posture they end at may differ). 0 is off; a negative or
+    /// non-finite value counts as 0 (system files refuse them).
+    pub lead_damping: f64,
 }
 
 impl Refiner {
-    /// A refinement on `motor` with these options and settle tolerance (rad).
-    pub fn new(motor: &FieldSpec, opts: ComposeOptions, settle: f64) -> Self {
+    /// A refinement on `motor` with these options, settle tolerance (rad) and settings.
+    pub fn new(
+        motor: &FieldSpec,
+        opts: ComposeOptions,
+        settle: f64,
+        settings: RefineSettings,
+    ) -> Self {
         let dims = motor.dims();
         Self {
             motor: motor.clone(),
@@ -69,53 +92,8 @@ impl Refiner {
             postures: VecDeque::with_capacity(HISTORY),
             commands: VecDeque::with_capacity(HISTORY),
             used: 0,
-            lookahead: None,
-            lower_gate: None,
-            top_halves_alone: false,
-            lead_damping: 0.0,
+            settings,
         }
-    }
-
-    /// Refines the command while the arm moves toward it, from `grid_steps` away (see
-    /// the `lookahead` field).
-    pub fn with_lookahead(mut self, grid_steps: Option<f64>) -> Self {
-        self.lookahead = grid_steps;
-        self
-    }
-
-    /// Lets the tasks below the highest step only while the highest task's error at the
-    /// command is at most `gate` (see the `lower_gate` field).
-    pub fn with_lower_gate(mut self, gate: Option<f64>) -> Self {
-        self.lower_gate = gate;
-        self
-    }
-
-    /// Lets the highest task halve only in steps where no lower task moved the command (see
-    /// the `top_halves_alone` field).
-    pub fn with_top_halves_alone(mut self, alone: bool) -> Self {
-        self.top_halves_alone = alone;
-        self
-    }
-
-    /// Adds `per_step` damping (task grid steps) to the least squares of a step with the
-    /// lookahead for every motor grid step the command leads the arm (the largest joint
-    /// distance from the arm's posture to the command). A model at a command far from the
-    /// arm carries the arm's observation there through the skill's network, and that carried
-    /// error is off by the network's error between the two postures; where the arm controls
-    /// the task weakly (a small singular value of the task's Jacobian), an undamped step turns
-    /// a few millimetres of it into a long walk of the command, which the arm follows and
-    /// then walks back. Damping shortens every step while the arm is far, most of all those
-    /// where the arm controls a task weakly, and falls back to the composition's own `lambda`
-    /// once the arm is at the command, so the tasks are still met there (with a lower task
-    /// climbing in a higher one's null space, the posture they end at may differ). 0 is off; a
-    /// negative or non-finite value counts as 0 (system files refuse them).
-    pub fn with_lead_damping(mut self, per_step: f64) -> Self {
-        self.lead_damping = if per_step.is_finite() && per_step > 0.0 {
-            per_step
-        } else {
-            0.0
-        };
-        self
     }
 
     /// Remembers the posture of a new state.
@@ -176,7 +154,7 @@ impl Refiner {
         headers: impl Iterator<Item = &'a ResponseHeader>,
         strict: bool,
     ) {
-        if let Some(ahead) = self.lookahead {
+        if let Some(ahead) = self.settings.lookahead {
             self.tick_ahead(cmd, s, headers, strict, ahead);
             return;
         }
@@ -277,7 +255,7 @@ impl Refiner {
         self.used = with_model.iter().map(|h| h.state_seq).min().unwrap_or(0);
         // While the highest task lags by more than the gate, the lower ones wait: a climb in
         // its null space walks only as fast as it follows.
-        if let Some(gate) = self.lower_gate {
+        if let Some(gate) = self.settings.lower_gate {
             let top_error = tasks
                 .iter()
                 .filter(|t| t.priority >= top)
@@ -288,14 +266,15 @@ impl Refiner {
             }
         }
         let mut opts = self.opts;
-        if self.lead_damping > 0.0 {
+        let per_step = self.settings.lead_damping;
+        if per_step.is_finite() && per_step > 0.0 {
             let g_q = self.motor.value_to_grid(&s.joints[..dof]);
             let lead = g_cmd
                 .iter()
                 .zip(&g_q)
                 .map(|(c, q)| (c - q).abs())
                 .fold(0.0, f64::max);
-            opts.lambda += self.lead_damping * lead;
+            opts.lambda += per_step * lead;
         }
         let (step, increments) = compose(&tasks, &g_cmd, &self.grid_hi, strict, &opts);
         tracing::debug!(
@@ -324,7 +303,7 @@ impl Refiner {
                 is_lower(*id) && inc.iter().map(|x| x * x).sum::<f64>().sqrt() > LOWER_STILL
             })
         };
-        let top_halves = settled && !(self.top_halves_alone && lower_moved());
+        let top_halves = settled && !(self.settings.top_halves_alone && lower_moved());
         let counted: Vec<(u64, Vec<f64>)> = increments
             .into_iter()
             .filter(|(id, _)| top_halves || is_lower(*id))

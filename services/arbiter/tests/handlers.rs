@@ -2,7 +2,7 @@
 //! no other process. Each test drives [`Arbiter`]'s handlers as the process loop would.
 #![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
-use skillfield_arbiter::{Arbiter, ComposeOptions, Config};
+use skillfield_arbiter::{Arbiter, ComposeOptions, Config, RefineSettings};
 use skillfield_bus::{
     Command, MAX_DOF, MAX_SKILLS, ResponseFlags, ResponseHeader, SkillState, State, Status, name,
 };
@@ -30,10 +30,7 @@ fn config() -> Config {
         compose: ComposeOptions::default(),
         reselect: 1.5,
         settle: 0.002,
-        lookahead: None,
-        lower_gate: None,
-        top_halves_alone: false,
-        lead_damping: 0.0,
+        refine: RefineSettings::default(),
     }
 }
 
@@ -349,7 +346,10 @@ fn a_lookahead_refines_the_command_while_the_arm_moves() {
         // Returns whether the command moved while the arm was on its way, the ticks from the
         // first command until the arm is within 2 mrad of the goal, and where it ends.
         let mut rig = Rig::with(Config {
-            lookahead,
+            refine: RefineSettings {
+                lookahead,
+                ..RefineSettings::default()
+            },
             ..config()
         });
         rig.speed = 0.002;
@@ -416,8 +416,11 @@ fn lead_damping_keeps_a_far_command_from_walking_out_and_back() {
     let run = |lead_damping: f64| -> (f64, f64) {
         // Returns the length of the arm's path in joint a and where it ends.
         let mut rig = Rig::with(Config {
-            lookahead: Some(1.0),
-            lead_damping,
+            refine: RefineSettings {
+                lookahead: Some(1.0),
+                lead_damping,
+                ..RefineSettings::default()
+            },
             ..config()
         });
         rig.joints = [0.0, 0.0];

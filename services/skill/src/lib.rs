@@ -498,7 +498,7 @@ impl SkillNode {
                 .filter(|(c, _)| self.skill.motor().check_value(c).is_ok());
             let mut err2 = 0.0;
             let mut rows = 0usize;
-            for (t, target) in self.task_fields.iter().zip(&self.targets) {
+            for (field, (t, target)) in self.task_fields.iter().zip(&self.targets).enumerate() {
                 let Some((goal, relation)) = target else {
                     continue;
                 };
@@ -529,19 +529,17 @@ impl SkillNode {
                     };
                     // Climbing: an at-least target steers toward the top of its field
                     // (below the bound too: the same direction, the same climb).
-                    let observed_climb = self.climb
-                        && self.climb_slope == ClimbSlope::Observed
-                        && *relation == Relation::AtLeast;
-                    let target_there =
-                        if self.climb && *relation == Relation::AtLeast && !observed_climb {
-                            self.skill.net.fields()[t.index]
-                                .dims()
-                                .iter()
-                                .map(|d| d.hi)
-                                .collect()
-                        } else {
-                            target_there
-                        };
+                    let climbing = self.climb && *relation == Relation::AtLeast;
+                    let observed_climb = climbing && self.climb_slope == ClimbSlope::Observed;
+                    let target_there = if climbing && !observed_climb {
+                        self.skill.net.fields()[t.index]
+                            .dims()
+                            .iter()
+                            .map(|d| d.hi)
+                            .collect()
+                    } else {
+                        target_there
+                    };
                     let mut model = refine::local_model(
                         &self.skill,
                         t.index,
@@ -551,11 +549,6 @@ impl SkillNode {
                         &self.opts,
                     )?;
                     if observed_climb {
-                        let k = self
-                            .task_fields
-                            .iter()
-                            .position(|f| f.index == t.index)
-                            .unwrap_or(0);
                         let motor = self.skill.motor();
                         let (g_at, g_q) =
                             (motor.value_to_grid(model_at), motor.value_to_grid(posture));
@@ -568,7 +561,7 @@ impl SkillNode {
                             self.episode = Episode::default();
                         }
                         if !self.episode.done
-                            && observed_slope(&mut model, &self.secant, k, &g_at, &g_q)
+                            && observed_slope(&mut model, &self.secant, field, &g_at, &g_q)
                         {
                             let value: f64 = self.skill.net.fields()[t.index]
                                 .value_to_grid(&observed)
