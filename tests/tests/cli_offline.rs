@@ -951,9 +951,10 @@ fn replay_refuses_a_recording_of_another_build_naming_the_types() {
     let size = size_of::<skillfield_bus::State>();
     let msg = vec![0u8; size];
     let fixed = |bytes: usize| format!(r#"{{"layout":"fixed","bytes":{bytes}}}"#);
-    // Another version of the type.
+    // An older version of the type (before the messages named their publisher's
+    // incarnation).
     let v0 = dir.join("v0.mcap");
-    recording_of(&v0, "skillfield::State/0", &fixed(size), &msg);
+    recording_of(&v0, "skillfield::State/1", &fixed(size), &msg);
     let err = fails(&[
         "replay",
         v0.to_str().unwrap(),
@@ -963,13 +964,13 @@ fn replay_refuses_a_recording_of_another_build_naming_the_types() {
     assert!(
         err.contains("recorded by another build")
             && err.contains(
-                "`/bus/state`: recorded as skillfield::State/0, this build has skillfield::State/1"
+                "`/bus/state`: recorded as skillfield::State/1, this build has skillfield::State/2"
             ),
         "{err}"
     );
     // The same name, another layout.
     let grown = dir.join("grown.mcap");
-    recording_of(&grown, "skillfield::State/1", &fixed(size + 8), &msg);
+    recording_of(&grown, "skillfield::State/2", &fixed(size + 8), &msg);
     let err = fails(&[
         "replay",
         grown.to_str().unwrap(),

@@ -81,6 +81,23 @@ pub fn now_ns() -> u64 {
         .map_or(0, |d| d.as_nanos() as u64)
 }
 
+/// This process's incarnation: a number, never 0, that differs between any two process starts
+/// (a hash of the pid and the wall clock at the first call). Every stream of counted messages
+/// names the incarnation of its publisher (`State::origin`, `Command::origin`, ...), so a
+/// reader tells a restarted publisher, which counts from 1 again, from the one it replaced,
+/// and nobody has to remember a dead process's counters.
+pub fn incarnation() -> u64 {
+    static ID: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+    *ID.get_or_init(|| {
+        // SplitMix64 of the clock and the pid: two starts differ in at least one of them.
+        let mut z = now_ns() ^ (u64::from(std::process::id()) << 40);
+        z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        (z ^ (z >> 31)).max(1)
+    })
+}
+
 /// What became of a request to stop a skill ([`Bus::stop_skill`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StopRequest {

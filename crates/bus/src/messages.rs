@@ -177,11 +177,14 @@ impl From<Relation> for RelationCode {
 
 /// The simulator's state, published every tick.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::State/1")]
+#[type_name("skillfield::State/2")]
 #[repr(C)]
 pub struct State {
     /// Tick counter, from 1.
     pub seq: u64,
+    /// The incarnation ([`crate::incarnation`]) of the process that published it: a
+    /// restarted simulator counts `seq` from 1 again under another origin.
+    pub origin: u64,
     /// Simulated time since start, nanoseconds.
     pub time_ns: u64,
     /// Wall clock (CLOCK_REALTIME, ns) when published: for latency measurements.
@@ -198,17 +201,22 @@ pub struct State {
     pub quality: f64,
     /// Sequence number of the last command applied (0: none yet).
     pub command_seq: u64,
+    /// [`Command::origin`] of that command (0: none yet).
+    pub command_origin: u64,
     /// `sent_ns` of the state that command answered (for state -> command latency).
     pub command_state_sent_ns: u64,
 }
 
 /// A joint command from the arbiter to the simulator.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::Command/1")]
+#[type_name("skillfield::Command/2")]
 #[repr(C)]
 pub struct Command {
     /// Counter, from 1.
     pub seq: u64,
+    /// The incarnation ([`crate::incarnation`]) of the process that published it: a
+    /// restarted arbiter counts `seq` from 1 again under another origin.
+    pub origin: u64,
     /// Wall clock (ns) when sent.
     pub sent_ns: u64,
     /// `sent_ns` of the newest state the arbiter had seen.
@@ -224,7 +232,7 @@ pub struct Command {
 /// The user header of a skill's response. The payload is a slice of `f32`, one activation per
 /// unit of the skill's motor field.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::ResponseHeader/5")]
+#[type_name("skillfield::ResponseHeader/6")]
 #[repr(C)]
 pub struct ResponseHeader {
     /// The skill's name.
@@ -238,15 +246,29 @@ pub struct ResponseHeader {
     pub field_hash: u64,
     /// Counter of this skill's responses, from 1.
     pub seq: u64,
+    /// The incarnation ([`crate::incarnation`]) of the process that published it: a
+    /// restarted skill counts `seq` from 1 again under another origin.
+    pub origin: u64,
     /// Wall clock (ns) when sent.
     pub sent_ns: u64,
     /// `seq` of the state the response was computed from (0: none).
     pub state_seq: u64,
+    /// [`State::origin`] of that state: a model computed from another simulator's state
+    /// than the newest one the arbiter has is not used.
+    pub state_origin: u64,
     /// `seq` of the arbiter's command (from the selection, [`SelectionHeader::command_seq`])
     /// at which the local model was computed: its Jacobian there and the error carried there
     /// from the observed posture by the network's own prediction (0: the model is at the
     /// observed posture of `state_seq`).
     pub command_seq: u64,
+    /// [`SelectionHeader::origin`] of that command: a model at another arbiter's command
+    /// is not used.
+    pub command_origin: u64,
+    /// `seq` of the newest task table the skill has applied (0: none): the arbiter knows
+    /// which tasks its superposition answers.
+    pub tasks_seq: u64,
+    /// [`TaskTable::origin`] of that table.
+    pub tasks_origin: u64,
     /// Counts the changes of the skill's task targets (its response manifold): the arbiter
     /// re-selects from scratch when a skill's targets change.
     pub targets_seq: u64,
@@ -297,11 +319,14 @@ pub struct DnfInputHeader {
 /// The user header of the arbiter's selection; the payload is the DNF output (one `f32` per
 /// motor unit).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::SelectionHeader/2")]
+#[type_name("skillfield::SelectionHeader/3")]
 #[repr(C)]
 pub struct SelectionHeader {
     /// Counter, from 1.
     pub seq: u64,
+    /// The incarnation ([`crate::incarnation`]) of the process that published it: a
+    /// restarted arbiter counts `seq` from 1 again under another origin.
+    pub origin: u64,
     /// Wall clock (ns) when sent.
     pub sent_ns: u64,
     /// Hash of the arbiter's motor field.
@@ -344,11 +369,14 @@ pub struct Task {
 /// All current tasks, owned and republished by the arbiter (history 1: a skill that joins late
 /// gets the current table).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::TaskTable/2")]
+#[type_name("skillfield::TaskTable/3")]
 #[repr(C)]
 pub struct TaskTable {
     /// Counter, from 1; changes whenever a task changes.
     pub seq: u64,
+    /// The incarnation ([`crate::incarnation`]) of the process that published it: a
+    /// restarted arbiter counts `seq` from 1 again under another origin.
+    pub origin: u64,
     /// The id of the request this table is the answer to (the arbiter publishes the table
     /// after each request it applies).
     pub last_request: u64,
@@ -398,11 +426,14 @@ pub struct SkillStatus {
 
 /// The arbiter's status, published a few times a second (history 1).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::Status/2")]
+#[type_name("skillfield::Status/3")]
 #[repr(C)]
 pub struct Status {
     /// Counter, from 1.
     pub seq: u64,
+    /// The incarnation ([`crate::incarnation`]) of the process that published it: a
+    /// restarted arbiter counts `seq` from 1 again under another origin.
+    pub origin: u64,
     /// Wall clock (ns) when sent.
     pub sent_ns: u64,
     /// Hash of the arbiter's motor field.
@@ -423,8 +454,14 @@ pub struct Status {
     pub state: State,
     /// The last command issued.
     pub command: [f64; MAX_DOF],
-    /// Commands issued so far.
+    /// Commands issued so far (by this arbiter: counted from 0 again under a new `origin`).
     pub commands: u64,
+    /// Wall clock (ns) when the current selection was first commanded (0: none).
+    pub selection_ns: u64,
+    /// The oldest task table (`seq` under this arbiter's `origin`) that every skill in the
+    /// superposition had applied when the current selection formed (0: unknown): the
+    /// selection answers every task set up to that table.
+    pub selection_tasks_seq: u64,
     /// The skills.
     pub skills: [SkillStatus; MAX_SKILLS],
 }

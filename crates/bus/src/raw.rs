@@ -398,7 +398,7 @@ mod tests {
         );
         let err = out.send(&bytes[1..]).unwrap_err().to_string();
         assert!(
-            err.contains("topic `state`") && err.contains("skillfield::State/1"),
+            err.contains("topic `state`") && err.contains("skillfield::State/2"),
             "{err}"
         );
 

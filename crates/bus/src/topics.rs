@@ -73,7 +73,7 @@ pub enum Shape {
 pub struct TopicDecl {
     /// The service name; `{skill}` stands for a skill's name in per-skill topics.
     pub pattern: &'static str,
-    /// The message type's pinned iceoryx2 type name, with its version (`skillfield::State/1`).
+    /// The message type's pinned iceoryx2 type name, with its version (`skillfield::State/2`).
     pub type_name: &'static str,
     /// What a sample carries.
     pub shape: Shape,
@@ -291,7 +291,7 @@ message_topic! {
     /// The simulator's state, every tick.
     STATE: State, stamp sent_ns = TopicDecl {
         pattern: "state",
-        type_name: "skillfield::State/1",
+        type_name: "skillfield::State/2",
         shape: Shape::Message,
         qos: Qos { max_publishers: 4, max_subscribers: EVERYONE, history: 1, buffer: 4, observer_buffer: 512 },
         wakes: Some(&STATE_WAKE),
@@ -305,7 +305,7 @@ message_topic! {
     /// The arbiter's joint command.
     COMMAND: Command, stamp sent_ns = TopicDecl {
         pattern: "command",
-        type_name: "skillfield::Command/1",
+        type_name: "skillfield::Command/2",
         shape: Shape::Message,
         qos: Qos { max_publishers: 4, max_subscribers: 1 + OBSERVERS, history: 0, buffer: 4, observer_buffer: 512 },
         wakes: Some(&COMMAND_WAKE),
@@ -319,7 +319,7 @@ slice_topic! {
     /// The DNF output, the selected posture and the command, every tenth tick.
     SELECTION: SelectionHeader, stamp sent_ns = TopicDecl {
         pattern: "selection",
-        type_name: "skillfield::SelectionHeader/2",
+        type_name: "skillfield::SelectionHeader/3",
         shape: Shape::Slice,
         qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 2, observer_buffer: 8 },
         wakes: None,
@@ -361,7 +361,7 @@ message_topic! {
     /// Every current task, republished on each change.
     TASK_TABLE: TaskTable = TopicDecl {
         pattern: "tasks",
-        type_name: "skillfield::TaskTable/2",
+        type_name: "skillfield::TaskTable/3",
         shape: Shape::Message,
         qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 4, observer_buffer: 32 },
         wakes: Some(&TASKS_WAKE),
@@ -375,7 +375,7 @@ message_topic! {
     /// The arbiter's status, every 10 ms.
     STATUS: Status, stamp sent_ns = TopicDecl {
         pattern: "status",
-        type_name: "skillfield::Status/2",
+        type_name: "skillfield::Status/3",
         shape: Shape::Message,
         qos: Qos { max_publishers: 2, max_subscribers: 2 * OBSERVERS, history: 1, buffer: 4, observer_buffer: 32 },
         wakes: None,
@@ -389,7 +389,7 @@ slice_topic! {
     /// A skill's response on the motor field and its local model.
     RESPONSE: ResponseHeader, stamp sent_ns = TopicDecl {
         pattern: "skills/{skill}/response",
-        type_name: "skillfield::ResponseHeader/5",
+        type_name: "skillfield::ResponseHeader/6",
         shape: Shape::Slice,
         qos: Qos { max_publishers: 1, max_subscribers: 1 + OBSERVERS, history: 0, buffer: 4, observer_buffer: 8 },
         wakes: Some(&ARBITER_WAKE),

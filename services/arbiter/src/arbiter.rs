@@ -132,6 +132,11 @@ pub struct Arbiter {
     skills: Skills,
     tasks: TaskBook,
     refiner: Refiner,
+    /// This arbiter's incarnation: its commands, selections, task tables and status name it.
+    origin: u64,
+    /// When the current selection was first commanded (wall clock, ns) and the oldest task
+    /// table its superposition answered (see [`Status::selection_tasks_seq`]).
+    selection_at: (u64, u64),
     forming: Forming,
     /// The newest state and when it arrived.
     state: Option<(State, Instant)>,
@@ -173,6 +178,8 @@ impl Arbiter {
             skills: Skills::new(units, motor_hash, motor.name()),
             tasks: TaskBook::new(),
             refiner: Refiner::new(motor, cfg.compose, cfg.settle, cfg.refine),
+            origin: skillfield_bus::incarnation(),
+            selection_at: (0, 0),
             forming: Forming::default(),
             state: None,
             command: None,
@@ -188,6 +195,20 @@ impl Arbiter {
             status_seq: 0,
             cfg,
         })
+    }
+
+    /// The same arbiter under another incarnation (in-process tests of a restart; a process
+    /// has one, [`skillfield_bus::incarnation`]).
+    pub fn with_origin(mut self, origin: u64) -> Self {
+        self.origin = origin;
+        self.tasks = TaskBook::with_origin(origin);
+        self.refiner.set_origin(origin);
+        self
+    }
+
+    /// Its incarnation.
+    pub fn origin(&self) -> u64 {
+        self.origin
     }
 
     /// The motor field's stable hash (skills must match it).
@@ -329,6 +350,7 @@ impl Arbiter {
                 tracing::debug!(?selected, "new selection: commanding its readout");
                 self.command = Some(selected.clone());
                 self.selected = Some(selected);
+                self.selection_at = (now_ns(), self.answered_tasks(now));
             } else if let (Some(cmd), Some((s, _))) = (self.command.as_mut(), self.state) {
                 let strict = self.regime == Regime::Strict;
                 let headers = self
@@ -341,6 +363,7 @@ impl Arbiter {
                 self.command_seq += 1;
                 let mut c = Command {
                     seq: self.command_seq,
+                    origin: self.origin,
                     sent_ns: now_ns(),
                     state_sent_ns: self.state.map_or(0, |(s, _)| s.sent_ns),
                     dof: self.dof as u32,
@@ -354,6 +377,9 @@ impl Arbiter {
             self.command = None;
             self.selected = None;
             self.forming = Forming::default();
+        }
+        if self.command.is_none() {
+            self.selection_at = (0, 0);
         }
         if solution != self.has_solution {
             if solution {
@@ -397,6 +423,7 @@ impl Arbiter {
         self.selection_seq += 1;
         let mut h = SelectionHeader {
             seq: self.selection_seq,
+            origin: self.origin,
             sent_ns: now_ns(),
             field_hash: self.motor_hash,
             has_peak: self.has_solution.into(),
@@ -418,6 +445,9 @@ impl Arbiter {
         self.status_seq += 1;
         let mut st = Status {
             seq: self.status_seq,
+            origin: self.origin,
+            selection_ns: self.selection_at.0,
+            selection_tasks_seq: self.selection_at.1,
             sent_ns: now_ns(),
             field_hash: self.motor_hash,
             has_solution: self.has_solution.into(),
@@ -443,5 +473,23 @@ impl Arbiter {
     /// Ticks so far.
     pub fn ticks(&self) -> u64 {
         self.ticks
+    }
+
+    /// The oldest of this arbiter's task tables that every skill in the superposition has
+    /// applied (0 if one has applied none of them, e.g. a table of the arbiter before a
+    /// restart).
+    fn answered_tasks(&self, now: Instant) -> u64 {
+        self.skills
+            .active(now, self.cfg.stale)
+            .filter_map(|s| s.header)
+            .map(|h| {
+                if h.tasks_origin == self.origin {
+                    h.tasks_seq
+                } else {
+                    0
+                }
+            })
+            .min()
+            .unwrap_or(0)
     }
 }

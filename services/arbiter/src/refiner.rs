@@ -36,6 +36,13 @@ pub struct Refiner {
     commands: VecDeque<(u64, Vec<f64>)>,
     /// The newest state a step used: the next step waits for models computed after it.
     used: u64,
+    /// [`State::origin`] of the states remembered: a restarted simulator counts from 1 again,
+    /// and what was remembered of the one before (postures, `used`, `settled_since`) is
+    /// forgotten when its first state arrives.
+    state_origin: u64,
+    /// The arbiter's own incarnation: a model computed at a command names it, and a model at
+    /// another arbiter's command (one before a restart) is not used.
+    origin: u64,
     /// How the command is refined while the arm moves (see [`RefineSettings`]).
     settings: RefineSettings,
 }
@@ -92,12 +99,33 @@ impl Refiner {
             postures: VecDeque::with_capacity(HISTORY),
             commands: VecDeque::with_capacity(HISTORY),
             used: 0,
+            state_origin: 0,
+            origin: skillfield_bus::incarnation(),
             settings,
         }
     }
 
+    /// Sets the arbiter's incarnation (see [`crate::Arbiter::with_origin`]).
+    pub fn set_origin(&mut self, origin: u64) {
+        self.origin = origin;
+    }
+
+    /// Whether a local model was computed from the simulator that runs now and, if at a
+    /// command, at one of this arbiter's: models from before a restart of either wait out.
+    fn current(&self, h: &ResponseHeader) -> bool {
+        h.state_origin == self.state_origin
+            && (h.command_seq == 0 || h.command_origin == self.origin)
+    }
+
     /// Remembers the posture of a new state.
     pub fn observe(&mut self, s: &State, dof: usize) {
+        if s.origin != self.state_origin {
+            // Another simulator (a restart): its counters start again.
+            self.state_origin = s.origin;
+            self.postures.clear();
+            self.used = 0;
+            self.settled_since = None;
+        }
         if self.postures.back().is_some_and(|(q, _)| *q >= s.seq) {
             self.postures.clear();
         }
@@ -171,7 +199,9 @@ impl Refiner {
         let with_model: Vec<&ResponseHeader> = headers
             .filter(|h| h.flags.has_model() && h.task_dims > 0)
             .collect();
-        let fresh = with_model.iter().all(|h| h.state_seq > since);
+        let fresh = with_model
+            .iter()
+            .all(|h| self.current(h) && h.state_seq > since);
         if !fresh || with_model.is_empty() {
             return;
         }
@@ -226,7 +256,11 @@ impl Refiner {
         let with_model: Vec<&ResponseHeader> = headers
             .filter(|h| h.flags.has_model() && h.task_dims > 0)
             .collect();
-        if with_model.is_empty() || with_model.iter().any(|h| h.state_seq <= self.used) {
+        if with_model.is_empty()
+            || with_model
+                .iter()
+                .any(|h| !self.current(h) || h.state_seq <= self.used)
+        {
             return;
         }
         let top = with_model

@@ -38,8 +38,16 @@ impl Default for TaskBook {
 impl TaskBook {
     /// An empty table, to be published (as sequence number 1).
     pub fn new() -> Self {
+        Self::with_origin(skillfield_bus::incarnation())
+    }
+
+    /// An empty table published under `origin` (the arbiter's incarnation).
+    pub fn with_origin(origin: u64) -> Self {
         Self {
-            table: TaskTable::default(),
+            table: TaskTable {
+                origin,
+                ..TaskTable::default()
+            },
             changed: true,
         }
     }

@@ -84,6 +84,8 @@ struct Rig {
     ticks: u64,
     joints: [f64; 2],
     state_seq: u64,
+    /// The simulator's incarnation: a restart gives another and counts states from 1 again.
+    sim_origin: u64,
     /// How far a joint moves toward the command per tick (rad; infinite: at once).
     speed: f64,
 }
@@ -101,6 +103,7 @@ impl Rig {
             ticks: 0,
             joints: [0.5, 0.5],
             state_seq: 0,
+            sim_origin: 1,
             speed: f64::INFINITY,
         }
     }
@@ -122,6 +125,7 @@ impl Rig {
         self.state_seq += 1;
         let mut s = State {
             seq: self.state_seq,
+            origin: self.sim_origin,
             dof: 2,
             joints: [0.0; MAX_DOF],
             ..State::default()
@@ -131,6 +135,7 @@ impl Rig {
         for k in skills.iter_mut() {
             k.header.seq += 1;
             k.header.state_seq = self.state_seq;
+            k.header.state_origin = self.sim_origin;
             let (h, r) = (k.header, k.response.clone());
             self.arb.on_response(k.name, &h, &r, now);
         }
@@ -434,6 +439,7 @@ fn lead_damping_keeps_a_far_command_from_walking_out_and_back() {
             let arm = rig.joints[0];
             let (seq, at) = last.unwrap_or((0, arm));
             a.header.command_seq = seq;
+            a.header.command_origin = rig.arb.origin();
             a.header.error[0] = (slope as f64 * (goal - at) / STEP + bias(arm) - bias(at)) as f32;
             let c = rig.tick(&mut [&mut a]);
             path += (rig.joints[0] - arm).abs();
@@ -455,5 +461,68 @@ fn lead_damping_keeps_a_far_command_from_walking_out_and_back() {
     assert!(
         path_plain > 2.0 * path_damped,
         "the arm's path: {path_plain:.3} rad without lead damping, {path_damped:.3} with"
+    );
+}
+
+/// A restarted simulator counts its states from 1 again. The refinement must not wait for
+/// states newer than the dead simulator's last (which the new one reaches only after as many
+/// ticks), nor take a model computed from the dead simulator's state, which can still arrive
+/// after the new simulator's first state: every target after the restart is refined onto its
+/// goal as before it.
+#[test]
+fn after_a_simulator_restart_the_command_is_refined_as_before() {
+    let mut rig = Rig::with(Config {
+        refine: RefineSettings {
+            lookahead: Some(1.0),
+            ..RefineSettings::default()
+        },
+        ..config()
+    });
+    rig.speed = 0.002;
+    // A simulator that has run for a minute.
+    rig.state_seq = 60_000;
+    // Joint a to an off-grid goal (the selection is on the grid), the error observed at the
+    // arm; the arm must end within 2 mrad of it.
+    let mut a = Script::new("a", [4.0 * STEP, 4.0 * STEP], 1.0).with_model(&[[1.0, 0.0]], &[0.0]);
+    rig.join(&a);
+    let pursue = |rig: &mut Rig, a: &mut Script, goal: f64| {
+        for _ in 0..3000 {
+            a.header.error[0] = ((goal - rig.joints[0]) / STEP) as f32;
+            rig.tick(&mut [&mut *a]);
+        }
+        rig.joints[0]
+    };
+    let goal = 0.47;
+    let before = pursue(&mut rig, &mut a, goal);
+    assert!(
+        (before - goal).abs() < 0.002,
+        "before the restart: {before}"
+    );
+
+    // The restart: another origin, states from 1. One model computed from the dead
+    // simulator's last state arrives after the new simulator's first state.
+    let stale = {
+        let mut h = a.header;
+        h.state_seq = rig.state_seq;
+        h.seq += 1;
+        h
+    };
+    rig.sim_origin = 2;
+    rig.state_seq = 0;
+    rig.tick(&mut []);
+    let now = rig.now();
+    rig.arb.on_response("a", &stale, &a.response.clone(), now);
+    // A new target: another selection, another off-grid goal.
+    a.header.targets_seq += 1;
+    a.response = motor()
+        .encode(&[6.0 * STEP, 4.0 * STEP])
+        .unwrap()
+        .to_dense(motor().units());
+    let goal = 0.71;
+    let after = pursue(&mut rig, &mut a, goal);
+    assert!(
+        (after - goal).abs() < 0.002,
+        "after the restart the arm ends at {after:.4}, the goal is {goal} (the grid posture is {:.4})",
+        6.0 * STEP
     );
 }

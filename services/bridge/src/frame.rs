@@ -151,7 +151,7 @@ mod tests {
             ("hostB", STATE.type_name, bytes)
         );
         // Another type, another size, a NaN, garbage, a cut header.
-        let other = Frame::encode("hostB", "skillfield::State/0", bytes);
+        let other = Frame::encode("hostB", "skillfield::State/1", bytes);
         assert!(matches!(
             Frame::decode(&other, &STATE),
             Err(FrameError::Type { .. })
@@ -160,7 +160,7 @@ mod tests {
         let e = Frame::decode(&cut, &STATE).unwrap_err();
         assert_eq!(
             e.to_string(),
-            format!("100 bytes, a skillfield::State/1 has {} bytes", bytes.len())
+            format!("100 bytes, a skillfield::State/2 has {} bytes", bytes.len())
         );
         let nan = State {
             joints: [f64::NAN; 8],

@@ -165,12 +165,15 @@ pub fn simulate(namespace: &str, cfg: &Config, launcher: Option<ProcessId>) -> R
     let max_step = cfg.max_velocity * dt;
     let start = Instant::now();
     let mut target: Option<Vec<f64>> = None;
-    let mut applied = (0u64, 0u64);
+    // The last command applied: (origin, seq, state_sent_ns).
+    let mut applied = (0u64, 0u64, 0u64);
+    let origin = skillfield_bus::incarnation();
     let mut seq = 0u64;
     // State -> command latency: from publishing a state to receiving the command computed
     // from it (wall clock, microseconds), for the log line at shutdown.
     let mut latencies_us: Vec<u32> = Vec::new();
-    let mut last_command_seq = 0u64;
+    // The last command seen, (origin, seq): a restarted arbiter counts from 1 again.
+    let mut last_command = (0u64, 0u64);
     tracing::info!(robot = robot.name(), dof, rate = cfg.rate, initial = ?q, "simulating");
     skillfield_bus::process::realtime_or_warn(cfg.realtime, "simulator");
     // Ticks on absolute deadlines, so the rate holds whatever a tick costs; commands are taken
@@ -201,16 +204,16 @@ pub fn simulate(namespace: &str, cfg: &Config, launcher: Option<ProcessId>) -> R
         }
         while let Some(c) = commands.next()? {
             if c.dof as usize == dof && c.joints[..dof].iter().all(|v| v.is_finite()) {
-                if c.seq > last_command_seq
+                if (c.origin, c.seq) != last_command
                     && c.state_sent_ns > 0
                     && latencies_us.len() < 10_000_000
                 {
                     let lat = now_ns().saturating_sub(c.state_sent_ns) / 1000;
                     latencies_us.push(lat.min(u32::MAX as u64) as u32);
                 }
-                last_command_seq = c.seq;
+                last_command = (c.origin, c.seq);
                 target = Some(c.joints[..dof].to_vec());
-                applied = (c.seq, c.state_sent_ns);
+                applied = (c.origin, c.seq, c.state_sent_ns);
             } else {
                 tracing::warn!(seq = c.seq, dof = c.dof, "ignoring a malformed command");
             }
@@ -236,6 +239,7 @@ pub fn simulate(namespace: &str, cfg: &Config, launcher: Option<ProcessId>) -> R
         seq += 1;
         let mut s = State {
             seq,
+            origin,
             time_ns: start.elapsed().as_nanos() as u64,
             sent_ns: 0,
             dof: dof as u32,
@@ -243,8 +247,9 @@ pub fn simulate(namespace: &str, cfg: &Config, launcher: Option<ProcessId>) -> R
             joints: [0.0; MAX_DOF],
             hand,
             quality: robot.quality(&q)?,
-            command_seq: applied.0,
-            command_state_sent_ns: applied.1,
+            command_seq: applied.1,
+            command_origin: applied.0,
+            command_state_sent_ns: applied.2,
         };
         s.joints[..dof].copy_from_slice(&q);
         s.sent_ns = now_ns();

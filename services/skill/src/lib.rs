@@ -228,9 +228,9 @@ pub struct SkillNode {
     table: TaskTable,
     table_new: bool,
     state: Option<State>,
-    /// The arbiter's command and its `seq` (from the selection): the local models are
-    /// computed there.
-    command: Option<(Vec<f64>, u64)>,
+    /// The arbiter's command, its `seq` and the arbiter's origin (from the selection): the
+    /// local models are computed there.
+    command: Option<(Vec<f64>, u64, u64)>,
     targets: Vec<Option<(Vec<f64>, Relation)>>,
     response: Vec<f32>,
     header: ResponseHeader,
@@ -319,6 +319,7 @@ impl SkillNode {
             field_hash: motor.stable_hash(),
             priority,
             units: motor.units() as u32,
+            origin: skillfield_bus::incarnation(),
             ..ResponseHeader::default()
         };
         Ok(Self {
@@ -411,11 +412,12 @@ impl SkillNode {
             .iter()
             .map(|t| self.skill.net.fields()[t.index].value_to_grid(&observe(&t.sources, s)))
             .collect();
-        let restart = self
-            .secant
-            .anchor
-            .as_ref()
-            .is_none_or(|(seq, _, _)| *seq >= s.seq);
+        let restart = self.state.is_none_or(|was| was.origin != s.origin)
+            || self
+                .secant
+                .anchor
+                .as_ref()
+                .is_none_or(|(seq, _, _)| *seq >= s.seq);
         if restart {
             self.secant = Secant {
                 anchor: Some((s.seq, posture, values)),
@@ -445,15 +447,15 @@ impl SkillNode {
         self.secant.anchor = Some((s.seq, posture, values));
     }
 
-    /// The arbiter's command (rad) and its `seq`, or `None` (no command): the local models
-    /// are computed at it, with the observed task value carried there by the network's own
-    /// prediction ([`refine::carry`]), so that the arbiter can refine the command while the
-    /// arm still moves toward it.
-    pub fn on_command(&mut self, command: Option<(&[f64], u64)>) {
+    /// The arbiter's command (rad), its `seq` and the arbiter's origin, or `None` (no
+    /// command): the local models are computed at it, with the observed task value carried
+    /// there by the network's own prediction ([`refine::carry`]), so that the arbiter can
+    /// refine the command while the arm still moves toward it.
+    pub fn on_command(&mut self, command: Option<(&[f64], u64, u64)>) {
         let n = self.skill.motor().ndim();
         self.command = command
-            .filter(|(c, seq)| c.len() == n && *seq > 0 && c.iter().all(|v| v.is_finite()))
-            .map(|(c, seq)| (c.to_vec(), seq));
+            .filter(|(c, seq, _)| c.len() == n && *seq > 0 && c.iter().all(|v| v.is_finite()))
+            .map(|(c, seq, origin)| (c.to_vec(), seq, origin));
     }
 
     /// The current targets by task field (`None`: no target).
@@ -471,6 +473,8 @@ impl SkillNode {
         // Targets are looked at only when a new table came: a refused target is not retried
         // every tick.
         if std::mem::take(&mut self.table_new) {
+            self.header.tasks_seq = self.table.seq;
+            self.header.tasks_origin = self.table.origin;
             update_targets(
                 &self.skill,
                 &self.task_fields,
@@ -486,7 +490,9 @@ impl SkillNode {
         header.task_error = 0.0;
         header.task_dims = 0;
         header.state_seq = self.state.map_or(0, |s| s.seq);
+        header.state_origin = self.state.map_or(0, |s| s.origin);
         header.command_seq = 0;
+        header.command_origin = 0;
         if let (true, Some(s)) = (has_task, self.state) {
             let n = self.skill.motor().ndim();
             let posture = &s.joints[..n];
@@ -495,7 +501,7 @@ impl SkillNode {
             let at = self
                 .command
                 .as_ref()
-                .filter(|(c, _)| self.skill.motor().check_value(c).is_ok());
+                .filter(|(c, _, _)| self.skill.motor().check_value(c).is_ok());
             let mut err2 = 0.0;
             let mut rows = 0usize;
             for (field, (t, target)) in self.task_fields.iter().zip(&self.targets).enumerate() {
@@ -513,7 +519,7 @@ impl SkillNode {
                     .sum::<f64>();
                 if !self.no_refine {
                     let (model_at, observed_there, target_there) = match at {
-                        Some((cmd, _)) => {
+                        Some((cmd, _, _)) => {
                             let there = refine::carry(
                                 &self.skill,
                                 t.index,
@@ -583,7 +589,8 @@ impl SkillNode {
             }
             header.task_error = err2.sqrt() as f32;
             if !self.no_refine {
-                header.command_seq = at.map_or(0, |(_, seq)| *seq);
+                (header.command_seq, header.command_origin) =
+                    at.map_or((0, 0), |(_, seq, origin)| (*seq, *origin));
                 // The gradient contribution: the local model (Jacobian and error) from which
                 // the arbiter composes the skills' refinement steps by priority.
                 header.flags = ResponseFlags::new(true, true);
@@ -752,7 +759,8 @@ pub fn run(args: &Args) -> Result<()> {
         if let Some(h) = selection_in.latest_with(|h, _| *h)? {
             let dof = (h.dof as usize).min(MAX_DOF);
             node.on_command(
-                (h.has_peak.get() && h.command_seq > 0).then(|| (&h.command[..dof], h.command_seq)),
+                (h.has_peak.get() && h.command_seq > 0)
+                    .then(|| (&h.command[..dof], h.command_seq, h.origin)),
             );
         }
         let (header, response) = node.on_tick()?;

@@ -227,3 +227,35 @@ fn an_observed_climb_follows_the_observed_value_and_ends_where_it_stops_rising()
     }
     assert_eq!(last, 0.0, "the climb ended: the row holds the bound");
 }
+
+/// A response names what its local model was computed from: the state (its seq and its
+/// simulator's origin), the arbiter's command (its seq and that arbiter's origin) and the
+/// newest task table applied, so that after a restart of the simulator or the arbiter nobody
+/// takes a model of the process before it for one of the new one.
+#[test]
+fn a_response_names_the_incarnations_its_model_comes_from() {
+    let mut n = node(&["b_only=0.7"], false);
+    let mut tasks = table(&[]);
+    tasks.seq = 4;
+    tasks.origin = 77;
+    n.on_tasks(tasks);
+    let mut s = state(0.5, 0.2);
+    s.origin = 11;
+    n.on_state(s);
+    n.on_command(Some((&[0.5, 0.3], 40, 22)));
+    let (h, _) = n.on_tick().unwrap();
+    assert!(h.flags.has_model());
+    assert_eq!((h.state_seq, h.state_origin), (7, 11));
+    assert_eq!((h.command_seq, h.command_origin), (40, 22));
+    assert_eq!((h.tasks_seq, h.tasks_origin), (4, 77));
+    assert_eq!(h.origin, skillfield_bus::incarnation());
+    // A restarted simulator: the next response names its state.
+    let mut s = state(0.5, 0.2);
+    s.seq = 1;
+    s.origin = 12;
+    n.on_state(s);
+    n.on_command(None);
+    let (h, _) = n.on_tick().unwrap();
+    assert_eq!((h.state_seq, h.state_origin), (1, 12));
+    assert_eq!((h.command_seq, h.command_origin), (0, 0));
+}
