@@ -272,24 +272,15 @@ fn random_targets(dir: &TempDir, n: usize) -> PathBuf {
 
 /// Per-target results of `reach --out`: (error m, arrived s, seconds, converged).
 fn results(path: &Path) -> Vec<(f64, f64, f64, bool)> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |c: &str| header.iter().position(|h| *h == c).unwrap();
-    let (e, a, s, st) = (
-        col("error_m"),
-        col("arrived_s"),
-        col("seconds"),
-        col("status"),
-    );
-    lines
-        .map(|l| {
-            let v: Vec<&str> = l.split(',').collect();
+    skillfield_client::read_csv(path)
+        .unwrap()
+        .iter()
+        .map(|r| {
             (
-                v[e].parse().unwrap_or(f64::NAN),
-                v[a].parse().unwrap_or(f64::NAN),
-                v[s].parse().unwrap_or(f64::NAN),
-                v[st] == "converged",
+                r.error_m,
+                r.arrived_s,
+                r.seconds,
+                r.status == skillfield_client::ReachStatus::Converged,
             )
         })
         .collect()

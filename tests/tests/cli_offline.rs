@@ -656,32 +656,13 @@ fn margins_reports_the_fraction_of_the_limit_and_refuses_bad_files() {
     let robot = robot.to_str().unwrap();
     // Two postures and their hands (the true kinematics), as `reach` would record them.
     let postures = [[-0.8, 1.2, 0.5, 1.0], [-1.5, 0.2, 1.6, 0.2]];
-    let mut csv = String::from(
-        "target_x,target_y,target_z,shoulder_pitch,shoulder_roll,shoulder_yaw,elbow,selected_shoulder_pitch,selected_shoulder_roll,selected_shoulder_yaw,selected_elbow,status\n",
-    );
+    let mut rows = Vec::new();
     for q in postures {
-        let out = ok(&[
-            "fk",
-            "--robot",
-            robot,
-            "--joints",
-            &format!("{},{},{},{}", q[0], q[1], q[2], q[3]),
-        ]);
-        let hand = out
-            .lines()
-            .nth(1)
-            .unwrap()
-            .split(',')
-            .skip(4)
-            .collect::<Vec<_>>()
-            .join(",");
-        csv.push_str(&format!(
-            "{hand},{},{},{},{},NaN,NaN,NaN,NaN,converged\n",
-            q[0], q[1], q[2], q[3]
-        ));
+        let h = hand_of(robot, q);
+        rows.push(reach_row(h, q, [f64::NAN; 4], q, (1.0, 0.5), "converged"));
     }
     let results = dir.join("results.csv");
-    std::fs::write(&results, csv).unwrap();
+    skillfield_client::write_csv(&results, &rows).unwrap();
     let per_target = dir.join("per_target.csv");
     let out = ok(&[
         "margins",
@@ -745,18 +726,6 @@ fn margins_reports_time_against_the_minimum_time_move_and_the_walk() {
     let dir = TempDir::new("margins-time");
     let robot = repo(ICUB);
     let robot = robot.to_str().unwrap();
-    let hand = |q: [f64; 4]| -> String {
-        let out = ok(&[
-            "fk",
-            "--robot",
-            robot,
-            "--joints",
-            &format!("{},{},{},{}", q[0], q[1], q[2], q[3]),
-        ]);
-        let line = out.lines().nth(1).unwrap().to_string();
-        line.split(',').skip(4).collect::<Vec<_>>().join(",")
-    };
-    let joints = |q: [f64; 4]| format!("{},{},{},{}", q[0], q[1], q[2], q[3]);
     // (final, start, selected, seconds, arrived_s, status): the largest joint distances from
     // the start are 0.3 and 0.6 rad (0.2 and 0.4 s at 1.5 rad/s), the walks 0.1 and 0.2 rad.
     let rows = [
@@ -777,32 +746,24 @@ fn margins_reports_time_against_the_minimum_time_move_and_the_walk() {
             "timeout",
         ),
     ];
-    let names = "shoulder_pitch,shoulder_roll,shoulder_yaw,elbow";
-    let prefixed = |p: &str| {
-        names
-            .split(',')
-            .map(|n| format!("{p}{n}"))
-            .collect::<Vec<_>>()
-            .join(",")
-    };
-    let header = format!(
-        "target_x,target_y,target_z,{names},hand_x,hand_y,hand_z,error_m,cycles,seconds,{},arrived_s,{},status\n",
-        prefixed("selected_"),
-        prefixed("start_")
-    );
-    let mut csv = header.clone();
-    for (k, (fin, start, sel, secs, arrived, status)) in rows.iter().enumerate() {
-        let h = hand(*fin);
-        csv.push_str(&format!(
-            "{h},{},{h},{},100,{secs},{},{arrived},{},{status}\n",
-            joints(*fin),
-            0.001 * (k + 1) as f64,
-            joints(*sel),
-            joints(*start)
-        ));
-    }
+    let rows: Vec<_> = rows
+        .iter()
+        .enumerate()
+        .map(|(k, (fin, start, sel, secs, arrived, status))| {
+            let mut r = reach_row(
+                hand_of(robot, *fin),
+                *fin,
+                *sel,
+                *start,
+                (*secs, *arrived),
+                status,
+            );
+            r.error_m = 0.001 * (k + 1) as f64;
+            r
+        })
+        .collect();
     let results = dir.join("timed.csv");
-    std::fs::write(&results, &csv).unwrap();
+    skillfield_client::write_csv(&results, &rows).unwrap();
     let out = ok(&[
         "margins",
         "--robot",
@@ -859,6 +820,7 @@ fn margins_reports_time_against_the_minimum_time_move_and_the_walk() {
     assert!(err.contains("--max-velocity"), "{err}");
     // A start that is not a number names its line and column.
     let bad = dir.join("bad_start.csv");
+    let csv = std::fs::read_to_string(&results).unwrap();
     let mut lines: Vec<String> = csv.lines().map(String::from).collect();
     let mut cells: Vec<String> = lines[2].split(',').map(String::from).collect();
     let k = cells.len() - 3;
@@ -984,4 +946,50 @@ fn replay_refuses_a_recording_of_another_build_naming_the_types() {
         )),
         "{err}"
     );
+}
+
+/// The hand of posture `q` of the iCub (`fk`, the true kinematics).
+fn hand_of(robot: &str, q: [f64; 4]) -> [f64; 3] {
+    let out = ok(&[
+        "fk",
+        "--robot",
+        robot,
+        "--joints",
+        &format!("{},{},{},{}", q[0], q[1], q[2], q[3]),
+    ]);
+    let v: Vec<f64> = out
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .skip(4)
+        .map(|x| x.parse().unwrap())
+        .collect();
+    [v[0], v[1], v[2]]
+}
+
+/// A row as `reach` writes it: the hand on `target` at posture `fin`.
+fn reach_row(
+    target: [f64; 3],
+    fin: [f64; 4],
+    selected: [f64; 4],
+    start: [f64; 4],
+    (seconds, arrived_s): (f64, f64),
+    status: &str,
+) -> skillfield_client::ReachRow {
+    let names = ["shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow"];
+    skillfield_client::ReachRow {
+        target,
+        tasks: Vec::new(),
+        joints: names.iter().map(|n| n.to_string()).zip(fin).collect(),
+        hand: target,
+        error_m: 0.0,
+        status: status.parse().unwrap(),
+        cycles: 100,
+        seconds,
+        arrived_s,
+        first_command_s: 0.05,
+        selected: selected.to_vec(),
+        start: start.to_vec(),
+    }
 }

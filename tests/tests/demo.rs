@@ -65,29 +65,21 @@ fn the_demo_runs_end_to_end_and_writes_its_tables() {
     let grid = std::fs::read_to_string(out.join("grid.csv")).unwrap();
     assert_eq!(grid.lines().count(), 10_001);
     // (a): every random reachable target converged, within a millimetre.
-    let a = std::fs::read_to_string(out.join("a_reach.csv")).unwrap();
-    assert_eq!(
-        a.lines().count(),
-        1 + 3,
-        "a header and one row per target:\n{a}"
-    );
-    for line in a.lines().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        assert_eq!(*f.last().unwrap(), "converged", "{line}");
-        assert!(f[10].parse::<f64>().unwrap() < 1e-3, "{line}");
+    let a = skillfield_client::read_csv(&out.join("a_reach.csv")).unwrap();
+    assert_eq!(a.len(), 3, "one row per target: {a:?}");
+    for r in &a {
+        assert_eq!(r.status, skillfield_client::ReachStatus::Converged, "{r:?}");
+        assert!(r.error_m < 1e-3, "{r:?}");
     }
     // (b): the lowest shoulder roll of the sweep is reachable: the constraint holds within half
     // a grid step and the hand reaches the point.
-    let b = std::fs::read_to_string(out.join("b_exp1.csv")).unwrap();
-    let first: Vec<f64> = b
-        .lines()
-        .nth(1)
-        .unwrap()
-        .split(',')
-        .take(14)
-        .filter_map(|v| v.parse().ok())
-        .collect();
-    let (target_roll, roll, err) = (first[3], first[5], first[11]);
+    let b = skillfield_client::read_csv(&out.join("b_exp1.csv")).unwrap();
+    let first = &b[0];
+    let (target_roll, roll, err) = (
+        first.task("shoulder_roll").unwrap(),
+        first.joint("shoulder_roll").unwrap(),
+        first.error_m,
+    );
     assert!(
         (roll - target_roll).abs() < 0.156,
         "roll {roll} for {target_roll}"

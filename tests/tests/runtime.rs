@@ -6,6 +6,7 @@
 //! several 1 kHz processes and the machine has 2 cores.
 #![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
+use skillfield_client::ReachStatus;
 use skillfield_system::System;
 use skillfield_tests::{
     Namespace, TempDir, babble_and_train, find_processes, repo, run, signal, wait_for,
@@ -46,48 +47,38 @@ fn reach_targets_through_the_whole_loop() {
         ns.name(),
     ]);
     let text = std::fs::read_to_string(&out).unwrap();
-    let mut lines = text.lines();
     assert_eq!(
-        lines.next().unwrap(),
-        "target_x,target_y,target_z,shoulder_pitch,shoulder_roll,shoulder_yaw,elbow,hand_x,hand_y,hand_z,error_m,cycles,seconds,selected_shoulder_pitch,selected_shoulder_roll,selected_shoulder_yaw,selected_elbow,arrived_s,start_shoulder_pitch,start_shoulder_roll,start_shoulder_yaw,start_elbow,status"
+        text.lines().next().unwrap(),
+        "target_x,target_y,target_z,shoulder_pitch,shoulder_roll,shoulder_yaw,elbow,hand_x,hand_y,hand_z,error_m,cycles,seconds,arrived_s,first_command_s,selected_shoulder_pitch,selected_shoulder_roll,selected_shoulder_yaw,selected_elbow,start_shoulder_pitch,start_shoulder_roll,start_shoulder_yaw,start_elbow,status"
     );
-    let rows: Vec<&str> = lines.collect();
+    let rows = skillfield_client::read_csv(&out).unwrap();
     let mut previous_end: Option<Vec<f64>> = None;
     assert_eq!(rows.len(), t.len(), "one row per target:\n{text}");
-    for (k, line) in rows.into_iter().enumerate() {
-        let f: Vec<&str> = line.split(',').collect();
-        assert_eq!(*f.last().unwrap(), "converged", "{line}");
+    for (k, r) in rows.iter().enumerate() {
+        assert_eq!(r.status, ReachStatus::Converged, "{r:?}");
         // The DNF's selection is recorded: a posture (finite, and within 1.5 rad of the
         // reached one in every joint: the refinement corrects the selection, it does not
         // replace it).
-        let selected: Vec<f64> = f[13..17].iter().map(|v| v.parse().unwrap()).collect();
-        let reached: Vec<f64> = f[3..7].iter().map(|v| v.parse().unwrap()).collect();
-        for (s, r) in selected.iter().zip(&reached) {
-            assert!(
-                s.is_finite() && (s - r).abs() < 1.5,
-                "selection {selected:?}: {line}"
-            );
+        let reached = r.posture();
+        for (s, q) in r.selected.iter().zip(&reached) {
+            assert!(s.is_finite() && (s - q).abs() < 1.5, "selection: {r:?}");
         }
-        let err: f64 = f[10].parse().unwrap();
         // The hand the simulator reports ends within 1 mm of the target.
-        assert!(err < 1e-3, "target {k}: error {err} m");
-        let hand: Vec<f64> = f[7..10].iter().map(|v| v.parse().unwrap()).collect();
-        assert!(dist([hand[0], hand[1], hand[2]], t[k]) < 1e-3);
-        assert!(f[11].parse::<f64>().unwrap() > 0.0, "commands were issued");
-        // When the hand arrived comes before the settle test saw it settled, and the arm
-        // starts each target where it ended the one before.
-        let (arrived, seconds): (f64, f64) = (f[17].parse().unwrap(), f[12].parse().unwrap());
+        assert!(r.error_m < 1e-3, "target {k}: error {} m", r.error_m);
+        assert!(dist(r.hand, t[k]) < 1e-3);
+        assert!(r.cycles > 0, "commands were issued");
+        // The first command comes before the hand arrives, which comes before the settle
+        // test saw it settled; the arm starts each target where it ended the one before.
         assert!(
-            arrived > 0.0 && arrived < seconds,
-            "arrived {arrived} s of {seconds} s: {line}"
+            r.first_command_s > 0.0 && r.first_command_s < r.arrived_s && r.arrived_s < r.seconds,
+            "first command {} s, arrived {} s of {} s: {r:?}",
+            r.first_command_s,
+            r.arrived_s,
+            r.seconds
         );
-        let start: Vec<f64> = f[18..22].iter().map(|v| v.parse().unwrap()).collect();
         if let Some(end) = &previous_end {
-            for (s, e) in start.iter().zip(end) {
-                assert!(
-                    (s - e).abs() < 0.01,
-                    "start {start:?} after {end:?}: {line}"
-                );
+            for (s, e) in r.start.iter().zip(end) {
+                assert!((s - e).abs() < 0.01, "start {:?} after {end:?}", r.start);
             }
         }
         previous_end = Some(reached);

@@ -12,11 +12,11 @@
 //! 4. Prints the tables and writes them as CSV and Markdown into the output folder.
 
 use crate::reach::{ReachArgs, reach};
-use crate::results::Results;
 use crate::runtime::{Ns, cache_dir};
 use anyhow::{Context, Result, bail};
 use rand::{Rng, SeedableRng, rngs::StdRng};
 use skillfield_bus::{Bus, Command as JointCommand, now_ns};
+use skillfield_client::{ReachRow, ReachStatus};
 use skillfield_skill::{Dataset, SkillSpec};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -213,10 +213,10 @@ fn save_system(
     Ok(path.to_path_buf())
 }
 
-/// The reached shoulder roll of Exp. 1's row `i`: the second `shoulder_roll` column (the
-/// first is the task's target).
-fn reached_roll(b: &Results, i: usize) -> Result<f64> {
-    b.num_last(i, "shoulder_roll")
+/// A joint of a row, named.
+fn joint(r: &ReachRow, name: &str) -> Result<f64> {
+    r.joint(name)
+        .with_context(|| format!("a results row without joint `{name}`"))
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -311,7 +311,7 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
                      targets: &Path,
                      results: &Path,
                      log: &mut dyn Write|
-     -> Result<Results> {
+     -> Result<Vec<ReachRow>> {
         let ra = ReachArgs {
             system: system.to_path_buf(),
             targets: targets.to_path_buf(),
@@ -319,6 +319,7 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
             attach: false,
             without: without.iter().map(|w| w.to_string()).collect(),
             timeout: args.timeout,
+            tolerance: 1e-3,
             settle: 5e-5,
             settle_window: 0.3,
             record: args.record.as_ref().map(|d| {
@@ -329,7 +330,7 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
         };
         let mut sink = Vec::new();
         reach(&ra, &args.ns, &mut sink, log)?;
-        Results::read(results)
+        Ok(skillfield_client::read_csv(results)?)
     };
 
     // 3a. Random reachable targets, kinematics alone.
@@ -393,24 +394,18 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
         md.push('\n');
         Ok(())
     };
-    let errors = |r: &Results| -> Result<Vec<f64>> {
-        let mut e: Vec<f64> = (0..r.rows.len())
-            .map(|i| r.num(i, "error_m"))
-            .collect::<Result<_>>()?;
+    let errors = |r: &[ReachRow]| -> Result<Vec<f64>> {
+        let mut e: Vec<f64> = r.iter().map(|x| x.error_m).collect();
         e.sort_by(f64::total_cmp);
         Ok(e)
     };
-    let converged = |r: &Results| -> Result<usize> {
-        let c = r.col("status")?;
-        Ok(r.rows
-            .iter()
-            .filter(|row| row.get(c).is_some_and(|v| v == "converged"))
+    let converged = |r: &[ReachRow]| -> Result<usize> {
+        Ok(r.iter()
+            .filter(|x| x.status == ReachStatus::Converged)
             .count())
     };
     let ea = errors(&a)?;
-    let mut cycles: Vec<f64> = (0..a.rows.len())
-        .map(|i| a.num(i, "cycles"))
-        .collect::<Result<_>>()?;
+    let mut cycles: Vec<f64> = a.iter().map(|x| x.cycles as f64).collect();
     cycles.sort_by(f64::total_cmp);
     say(
         "## (a) Reaching random reachable targets (kinematics skill alone)\n".into(),
@@ -444,10 +439,12 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
     )?;
     say("|---|---|---|---|---|---|".into(), out)?;
     let mut first_fail = None;
-    for i in 0..b.rows.len() {
-        let target = b.num(i, "shoulder_roll")?;
-        let reached = reached_roll(&b, i)?;
-        let err = b.num(i, "error_m")?;
+    for (i, row) in b.iter().enumerate() {
+        let target = row
+            .task("shoulder_roll")
+            .context("Exp. 1's results have a `task_shoulder_roll` column")?;
+        let reached = joint(row, "shoulder_roll")?;
+        let err = row.error_m;
         if err > 5e-3 && first_fail.is_none() {
             first_fail = Some(i + 1);
         }
@@ -459,7 +456,7 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
                 reached,
                 (reached - target).abs(),
                 err * 1e3,
-                b.cell(i, b.col("status")?)?
+                row.status
             ),
             out,
         )?;
@@ -474,12 +471,10 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
     // Fig. 4: the Exp. 1 postures. Drawing needs the links' positions, which only the robot
     // model has: the picture is made here, after the run, as `fk` would (no process used it).
     let mut postures = Vec::new();
-    for i in 0..b.rows.len() {
-        let q: Vec<f64> = ["shoulder_pitch"]
+    for row in &b {
+        let q: Vec<f64> = ["shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow"]
             .iter()
-            .map(|n| b.num(i, n))
-            .chain(std::iter::once(Ok(reached_roll(&b, i)?)))
-            .chain(["shoulder_yaw", "elbow"].iter().map(|n| b.num(i, n)))
+            .map(|n| joint(row, n))
             .collect::<Result<_>>()?;
         let mut points = arm.frame_origins(&q)?;
         points.dedup_by(|x, y| (0..3).all(|k| (x[k] - y[k]).abs() < 1e-9));
@@ -487,8 +482,8 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<
             points,
             label: format!(
                 "roll {:.2} rad: error {:.1} mm",
-                b.num(i, "shoulder_roll")?,
-                b.num(i, "error_m")? * 1e3
+                row.task("shoulder_roll").unwrap_or(f64::NAN),
+                row.error_m * 1e3
             ),
         });
     }

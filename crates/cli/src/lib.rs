@@ -13,7 +13,6 @@ mod plot;
 mod progress;
 mod reach;
 mod recording;
-mod results;
 mod robot;
 mod runtime;
 mod skills;

@@ -5,8 +5,8 @@
 //! the robot's true kinematics: an oracle of the evaluation, like `reach`'s error column. No
 //! skill and no arbiter uses it.
 
-use crate::results::Results;
 use anyhow::{Context, Result, bail};
+use skillfield_client::{ReachRow, ReachStatus};
 use skillfield_kinematics::{OracleOptions, Robot, best_margin};
 use std::collections::HashMap;
 use std::io::Write;
@@ -61,57 +61,51 @@ pub struct Timing {
 /// Moves shorter than this (s) give no time ratio (the arm hardly had to move).
 const SHORTEST_MOVE_S: f64 = 0.02;
 
-/// Reads the reach and timing columns of a results CSV of `reach`.
-pub fn timing(robot: &Robot, results: &Results, max_velocity: f64) -> Result<Timing> {
-    let names = robot.joint_names();
-    let joints = |row: usize, prefix: &str| -> Result<Vec<f64>> {
-        names
-            .iter()
-            .map(|n| results.num_last(row, &format!("{prefix}{n}")))
-            .collect()
-    };
+/// The reach and timing of `reach`'s rows.
+pub fn timing(robot: &Robot, results: &[ReachRow], max_velocity: f64) -> Result<Timing> {
     let largest = |a: &[f64], b: &[f64]| {
         a.iter()
             .zip(b)
             .map(|(x, y)| (x - y).abs())
             .fold(0.0, f64::max)
     };
-    let has_start = names.iter().all(|n| results.has(&format!("start_{n}")));
-    let has_selected = names.iter().all(|n| results.has(&format!("selected_{n}")));
     let mut t = Timing {
-        rows: results.rows.len(),
+        rows: results.len(),
         ..Timing::default()
     };
-    let status = results.col("status")?;
-    for row in 0..results.rows.len() {
-        if results.cell(row, status)? == "converged" {
+    for r in results {
+        let fin = posture_of(robot, r)?;
+        if r.status == ReachStatus::Converged {
             t.converged += 1;
         }
-        t.errors.push(results.num(row, "error_m")?);
-        let secs = results.num(row, "seconds")?;
-        t.seconds.push(secs);
-        let fin = joints(row, "")?;
-        if has_selected {
-            let sel = joints(row, "selected_")?;
-            if sel.iter().all(|v| v.is_finite()) {
-                t.walk.push(largest(&sel, &fin));
-            }
+        t.errors.push(r.error_m);
+        t.seconds.push(r.seconds);
+        if r.selected.iter().all(|v| v.is_finite()) {
+            t.walk.push(largest(&r.selected, &fin));
         }
-        if has_start {
-            let start = joints(row, "start_")?;
-            let min = largest(&start, &fin) / max_velocity;
-            if min.is_finite() {
-                t.min_time.push(min);
-                if min >= SHORTEST_MOVE_S {
-                    t.seconds_ratio.push(secs / min);
-                    if results.has("arrived_s") {
-                        t.arrived_ratio.push(results.num(row, "arrived_s")? / min);
-                    }
-                }
+        let min = largest(&r.start, &fin) / max_velocity;
+        if min.is_finite() {
+            t.min_time.push(min);
+            if min >= SHORTEST_MOVE_S {
+                t.seconds_ratio.push(r.seconds / min);
+                t.arrived_ratio.push(r.arrived_s / min);
             }
         }
     }
     Ok(t)
+}
+
+/// A row's final posture, checked against the robot's joints (names and order).
+fn posture_of(robot: &Robot, r: &ReachRow) -> Result<Vec<f64>> {
+    let names = robot.joint_names();
+    let have: Vec<&str> = r.joints.iter().map(|(j, _)| j.as_str()).collect();
+    if have != names {
+        bail!(
+            "the results' joints {have:?} are not {}'s learned joints {names:?}",
+            robot.name()
+        );
+    }
+    Ok(r.posture())
 }
 
 /// The `p`-quantile (0..1, nearest rank) of `v`; NaN when empty.
@@ -155,51 +149,51 @@ impl<'a> Limits<'a> {
     }
 }
 
-/// A targets or results file's target columns.
-fn target_columns(r: &Results) -> Result<[usize; 3]> {
-    let names = if r.has("target_x") {
-        ["target_x", "target_y", "target_z"]
-    } else {
-        ["x", "y", "z"]
-    };
-    Ok([r.col(names[0])?, r.col(names[1])?, r.col(names[2])?])
-}
-
-fn target_of(r: &Results, row: usize, cols: [usize; 3]) -> Result<[f64; 3]> {
-    Ok([
-        r.num_at(row, cols[0])?,
-        r.num_at(row, cols[1])?,
-        r.num_at(row, cols[2])?,
-    ])
+/// The targets of a targets CSV (`x,y,z`, as `reach` takes them) or of a results CSV of
+/// `reach` (`target_x,target_y,target_z`).
+fn read_targets(path: &std::path::Path) -> Result<Vec<[f64; 3]>> {
+    let header = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    if header
+        .lines()
+        .next()
+        .is_some_and(|h| h.split(',').any(|c| c.trim() == "target_x"))
+    {
+        return Ok(skillfield_client::read_csv(path)?
+            .iter()
+            .map(|r| r.target)
+            .collect());
+    }
+    let d = skillfield_skill::Dataset::read_csv(path)?;
+    let cols = [
+        d.require_column("x")?,
+        d.require_column("y")?,
+        d.require_column("z")?,
+    ];
+    Ok((0..d.rows()).map(|i| cols.map(|c| d.row(i)[c])).collect())
 }
 
 /// Margins of one results file, per row: (target, limit, reached margin, selected margin);
 /// a posture with a NaN (no selection) gives `None`.
 pub type Row = ([f64; 3], Option<f64>, Option<f64>, Option<f64>);
 
-/// Reads a results CSV of `reach` and computes its rows' margins and limits.
-pub fn rows(robot: &Robot, limits: &mut Limits<'_>, results: &Results) -> Result<Vec<Row>> {
-    let cols = target_columns(results)?;
-    let names = robot.joint_names();
-    let posture = |row: usize, prefix: &str| -> Result<Option<f64>> {
-        let q = names
-            .iter()
-            .map(|n| results.num_last(row, &format!("{prefix}{n}")))
-            .collect::<Result<Vec<f64>>>()?;
+/// The margins and limits of `reach`'s rows.
+pub fn rows(robot: &Robot, limits: &mut Limits<'_>, results: &[ReachRow]) -> Result<Vec<Row>> {
+    let margin = |q: &[f64]| -> Result<Option<f64>> {
         Ok(if q.iter().all(|x| x.is_finite()) {
-            Some(robot.limit_margin(&q)?)
+            Some(robot.limit_margin(q)?)
         } else {
             None
         })
     };
-    let mut out = Vec::with_capacity(results.rows.len());
-    for row in 0..results.rows.len() {
-        let t = target_of(results, row, cols)?;
+    let mut out = Vec::with_capacity(results.len());
+    for r in results {
+        let fin = posture_of(robot, r)?;
         out.push((
-            t,
-            limits.of(t)?,
-            posture(row, "")?,
-            posture(row, "selected_")?,
+            r.target,
+            limits.of(r.target)?,
+            margin(&fin)?,
+            margin(&r.selected)?,
         ));
     }
     Ok(out)
@@ -230,15 +224,15 @@ pub fn margins(args: &MarginsArgs, out: &mut dyn Write) -> Result<()> {
     let mut table: Vec<(String, Vec<Row>)> = Vec::new();
     let mut targets: Vec<[f64; 3]> = Vec::new();
     if let Some(t) = &args.targets {
-        let r = Results::read(t)?;
-        let cols = target_columns(&r)?;
-        for row in 0..r.rows.len() {
-            targets.push(target_of(&r, row, cols)?);
-        }
+        targets.extend(read_targets(t)?);
     }
-    for p in &args.results {
-        let r = Results::read(p)?;
-        let rs = rows(&robot, &mut limits, &r)?;
+    let files: Vec<Vec<ReachRow>> = args
+        .results
+        .iter()
+        .map(|p| skillfield_client::read_csv(p))
+        .collect::<Result<_, _>>()?;
+    for (p, r) in args.results.iter().zip(&files) {
+        let rs = rows(&robot, &mut limits, r).with_context(|| p.display().to_string())?;
         targets.extend(rs.iter().map(|x| x.0));
         table.push((p.display().to_string(), rs));
     }
@@ -292,11 +286,8 @@ pub fn margins(args: &MarginsArgs, out: &mut dyn Write) -> Result<()> {
     }
     // The reach and time of the files that have `reach`'s columns for them.
     let mut timed = Vec::new();
-    for p in &args.results {
-        let r = Results::read(p)?;
-        if ["error_m", "seconds", "status"].iter().all(|c| r.has(c)) {
-            timed.push((p, timing(&robot, &r, args.max_velocity)?));
-        }
+    for (p, r) in args.results.iter().zip(&files) {
+        timed.push((p, timing(&robot, r, args.max_velocity)?));
     }
     if !timed.is_empty() {
         writeln!(

@@ -649,9 +649,10 @@ fn current_tasks(bus: &Bus) -> Result<Option<TaskTable>> {
     Ok(None)
 }
 
-/// Sends a task request to the arbiter and waits for it to be in the table.
-/// `values` is `None` to clear the task.
-pub fn send_task(bus: &Bus, field: &str, values: Option<(&[f64], Relation)>) -> Result<()> {
+/// Sends a task request to the arbiter and waits for it to be in the table; returns that
+/// table (its `seq` and `origin` say which table first holds the request). `values` is `None`
+/// to clear the task.
+pub fn send_task(bus: &Bus, field: &str, values: Option<(&[f64], Relation)>) -> Result<TaskTable> {
     static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
     let request = ((std::process::id() as u64) << 32)
         | COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -682,7 +683,7 @@ pub fn send_task(bus: &Bus, field: &str, values: Option<(&[f64], Relation)>) -> 
         }
         while let Some(tab) = table.next()? {
             if tab.last_request == request {
-                return Ok(());
+                return Ok(tab);
             }
         }
         std::thread::sleep(Duration::from_millis(5));
