@@ -5,6 +5,8 @@
 //! live in other packages, so [`binary`] builds them once per test process with the same
 //! cargo and profile that built the test, then returns their path.
 
+pub mod chaos;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::sync::OnceLock;

@@ -986,6 +986,7 @@ fn reach_row(
         error_m: 0.0,
         status: status.parse().unwrap(),
         cycles: 100,
+        set_unix_s: 1.8e9,
         seconds,
         arrived_s,
         first_command_s: 0.05,

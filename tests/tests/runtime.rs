@@ -9,7 +9,7 @@
 use skillfield_client::ReachStatus;
 use skillfield_system::System;
 use skillfield_tests::{
-    Namespace, TempDir, babble_and_train, find_processes, repo, run, signal, wait_for,
+    Group, Namespace, TempDir, babble_and_train, find_processes, repo, run, signal, wait_for,
 };
 use std::path::Path;
 use std::process::Command;
@@ -49,7 +49,7 @@ fn reach_targets_through_the_whole_loop() {
     let text = std::fs::read_to_string(&out).unwrap();
     assert_eq!(
         text.lines().next().unwrap(),
-        "target_x,target_y,target_z,shoulder_pitch,shoulder_roll,shoulder_yaw,elbow,hand_x,hand_y,hand_z,error_m,cycles,seconds,arrived_s,first_command_s,selected_shoulder_pitch,selected_shoulder_roll,selected_shoulder_yaw,selected_elbow,start_shoulder_pitch,start_shoulder_roll,start_shoulder_yaw,start_elbow,status"
+        "target_x,target_y,target_z,shoulder_pitch,shoulder_roll,shoulder_yaw,elbow,hand_x,hand_y,hand_z,error_m,cycles,set_unix_s,seconds,arrived_s,first_command_s,selected_shoulder_pitch,selected_shoulder_roll,selected_shoulder_yaw,selected_elbow,start_shoulder_pitch,start_shoulder_roll,start_shoulder_yaw,start_elbow,status"
     );
     let rows = skillfield_client::read_csv(&out).unwrap();
     let mut previous_end: Option<Vec<f64>> = None;
@@ -169,6 +169,8 @@ fn skills_join_steer_and_leave_at_run_time() {
     );
 }
 
+/// A skill started with `--restart never` that is killed drops out, the arbiter goes on with
+/// the rest, and its name is free again.
 #[test]
 fn a_killed_skill_drops_out_and_the_arbiter_goes_on() {
     let _serial = serial();
@@ -191,6 +193,9 @@ fn a_killed_skill_drops_out_and_the_arbiter_goes_on() {
         "0.3",
         "--task",
         "quality>=0.4",
+        // Not started again by the launcher (the default, on-failure, would restart it).
+        "--restart",
+        "never",
         "--namespace",
         &sys.ns,
     ]);
@@ -328,6 +333,8 @@ fn a_skill_with_another_motor_field_is_refused_and_the_others_go_on() {
     )
     .unwrap();
     let odd = babble_and_train(&dir, &spec, "odd", 10);
+    // Started into the launched system: its launcher refuses it before starting anything,
+    // naming both fields' hashes.
     let err = fails(&[
         "skill",
         "start",
@@ -338,9 +345,30 @@ fn a_skill_with_another_motor_field_is_refused_and_the_others_go_on() {
         &sys.ns,
     ]);
     assert!(
-        err.contains("refused skill `odd`") && err.contains("motor field"),
+        err.contains("the launcher") && err.contains("refused") && err.contains("skill `odd`"),
         "{err}"
     );
+    assert!(err.contains("motor field") && err.contains("hash"), "{err}");
+    assert!(find_processes(&["--name", "odd", ns.name()]).is_empty());
+    // Run by hand (as a skill on another host would come): the arbiter refuses it.
+    let mut odd_proc = Group::spawn(
+        &mut sf(&[
+            "service",
+            "skill",
+            odd.to_str().unwrap(),
+            "--name",
+            "odd",
+            "--task",
+            "shoulder_roll=1.0",
+            "--namespace",
+            &sys.ns,
+        ]),
+        &dir.join("odd.log"),
+    );
+    wait_for(DEADLINE, "the arbiter to refuse the skill", || {
+        (listed(&status(&sys.ns)?, "odd")?["state"] == "refused").then_some(())
+    });
+    odd_proc.stop(Duration::from_secs(5));
     wait_for(
         Duration::from_secs(5),
         "the refused skill to be gone",
@@ -918,4 +946,129 @@ fn realtime_scheduling_where_the_os_allows_it() {
     }
     let reach = only_process(&["service", "skill", "--name reach", ns.name()]);
     assert_eq!(policy(reach).0, 0, "skills keep normal scheduling");
+}
+
+/// `skill start` into a launched system asks its launcher: the skill is supervised like the
+/// system's own (kill -9: started again under its name, with its task; `skill stop`: ended
+/// and not started again).
+#[test]
+fn a_skill_started_into_a_launched_system_is_supervised_like_its_own() {
+    let _serial = serial();
+    let dir = TempDir::new("supervised");
+    let ns = Namespace::new("supervised");
+    let sys = launch(&ns, &dir);
+    let roll = babble_and_train(
+        &dir,
+        &repo("config/skills/icub_shoulder_roll.toml"),
+        "roll",
+        10,
+    );
+    let out = ok(&[
+        "skill",
+        "start",
+        roll.to_str().unwrap(),
+        "--name",
+        "roll",
+        "--priority",
+        "2",
+        "--task",
+        "shoulder_roll=1.0",
+        "--namespace",
+        &sys.ns,
+    ]);
+    assert!(
+        out.contains("supervised by the launcher") && out.contains("restart on-failure"),
+        "{out}"
+    );
+    let pid = skill_pid(&out);
+    let in_report = |doc: &serde_json::Value| process(doc, "roll").cloned();
+    let p = in_report(&status(&sys.ns).unwrap()).expect("the launcher lists the skill");
+    assert_eq!(p["pid"], pid, "{p}");
+    signal(pid, nix::sys::signal::Signal::SIGKILL);
+    let again = wait_for(DEADLINE, "the skill started again", || {
+        let doc = status(&sys.ns)?;
+        let p = in_report(&doc)?;
+        let k = listed(&doc, "roll")?;
+        (p["restarts"] == 1 && p["pid"] != pid && k["state"] == "active").then(|| p["pid"].clone())
+    });
+    assert!(
+        find_processes(&["--name", "roll", ns.name()]).len() == 1,
+        "one roll process (pid {again})"
+    );
+    // Its task came back with it: the roll is held at 1.0.
+    wait_for(DEADLINE, "the roll held again", || {
+        ((state(&sys.ns).0[1] - 1.0).abs() < 0.01).then_some(())
+    });
+    // Stopped: gone, and not started again.
+    let out = ok(&["skill", "stop", "roll", "--namespace", &sys.ns]);
+    assert!(out.contains("skill `roll` stopped"), "{out}");
+    std::thread::sleep(Duration::from_millis(500));
+    let doc = status(&sys.ns).unwrap();
+    assert!(
+        listed(&doc, "roll").is_none() && in_report(&doc).is_none(),
+        "{doc}"
+    );
+    assert!(find_processes(&["--name", "roll", ns.name()]).is_empty());
+}
+
+/// `reach --attach` pursues the targets with the skills that run: a skill the system file
+/// names that does not run is named at once, and the run goes on (here the reach skill runs
+/// under another name).
+#[test]
+fn reach_attach_names_a_missing_skill_and_goes_on() {
+    let _serial = serial();
+    let dir = TempDir::new("attach");
+    let ns = Namespace::new("attach");
+    let sys = launch(&ns, &dir);
+    let file = std::fs::read_dir(cache())
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("icub_kinematics-"))
+        })
+        .expect("the cached reach skill");
+    ok(&["skill", "stop", "reach", "--namespace", &sys.ns]);
+    ok(&[
+        "skill",
+        "start",
+        file.to_str().unwrap(),
+        "--name",
+        "reach2",
+        "--namespace",
+        &sys.ns,
+    ]);
+    let t = targets()[0];
+    let csv = dir.join("targets.csv");
+    std::fs::write(&csv, format!("x,y,z\n{},{},{}\n", t[0], t[1], t[2])).unwrap();
+    let out = dir.join("results.csv");
+    let started = Instant::now();
+    let (st, _, err) = run(
+        &mut sf(&[
+            "reach",
+            "--attach",
+            "--system",
+            dir.join("system.toml").to_str().unwrap(),
+            "--targets",
+            csv.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--namespace",
+            &sys.ns,
+        ]),
+        DEADLINE,
+    );
+    assert!(st.success(), "{err}");
+    assert!(
+        err.contains("names skill `reach` that is not running") && err.contains("reach2"),
+        "{err}"
+    );
+    let rows = skillfield_client::read_csv(&out).unwrap();
+    assert_eq!(rows[0].status, ReachStatus::Converged, "{rows:?}");
+    assert!(
+        started.elapsed() < Duration::from_secs(30),
+        "{:?}",
+        started.elapsed()
+    );
 }

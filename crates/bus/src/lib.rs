@@ -618,6 +618,13 @@ pub fn drain(listener: &EventListener) {
     let _ = listener.try_wait(|_| {});
 }
 
+/// Waits up to `timeout` for a notification of `listener` and consumes what came; true if
+/// one came. Unlike a wait set, it installs no signal handlers (a thread of a process that
+/// handles its own signals can use it).
+pub fn wait_event(listener: &EventListener, timeout: Duration) -> bool {
+    listener.timed_wait(|_| {}, timeout).is_ok_and(|n| n > 0)
+}
+
 /// Consumes the pending notifications of a listener and tells whether one of them is `n`.
 /// On a skill's control listener the others are the notifier created, dropped and dead
 /// events every event service of the bus sends, which ask for nothing.
@@ -738,6 +745,8 @@ pub(crate) mod tests {
         let _status = bus.publisher::<Status>().unwrap();
         let _info = bus.publisher_of::<SkillInfo>("probe").unwrap();
         let _system = bus.publisher::<SystemInfo>().unwrap();
+        let _launch_request = bus.publisher::<LaunchRequest>().unwrap();
+        let _launch_reply = bus.publisher::<LaunchReply>().unwrap();
         let _selection = bus.slice_publisher::<SelectionHeader>(3).unwrap();
         let _input = bus.slice_publisher::<DnfInputHeader>(3).unwrap();
         let response = bus

@@ -401,7 +401,7 @@ impl TaskTable {
 
 /// One skill in the arbiter's status.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::SkillStatus/2")]
+#[type_name("skillfield::SkillStatus/3")]
 #[repr(C)]
 pub struct SkillStatus {
     /// Skill name.
@@ -410,6 +410,9 @@ pub struct SkillStatus {
     pub host: Name,
     /// Its motor field hash.
     pub field_hash: u64,
+    /// The incarnation of the process that sent its newest response
+    /// ([`ResponseHeader::origin`]): a restarted skill shows another.
+    pub origin: u64,
     /// Priority as announced.
     pub priority: f32,
     /// Responses per second (recent).
@@ -632,5 +635,117 @@ impl SystemInfo {
         {
             self.system_file[..s.len()].copy_from_slice(s.as_bytes());
         }
+    }
+}
+
+/// What a request asks of the launcher.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LaunchAction {
+    /// Start a skill and supervise it like the system's own (the request's text is one
+    /// `[[skill]]` table of a system file, as TOML).
+    Start,
+    /// Stop a skill it supervises (and do not start it again).
+    Stop,
+}
+
+wire_code!(LaunchActionCode, LaunchAction { Start = 0, Stop = 1 });
+
+/// Bytes of a launch request's text.
+pub const REQUEST_TEXT_LEN: usize = 4096;
+/// Bytes of a launcher's reply text.
+pub const REPLY_TEXT_LEN: usize = 1024;
+
+/// UTF-8 text in a zero-padded byte array: the first `len` bytes, `None` if they are not UTF-8
+/// or `len` exceeds the array.
+fn text_of(bytes: &[u8], len: u32) -> Option<&str> {
+    std::str::from_utf8(bytes.get(..len as usize)?).ok()
+}
+
+/// Copies `text` into `bytes` (zero-padded); false, leaving `bytes` empty, if it does not fit.
+fn set_text(bytes: &mut [u8], len: &mut u32, text: &str) -> bool {
+    bytes.fill(0);
+    *len = 0;
+    if text.len() > bytes.len() {
+        return false;
+    }
+    bytes[..text.len()].copy_from_slice(text.as_bytes());
+    *len = text.len() as u32;
+    true
+}
+
+/// A request to the namespace's launcher (`skill start`, `skill stop`, the client library).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
+#[type_name("skillfield::LaunchRequest/1")]
+#[repr(C)]
+pub struct LaunchRequest {
+    /// Request id (set by the requester; echoed in [`LaunchReply::request`]).
+    pub request: u64,
+    /// What to do.
+    pub action: LaunchActionCode,
+    /// Valid bytes of `text`.
+    pub len: u32,
+    /// The skill's name.
+    pub name: Name,
+    /// For [`LaunchAction::Start`]: the skill as one `[[skill]]` table of a system file
+    /// (TOML, UTF-8; its `file` an absolute path).
+    pub text: [u8; REQUEST_TEXT_LEN],
+}
+
+impl Default for LaunchRequest {
+    fn default() -> Self {
+        Zeroable::zeroed()
+    }
+}
+
+impl LaunchRequest {
+    /// The request's text, if it is valid UTF-8.
+    pub fn text(&self) -> Option<&str> {
+        text_of(&self.text, self.len)
+    }
+
+    /// Sets the text; false (and no text) if it is longer than [`REQUEST_TEXT_LEN`] bytes.
+    pub fn set_text(&mut self, text: &str) -> bool {
+        set_text(&mut self.text, &mut self.len, text)
+    }
+}
+
+/// The launcher's answer to a [`LaunchRequest`].
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
+#[type_name("skillfield::LaunchReply/1")]
+#[repr(C)]
+pub struct LaunchReply {
+    /// The request answered.
+    pub request: u64,
+    /// The launcher's pid (so a requester knows who answered).
+    pub launcher_pid: u32,
+    /// Whether it was done.
+    pub ok: Flag,
+    /// The started process's pid (0: none).
+    pub pid: u32,
+    /// Valid bytes of `text`.
+    pub len: u32,
+    /// On success the started skill's log file, else why it was refused (UTF-8).
+    pub text: [u8; REPLY_TEXT_LEN],
+}
+
+impl Default for LaunchReply {
+    fn default() -> Self {
+        Zeroable::zeroed()
+    }
+}
+
+impl LaunchReply {
+    /// The reply's text, if it is valid UTF-8.
+    pub fn text(&self) -> Option<&str> {
+        text_of(&self.text, self.len)
+    }
+
+    /// Sets the text, cut at a character boundary to fit [`REPLY_TEXT_LEN`] bytes.
+    pub fn set_text(&mut self, text: &str) {
+        let mut end = text.len().min(REPLY_TEXT_LEN);
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        set_text(&mut self.text, &mut self.len, &text[..end]);
     }
 }

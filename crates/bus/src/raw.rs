@@ -194,6 +194,8 @@ macro_rules! each_topic_type {
         $m!(Status);
         $m!(SkillInfo);
         $m!(SystemInfo);
+        $m!(LaunchRequest);
+        $m!(LaunchReply);
         $s!(SelectionHeader);
         $s!(DnfInputHeader);
         $s!(ResponseHeader);

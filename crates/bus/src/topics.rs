@@ -16,6 +16,8 @@
 //! | `skills/<name>/response` | `[f32]` + [`ResponseHeader`] | skill -> arbiter | `arbiter/wake` |
 //! | `skills/<name>/info` | [`SkillInfo`] (history 1) | skill -> CLI | |
 //! | `system` | [`SystemInfo`] (history 1) | launcher -> CLI, skills started by `skill start` | |
+//! | `launcher/request` | [`LaunchRequest`] | CLI (`skill start|stop`), client library -> launcher | |
+//! | `launcher/reply` | [`LaunchReply`] | launcher -> CLI, client library | |
 //!
 //! | event service | ids | from -> to |
 //! |---|---|---|
@@ -427,6 +429,34 @@ message_topic! {
     }
 }
 
+message_topic! {
+    /// A request to the launcher: start or stop a supervised skill.
+    LAUNCH_REQUEST: LaunchRequest = TopicDecl {
+        pattern: "launcher/request",
+        type_name: "skillfield::LaunchRequest/1",
+        shape: Shape::Message,
+        qos: Qos { max_publishers: 2 * OBSERVERS, max_subscribers: 1 + OBSERVERS, history: 0, buffer: 8, observer_buffer: 8 },
+        wakes: None,
+        announces: None,
+        publishers: "CLI (`skill start|stop`), client library",
+        readers: "launcher",
+    }
+}
+
+message_topic! {
+    /// The launcher's answer to each request.
+    LAUNCH_REPLY: LaunchReply = TopicDecl {
+        pattern: "launcher/reply",
+        type_name: "skillfield::LaunchReply/1",
+        shape: Shape::Message,
+        qos: Qos { max_publishers: 2, max_subscribers: 2 * OBSERVERS, history: 0, buffer: 8, observer_buffer: 8 },
+        wakes: None,
+        announces: None,
+        publishers: "launcher",
+        readers: "CLI (`skill start|stop`), client library",
+    }
+}
+
 /// Every topic, for a recorder or a bridge to iterate.
 pub const TOPICS: &[&TopicDecl] = &[
     &STATE,
@@ -439,6 +469,8 @@ pub const TOPICS: &[&TopicDecl] = &[
     &RESPONSE,
     &SKILL_INFO,
     &SYSTEM,
+    &LAUNCH_REQUEST,
+    &LAUNCH_REPLY,
 ];
 
 /// Every event service.

@@ -12,11 +12,12 @@
 //! 4. Prints the tables and writes them as CSV and Markdown into the output folder.
 
 use crate::reach::{ReachArgs, reach};
-use crate::runtime::{Ns, cache_dir};
+use crate::runtime::Ns;
 use anyhow::{Context, Result, bail};
 use rand::{Rng, SeedableRng, rngs::StdRng};
 use skillfield_bus::{Bus, Command as JointCommand, now_ns};
 use skillfield_client::{ReachRow, ReachStatus};
+use skillfield_launch::cache_dir;
 use skillfield_skill::{Dataset, SkillSpec};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -79,9 +80,8 @@ impl Babbler {
             initial: None,
             realtime: None,
         };
-        let child = crate::runtime::service_command("simulator")?
-            .args(["--namespace", namespace])
-            .args(cfg.to_args())
+        let child = skillfield_launch::ProcessSpec::Simulator(cfg)
+            .command(namespace, None)?
             .stderr(Stdio::null())
             .spawn()
             .context("starting the simulator")?;
@@ -101,6 +101,7 @@ impl Babbler {
         for (i, q) in postures.iter().enumerate() {
             let mut c = JointCommand {
                 seq: i as u64 + 1,
+                origin: skillfield_bus::incarnation(),
                 sent_ns: now_ns(),
                 dof: dof as u32,
                 ..Default::default()
@@ -139,7 +140,7 @@ impl Babbler {
 
 impl Drop for Babbler {
     fn drop(&mut self) {
-        crate::runtime::terminate(&mut self.child);
+        skillfield_launch::terminate(&mut self.child, Duration::from_secs(3));
     }
 }
 

@@ -7,7 +7,6 @@
 mod demo;
 mod experiments;
 mod fig5;
-mod launcher;
 mod margins;
 mod plot;
 mod progress;
@@ -146,8 +145,35 @@ pub fn main() -> ExitCode {
     }
 }
 
-/// Runs one parsed command line.
+/// The namespace a command opens, if it opens one.
+fn namespace_of(c: &Command) -> Option<&str> {
+    Some(match c {
+        Command::Launch(a) => &a.ns.namespace,
+        Command::Skill(a) => &a.ns.namespace,
+        Command::Task(a) => &a.ns.namespace,
+        Command::Status(a) => &a.ns.namespace,
+        Command::Reach(a) => &a.ns.namespace,
+        Command::Record(a) => &a.tap.namespace,
+        Command::View(a) => &a.tap.namespace,
+        Command::Replay(a) => &a.namespace,
+        Command::Bridge(a) => &a.namespace,
+        Command::Demo(a) => &a.ns.namespace,
+        _ => return None,
+    })
+}
+
+/// Runs one parsed command line. Once it is done, a namespace it opened in which nothing
+/// runs any more is left without files (iceoryx2 leaves a node counter behind).
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    let ns = namespace_of(&cli.command).map(String::from);
+    let r = dispatch(cli);
+    if let Some(ns) = ns {
+        let _ = skillfield_bus::remove_if_unused(&ns);
+    }
+    r
+}
+
+fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Demo(args) => {
             experiments::run(&args, &mut std::io::stdout().lock(), &mut std::io::stderr())

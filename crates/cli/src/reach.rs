@@ -1,11 +1,13 @@
 //! `skillfield reach`: reach a list of targets through the running system and record how
 //! well each was reached, one [`ReachRow`] per target.
 
-use crate::launcher::Launcher;
-use crate::runtime::{Ns, check_task, send_task, skill_infos, status_skills, wait_status};
+use crate::runtime::{
+    Ns, check_task, resolve_skills, send_task, skill_infos, status_skills, wait_status,
+};
 use anyhow::{Context, Result, bail};
 use skillfield_bus::{Bus, SelectionHeader, SliceInbox, Status, TaskTable, now_ns};
 use skillfield_client::{ReachRow, ReachStatus, write_csv};
+use skillfield_launch::Launcher;
 use skillfield_skill::{Dataset, Relation};
 use skillfield_system::System;
 use std::io::Write;
@@ -166,7 +168,18 @@ impl Run<'_> {
                 }
             };
             let now = Instant::now();
+            // The arbiter commands the arm: it has a solution and has issued commands since
+            // the status before (the same arbiter). A hand that is still while nothing is
+            // commanded (an arbiter that restarts, a field that forms a new peak) has not
+            // settled on anything.
+            let commanding = s.has_solution.get()
+                && cycles
+                    .last
+                    .is_some_and(|(o, c)| o == s.origin && s.commands > c);
             cycles.see(s.origin, s.commands);
+            if !commanding {
+                trail.clear();
+            }
             if first.is_none() {
                 first = first_command(&s, set_ns, &table);
             }
@@ -186,7 +199,10 @@ impl Run<'_> {
                         .sqrt()
                 })
                 .fold(0.0, f64::max);
-            let window_full = elapsed > args.settle_window * 1.5;
+            // Full: the hand has been followed for the whole window while commanded.
+            let window_full = trail.first().is_some_and(|(t, _)| {
+                now.duration_since(*t).as_secs_f64() >= args.settle_window * 0.9
+            }) && elapsed > args.settle_window * 1.5;
             if !s.has_solution.get() && now.duration_since(last_solution).as_secs_f64() > 1.0 {
                 break (ReachStatus::NoSolution, s);
             }
@@ -217,6 +233,7 @@ impl Run<'_> {
             error_m: distance(&hand, &target),
             status,
             cycles: cycles.total,
+            set_unix_s: set_ns as f64 * 1e-9,
             seconds: start.elapsed().as_secs_f64(),
             arrived_s: arrival(&path, &hand, ARRIVED_M),
             first_command_s: first.unwrap_or(f64::NAN),
@@ -375,7 +392,8 @@ fn reach_targets(
                 ns.namespace
             );
         }
-        launcher = Some(Launcher::start(&sys, &ns.namespace, log)?);
+        resolve_skills(&mut sys, log)?;
+        launcher = Some(Launcher::start(&sys, &ns.namespace)?);
     }
     let recorder = match &args.record {
         Some(f) => Some(crate::recording::Recorder::start(

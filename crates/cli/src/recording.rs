@@ -79,8 +79,7 @@ pub(crate) struct Recorder {
 impl Recorder {
     /// Starts `skillfield record --namespace NAMESPACE --out FILE`.
     pub(crate) fn start(namespace: &str, file: &Path, system: Option<&Path>) -> Result<Self> {
-        let exe = std::env::current_exe()?;
-        let mut c = Command::new(exe);
+        let mut c = Command::new(skillfield_launch::skillfield_exe()?);
         c.args(["record", "--namespace", namespace, "--out"])
             .arg(file)
             .stdin(std::process::Stdio::null())
@@ -98,8 +97,7 @@ impl Recorder {
     /// Stops the recorder (SIGTERM) and waits until it closed the file.
     pub(crate) fn finish(mut self) -> Result<std::path::PathBuf> {
         if let Some(mut c) = self.child.take() {
-            let pid = nix::unistd::Pid::from_raw(c.id() as i32);
-            let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
+            skillfield_launch::sigterm(c.id());
             let status = c.wait()?;
             anyhow::ensure!(
                 status.success(),
@@ -114,8 +112,7 @@ impl Recorder {
 impl Drop for Recorder {
     fn drop(&mut self) {
         if let Some(mut c) = self.child.take() {
-            let pid = nix::unistd::Pid::from_raw(c.id() as i32);
-            let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
+            skillfield_launch::sigterm(c.id());
             let _ = c.wait();
         }
     }

@@ -4,7 +4,6 @@
 //! Every command takes `--namespace` (default [`DEFAULT_NAMESPACE`]): commands of one user
 //! meet without the flag, and tests and parallel runs use their own.
 
-use crate::launcher::Launcher;
 use crate::robot::babble_dataset;
 use crate::view::StatusView;
 use anyhow::{Context, Result, bail};
@@ -13,11 +12,13 @@ use skillfield_bus::{
     TaskTable, Wake, name, name_str, wait_once,
 };
 use skillfield_kinematics::Robot;
+use skillfield_launch::{
+    Launcher, cache_dir, launcher_info, request_start, request_stop, terminate,
+};
 use skillfield_skill::{Relation, SkillSpec, Target, file};
 use skillfield_system::{SkillEntry, System};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// `--namespace`, shared by every runtime command.
@@ -48,22 +49,14 @@ pub fn service(s: &Service) -> Result<()> {
     }
 }
 
-/// `skillfield service ROLE`: this binary running one of the processes.
-pub(crate) fn service_command(role: &str) -> Result<Command> {
-    let exe = std::env::current_exe().context("locating the skillfield binary")?;
-    let mut c = Command::new(exe);
-    c.arg("service").arg(role).stdin(Stdio::null());
-    Ok(c)
-}
-
-/// Where trained skills are cached: `$SKILLFIELD_CACHE`, else `.skillfield/cache`, made
-/// absolute against the working directory (cached skill files are named in the system files
-/// the demo writes, whose relative paths count from the system file's own folder).
-pub fn cache_dir() -> PathBuf {
-    let dir = std::env::var_os("SKILLFIELD_CACHE")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(".skillfield/cache"));
-    std::path::absolute(&dir).unwrap_or(dir)
+/// Gives every skill of `sys` its trained file ([`ensure_skill`]: trained first where it is
+/// missing), as the launcher needs them.
+pub fn resolve_skills(sys: &mut System, log: &mut dyn Write) -> Result<()> {
+    for k in 0..sys.skills.len() {
+        let file = ensure_skill(sys, &sys.skills[k], log)?;
+        sys.skills[k].file = Some(file);
+    }
+    Ok(())
 }
 
 /// The skill file of a system's skill: given, or cached under a name keyed by the spec, the
@@ -148,34 +141,6 @@ pub fn train_to_file(
     Ok(trained)
 }
 
-/// SIGTERM, then SIGKILL if the child has not exited within 3 s; reaps it.
-pub(crate) fn terminate(child: &mut Child) {
-    let pid = nix::unistd::Pid::from_raw(child.id() as i32);
-    let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
-    let deadline = Instant::now() + Duration::from_secs(3);
-    while Instant::now() < deadline {
-        if let Ok(Some(_)) = child.try_wait() {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
-}
-
-pub(crate) fn skill_command(
-    namespace: &str,
-    file: &Path,
-    name: &str,
-    priority: f32,
-) -> Result<Command> {
-    let mut c = service_command("skill")?;
-    c.arg(file)
-        .args(["--namespace", namespace, "--name", name])
-        .arg(format!("--priority={priority}"));
-    Ok(c)
-}
-
 /// Waits until the arbiter's status satisfies `ok`, up to `timeout`.
 pub fn wait_status(
     bus: &Bus,
@@ -222,8 +187,9 @@ pub fn launch(args: &LaunchArgs, ns: &Ns, log: &mut dyn Write) -> Result<()> {
 }
 
 fn run_launched(args: &LaunchArgs, ns: &Ns, log: &mut dyn Write) -> Result<()> {
-    let sys = System::load(&args.system)?;
-    let mut launcher = Launcher::start(&sys, &ns.namespace, log)?;
+    let mut sys = System::load(&args.system)?;
+    resolve_skills(&mut sys, log)?;
+    let mut launcher = Launcher::start(&sys, &ns.namespace)?;
     let bus = Bus::open(&ns.namespace, "launch")?;
     let names: Vec<String> = sys.skills.iter().map(|s| s.name.clone()).collect();
     let deadline = Instant::now() + Duration::from_secs(30);
@@ -256,7 +222,7 @@ fn run_launched(args: &LaunchArgs, ns: &Ns, log: &mut dyn Write) -> Result<()> {
     }
     let ws = bus.wait_set()?;
     let _tick = ws
-        .attach_interval(Duration::from_millis(50))
+        .attach_interval(Duration::from_millis(10))
         .context("attaching the tick")?;
     loop {
         if wait_once(&ws, Duration::from_millis(100), |_| {})? == Wake::Stop {
@@ -331,6 +297,19 @@ pub struct SkillStartArgs {
     /// A default task FIELD=v1,v2,... (or FIELD>=v1,v2,...) for this skill.
     #[arg(long = "task", value_parser = Target::parse, allow_hyphen_values = true)]
     pub tasks: Vec<Target>,
+    /// An at-least target, once met, keeps steering the skill's refinement toward the top of
+    /// its field (a system file's `climb = true`).
+    #[arg(long)]
+    pub climb: bool,
+    /// Where a climbing target's slope comes from: `learned` or `observed` (a system file's
+    /// `climb_slope`).
+    #[arg(long, default_value = "learned")]
+    pub climb_slope: skillfield_system::ClimbSlope,
+    /// In a launched system, what its launcher does when the skill fails: `on-failure`
+    /// (start it again, as the system's own skills) or `never`. Without a launcher nobody
+    /// restarts it, and only `never` is accepted.
+    #[arg(long)]
+    pub restart: Option<skillfield_system::Restart>,
     /// How long to wait for the arbiter to take the skill in (s).
     #[arg(long, default_value_t = 20.0)]
     pub timeout: f64,
@@ -338,180 +317,264 @@ pub struct SkillStartArgs {
 
 /// Where `skill start` writes the log of skill `name` in `namespace`.
 fn skill_log(namespace: &str, name: &str) -> PathBuf {
-    crate::launcher::log_path(namespace, name)
+    skillfield_launch::log_path(namespace, name)
 }
 
-/// The report of the launcher of the namespace, if one runs (it publishes every 100 ms).
-fn system_info(bus: &Bus) -> Result<Option<skillfield_bus::SystemInfo>> {
-    let sub = bus.subscriber::<skillfield_bus::SystemInfo>()?;
-    let deadline = Instant::now() + Duration::from_millis(300);
-    while Instant::now() < deadline {
-        if let Some(i) = sub.latest()? {
-            let l = skillfield_bus::process::ProcessId {
-                pid: i.launcher_pid,
-                start: i.launcher_start,
-            };
-            return Ok(l.alive().then_some(i));
+/// Who started a skill for `skill start`, and how to undo it.
+enum Starter {
+    /// The namespace's launcher supervises it.
+    Launcher(skillfield_launch::Started),
+    /// This command spawned it.
+    Spawned(std::process::Child, PathBuf),
+}
+
+impl Starter {
+    fn pid(&self) -> u32 {
+        match self {
+            Starter::Launcher(s) => s.pid,
+            Starter::Spawned(c, _) => c.id(),
         }
-        std::thread::sleep(Duration::from_millis(10));
     }
-    Ok(None)
+
+    fn log(&self) -> &Path {
+        match self {
+            Starter::Launcher(s) => &s.log,
+            Starter::Spawned(_, log) => log,
+        }
+    }
+
+    /// Stops what was started (a start that timed out or was refused).
+    fn undo(&mut self, bus: &Bus, name: &str) {
+        match self {
+            Starter::Launcher(_) => {
+                let _ = request_stop(bus, name, Duration::from_secs(5));
+            }
+            Starter::Spawned(c, _) => {
+                terminate(c, Duration::from_secs(3));
+            }
+        }
+    }
+
+    /// Whether the skill has ended before joining (its exit, if known).
+    fn ended(&mut self, bus: &Bus, name: &str) -> Result<Option<String>> {
+        match self {
+            Starter::Spawned(c, _) => Ok(c.try_wait()?.map(|st| st.to_string())),
+            Starter::Launcher(started) => {
+                // The launcher restarts a failing skill: one restart before joining says it
+                // failed.
+                let info = launcher_info(bus)?;
+                let me = info.as_ref().and_then(|i| {
+                    i.processes[..i.count as usize]
+                        .iter()
+                        .find(|p| name_str(&p.name) == name)
+                        .copied()
+                });
+                Ok(match me {
+                    None => Some("ended (the launcher no longer lists it)".into()),
+                    Some(p) if p.restarts > 0 || p.pid != started.pid => {
+                        Some("failed (the launcher is restarting it)".into())
+                    }
+                    Some(_) => None,
+                })
+            }
+        }
+    }
 }
 
-/// The launcher of the system running in the namespace, if one reports itself and lives.
-fn launcher_of(bus: &Bus) -> Result<Option<skillfield_bus::process::ProcessId>> {
-    Ok(
-        system_info(bus)?.map(|i| skillfield_bus::process::ProcessId {
-            pid: i.launcher_pid,
-            start: i.launcher_start,
-        }),
-    )
+/// Checks `skill start`'s options and gives the skill's name.
+fn check_start(a: &SkillStartArgs) -> Result<String> {
+    if !(a.priority.is_finite() && a.priority >= 0.0) {
+        bail!(
+            "--priority {}: a priority must be a finite number >= 0",
+            crate::short(&a.priority.to_string())
+        );
+    }
+    if !(a.timeout.is_finite() && a.timeout > 0.0) {
+        bail!("--timeout must be a number of seconds > 0");
+    }
+    let skill = file::load(&a.file)?;
+    let name_s = a.name.clone().unwrap_or_else(|| skill.meta.name.clone());
+    skillfield_bus::check_skill_name(&name_s)?;
+    Ok(name_s)
+}
+
+/// The skill `skill start` asks for, as a system file's `[[skill]]` table.
+fn start_entry(a: &SkillStartArgs, name_s: &str) -> skillfield_system::SkillEntry {
+    let mut e = skillfield_system::SkillEntry {
+        name: name_s.to_string(),
+        spec: None,
+        file: Some(std::path::absolute(&a.file).unwrap_or_else(|_| a.file.clone())),
+        priority: a.priority,
+        babble: None,
+        task: Default::default(),
+        restart: a.restart.unwrap_or_default(),
+        climb: a.climb,
+        climb_slope: a.climb_slope,
+    };
+    e.set_targets(&a.tasks);
+    e
+}
+
+/// Starts the skill: through the namespace's launcher where one runs (supervised like the
+/// system's own skills), else as a process of its own (the `skillfield` binary).
+fn start_process(bus: &Bus, a: &SkillStartArgs, name_s: &str, ns: &Ns) -> Result<Starter> {
+    let entry = start_entry(a, name_s);
+    if launcher_info(bus)?.is_some() {
+        let started = request_start(bus, &entry, Duration::from_secs(30)).with_context(|| {
+            format!("starting skill `{name_s}` in namespace `{}`", ns.namespace)
+        })?;
+        return Ok(Starter::Launcher(started));
+    }
+    if entry.restart != skillfield_system::Restart::Never && a.restart.is_some() {
+        bail!(
+            "--restart on-failure: no launcher runs in namespace `{}` to restart the skill (launch the system with `skillfield launch`, or leave out --restart)",
+            ns.namespace
+        );
+    }
+    let log_path = skill_log(&ns.namespace, name_s);
+    if let Some(logs) = log_path.parent() {
+        std::fs::create_dir_all(logs)
+            .with_context(|| format!("{}: cannot create", logs.display()))?;
+    }
+    let log_file = std::fs::File::create(&log_path)
+        .with_context(|| format!("{}: cannot create", log_path.display()))?;
+    let cfg = skillfield_skill_service::Config::from_entry(&entry, a.file.clone());
+    let mut c = skillfield_launch::ProcessSpec::Skill(cfg).command(&ns.namespace, None)?;
+    {
+        use std::os::unix::process::CommandExt;
+        c.process_group(0);
+    }
+    c.stdout(log_file.try_clone()?).stderr(log_file);
+    let child = c.spawn().context("starting the skill process")?;
+    Ok(Starter::Spawned(child, log_path))
+}
+
+/// `skill start`: starts the skill and waits until the arbiter has taken it in.
+fn skill_start(bus: &Bus, a: &SkillStartArgs, ns: &Ns, out: &mut dyn Write) -> Result<()> {
+    let name_s = check_start(a)?;
+    // One start of a name at a time (two would share the log and race for the name).
+    let _starting = skillfield_bus::process::RoleLock::acquire(
+        &ns.namespace,
+        &format!("start-{name_s}"),
+        &format!("skill start of `{name_s}`"),
+    )?;
+    let running = bus.list_skills()?;
+    if running.contains(&name_s) {
+        bail!(
+            "a skill named `{name_s}` is already running in namespace `{}`",
+            ns.namespace
+        );
+    }
+    if running.len() >= skillfield_bus::MAX_SKILLS {
+        bail!(
+            "namespace `{}` already runs {} skills, the most it holds (MAX_SKILLS = {}); stop one first",
+            ns.namespace,
+            running.len(),
+            skillfield_bus::MAX_SKILLS
+        );
+    }
+    let mut starter = start_process(bus, a, &name_s, ns)?;
+    let deadline = Instant::now() + Duration::from_secs_f64(a.timeout.max(0.1));
+    let sub = bus.subscriber::<Status>()?;
+    loop {
+        if let Some(how) = starter.ended(bus, &name_s)? {
+            starter.undo(bus, &name_s);
+            let text = std::fs::read_to_string(starter.log()).unwrap_or_default();
+            bail!(
+                "skill `{name_s}` {how} before joining; its log ({}):\n{}",
+                starter.log().display(),
+                text.trim_end()
+            );
+        }
+        if let Some(s) = sub.latest()?
+            && let Some((_, k)) = status_skills(&s).into_iter().find(|(n, _)| *n == name_s)
+        {
+            if k.state.get() == Some(SkillState::Refused) {
+                starter.undo(bus, &name_s);
+                bail!(
+                    "the arbiter refused skill `{name_s}`: its motor field (hash {:016x}) does not match the arbiter's ({:016x}); the skill was stopped",
+                    k.field_hash,
+                    s.field_hash
+                );
+            }
+            if k.age_ms < 1000.0 {
+                writeln!(
+                    out,
+                    "skill `{name_s}` joined (pid {}, priority {}, {}); {}; log: {}",
+                    starter.pid(),
+                    a.priority,
+                    crate::view::describe(k.state.get()),
+                    match &starter {
+                        Starter::Launcher(l) => format!(
+                            "supervised by the launcher (pid {}, restart {}): it stops with the launcher",
+                            l.launcher_pid,
+                            a.restart.unwrap_or_default().as_str()
+                        ),
+                        Starter::Spawned(..) => "no launcher runs here: nobody restarts it".into(),
+                    },
+                    starter.log().display(),
+                )?;
+                return Ok(());
+            }
+        }
+        if Instant::now() > deadline {
+            starter.undo(bus, &name_s);
+            bail!(
+                "skill `{name_s}` did not join within {} s and was stopped; is an arbiter running in namespace `{}`? log: {}",
+                a.timeout,
+                ns.namespace,
+                starter.log().display()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// `skill stop`: through the launcher if it supervises the skill (it is then not started
+/// again), else over the bus (a skill started without a launcher, or on another host).
+fn skill_stop(bus: &Bus, n: &str, ns: &Ns, out: &mut dyn Write) -> Result<()> {
+    skillfield_bus::check_skill_name(n)?;
+    let by_launcher =
+        launcher_info(bus)?.is_some() && request_stop(bus, n, Duration::from_secs(5))?;
+    if !by_launcher {
+        match bus.stop_skill(n)? {
+            StopRequest::Delivered => {}
+            StopRequest::NoSuchSkill => bail!(
+                "no skill named `{n}` is running in namespace `{}`",
+                ns.namespace
+            ),
+            StopRequest::NobodyListens => bail!(
+                "skill `{n}` is registered in namespace `{}` but its process no longer listens: it has exited or died (see its log, {}); the arbiter removes what a dead one left within a second",
+                ns.namespace,
+                skill_log(&ns.namespace, n).display()
+            ),
+        }
+    }
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let mut asked = Instant::now();
+    while bus.list_skills()?.iter().any(|s| s == n) {
+        if Instant::now() > deadline {
+            bail!("skill `{n}` was asked to stop but is still running after 5 s");
+        }
+        // A skill on another host gets the request through the bridges, where a message
+        // can be lost: ask again every second while it is still listed (a second request to
+        // a skill already stopping changes nothing).
+        if !by_launcher && asked.elapsed() >= Duration::from_secs(1) {
+            let _ = bus.stop_skill(n)?;
+            asked = Instant::now();
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    writeln!(out, "skill `{n}` stopped")?;
+    Ok(())
 }
 
 /// `skill start|stop|list`.
 pub fn skill(cmd: &SkillCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
     let bus = Bus::open(&ns.namespace, "cli")?;
     match cmd {
-        SkillCmd::Start(a) => {
-            if !(a.priority.is_finite() && a.priority >= 0.0) {
-                bail!(
-                    "--priority {}: a priority must be a finite number >= 0",
-                    crate::short(&a.priority.to_string())
-                );
-            }
-            if !(a.timeout.is_finite() && a.timeout > 0.0) {
-                bail!("--timeout must be a number of seconds > 0");
-            }
-            let skill = file::load(&a.file)?;
-            let name_s = a.name.clone().unwrap_or_else(|| skill.meta.name.clone());
-            skillfield_bus::check_skill_name(&name_s)?;
-            drop(skill);
-            // One start of a name at a time (two would share the log and race for the name).
-            let _starting = skillfield_bus::process::RoleLock::acquire(
-                &ns.namespace,
-                &format!("start-{name_s}"),
-                &format!("skill start of `{name_s}`"),
-            )?;
-            let running = bus.list_skills()?;
-            if running.contains(&name_s) {
-                bail!(
-                    "a skill named `{name_s}` is already running in namespace `{}`",
-                    ns.namespace
-                );
-            }
-            if running.len() >= skillfield_bus::MAX_SKILLS {
-                bail!(
-                    "namespace `{}` already runs {} skills, the most it holds (MAX_SKILLS = {}); stop one first",
-                    ns.namespace,
-                    running.len(),
-                    skillfield_bus::MAX_SKILLS
-                );
-            }
-            let log_path = skill_log(&ns.namespace, &name_s);
-            if let Some(logs) = log_path.parent() {
-                std::fs::create_dir_all(logs)
-                    .with_context(|| format!("{}: cannot create", logs.display()))?;
-            }
-            let log_file = std::fs::File::create(&log_path)
-                .with_context(|| format!("{}: cannot create", log_path.display()))?;
-            let mut c = skill_command(&ns.namespace, &a.file, &name_s, a.priority)?;
-            for t in &a.tasks {
-                c.arg("--task").arg(t.to_string());
-            }
-            // A skill added to a launched system ends with its launcher.
-            let launcher = launcher_of(&bus)?;
-            if let Some(l) = launcher {
-                c.arg("--launcher").arg(l.to_string());
-            }
-            {
-                use std::os::unix::process::CommandExt;
-                c.process_group(0);
-            }
-            c.stdout(log_file.try_clone()?).stderr(log_file);
-            let mut child = c.spawn().context("starting the skill process")?;
-            let deadline = Instant::now() + Duration::from_secs_f64(a.timeout.max(0.1));
-            let sub = bus.subscriber::<Status>()?;
-            loop {
-                if let Some(st) = child.try_wait()? {
-                    let text = std::fs::read_to_string(&log_path).unwrap_or_default();
-                    bail!(
-                        "skill `{name_s}` exited ({st}) before joining; its log ({}):\n{}",
-                        log_path.display(),
-                        text.trim_end()
-                    );
-                }
-                if let Some(s) = sub.latest()? {
-                    let skills = status_skills(&s);
-                    if let Some((_, k)) = skills.iter().find(|(n, _)| *n == name_s) {
-                        if k.state.get() == Some(SkillState::Refused) {
-                            terminate(&mut child);
-                            bail!(
-                                "the arbiter refused skill `{name_s}`: its motor field (hash {:016x}) does not match the arbiter's ({:016x}); the skill was stopped",
-                                k.field_hash,
-                                s.field_hash
-                            );
-                        }
-                        if k.age_ms < 1000.0 {
-                            writeln!(
-                                out,
-                                "skill `{name_s}` joined (pid {}, priority {}, {}); log: {}{}",
-                                child.id(),
-                                a.priority,
-                                crate::view::describe(k.state.get()),
-                                log_path.display(),
-                                launcher.map_or(String::new(), |l| format!(
-                                    "; it stops with the launcher (pid {})",
-                                    l.pid
-                                ))
-                            )?;
-                            return Ok(());
-                        }
-                    }
-                }
-                if Instant::now() > deadline {
-                    terminate(&mut child);
-                    bail!(
-                        "skill `{name_s}` did not join within {} s and was stopped; is an arbiter running in namespace `{}`? log: {}",
-                        a.timeout,
-                        ns.namespace,
-                        log_path.display()
-                    );
-                }
-                std::thread::sleep(Duration::from_millis(20));
-            }
-        }
-        SkillCmd::Stop { name: n } => {
-            skillfield_bus::check_skill_name(n)?;
-            match bus.stop_skill(n)? {
-                StopRequest::Delivered => {}
-                StopRequest::NoSuchSkill => bail!(
-                    "no skill named `{n}` is running in namespace `{}`",
-                    ns.namespace
-                ),
-                StopRequest::NobodyListens => bail!(
-                    "skill `{n}` is registered in namespace `{}` but its process no longer listens: it has exited or died (see its log, {}); the arbiter removes what a dead one left within a second",
-                    ns.namespace,
-                    skill_log(&ns.namespace, n).display()
-                ),
-            }
-            let deadline = Instant::now() + Duration::from_secs(5);
-            let mut asked = Instant::now();
-            while bus.list_skills()?.contains(n) {
-                if Instant::now() > deadline {
-                    bail!("skill `{n}` was asked to stop but is still running after 5 s");
-                }
-                // A skill on another host gets the request through the bridges, where a
-                // message can be lost: ask again every second while it is still listed
-                // (a second request to a skill already stopping changes nothing).
-                if asked.elapsed() >= Duration::from_secs(1) {
-                    let _ = bus.stop_skill(n)?;
-                    asked = Instant::now();
-                }
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            writeln!(out, "skill `{n}` stopped")?;
-            Ok(())
-        }
+        SkillCmd::Start(a) => skill_start(&bus, a, ns, out),
+        SkillCmd::Stop { name: n } => skill_stop(&bus, n, ns, out),
         SkillCmd::List { json } => {
             let st = wait_status(&bus, Duration::from_secs(2), |_| true)?.with_context(|| {
                 format!("no arbiter is running in namespace `{}`", ns.namespace)
@@ -746,7 +809,7 @@ pub fn status(args: &StatusArgs, out: &mut dyn Write) -> Result<()> {
     let bus = Bus::open(&ns.namespace, "cli")?;
     let st = wait_status(&bus, Duration::from_secs(2), |_| true)?
         .with_context(|| format!("no arbiter is running in namespace `{}`", ns.namespace))?;
-    let info = system_info(&bus)?;
+    let info = launcher_info(&bus)?;
     let v = StatusView::new(&ns.namespace, &st, info.as_ref());
     if args.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;

@@ -11,6 +11,7 @@
 //! | `hand_x`, `hand_y`, `hand_z` | the hand where it ended, as the simulator reports it (m) |
 //! | `error_m` | the hand's distance to the target (m) |
 //! | `cycles` | the commands the arbiter issued while the target was pursued (summed over an arbiter's restarts) |
+//! | `set_unix_s` | when the target was set: wall clock, seconds since the UNIX epoch (the time base of recordings' log times) |
 //! | `seconds` | from setting the target until it ended (s; a settled target includes the settle test's window) |
 //! | `arrived_s` | when the hand came within 1 mm of where it ended, without that window (s) |
 //! | `first_command_s` | from setting the target to the arbiter's first command for it (s; NaN: none) |
@@ -110,6 +111,8 @@ pub struct ReachRow {
     pub status: ReachStatus,
     /// Commands issued while it was pursued.
     pub cycles: u64,
+    /// When it was set (wall clock, seconds since the UNIX epoch).
+    pub set_unix_s: f64,
     /// From setting the target until it ended (s).
     pub seconds: f64,
     /// When the hand came within 1 mm of where it ended (s).
@@ -140,7 +143,7 @@ impl Serialize for Cell {
     }
 }
 
-const FIXED: [&str; 11] = [
+const FIXED: [&str; 12] = [
     "target_x",
     "target_y",
     "target_z",
@@ -149,6 +152,7 @@ const FIXED: [&str; 11] = [
     "hand_z",
     "error_m",
     "cycles",
+    "set_unix_s",
     "seconds",
     "arrived_s",
     "first_command_s",
@@ -219,6 +223,7 @@ impl ReachRow {
             n("hand_z", self.hand[2]),
             n("error_m", self.error_m),
             ("cycles".into(), Cell::Count(self.cycles)),
+            n("set_unix_s", self.set_unix_s),
             n("seconds", self.seconds),
             n("arrived_s", self.arrived_s),
             n("first_command_s", self.first_command_s),
@@ -357,6 +362,7 @@ impl ReachRow {
             error_m: f("error_m"),
             status,
             cycles: cycles.unwrap_or(0),
+            set_unix_s: f("set_unix_s"),
             seconds: f("seconds"),
             arrived_s: f("arrived_s"),
             first_command_s: f("first_command_s"),

@@ -15,6 +15,7 @@ fn row(status: ReachStatus, x: f64) -> ReachRow {
         error_m: 1e-4,
         status,
         cycles: 1234,
+        set_unix_s: 1.8e9 + 0.25,
         seconds: 1.5,
         arrived_s: 1.1,
         first_command_s: f64::NAN,

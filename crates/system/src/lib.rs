@@ -125,6 +125,27 @@ pub enum Restart {
     Never,
 }
 
+impl Restart {
+    /// Its name in system files and on the command line.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Restart::OnFailure => "on-failure",
+            Restart::Never => "never",
+        }
+    }
+}
+
+impl std::str::FromStr for Restart {
+    type Err = String;
+    /// The inverse of [`Restart::as_str`] (`skill start --restart`).
+    fn from_str(s: &str) -> Result<Self, String> {
+        [Restart::OnFailure, Restart::Never]
+            .into_iter()
+            .find(|r| r.as_str() == s)
+            .ok_or_else(|| format!("`{s}`: expected `on-failure` or `never`"))
+    }
+}
+
 /// Real-time scheduling of the simulator and the arbiter, the control loop's two processes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -257,6 +278,13 @@ pub struct Babble {
     pub seed: u64,
 }
 
+/// Whether `s` can name a skill (the bus's rule: it becomes part of service names).
+fn valid_name(s: &str) -> bool {
+    (1..=32).contains(&s.len())
+        && s.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+}
+
 /// One skill of a system.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -346,6 +374,73 @@ pub enum TaskDecl {
 }
 
 impl SkillEntry {
+    /// Checks what a system file or a start request can get wrong about one skill: its
+    /// name, priority, file or spec, and default tasks.
+    pub fn check(&self) -> Result<(), String> {
+        if !valid_name(&self.name) {
+            return Err(format!(
+                "skill name `{}`: 1 to 32 letters, digits, `-` or `_`",
+                self.name
+            ));
+        }
+        if !(self.priority.is_finite() && self.priority >= 0.0) {
+            return Err(format!(
+                "skill `{}`: priority {} must be finite and >= 0",
+                self.name, self.priority
+            ));
+        }
+        if self.spec.is_none() && self.file.is_none() {
+            return Err(format!(
+                "skill `{}`: give `spec` (trained on first use) or `file`",
+                self.name
+            ));
+        }
+        for t in self.targets() {
+            if t.values.is_empty() || t.values.iter().any(|v| !v.is_finite()) {
+                return Err(format!(
+                    "skill `{}`: task `{}`: the values must be finite numbers, at least one",
+                    self.name, t.field
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// One `[[skill]]` table of a system file as TOML (what a start request carries).
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
+        toml::to_string(self)
+    }
+
+    /// A skill from the TOML of one `[[skill]]` table (the keys of a system file's skills),
+    /// checked; `origin` names it in errors. Paths are taken as they are.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, SystemError> {
+        let entry: SkillEntry = toml::from_str(text).map_err(|e| SystemError::Parse {
+            file: origin.to_string(),
+            message: e.to_string(),
+        })?;
+        entry.check().map_err(|what| SystemError::Invalid {
+            file: origin.to_string(),
+            what,
+        })?;
+        Ok(entry)
+    }
+
+    /// Sets the default task targets from [`Target`]s (as `skill start --task` gives them).
+    pub fn set_targets(&mut self, targets: &[Target]) {
+        self.task = targets
+            .iter()
+            .map(|t| {
+                let decl = match t.relation {
+                    Relation::Equal => TaskDecl::Equal(t.values.clone()),
+                    Relation::AtLeast => TaskDecl::AtLeast {
+                        at_least: t.values.clone(),
+                    },
+                };
+                (t.field.clone(), decl)
+            })
+            .collect();
+    }
+
     /// The default task targets as [`Target`]s (field order).
     #[must_use]
     pub fn targets(&self) -> Vec<Target> {
@@ -560,26 +655,7 @@ impl System {
             if skills[..k].iter().any(|o| o.name == s.name) {
                 return Err(bad(format!("two skills are named `{}`", s.name)));
             }
-            if !(s.priority.is_finite() && s.priority >= 0.0) {
-                return Err(bad(format!(
-                    "skill `{}`: priority {} must be finite and >= 0",
-                    s.name, s.priority
-                )));
-            }
-            if s.spec.is_none() && s.file.is_none() {
-                return Err(bad(format!(
-                    "skill `{}`: give `spec` (trained on first use) or `file`",
-                    s.name
-                )));
-            }
-            for t in s.targets() {
-                if t.values.is_empty() || t.values.iter().any(|v| !v.is_finite()) {
-                    return Err(bad(format!(
-                        "skill `{}`: task `{}`: the values must be finite numbers, at least one",
-                        s.name, t.field
-                    )));
-                }
-            }
+            s.check().map_err(bad)?;
         }
         for s in &mut skills {
             s.spec = s.spec.as_ref().map(|p| dir.join(p));

@@ -159,6 +159,7 @@ impl Skills {
                     name: name(n).unwrap_or_default(),
                     host: h.host,
                     field_hash: h.field_hash,
+                    origin: h.origin,
                     priority: h.priority,
                     rate_hz: s.rate.rate(),
                     age_ms: s.age(now).map_or(f32::INFINITY, |a| a.as_secs_f32() * 1e3),

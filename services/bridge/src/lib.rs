@@ -11,7 +11,8 @@
 //! see that host's topics, not each other's.
 //!
 //! Not mirrored: `system` (the launcher's pids mean nothing on another host; a skill started
-//! there would take the remote launcher for dead) and the event services. Two of their uses
+//! there would take the remote launcher for dead), `launcher/request` and `launcher/reply`
+//! (each host's launcher starts its own host's processes) and the event services. Two of their uses
 //! cross hosts as bridge messages of their own (`skillfield/<domain>/bridge/<verb>/<skill>`):
 //! for each remote skill the bridge listens on that skill's control service here, so
 //! `skill stop` on any host reaches it (`stop`), and a bridge whose local skill stopped says
@@ -86,7 +87,12 @@ fn response_of<'m, V>(map: &'m BTreeMap<String, V>, skill: &str) -> Option<&'m V
 
 /// Whether a topic is mirrored.
 fn mirrored(t: &TopicDecl) -> bool {
-    t.pattern != topics::SYSTEM.pattern
+    ![
+        topics::SYSTEM.pattern,
+        topics::LAUNCH_REQUEST.pattern,
+        topics::LAUNCH_REPLY.pattern,
+    ]
+    .contains(&t.pattern)
 }
 
 /// A zenoh configuration: peer mode, no multicast scouting, the given endpoints.

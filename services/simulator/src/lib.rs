@@ -175,6 +175,30 @@ pub fn simulate(namespace: &str, cfg: &Config, launcher: Option<ProcessId>) -> R
     // The last command seen, (origin, seq): a restarted arbiter counts from 1 again.
     let mut last_command = (0u64, 0u64);
     tracing::info!(robot = robot.name(), dof, rate = cfg.rate, initial = ?q, "simulating");
+    // The state at tick `seq` of posture `q`.
+    let state = |seq: u64, q: &[f64], moving: bool, applied: (u64, u64, u64)| -> Result<State> {
+        let mut s = State {
+            seq,
+            origin,
+            time_ns: start.elapsed().as_nanos() as u64,
+            sent_ns: 0,
+            dof: dof as u32,
+            moving: moving.into(),
+            joints: [0.0; MAX_DOF],
+            hand: robot.hand_position(q)?,
+            quality: robot.quality(q)?,
+            command_seq: applied.1,
+            command_origin: applied.0,
+            command_state_sent_ns: applied.2,
+        };
+        s.joints[..dof].copy_from_slice(q);
+        s.sent_ns = now_ns();
+        Ok(s)
+    };
+    // State 1 is the posture it starts from, before any command moves it (a restarted
+    // simulator's first state is where the one before it stopped).
+    seq += 1;
+    state_out.send(state(seq, &q, false, applied)?)?;
     skillfield_bus::process::realtime_or_warn(cfg.realtime, "simulator");
     // Ticks on absolute deadlines, so the rate holds whatever a tick costs; commands are taken
     // as they arrive (woken by the command event) and applied at the next tick.
@@ -235,25 +259,8 @@ pub fn simulate(namespace: &str, cfg: &Config, launcher: Option<ProcessId>) -> R
             Some(t) => integrate(&mut q, t, max_step, &limits),
             None => false,
         };
-        let hand = robot.hand_position(&q)?;
         seq += 1;
-        let mut s = State {
-            seq,
-            origin,
-            time_ns: start.elapsed().as_nanos() as u64,
-            sent_ns: 0,
-            dof: dof as u32,
-            moving: moving.into(),
-            joints: [0.0; MAX_DOF],
-            hand,
-            quality: robot.quality(&q)?,
-            command_seq: applied.1,
-            command_origin: applied.0,
-            command_state_sent_ns: applied.2,
-        };
-        s.joints[..dof].copy_from_slice(&q);
-        s.sent_ns = now_ns();
-        state_out.send(s)?;
+        state_out.send(state(seq, &q, moving, applied)?)?;
     }
     if !latencies_us.is_empty() {
         latencies_us.sort_unstable();

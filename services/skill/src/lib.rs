@@ -63,6 +63,98 @@ pub struct Args {
     pub climb_slope: ClimbSlope,
 }
 
+/// What a skill process runs with: the typed form of [`Args`] (without the namespace and the
+/// launcher), turned into the process's command line by [`Config::to_args`]. The launcher and
+/// `skill start` build it from a system file's `[[skill]]` table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Config {
+    /// Skill file.
+    pub file: PathBuf,
+    /// Process name (`None`: the skill's own).
+    pub name: Option<String>,
+    /// Priority a_k of Eq. 19.
+    pub priority: f32,
+    /// Responses per second.
+    pub rate: f64,
+    /// Default task targets.
+    pub tasks: Vec<Target>,
+    /// Publish no local model.
+    pub no_refine: bool,
+    /// See [`Args::climb`].
+    pub climb: bool,
+    /// See [`Args::climb_slope`].
+    pub climb_slope: ClimbSlope,
+}
+
+impl Config {
+    /// A skill of `file` with the process's defaults.
+    pub fn new(file: PathBuf) -> Self {
+        Self {
+            file,
+            name: None,
+            priority: 1.0,
+            rate: 100.0,
+            tasks: Vec::new(),
+            no_refine: false,
+            climb: false,
+            climb_slope: ClimbSlope::Learned,
+        }
+    }
+
+    /// The skill of a system file's `[[skill]]` table whose skill file is `file`.
+    pub fn from_entry(entry: &skillfield_system::SkillEntry, file: PathBuf) -> Self {
+        Self {
+            name: Some(entry.name.clone()),
+            priority: entry.priority,
+            tasks: entry.targets(),
+            climb: entry.climb,
+            climb_slope: entry.climb_slope,
+            ..Self::new(file)
+        }
+    }
+
+    /// The arguments of the skill process (after `--namespace NS`) that run this
+    /// configuration.
+    pub fn to_args(&self) -> Vec<std::ffi::OsString> {
+        let mut a: Vec<std::ffi::OsString> = vec![self.file.clone().into()];
+        if let Some(n) = &self.name {
+            a.push("--name".into());
+            a.push(n.into());
+        }
+        a.push(format!("--priority={}", self.priority).into());
+        a.push(format!("--rate={}", self.rate).into());
+        for t in &self.tasks {
+            a.push(format!("--task={t}").into());
+        }
+        if self.no_refine {
+            a.push("--no-refine".into());
+        }
+        if self.climb {
+            a.push("--climb".into());
+        }
+        if !self.climb_slope.is_learned() {
+            a.push(format!("--climb-slope={}", self.climb_slope.as_str()).into());
+        }
+        a
+    }
+}
+
+impl Args {
+    /// The configuration these arguments give.
+    pub fn config(&self) -> Config {
+        Config {
+            file: self.file.clone(),
+            name: self.name.clone(),
+            priority: self.priority,
+            rate: self.rate,
+            tasks: self.tasks.clone(),
+            no_refine: self.no_refine,
+            climb: self.climb,
+            climb_slope: self.climb_slope,
+        }
+    }
+}
+
 /// An observed climb asks per step for the gain in task value that the observed slope
 /// promises over this many motor grid steps along the arm's motion.
 const CLIMB_STEP: f64 = 0.1;
@@ -216,10 +308,14 @@ fn update_targets(
 /// response. The process loop ([`run`]) hands it the task table and the states as they
 /// arrive and publishes what [`SkillNode::on_tick`] returns; the tests script them.
 pub struct SkillNode {
-    skill: Skill,
+    skill: std::sync::Arc<Skill>,
     name: String,
     task_fields: Vec<TaskField>,
     no_refine: bool,
+    /// Local models wait for this (the transposed copy of the weights, built after start so
+    /// that the first responses go out at once): until then the skill publishes its response
+    /// only, as with `no_refine`.
+    models_ready: bool,
     climb: bool,
     climb_slope: ClimbSlope,
     secant: Secant,
@@ -328,6 +424,7 @@ impl SkillNode {
             response: vec![0f32; motor.units()],
             task_fields,
             no_refine,
+            models_ready: true,
             climb: false,
             climb_slope: ClimbSlope::Learned,
             secant: Secant::default(),
@@ -338,8 +435,27 @@ impl SkillNode {
             state: None,
             command: None,
             header,
-            skill,
+            skill: std::sync::Arc::new(skill),
         })
+    }
+
+    /// The same node without local models until [`SkillNode::models_ready`] gives it the skill
+    /// they are computed with (its weights' transposed copy, built meanwhile).
+    pub fn waiting_for_models(mut self) -> Self {
+        self.models_ready = false;
+        self
+    }
+
+    /// The skill with its transposed weights (the same network and fields): local models from
+    /// now on.
+    pub fn models_ready(&mut self, skill: Skill) {
+        self.skill = std::sync::Arc::new(skill);
+        self.models_ready = true;
+    }
+
+    /// Its skill, shared (a thread builds the transposed copy from it).
+    pub fn skill(&self) -> std::sync::Arc<Skill> {
+        self.skill.clone()
     }
 
     /// The same node whose at-least targets, once met, keep steering its local model toward
@@ -493,6 +609,7 @@ impl SkillNode {
         header.state_origin = self.state.map_or(0, |s| s.origin);
         header.command_seq = 0;
         header.command_origin = 0;
+        let refining = !self.no_refine && self.models_ready;
         if let (true, Some(s)) = (has_task, self.state) {
             let n = self.skill.motor().ndim();
             let posture = &s.joints[..n];
@@ -517,7 +634,7 @@ impl SkillNode {
                     .zip(&observed)
                     .map(|(a, b)| (a - b).powi(2))
                     .sum::<f64>();
-                if !self.no_refine {
+                if refining {
                     let (model_at, observed_there, target_there) = match at {
                         Some((cmd, _, _)) => {
                             let there = refine::carry(
@@ -588,7 +705,7 @@ impl SkillNode {
                 }
             }
             header.task_error = err2.sqrt() as f32;
-            if !self.no_refine {
+            if refining {
                 (header.command_seq, header.command_origin) =
                     at.map_or((0, 0), |(_, seq, origin)| (*seq, *origin));
                 // The gradient contribution: the local model (Jacobian and error) from which
@@ -650,12 +767,17 @@ fn observed_slope(
 
 /// Runs the skill until SIGINT, SIGTERM or a stop request.
 pub fn run(args: &Args) -> Result<()> {
+    let t0 = std::time::Instant::now();
     let skill = skillfield_skill::file::load(&args.file)?;
-    let skill = if skill.net.fields().len() == 2 {
-        skill.with_transpose()?
-    } else {
-        skill
-    };
+    tracing::info!(
+        load_ms = t0.elapsed().as_secs_f64() * 1e3,
+        "loaded the skill file"
+    );
+    // A two-field network computes its local models by forward queries, fast with the
+    // transposed copy of its weights. The copy is built on a thread while the skill already
+    // publishes its responses (Eq. 11 reads the rows it has), so a restarted skill
+    // contributes again sooner; the models follow once the copy is there.
+    let transpose = skill.net.fields().len() == 2 && !args.no_refine;
     if !(args.rate.is_finite() && args.rate > 0.0) {
         bail!("--rate must be > 0");
     }
@@ -671,6 +793,16 @@ pub fn run(args: &Args) -> Result<()> {
     )?
     .with_climb(args.climb)
     .with_climb_slope(args.climb_slope);
+    let mut transposing = None;
+    if transpose {
+        node = node.waiting_for_models();
+        let shared = node.skill();
+        transposing = Some(std::thread::spawn(move || {
+            let t = std::time::Instant::now();
+            let r = (*shared).clone().with_transpose();
+            (r, t.elapsed())
+        }));
+    }
 
     let bus = Bus::open(&args.namespace, &format!("skill-{name_s}"))?;
     let running = bus.list_skills()?;
@@ -763,10 +895,61 @@ pub fn run(args: &Args) -> Result<()> {
                     .then(|| (&h.command[..dof], h.command_seq, h.origin)),
             );
         }
+        if transposing
+            .as_ref()
+            .is_some_and(std::thread::JoinHandle::is_finished)
+            && let Some(t) = transposing.take()
+        {
+            let (r, took) = t
+                .join()
+                .map_err(|_| anyhow::anyhow!("building the transposed weights panicked"))?;
+            node.models_ready(r?);
+            tracing::info!(
+                transpose_ms = took.as_secs_f64() * 1e3,
+                "local models from now on"
+            );
+        }
         let (header, response) = node.on_tick()?;
         outbox.send(header, response)?;
         responses += 1;
     }
     tracing::info!(skill = %name_s, responses, "stopped");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: Args,
+    }
+
+    #[test]
+    fn a_config_survives_its_command_line() {
+        let full = Config {
+            file: PathBuf::from("/a b/-odd.skill"),
+            name: Some("limits".into()),
+            priority: 0.1 + 0.2,
+            rate: 250.0,
+            tasks: vec![
+                Target::parse("quality>=0.4").unwrap(),
+                Target::parse("hand=-0.2884,0.2777,1e-3").unwrap(),
+            ],
+            no_refine: true,
+            climb: true,
+            climb_slope: ClimbSlope::Observed,
+        };
+        for cfg in [Config::new(PathBuf::from("k.skill")), full] {
+            let mut line: Vec<std::ffi::OsString> =
+                vec!["skill".into(), "--namespace".into(), "x".into()];
+            line.extend(cfg.to_args());
+            let back = Cli::try_parse_from(line).unwrap();
+            assert_eq!(back.args.namespace, "x");
+            assert_eq!(back.args.config(), cfg);
+        }
+    }
 }

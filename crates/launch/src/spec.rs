@@ -1,0 +1,87 @@
+//! What one process of a system runs, and its command line.
+
+use crate::exe::skillfield_exe;
+use anyhow::Result;
+use skillfield_bus::ProcessKind;
+use skillfield_bus::process::ProcessId;
+use skillfield_system::BridgeSection;
+use std::ffi::OsString;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+
+/// One process: its kind and its configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ProcessSpec {
+    /// The simulator (`skillfield service simulator`).
+    Simulator(skillfield_simulator::Config),
+    /// The arbiter of a system file (`skillfield service arbiter`).
+    Arbiter {
+        /// The system file.
+        system: PathBuf,
+    },
+    /// A skill (`skillfield service skill`).
+    Skill(skillfield_skill_service::Config),
+    /// The bridge to other hosts (`skillfield bridge`).
+    Bridge(BridgeSection),
+}
+
+impl ProcessSpec {
+    /// Which kind of process it is.
+    pub fn kind(&self) -> ProcessKind {
+        match self {
+            ProcessSpec::Simulator(_) => ProcessKind::Simulator,
+            ProcessSpec::Arbiter { .. } => ProcessKind::Arbiter,
+            ProcessSpec::Skill(_) => ProcessKind::Skill,
+            ProcessSpec::Bridge(_) => ProcessKind::Bridge,
+        }
+    }
+
+    /// The arguments of `skillfield` that run it in `namespace`.
+    pub fn args(&self, namespace: &str) -> Vec<OsString> {
+        let mut a: Vec<OsString> = match self {
+            ProcessSpec::Bridge(_) => vec!["bridge".into()],
+            ProcessSpec::Simulator(_) => vec!["service".into(), "simulator".into()],
+            ProcessSpec::Arbiter { .. } => vec!["service".into(), "arbiter".into()],
+            ProcessSpec::Skill(_) => vec!["service".into(), "skill".into()],
+        };
+        a.extend(["--namespace".into(), namespace.into()]);
+        match self {
+            ProcessSpec::Simulator(cfg) => a.extend(cfg.to_args()),
+            ProcessSpec::Arbiter { system } => {
+                a.push("--system".into());
+                a.push(system.clone().into());
+            }
+            ProcessSpec::Skill(cfg) => a.extend(cfg.to_args()),
+            ProcessSpec::Bridge(b) => {
+                let mut opt = |flag: &str, v: &str| {
+                    a.push(flag.into());
+                    a.push(v.into());
+                };
+                if let Some(d) = &b.domain {
+                    opt("--domain", d);
+                }
+                if let Some(h) = &b.host {
+                    opt("--host", h);
+                }
+                for e in &b.listen {
+                    opt("--listen", e);
+                }
+                for e in &b.connect {
+                    opt("--connect", e);
+                }
+            }
+        }
+        a
+    }
+
+    /// Its command: the `skillfield` binary with [`ProcessSpec::args`], told its launcher
+    /// (it stops when that process is gone), stdin closed.
+    pub fn command(&self, namespace: &str, launcher: Option<ProcessId>) -> Result<Command> {
+        let mut c = Command::new(skillfield_exe()?);
+        c.args(self.args(namespace)).stdin(Stdio::null());
+        if let Some(l) = launcher {
+            c.arg("--launcher").arg(l.to_string());
+        }
+        Ok(c)
+    }
+}

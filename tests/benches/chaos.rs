@@ -1,0 +1,85 @@
+//! The chaos harness: `cargo bench -p skillfield-tests --bench chaos [-- TARGETS PERIOD_S SEED]`
+//! (default 200 targets, a kill every 5 s, seed 21). A system of three skills and a recorder
+//! pursues random reachable targets while a process chosen at random from the simulator, the
+//! arbiter and the skills is killed with SIGKILL every period (see `skillfield_tests::chaos`).
+//! Prints: the kills by process; of the targets set at least 1 s after a restart, the fraction
+//! that end within 1 mm and the worst error; the time from a kill until the system commands
+//! again, per kind of process (p50, max; goal <= 500 ms for every kind); the joint jump at each
+//! simulator restart (goal 0); what was left behind.
+
+use skillfield_tests::chaos::{ChaosOptions, VICTIMS, quantile, run_chaos};
+use skillfield_tests::{Namespace, TempDir};
+use std::time::Duration;
+
+fn main() {
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with("--"))
+        .collect();
+    let num = |k: usize, d: f64| args.get(k).and_then(|a| a.parse().ok()).unwrap_or(d);
+    let (targets, period, seed) = (num(0, 200.0) as usize, num(1, 5.0), num(2, 21.0) as u64);
+    let dir = TempDir::new("chaosbench");
+    let ns = Namespace::new("chaosbench");
+    let cache = dir.join("cache");
+    std::fs::create_dir_all(&cache).expect("a cache folder");
+    let r = run_chaos(&ChaosOptions {
+        targets,
+        period: Duration::from_secs_f64(period),
+        seed,
+        deadline: Duration::from_secs(3600),
+        dir: dir.path().to_path_buf(),
+        cache,
+        namespace: ns.name().to_string(),
+    });
+    println!("chaos: {targets} targets, a kill every {period} s, seed {seed}");
+    println!("  reach exited ok: {}; rows {}", r.reach_ok, r.rows.len());
+    let clean = r.set_after_restarts(1.0);
+    let within = clean.iter().filter(|x| x.error_m <= 1e-3).count();
+    let worst = clean.iter().map(|x| x.error_m).fold(0.0, f64::max);
+    println!(
+        "  targets set >= 1 s after the last restart: {} of {}; within 1 mm: {within} ({:.1} %); worst error {:.3} mm",
+        clean.len(),
+        r.rows.len(),
+        100.0 * within as f64 / clean.len().max(1) as f64,
+        worst * 1e3
+    );
+    let all_worst = r.rows.iter().map(|x| x.error_m).fold(0.0, f64::max);
+    let converged = r
+        .rows
+        .iter()
+        .filter(|x| x.status == skillfield_client::ReachStatus::Converged)
+        .count();
+    println!(
+        "  every target: {converged} of {} converged, worst error {:.3} mm",
+        r.rows.len(),
+        all_worst * 1e3
+    );
+    println!("  kills: {}", r.kills.len());
+    for v in VICTIMS {
+        let times: Vec<f64> = r
+            .kills
+            .iter()
+            .filter(|k| k.victim == v)
+            .filter_map(|k| k.restored_s)
+            .collect();
+        let n = r.kills.iter().filter(|k| k.victim == v).count();
+        println!(
+            "    {v:<10} {n:>3} kills; commanding again after p50 {:.0} ms, max {:.0} ms ({} not seen)",
+            quantile(&times, 0.5) * 1e3,
+            quantile(&times, 1.0) * 1e3,
+            n - times.len()
+        );
+    }
+    let jumps = &r.jumps;
+    println!(
+        "  simulator restarts seen: {}; joint jump max {:.3e} rad",
+        jumps.len(),
+        jumps.iter().copied().fold(0.0, f64::max)
+    );
+    println!(
+        "  left behind: {} processes, {} files {:?}",
+        r.leftover_processes.len(),
+        r.leftover_files.len(),
+        r.leftover_files
+    );
+}
