@@ -1,5 +1,5 @@
 //! The chaos harness: `cargo bench -p skillfield-tests --bench chaos [-- TARGETS PERIOD_S SEED]`
-//! (default 200 targets, a kill every 5 s, seed 21). A system of three skills and a recorder
+//! (default 200 targets, a kill every 5 s, seed 21; a period of 0 kills nothing: the control). A system of three skills and a recorder
 //! pursues random reachable targets while a process chosen at random from the simulator, the
 //! arbiter and the skills is killed with SIGKILL every period (see `skillfield_tests::chaos`).
 //! Prints: the kills by process; of the targets set at least 1 s after a restart, the fraction
@@ -33,6 +33,13 @@ fn main() {
     });
     println!("chaos: {targets} targets, a kill every {period} s, seed {seed}");
     println!("  reach exited ok: {}; rows {}", r.reach_ok, r.rows.len());
+    if !r.reach_ok {
+        let tail: Vec<&str> = r.reach_log.lines().rev().take(15).collect();
+        println!("  reach's log ends:");
+        for l in tail.iter().rev() {
+            println!("    {l}");
+        }
+    }
     let clean = r.set_after_restarts(1.0);
     let within = clean.iter().filter(|x| x.error_m <= 1e-3).count();
     let worst = clean.iter().map(|x| x.error_m).fold(0.0, f64::max);
@@ -43,6 +50,31 @@ fn main() {
         100.0 * within as f64 / clean.len().max(1) as f64,
         worst * 1e3
     );
+    let t0 = r.rows.first().map_or(0.0, |x| x.set_unix_s);
+    for x in clean.iter().filter(|x| x.error_m > 1e-3) {
+        let k = x.set_unix_s - t0;
+        let near: Vec<String> = r
+            .kills
+            .iter()
+            .filter(|q| (q.at_unix_s - x.set_unix_s).abs() < 15.0)
+            .map(|q| {
+                format!(
+                    "{} at {:+.2} s (restored after {:?})",
+                    q.victim,
+                    q.at_unix_s - x.set_unix_s,
+                    q.restored_s
+                )
+            })
+            .collect();
+        println!(
+            "    off by {:.3} mm ({}), set at {k:.2} s, took {:.2} s, first command {:.3} s; kills near: {}",
+            x.error_m * 1e3,
+            x.status,
+            x.seconds,
+            x.first_command_s,
+            near.join(", ")
+        );
+    }
     let all_worst = r.rows.iter().map(|x| x.error_m).fold(0.0, f64::max);
     let converged = r
         .rows

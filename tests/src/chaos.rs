@@ -27,7 +27,7 @@ const BUDGET: usize = 4;
 pub struct ChaosOptions {
     /// Random reachable targets to pursue.
     pub targets: usize,
-    /// Time between two kills.
+    /// Time between two kills (zero: none, a control run).
     pub period: Duration,
     /// Seed of the targets and of the victims.
     pub seed: u64,
@@ -407,7 +407,7 @@ pub fn run_chaos(o: &ChaosOptions) -> ChaosReport {
             "the chaos run overran its deadline of {:?}",
             o.deadline
         );
-        if Instant::now() < next {
+        if o.period.is_zero() || Instant::now() < next {
             std::thread::sleep(Duration::from_millis(20));
             continue;
         }

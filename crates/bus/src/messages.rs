@@ -79,6 +79,7 @@ pub struct ResponseFlags(u32);
 impl ResponseFlags {
     const TASK: u32 = 1;
     const MODEL: u32 = 4;
+    const PENDING: u32 = 8;
 
     /// `task`: the skill has a task target and the response is its solution manifold;
     /// `model`: `jacobian` and `error` hold the skill's local model (for the prioritised
@@ -93,6 +94,15 @@ impl ResponseFlags {
     /// The header holds the skill's local model.
     pub fn has_model(self) -> bool {
         self.0 & Self::MODEL != 0
+    }
+    /// The same flags, saying that a local model will come but is not ready yet (a skill
+    /// that has just started builds what it computes it with).
+    pub fn with_model_pending(self) -> Self {
+        Self(self.0 | Self::PENDING)
+    }
+    /// A local model will come but is not ready yet.
+    pub fn model_pending(self) -> bool {
+        self.0 & Self::PENDING != 0
     }
 }
 
@@ -423,8 +433,9 @@ pub struct SkillStatus {
     pub state: SkillStateCode,
     /// Task error the skill reports.
     pub task_error: f32,
-    /// Reserved.
-    pub _pad: u32,
+    /// Its local model is not ready yet ([`ResponseFlags::model_pending`]): the refinement
+    /// waits for it.
+    pub model_pending: Flag,
 }
 
 /// The arbiter's status, published a few times a second (history 1).

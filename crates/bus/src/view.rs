@@ -142,6 +142,8 @@ pub struct SkillView {
     pub task_error: f32,
     /// Its motor field's stable hash (hex).
     pub field_hash: String,
+    /// Its local model is not ready yet (it has just started): the refinement waits for it.
+    pub model_pending: bool,
 }
 
 fn state_key(s: Option<SkillState>) -> &'static str {
@@ -193,6 +195,7 @@ impl StatusView {
                     age_ms: k.age_ms.is_finite().then_some(k.age_ms),
                     task_error: k.task_error,
                     field_hash: format!("{:016x}", k.field_hash),
+                    model_pending: k.model_pending.get(),
                 })
                 .collect(),
             launcher: launcher.map(LauncherView::new),

@@ -177,7 +177,12 @@ impl Run<'_> {
                     .last
                     .is_some_and(|(o, c)| o == s.origin && s.commands > c);
             cycles.see(s.origin, s.commands);
-            if !commanding {
+            // A skill that has just started (after a restart) and whose local model is not
+            // ready: the refinement has not had its say yet.
+            let pending = status_skills(&s).iter().any(|(_, k)| {
+                k.model_pending.get() && k.state.get() == Some(skillfield_bus::SkillState::Active)
+            });
+            if !commanding || pending {
                 trail.clear();
             }
             if first.is_none() {

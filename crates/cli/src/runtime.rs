@@ -737,12 +737,17 @@ pub fn send_task(bus: &Bus, field: &str, values: Option<(&[f64], Relation)>) -> 
     }
     let out = bus.publisher::<Task>()?;
     let table = bus.subscriber::<TaskTable>()?;
-    let deadline = Instant::now() + Duration::from_secs(3);
-    let mut sent = false;
+    // Up to 10 s: an arbiter that restarts after repeated failures may wait 3.2 s to start.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut last_sent: Option<Instant> = None;
     while Instant::now() < deadline {
-        // Resend until the arbiter is connected (connections are made lazily).
-        if !sent || out.subscribers() == 0 {
-            sent = out.send(t)? > 0;
+        // Sent again until acknowledged: connections are made lazily, and an arbiter that
+        // got it may die before applying it (its successor gets it from a repeat; applying a
+        // request twice changes nothing).
+        let due = last_sent.is_none_or(|t| t.elapsed() >= Duration::from_millis(100))
+            || out.subscribers() == 0;
+        if due && out.send(t)? > 0 {
+            last_sent = Some(Instant::now());
         }
         while let Some(tab) = table.next()? {
             if tab.last_request == request {

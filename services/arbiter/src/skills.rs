@@ -165,7 +165,7 @@ impl Skills {
                     age_ms: s.age(now).map_or(f32::INFINITY, |a| a.as_secs_f32() * 1e3),
                     state: s.state(now, stale).into(),
                     task_error: h.task_error,
-                    _pad: 0,
+                    model_pending: h.flags.model_pending().into(),
                 }
             })
             .collect()

@@ -610,6 +610,9 @@ impl SkillNode {
         header.command_seq = 0;
         header.command_origin = 0;
         let refining = !self.no_refine && self.models_ready;
+        if has_task && !self.no_refine && !self.models_ready {
+            header.flags = header.flags.with_model_pending();
+        }
         if let (true, Some(s)) = (has_task, self.state) {
             let n = self.skill.motor().ndim();
             let posture = &s.joints[..n];

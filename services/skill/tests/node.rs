@@ -259,3 +259,21 @@ fn a_response_names_the_incarnations_its_model_comes_from() {
     assert_eq!((h.state_seq, h.state_origin), (1, 12));
     assert_eq!((h.command_seq, h.command_origin), (0, 0));
 }
+
+/// A skill that has just started publishes its responses before its local models are ready,
+/// and says that one is coming; once given the skill they are computed with, it publishes them.
+#[test]
+fn until_its_models_are_ready_a_skill_says_one_is_pending() {
+    let mut n = node(&["b_only=0.7"], false).waiting_for_models();
+    n.on_state(state(0.5, 0.2));
+    let (h, r) = n.on_tick().unwrap();
+    assert!(h.flags.has_task() && !h.flags.has_model() && h.flags.model_pending());
+    assert!(r.iter().any(|&v| v > 0.0), "the response goes out");
+    n.models_ready(skill());
+    let (h, _) = n.on_tick().unwrap();
+    assert!(h.flags.has_model() && !h.flags.model_pending());
+    // Without refinement nothing is pending.
+    let mut n = node(&["b_only=0.7"], true).waiting_for_models();
+    n.on_state(state(0.5, 0.2));
+    assert!(!n.on_tick().unwrap().0.flags.model_pending());
+}
