@@ -162,7 +162,10 @@ fn skill_file(
     log: &mut dyn Write,
 ) -> Result<PathBuf> {
     let spec = SkillSpec::from_toml_str(spec_text, &spec_path.display().to_string())?;
-    let key = skillfield_skill::fnv1a(spec_text.as_bytes(), data.content_hash());
+    let key = skillfield_skill::fnv1a(
+        spec_text.as_bytes(),
+        data.content_hash() ^ u64::from(skillfield_skill::file::FORMAT_VERSION),
+    );
     let path = cache_dir().join(format!("{}-demo-{key:016x}.skill", spec.name));
     if path.exists() {
         writeln!(log, "skill `{}`: cached {}", spec.name, path.display())?;

@@ -86,7 +86,13 @@ pub fn ensure_skill(sys: &System, entry: &SkillEntry, log: &mut dyn Write) -> Re
         _ => (Some(10), None, 0),
     };
     let key = skillfield_skill::fnv1a(
-        format!("{grid:?}/{random:?}/{seed}").as_bytes(),
+        // The file format is part of the key: a newer format is trained anew, not read from
+        // an older file.
+        format!(
+            "{grid:?}/{random:?}/{seed}/v{}",
+            skillfield_skill::file::FORMAT_VERSION
+        )
+        .as_bytes(),
         skillfield_skill::fnv1a(
             &robot_text,
             skillfield_skill::fnv1a(text.as_bytes(), skillfield_skill::FNV_OFFSET),

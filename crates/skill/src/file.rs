@@ -1,4 +1,5 @@
-//! Skill files: the one place that encodes skills (bincode 2, serde).
+//! Skill files: the one place that encodes skills (bincode 2, serde, and the weights as raw
+//! little-endian arrays).
 //!
 //! Layout (all integers little-endian):
 //!
@@ -8,7 +9,15 @@
 //! | 4 | format version ([`FORMAT_VERSION`]) |
 //! | 8 | payload length in bytes |
 //! | 4 | CRC-32 of the payload |
-//! | n | payload: the bincode (standard config) encoding of the payload struct (`Payload` in this module) |
+//! | n | payload |
+//!
+//! The payload of version 2: the lengths `head`, `rows`, `cols`, `nnz` (4 x u64), then `head`
+//! bytes of the bincode (standard config) encoding of the description (`Head` in this module:
+//! meta, fields, their hashes, the row field), then the weights' CSR arrays as they are in
+//! memory: `indptr` (`rows + 1` x u64), `indices` (`nnz` x u32), `data` (`nnz` x f32). A
+//! reader reads the arrays straight into the network's buffers (version 1, still read, encoded
+//! them with bincode's variable-length integers one by one: 145 ms of a skill start's 210 ms
+//! for the 46 MB iCub reach skill).
 //!
 //! Files are written atomically (temporary file, then rename). Reading checks, in order: the
 //! magic, the version (a newer one is refused, naming both), the length (truncation), the
@@ -21,16 +30,16 @@ use crate::{Skill, SkillMeta};
 use serde::{Deserialize, Serialize};
 use skillfield_population::FieldSpec;
 use skillfield_sigmapi::{Layout, NetworkOptions, SigmaPi, Weights};
-use std::io::{Seek, SeekFrom, Write};
+use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 /// The magic number at the start of every skill file.
 pub const MAGIC: [u8; 8] = *b"SKILLFLD";
 /// The format version this build writes and the newest it reads.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 const HEADER: usize = 8 + 4 + 8 + 4;
 
-/// What a skill file holds (decoding side; [`PayloadRef`] is the same layout, borrowed).
+/// What a version-1 skill file holds.
 #[derive(Deserialize)]
 struct Payload {
     meta: SkillMeta,
@@ -45,25 +54,27 @@ struct Payload {
     data: Vec<f32>,
 }
 
-/// [`Payload`] borrowed from a skill, so writing copies no weights. serde encodes a slice
-/// exactly as a `Vec`.
+/// The description of a version-2 payload (decoding side; [`HeadRef`] is the same, borrowed).
+#[derive(Deserialize)]
+struct Head {
+    meta: SkillMeta,
+    fields: Vec<FieldSpec>,
+    /// [`FieldSpec::stable_hash`] of each field at the time of writing.
+    field_hashes: Vec<u64>,
+    row_field: u64,
+}
+
+/// [`Head`] borrowed from a skill.
 #[derive(Serialize)]
-struct PayloadRef<'a> {
+struct HeadRef<'a> {
     meta: &'a SkillMeta,
     fields: &'a [FieldSpec],
     field_hashes: Vec<u64>,
     row_field: u64,
-    rows: u64,
-    cols: u64,
-    indptr: Vec<u64>,
-    indices: &'a [u32],
-    data: &'a [f32],
 }
 
-impl<'a> PayloadRef<'a> {
+impl<'a> HeadRef<'a> {
     fn of(skill: &'a Skill) -> Self {
-        let w = skill.net.weights();
-        let (rows, cols) = w.shape();
         Self {
             meta: &skill.meta,
             fields: skill.net.fields(),
@@ -74,12 +85,17 @@ impl<'a> PayloadRef<'a> {
                 .map(FieldSpec::stable_hash)
                 .collect(),
             row_field: skill.net.options().row_field as u64,
-            rows: rows as u64,
-            cols: cols as u64,
-            indptr: w.indptr().raw_storage().iter().map(|&p| p as u64).collect(),
-            indices: w.indices(),
-            data: w.data(),
         }
+    }
+}
+
+/// The little-endian bytes of `v`.
+fn le_bytes<T: bytemuck::Pod>(v: &[T], swap: impl Fn(T) -> T) -> std::borrow::Cow<'_, [u8]> {
+    if cfg!(target_endian = "little") {
+        std::borrow::Cow::Borrowed(bytemuck::cast_slice(v))
+    } else {
+        let swapped: Vec<T> = v.iter().map(|&x| swap(x)).collect();
+        std::borrow::Cow::Owned(bytemuck::cast_slice(&swapped).to_vec())
     }
 }
 
@@ -118,8 +134,26 @@ fn write_to<W: Write + Seek>(skill: &Skill, w: &mut W) -> std::io::Result<u64> {
         crc: crc32fast::Hasher::new(),
         len: 0,
     };
-    bincode::serde::encode_into_std_write(PayloadRef::of(skill), &mut body, config())
+    let head = bincode::serde::encode_to_vec(HeadRef::of(skill), config())
         .map_err(std::io::Error::other)?;
+    let weights = skill.net.weights();
+    let (rows, cols) = weights.shape();
+    let indptr: Vec<u64> = weights
+        .indptr()
+        .raw_storage()
+        .iter()
+        .map(|&p| p as u64)
+        .collect();
+    let (indices, data) = (weights.indices(), weights.data());
+    for n in [head.len(), rows, cols, data.len()] {
+        body.write_all(&(n as u64).to_le_bytes())?;
+    }
+    body.write_all(&head)?;
+    body.write_all(&le_bytes(&indptr, u64::swap_bytes))?;
+    body.write_all(&le_bytes(indices, u32::swap_bytes))?;
+    body.write_all(&le_bytes(data, |x: f32| {
+        f32::from_bits(x.to_bits().swap_bytes())
+    }))?;
     let (len, crc) = (body.len, body.crc.finalize());
     w.seek(SeekFrom::Start(start + 12))?;
     w.write_all(&len.to_le_bytes())?;
@@ -152,45 +186,174 @@ pub fn save(skill: &Skill, path: &Path) -> Result<u64, FileError> {
 /// Reads a skill file.
 pub fn load(path: &Path) -> Result<Skill, FileError> {
     let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| FileError::Read {
+    let read_err = |source| FileError::Read {
         file: file.clone(),
         source,
-    })?;
-    from_bytes(&bytes, &file)
+    };
+    let mut f = std::fs::File::open(path).map_err(read_err)?;
+    let size = f.metadata().map_err(read_err)?.len();
+    decode(&mut f, size, &file)
 }
 
 /// Decodes the bytes of a skill file; `file` names it in errors.
 pub fn from_bytes(bytes: &[u8], file: &str) -> Result<Skill, FileError> {
-    let file = file.to_string();
-    if bytes.len() < 8 || bytes[..8] != MAGIC {
-        return Err(FileError::NotASkillFile { file });
-    }
-    if bytes.len() < HEADER {
-        return Err(FileError::Truncated {
-            file,
-            expected: HEADER as u64,
-            got: bytes.len() as u64,
+    decode(&mut std::io::Cursor::new(bytes), bytes.len() as u64, file)
+}
+
+/// Reads exactly `buf.len()` bytes; a short read is a truncation.
+fn fill<R: Read>(r: &mut R, buf: &mut [u8], file: &str, expected: u64) -> Result<(), FileError> {
+    r.read_exact(buf).map_err(|source| match source.kind() {
+        std::io::ErrorKind::UnexpectedEof => FileError::Truncated {
+            file: file.to_string(),
+            expected,
+            got: 0,
+        },
+        _ => FileError::Read {
+            file: file.to_string(),
+            source,
+        },
+    })
+}
+
+/// Decodes a skill file of `size` bytes from `r`.
+fn decode<R: Read>(r: &mut R, size: u64, file: &str) -> Result<Skill, FileError> {
+    let mut magic = [0u8; 8];
+    if size < 8 || r.read_exact(&mut magic).is_err() || magic != MAGIC {
+        return Err(FileError::NotASkillFile {
+            file: file.to_string(),
         });
     }
-    let u32_at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().expect("4 bytes"));
-    let version = u32_at(8);
+    if size < HEADER as u64 {
+        return Err(FileError::Truncated {
+            file: file.to_string(),
+            expected: HEADER as u64,
+            got: size,
+        });
+    }
+    let mut rest = [0u8; HEADER - 8];
+    fill(r, &mut rest, file, HEADER as u64)?;
+    let version = u32::from_le_bytes(rest[..4].try_into().expect("4 bytes"));
     if version > FORMAT_VERSION {
         return Err(FileError::NewerVersion {
-            file,
+            file: file.to_string(),
             version,
             supported: FORMAT_VERSION,
         });
     }
-    let len = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes"));
-    let stored = u32_at(20);
-    let body = &bytes[HEADER..];
-    if body.len() as u64 != len {
+    let len = u64::from_le_bytes(rest[4..12].try_into().expect("8 bytes"));
+    let stored = u32::from_le_bytes(rest[12..16].try_into().expect("4 bytes"));
+    let got = size - HEADER as u64;
+    if got != len {
         return Err(FileError::Truncated {
-            file,
+            file: file.to_string(),
             expected: len,
-            got: body.len() as u64,
+            got,
         });
     }
+    if version <= 1 {
+        let mut body = vec![0u8; len as usize];
+        fill(r, &mut body, file, len)?;
+        return decode_v1(&body, stored, file);
+    }
+    decode_v2(r, len, stored, file)
+}
+
+/// A version-2 payload of `len` bytes.
+fn decode_v2<R: Read>(r: &mut R, len: u64, stored: u32, file: &str) -> Result<Skill, FileError> {
+    let invalid = |message: String| FileError::Invalid {
+        file: file.to_string(),
+        message,
+    };
+    let mut crc = crc32fast::Hasher::new();
+    let mut sizes = [0u8; 32];
+    if len < 32 {
+        return Err(invalid(format!("a payload of {len} bytes has no sizes")));
+    }
+    fill(r, &mut sizes, file, len)?;
+    crc.update(&sizes);
+    let n: Vec<u64> = sizes
+        .chunks_exact(8)
+        .map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes")))
+        .collect();
+    let (head_len, rows, cols, nnz) = (n[0], n[1], n[2], n[3]);
+    // The sizes must add up to the payload before anything is allocated from them.
+    let total = [
+        Some(32u64),
+        Some(head_len),
+        rows.checked_add(1).and_then(|r| r.checked_mul(8)),
+        nnz.checked_mul(8),
+    ]
+    .into_iter()
+    .try_fold(0u64, |a, b| b.and_then(|b| a.checked_add(b)));
+    if total != Some(len) {
+        // Sizes that do not add up are damage the checksum would name: read on to check it.
+        let mut body = Vec::new();
+        r.read_to_end(&mut body).map_err(|source| FileError::Read {
+            file: file.to_string(),
+            source,
+        })?;
+        crc.update(&body);
+        let found = crc.finalize();
+        if found != stored {
+            return Err(FileError::Checksum {
+                file: file.to_string(),
+                stored,
+                found,
+            });
+        }
+        return Err(invalid(format!(
+            "the sizes (head {head_len}, {rows} rows, {nnz} weights) do not add up to the payload's {len} bytes"
+        )));
+    }
+    let mut head = vec![0u8; head_len as usize];
+    let mut indptr = vec![0u64; rows as usize + 1];
+    let mut indices = vec![0u32; nnz as usize];
+    let mut data = vec![0f32; nnz as usize];
+    for buf in [
+        head.as_mut_slice(),
+        bytemuck::cast_slice_mut(&mut indptr),
+        bytemuck::cast_slice_mut(&mut indices),
+        bytemuck::cast_slice_mut(&mut data),
+    ] {
+        fill(r, buf, file, len)?;
+        crc.update(buf);
+    }
+    let found = crc.finalize();
+    if found != stored {
+        return Err(FileError::Checksum {
+            file: file.to_string(),
+            stored,
+            found,
+        });
+    }
+    if cfg!(target_endian = "big") {
+        indptr.iter_mut().for_each(|x| *x = u64::from_le(*x));
+        indices.iter_mut().for_each(|x| *x = u32::from_le(*x));
+        data.iter_mut()
+            .for_each(|x| *x = f32::from_bits(u32::from_le(x.to_bits())));
+    }
+    let (h, used): (Head, usize) =
+        bincode::serde::decode_from_slice(&head, config()).map_err(|e| invalid(e.to_string()))?;
+    if used != head.len() {
+        return Err(invalid(format!(
+            "{} trailing bytes after the description",
+            head.len() - used
+        )));
+    }
+    assemble(
+        h.meta,
+        h.fields,
+        &h.field_hashes,
+        h.row_field,
+        (rows, cols),
+        (indptr, indices, data),
+        file,
+    )
+}
+
+/// A version-1 payload (bincode throughout).
+fn decode_v1(body: &[u8], stored: u32, file: &str) -> Result<Skill, FileError> {
+    let file = file.to_string();
     let found = crc32fast::hash(body);
     if found != stored {
         return Err(FileError::Checksum {
@@ -211,10 +374,36 @@ pub fn from_bytes(bytes: &[u8], file: &str) -> Result<Skill, FileError> {
             body.len() - used
         )));
     }
-    if p.field_hashes.len() != p.fields.len() {
+    assemble(
+        p.meta,
+        p.fields,
+        &p.field_hashes,
+        p.row_field,
+        (p.rows, p.cols),
+        (p.indptr, p.indices, p.data),
+        &file,
+    )
+}
+
+/// The skill of a decoded payload, checked: field hashes, the weights' shape and range, the
+/// motor field.
+fn assemble(
+    meta: SkillMeta,
+    fields: Vec<FieldSpec>,
+    field_hashes: &[u64],
+    row_field: u64,
+    (rows, cols): (u64, u64),
+    (indptr, indices, data): (Vec<u64>, Vec<u32>, Vec<f32>),
+    file: &str,
+) -> Result<Skill, FileError> {
+    let invalid = |message: String| FileError::Invalid {
+        file: file.to_string(),
+        message,
+    };
+    if field_hashes.len() != fields.len() {
         return Err(invalid("one field hash per field expected".into()));
     }
-    for (f, &h) in p.fields.iter().zip(&p.field_hashes) {
+    for (f, &h) in fields.iter().zip(field_hashes) {
         if f.stable_hash() != h {
             return Err(invalid(format!(
                 "field `{}` hashes to {:016x}, the file says {h:016x}",
@@ -223,26 +412,21 @@ pub fn from_bytes(bytes: &[u8], file: &str) -> Result<Skill, FileError> {
             )));
         }
     }
-    let indptr: Vec<usize> = p.indptr.iter().map(|&x| x as usize).collect();
-    let weights = Weights::try_new(
-        (p.rows as usize, p.cols as usize),
-        indptr,
-        p.indices,
-        p.data,
-    )
-    .map_err(|(_, _, _, e)| invalid(format!("weight matrix: {e}")))?;
+    let indptr: Vec<usize> = indptr.iter().map(|&x| x as usize).collect();
+    let weights = Weights::try_new((rows as usize, cols as usize), indptr, indices, data)
+        .map_err(|(_, _, _, e)| invalid(format!("weight matrix: {e}")))?;
     let options = NetworkOptions {
-        row_field: p.row_field as usize,
+        row_field: row_field as usize,
         layout: Layout::RowsOnly,
         threads: 0,
     };
     let net =
-        SigmaPi::from_weights(p.fields, options, weights).map_err(|e| invalid(e.to_string()))?;
-    if net.field_index(&p.meta.motor).is_none() {
+        SigmaPi::from_weights(fields, options, weights).map_err(|e| invalid(e.to_string()))?;
+    if net.field_index(&meta.motor).is_none() {
         return Err(invalid(format!(
             "motor field `{}` is not a field",
-            p.meta.motor
+            meta.motor
         )));
     }
-    Ok(Skill { meta: p.meta, net })
+    Ok(Skill { meta, net })
 }

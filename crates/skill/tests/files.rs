@@ -198,3 +198,37 @@ fn bad_csv_names_the_line() {
     let e = read("a,,b\n1,2,3\n");
     assert!(matches!(e, DataError::BadHeader { .. }), "{e}");
 }
+
+/// A version-1 file (bincode throughout; `tests/data/planar_v1.skill`, written by the version-1
+/// writer from this file's `SPEC` and `data()`) still reads, to the same network; the current
+/// version writes the weights as raw arrays and reads them back exactly.
+#[test]
+fn a_version_1_file_still_reads_to_the_same_network() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/planar_v1.skill");
+    let bytes = std::fs::read(&path).unwrap();
+    assert_eq!(
+        &bytes[8..12],
+        &1u32.to_le_bytes(),
+        "the fixture is version 1"
+    );
+    let old = file::load(&path).unwrap();
+    let new = trained();
+    assert_eq!(old.net.fields(), new.net.fields());
+    assert_eq!(old.net.weights(), new.net.weights());
+    let again = file::from_bytes(&file::to_bytes(&old), "v2.skill").unwrap();
+    assert_eq!(again.net.weights(), new.net.weights());
+    assert_eq!(again.meta, old.meta);
+}
+
+/// Sizes in a version-2 payload that do not add up are refused before anything is allocated
+/// from them (a corrupted size is caught by the checksum).
+#[test]
+fn a_damaged_size_is_refused_without_allocating() {
+    let good = file::to_bytes(&trained());
+    assert_eq!(&good[8..12], &file::FORMAT_VERSION.to_le_bytes());
+    // The `nnz` size (the fourth u64 of the payload) made huge.
+    let mut bad = good.clone();
+    bad[24 + 24..24 + 32].copy_from_slice(&u64::MAX.to_le_bytes());
+    let e = bad_file(&bad);
+    assert!(matches!(e, FileError::Checksum { .. }), "{e}");
+}
