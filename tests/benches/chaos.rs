@@ -67,7 +67,10 @@ fn main() {
             })
             .collect();
         println!(
-            "    off by {:.3} mm ({}), set at {k:.2} s, took {:.2} s, first command {:.3} s; kills near: {}",
+            "    target ({:.4}, {:.4}, {:.4}) off by {:.3} mm ({}), set at {k:.2} s, took {:.2} s, first command {:.3} s; kills near: {}",
+            x.target[0],
+            x.target[1],
+            x.target[2],
             x.error_m * 1e3,
             x.status,
             x.seconds,
@@ -108,6 +111,7 @@ fn main() {
         jumps.len(),
         jumps.iter().copied().fold(0.0, f64::max)
     );
+    println!("  the launcher stopped cleanly on SIGTERM: {}", r.launcher_ok);
     println!(
         "  left behind: {} processes, {} files {:?}",
         r.leftover_processes.len(),

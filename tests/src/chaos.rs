@@ -66,32 +66,36 @@ pub struct ChaosReport {
     /// The largest joint jump (rad) from the last state of a simulator to the first of the
     /// one that replaced it, per simulator restart.
     pub jumps: Vec<f64>,
+    /// The launcher's exit on SIGTERM (to it alone) at the end.
+    pub launcher_ok: bool,
     /// `reach`'s exit and its log.
     pub reach_ok: bool,
     /// `reach`'s stderr.
     pub reach_log: String,
     /// The recording of the whole run.
     pub recording: PathBuf,
-    /// Processes of the namespace still running after the system was stopped.
+    /// Processes of the namespace still running after the launcher alone was stopped (with
+    /// SIGTERM: they must end by themselves).
     pub leftover_processes: Vec<u32>,
     /// Files of the namespace left in /dev/shm and /tmp/iceoryx2 after the stop.
     pub leftover_files: Vec<String>,
 }
 
 impl ChaosReport {
-    /// The rows of the targets set at least `gap` s after the last restoration before them
-    /// (or before the first kill): those a restart must not have cost precision.
+    /// The rows of the targets set at least `gap` s after every restoration of a kill made
+    /// before them (a kill whose restoration was not seen rules out every later target):
+    /// those a restart must not have cost precision.
     pub fn set_after_restarts(&self, gap: f64) -> Vec<&ReachRow> {
         self.rows
             .iter()
             .filter(|r| {
-                let last = self.kills.iter().rfind(|k| k.at_unix_s <= r.set_unix_s);
-                match last {
-                    None => true,
-                    Some(k) => k
-                        .restored_s
-                        .is_some_and(|d| r.set_unix_s >= k.at_unix_s + d + gap),
-                }
+                self.kills
+                    .iter()
+                    .filter(|k| k.at_unix_s <= r.set_unix_s)
+                    .all(|k| {
+                        k.restored_s
+                            .is_some_and(|d| r.set_unix_s >= k.at_unix_s + d + gap)
+                    })
             })
             .collect()
     }
@@ -400,6 +404,8 @@ pub fn run_chaos(o: &ChaosOptions) -> ChaosReport {
 
     let mut rng = rand::rngs::StdRng::seed_from_u64(o.seed);
     let mut kills: Vec<(Kill, Instant)> = Vec::new();
+    // Rounds of every victim once, each round in a random order: every kind is killed.
+    let mut round: Vec<&'static str> = Vec::new();
     let mut next = Instant::now() + o.period;
     while reach.running() {
         assert!(
@@ -413,23 +419,23 @@ pub fn run_chaos(o: &ChaosOptions) -> ChaosReport {
         }
         next += o.period;
         let now = Instant::now();
-        let allowed: Vec<&'static str> = VICTIMS
-            .iter()
-            .copied()
-            .filter(|v| {
-                kills
-                    .iter()
-                    .filter(|(k, t)| {
-                        k.victim == *v && now.duration_since(*t) < Duration::from_secs(62)
-                    })
-                    .count()
-                    < BUDGET
-            })
-            .collect();
-        if allowed.is_empty() {
-            continue;
+        if round.is_empty() {
+            round = VICTIMS.to_vec();
+            for k in (1..round.len()).rev() {
+                round.swap(k, rng.random_range(0..=k));
+            }
         }
-        let victim = allowed[rng.random_range(0..allowed.len())];
+        let within_budget = |v: &str| {
+            kills
+                .iter()
+                .filter(|(k, t)| k.victim == v && now.duration_since(*t) < Duration::from_secs(62))
+                .count()
+                < BUDGET
+        };
+        let Some(pos) = round.iter().position(|v| within_budget(v)) else {
+            continue;
+        };
+        let victim = round.remove(pos);
         let Some(pid) = pid_of(ns, victim) else {
             // Still restarting from an earlier kill: try another at the next turn.
             continue;
@@ -448,9 +454,17 @@ pub fn run_chaos(o: &ChaosOptions) -> ChaosReport {
     let reach_ok = reach
         .stop(Duration::from_secs(1))
         .is_some_and(|s| s.success());
+    // A kill just before the end is restored after it: watch a little longer.
+    std::thread::sleep(Duration::from_secs(3));
     let seen = monitor.finish();
     recorder.stop(Duration::from_secs(10));
-    launcher.stop(Duration::from_secs(10));
+    let launcher_ok = launcher
+        .terminate_leader(Duration::from_secs(10))
+        .is_some_and(|s| s.success());
+    // Whatever the launcher started must have ended with it (before any group kill).
+    std::thread::sleep(Duration::from_millis(500));
+    let leftover_processes = find_processes(&[&format!("--namespace {ns} ")]);
+    launcher.stop(Duration::from_secs(1));
     let kills: Vec<Kill> = kills
         .into_iter()
         .map(|(mut k, _)| {
@@ -463,10 +477,11 @@ pub fn run_chaos(o: &ChaosOptions) -> ChaosReport {
         rows,
         kills,
         jumps: seen.jumps,
+        launcher_ok,
         reach_ok,
         reach_log: std::fs::read_to_string(&reach_log).unwrap_or_default(),
         recording,
-        leftover_processes: find_processes(&[&format!("--namespace {ns} ")]),
+        leftover_processes,
         leftover_files: namespace_files(ns),
     }
 }

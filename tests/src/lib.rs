@@ -256,6 +256,22 @@ impl Group {
             .is_some_and(|c| matches!(c.try_wait(), Ok(None)))
     }
 
+    /// Stops the leader alone: SIGTERM to it (not its group), and up to `grace` for it to exit;
+    /// its exit status if it did. What it started must then end by itself (the group is
+    /// killed only when dropped), so a test can check that nothing outlived it.
+    pub fn terminate_leader(&mut self, grace: Duration) -> Option<ExitStatus> {
+        let child = self.child.as_mut()?;
+        signal(child.id(), nix::sys::signal::Signal::SIGTERM);
+        let start = Instant::now();
+        while start.elapsed() < grace {
+            if let Ok(Some(s)) = child.try_wait() {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
+    }
+
     /// Stops the group: SIGTERM, up to `grace` for it to exit, then SIGKILL. Returns the
     /// leader's exit status if it exited by itself within the grace period.
     pub fn stop(&mut self, grace: Duration) -> Option<ExitStatus> {

@@ -39,7 +39,22 @@ fn random_kills_cost_no_precision_and_leave_nothing_behind() {
         "one row per target:\n{}",
         report.reach_log
     );
-    assert!(report.kills.len() >= 5, "{} kills", report.kills.len());
+    for v in skillfield_tests::chaos::VICTIMS {
+        assert!(
+            report.kills.iter().any(|k| k.victim == v),
+            "the {v} was never killed: {kills:?}"
+        );
+    }
+    let sim_kills = report
+        .kills
+        .iter()
+        .filter(|k| k.victim == "simulator")
+        .count();
+    assert_eq!(
+        report.jumps.len(),
+        sim_kills,
+        "every simulator restart is seen on the bus"
+    );
     for k in &report.kills {
         assert!(
             k.restored_s.is_some(),
@@ -67,6 +82,10 @@ fn random_kills_cost_no_precision_and_leave_nothing_behind() {
             "a restarted simulator's joints jumped by {j} rad"
         );
     }
+    assert!(
+        report.launcher_ok,
+        "the launcher did not stop cleanly on SIGTERM"
+    );
     assert!(
         report.leftover_processes.is_empty(),
         "processes left: {:?}",

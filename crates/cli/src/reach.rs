@@ -168,6 +168,11 @@ impl Run<'_> {
                 }
             };
             let now = Instant::now();
+            // A restarted arbiter (another origin) starts without a peak: the second without
+            // a solution counts from its first status.
+            if cycles.last.is_some_and(|(o, _)| o != s.origin) {
+                last_solution = now;
+            }
             // The arbiter commands the arm: it has a solution and has issued commands since
             // the status before (the same arbiter). A hand that is still while nothing is
             // commanded (an arbiter that restarts, a field that forms a new peak) has not
@@ -381,6 +386,13 @@ fn reach_targets(
     }
     check_args(args)?;
     let targets = read_targets(args)?;
+    // The rows' columns must be unique (a joint named like another column, say): refused
+    // before anything starts or moves.
+    let joints: Vec<String> = sys.motor.dims().iter().map(|d| d.name.clone()).collect();
+    let tasks: Vec<String> = targets[0].1.iter().map(|(c, _)| c.clone()).collect();
+    ReachRow::template(&joints, &tasks)
+        .check()
+        .with_context(|| format!("{}: the results cannot be written", args.system.display()))?;
     let bus = Bus::open(&ns.namespace, "reach")?;
     let mut launcher: Option<Launcher> = None;
     if args.attach {

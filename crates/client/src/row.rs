@@ -199,6 +199,27 @@ pub enum RowError {
 }
 
 impl ReachRow {
+    /// A row of the given joints and task fields with every value NaN (status `timeout`,
+    /// no cycles): its [`ReachRow::columns`] are those of every row of such a run.
+    pub fn template(joints: &[String], tasks: &[String]) -> Self {
+        let n = joints.len();
+        Self {
+            target: [f64::NAN; 3],
+            tasks: tasks.iter().map(|t| (t.clone(), f64::NAN)).collect(),
+            joints: joints.iter().map(|j| (j.clone(), f64::NAN)).collect(),
+            hand: [f64::NAN; 3],
+            error_m: f64::NAN,
+            status: ReachStatus::Timeout,
+            cycles: 0,
+            set_unix_s: f64::NAN,
+            seconds: f64::NAN,
+            arrived_s: f64::NAN,
+            first_command_s: f64::NAN,
+            selected: vec![f64::NAN; n],
+            start: vec![f64::NAN; n],
+        }
+    }
+
     /// The names of its columns, in order.
     pub fn columns(&self) -> Vec<String> {
         self.cells().into_iter().map(|(c, _)| c).collect()
@@ -253,6 +274,13 @@ impl ReachRow {
                 self.selected.len(),
                 self.start.len()
             )));
+        }
+        for (j, _) in &self.joints {
+            if [TASK, SELECTED, START].iter().any(|p| j.starts_with(p)) {
+                return Err(RowError::Shape(format!(
+                    "joint `{j}`: a joint's column may not start with `{TASK}`, `{SELECTED}` or `{START}` (it would read back as another column)"
+                )));
+            }
         }
         let cols = self.columns();
         for (k, c) in cols.iter().enumerate() {

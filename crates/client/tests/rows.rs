@@ -52,6 +52,19 @@ fn a_task_on_a_joint_and_the_joint_have_their_own_columns() {
     assert!(e.contains("`seconds` would appear twice"), "{e}");
     let e = write_csv(&temp("bad.csv"), &[bad]).unwrap_err().to_string();
     assert!(e.contains("seconds"), "{e}");
+    // A joint whose column would read back as another kind of column.
+    for name in ["task_x", "start_y", "selected_z"] {
+        let mut bad = r.clone();
+        bad.joints[1].0 = name.into();
+        let e = bad.check().unwrap_err().to_string();
+        assert!(e.contains(&format!("joint `{name}`")), "{e}");
+    }
+    // The template of a run has a run's columns.
+    let names: Vec<String> = r.joints.iter().map(|(j, _)| j.clone()).collect();
+    assert_eq!(
+        ReachRow::template(&names, &["shoulder_roll".into()]).columns(),
+        cols
+    );
     assert!(!temp("bad.csv").exists(), "no file for a refused write");
 }
 

@@ -143,6 +143,8 @@ fn tee(stderr: std::process::ChildStderr, log: &Path) {
 struct StateKeeper {
     latest: Arc<Mutex<Option<State>>>,
     stop: Arc<AtomicBool>,
+    /// Counts the thread's reads: [`StateKeeper::fresh`] waits for one more.
+    cycles: Arc<std::sync::atomic::AtomicU64>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -152,7 +154,8 @@ impl StateKeeper {
         let stop = Arc::new(AtomicBool::new(false));
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let ns = namespace.to_string();
-        let (l, s) = (latest.clone(), stop.clone());
+        let cycles = Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let (l, s, c) = (latest.clone(), stop.clone(), cycles.clone());
         let thread = std::thread::spawn(move || {
             let opened = (|| -> Result<_> {
                 let bus = Bus::open(&ns, "launcher-state")?;
@@ -171,12 +174,13 @@ impl StateKeeper {
                 }
             };
             while !s.load(Ordering::Relaxed) {
-                skillfield_bus::wait_event(&wake, Duration::from_millis(50));
+                skillfield_bus::wait_event(&wake, Duration::from_millis(5));
                 if let Ok(Some(st)) = sub.latest()
                     && let Ok(mut g) = l.lock()
                 {
                     *g = Some(st);
                 }
+                c.fetch_add(1, Ordering::Release);
             }
         });
         ready_rx
@@ -185,12 +189,24 @@ impl StateKeeper {
         Ok(Self {
             latest,
             stop,
+            cycles,
             thread: Some(thread),
         })
     }
 
     fn latest(&self) -> Option<State> {
         self.latest.lock().ok().and_then(|g| *g)
+    }
+
+    /// The newest state once the thread has read the bus again after this call (at most
+    /// 50 ms): a state whose wake-up was lost with its dead publisher is read too.
+    fn fresh(&self) -> Option<State> {
+        let seen = self.cycles.load(Ordering::Acquire);
+        let deadline = Instant::now() + Duration::from_millis(50);
+        while self.cycles.load(Ordering::Acquire) <= seen && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        self.latest()
     }
 }
 
@@ -347,7 +363,7 @@ impl Launcher {
         let mut spec = p.spec.clone();
         if let ProcessSpec::Simulator(cfg) = &mut spec
             && p.restarts > 0
-            && let Some(s) = self.states.latest()
+            && let Some(s) = self.states.fresh()
         {
             // A restarted simulator goes on from where the arm was.
             cfg.initial = Some(s.joints[..s.dof as usize].to_vec());
@@ -376,16 +392,17 @@ impl Launcher {
         if let Some(t) = self.tasks_in.latest()? {
             self.table = Some(t);
         }
+        for k in 0..self.procs.len() {
+            self.reap(k, now, log)?;
+        }
+        // Skills added at run time leave the table once they have ended; requests come after
+        // the exits, so a skill that was asked to stop and has exited can be started again.
+        self.procs
+            .retain(|p| !(p.added && p.state() == ProcessState::Ended));
         while let Some(req) = self.launch_in.next()? {
             let reply = self.on_request(&req, log);
             self.launch_out.send(reply)?;
         }
-        for k in 0..self.procs.len() {
-            self.reap(k, now, log)?;
-        }
-        // Skills added at run time leave the table once they have ended.
-        self.procs
-            .retain(|p| !(p.added && p.state() == ProcessState::Ended));
         for k in 0..self.procs.len() {
             if self.procs[k].due.is_some_and(|d| d <= now) && !self.stopping {
                 self.procs[k].restarts += 1;
@@ -436,6 +453,17 @@ impl Launcher {
             .on_exit(p.restart, !status.success(), wanted, ran, now)
         {
             Decision::Done => {}
+            // A skill added at run time that keeps failing is given up alone: it is not the
+            // system's.
+            Decision::GiveUp(n) if p.added => {
+                writeln!(
+                    log,
+                    "the {} failed {n} times within {} s; it is not started again (its log: {})",
+                    p.role(),
+                    RESTART_WINDOW.as_secs(),
+                    p.log.display()
+                )?;
+            }
             Decision::GiveUp(n) => bail!(
                 "the {} failed {n} times within {} s; stopping the system (its log: {})",
                 p.role(),
@@ -547,9 +575,10 @@ impl Launcher {
         }
         std::fs::File::create(&p.log)
             .with_context(|| format!("{}: cannot create", p.log.display()))?;
-        // A system skill of that name that has ended is replaced.
+        // Ended skills leave the table (a system skill of that name is replaced), so that it
+        // holds at most the simulator, the arbiter, the bridge and MAX_SKILLS skills.
         self.procs
-            .retain(|q| !(q.kind() == ProcessKind::Skill && q.name == skill));
+            .retain(|q| !(q.kind() == ProcessKind::Skill && q.state() == ProcessState::Ended));
         self.procs.push(p);
         let k = self.procs.len() - 1;
         if let Err(e) = self.spawn(k) {

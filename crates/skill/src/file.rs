@@ -332,14 +332,7 @@ fn decode_v2<R: Read>(r: &mut R, len: u64, stored: u32, file: &str) -> Result<Sk
         data.iter_mut()
             .for_each(|x| *x = f32::from_bits(u32::from_le(x.to_bits())));
     }
-    let (h, used): (Head, usize) =
-        bincode::serde::decode_from_slice(&head, config()).map_err(|e| invalid(e.to_string()))?;
-    if used != head.len() {
-        return Err(invalid(format!(
-            "{} trailing bytes after the description",
-            head.len() - used
-        )));
-    }
+    let h: Head = decode_all(&head, "the description").map_err(invalid)?;
     assemble(
         h.meta,
         h.fields,
@@ -349,6 +342,19 @@ fn decode_v2<R: Read>(r: &mut R, len: u64, stored: u32, file: &str) -> Result<Sk
         (indptr, indices, data),
         file,
     )
+}
+
+/// `T` from all of `bytes` (bincode); what is wrong, naming `what`.
+fn decode_all<T: serde::de::DeserializeOwned>(bytes: &[u8], what: &str) -> Result<T, String> {
+    let (v, used): (T, usize) =
+        bincode::serde::decode_from_slice(bytes, config()).map_err(|e| e.to_string())?;
+    if used != bytes.len() {
+        return Err(format!(
+            "{} trailing bytes after {what}",
+            bytes.len() - used
+        ));
+    }
+    Ok(v)
 }
 
 /// A version-1 payload (bincode throughout).
@@ -362,18 +368,10 @@ fn decode_v1(body: &[u8], stored: u32, file: &str) -> Result<Skill, FileError> {
             found,
         });
     }
-    let invalid = |message: String| FileError::Invalid {
+    let p: Payload = decode_all(body, "the payload").map_err(|message| FileError::Invalid {
         file: file.clone(),
         message,
-    };
-    let (p, used): (Payload, usize) =
-        bincode::serde::decode_from_slice(body, config()).map_err(|e| invalid(e.to_string()))?;
-    if used != body.len() {
-        return Err(invalid(format!(
-            "{} trailing bytes after the payload",
-            body.len() - used
-        )));
-    }
+    })?;
     assemble(
         p.meta,
         p.fields,

@@ -359,6 +359,11 @@ impl Arbiter {
                     .filter_map(|a| a.header.as_ref());
                 self.refiner.tick(cmd, &s, headers, strict);
             }
+            if self.command.is_some() {
+                // The tables every skill has applied while this selection stands (a skill
+                // whose targets did not change applies a table without a re-selection).
+                self.selection_at.1 = self.selection_at.1.max(self.answered_tasks(now));
+            }
             if let Some(cmd) = &self.command {
                 self.command_seq += 1;
                 let mut c = Command {

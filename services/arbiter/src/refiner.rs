@@ -182,6 +182,13 @@ impl Refiner {
         headers: impl Iterator<Item = &'a ResponseHeader>,
         strict: bool,
     ) {
+        // A skill whose local model is still coming (it has just started): no step without
+        // it, or the other tasks would move the command with nothing holding its task.
+        let headers: Vec<&ResponseHeader> = headers.collect();
+        if headers.iter().any(|h| h.flags.model_pending()) {
+            return;
+        }
+        let headers = headers.into_iter();
         if let Some(ahead) = self.settings.lookahead {
             self.tick_ahead(cmd, s, headers, strict, ahead);
             return;

@@ -526,3 +526,34 @@ fn after_a_simulator_restart_the_command_is_refined_as_before() {
         6.0 * STEP
     );
 }
+
+/// A skill whose local model is pending (it has just started) holds the refinement: without
+/// its model the other tasks would move the command with nothing holding its task.
+#[test]
+fn a_pending_model_holds_the_refinement() {
+    let run = |pending: bool| -> f64 {
+        let mut rig = Rig::with(Config {
+            refine: RefineSettings {
+                lookahead: Some(1.0),
+                ..RefineSettings::default()
+            },
+            ..config()
+        });
+        // The higher task's skill, its model pending; a lower one that wants joint a higher.
+        let mut top = Script::new("top", [4.0 * STEP, 4.0 * STEP], 1.0);
+        if pending {
+            top.header.flags = top.header.flags.with_model_pending();
+        }
+        let mut low =
+            Script::new("low", [4.0 * STEP, 4.0 * STEP], 0.2).with_model(&[[1.0, 0.0]], &[3.0]);
+        rig.join(&top);
+        rig.join(&low);
+        let (_, first) = rig.until_command(&mut [&mut top, &mut low], 600);
+        for _ in 0..500 {
+            rig.tick(&mut [&mut top, &mut low]);
+        }
+        (rig.joints[0] - first.joints[0]).abs()
+    };
+    assert!(run(false) > STEP, "without a pending model the lower task moves the command");
+    assert!(run(true) < 1e-9, "a pending model holds it: moved {}", run(true));
+}
