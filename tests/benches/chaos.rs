@@ -1,5 +1,7 @@
 //! The chaos harness: `cargo bench -p skillfield-tests --bench chaos [-- TARGETS PERIOD_S SEED]`
-//! (default 200 targets, a kill every 5 s, seed 21; a period of 0 kills nothing: the control). A system of three skills and a recorder
+//! (default 200 targets, a kill every 5 s, seed 21; a period of 0 kills nothing: the control;
+//! a fourth argument `idle` runs the joint-limit skill without its task, so that the reach
+//! alone decides every target). A system of three skills and a recorder
 //! pursues random reachable targets while a process chosen at random from the simulator, the
 //! arbiter and the skills is killed with SIGKILL every period (see `skillfield_tests::chaos`).
 //! Prints: the kills by process; of the targets set at least 1 s after a restart, the fraction
@@ -30,8 +32,16 @@ fn main() {
         dir: dir.path().to_path_buf(),
         cache,
         namespace: ns.name().to_string(),
+        limits_task: !args.iter().any(|a| a == "idle"),
     });
-    println!("chaos: {targets} targets, a kill every {period} s, seed {seed}");
+    println!(
+        "chaos: {targets} targets, a kill every {period} s, seed {seed}, joint-limit skill {}",
+        if args.iter().any(|a| a == "idle") {
+            "idle"
+        } else {
+            "with quality>=0.2"
+        }
+    );
     println!("  reach exited ok: {}; rows {}", r.reach_ok, r.rows.len());
     if !r.reach_ok {
         let tail: Vec<&str> = r.reach_log.lines().rev().take(15).collect();
@@ -111,7 +121,10 @@ fn main() {
         jumps.len(),
         jumps.iter().copied().fold(0.0, f64::max)
     );
-    println!("  the launcher stopped cleanly on SIGTERM: {}", r.launcher_ok);
+    println!(
+        "  the launcher stopped cleanly on SIGTERM: {}",
+        r.launcher_ok
+    );
     println!(
         "  left behind: {} processes, {} files {:?}",
         r.leftover_processes.len(),

@@ -39,6 +39,8 @@ pub struct ChaosOptions {
     pub cache: PathBuf,
     /// The namespace.
     pub namespace: String,
+    /// The joint-limit skill has its task (`quality>=0.2`); else it runs idle.
+    pub limits_task: bool,
 }
 
 /// One kill.
@@ -105,7 +107,9 @@ impl ChaosReport {
 /// joint-limit skill (0.3, `quality>=0.2`: met by most postures, it keeps the arm off the
 /// limits where the reach leaves room) and the shoulder-roll skill (0.1, no task: it runs and
 /// is listed but contributes nothing). Strict priorities: the reach is met exactly.
-pub fn chaos_system() -> skillfield_system::System {
+/// With `limits_task` false the joint-limit skill runs without a task too (idle, like the
+/// roll skill): the reach alone then decides every target.
+pub fn chaos_system(limits_task: bool) -> skillfield_system::System {
     let mut system = skillfield_system::System::load(&repo("config/systems/icub_reach.toml"))
         .expect("config/systems/icub_reach.toml loads");
     let mut extra = |name: &str, spec: &str, priority: f32, at_least: Option<f64>| {
@@ -126,7 +130,7 @@ pub fn chaos_system() -> skillfield_system::System {
         "limits",
         "config/skills/icub_joint_limits.toml",
         0.3,
-        Some(0.2),
+        limits_task.then_some(0.2),
     );
     extra("roll", "config/skills/icub_shoulder_roll.toml", 0.1, None);
     system
@@ -317,7 +321,7 @@ pub fn namespace_files(namespace: &str) -> Vec<String> {
 pub fn run_chaos(o: &ChaosOptions) -> ChaosReport {
     let ns = o.namespace.as_str();
     let start = Instant::now();
-    let mut sys = chaos_system();
+    let mut sys = chaos_system(o.limits_task);
     let sys_path = o.dir.join("chaos.toml");
     sys.save(&sys_path).expect("saving the chaos system");
     let sys_s = sys_path.to_str().expect("a UTF-8 path").to_string();

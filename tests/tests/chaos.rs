@@ -25,6 +25,7 @@ fn random_kills_cost_no_precision_and_leave_nothing_behind() {
         dir: dir.path().to_path_buf(),
         cache: cache.clone(),
         namespace: ns.name().to_string(),
+        limits_task: true,
     });
     let kills: Vec<String> = report
         .kills

@@ -554,6 +554,13 @@ fn a_pending_model_holds_the_refinement() {
         }
         (rig.joints[0] - first.joints[0]).abs()
     };
-    assert!(run(false) > STEP, "without a pending model the lower task moves the command");
-    assert!(run(true) < 1e-9, "a pending model holds it: moved {}", run(true));
+    assert!(
+        run(false) > STEP,
+        "without a pending model the lower task moves the command"
+    );
+    assert!(
+        run(true) < 1e-9,
+        "a pending model holds it: moved {}",
+        run(true)
+    );
 }
