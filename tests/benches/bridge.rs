@@ -24,6 +24,7 @@
 #![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
 
 use skillfield_bus::{Bus, ResponseHeader, Wake, drain, now_ns, topics, wait_once};
+use skillfield_client::quantile;
 use skillfield_skill::dataset::Dataset;
 use skillfield_tests::{
     Group, Namespace, TempDir, babble_and_train, free_port, ok_in, proc_usage, repo,
@@ -139,14 +140,6 @@ fn read(ns: String, skills: Vec<String>, from_ns: u64, stop: Arc<AtomicBool>) ->
         }
     }
     lat
-}
-
-/// The `p` quantile of sorted `v` (nearest rank).
-fn quantile(v: &[f64], p: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
 /// p50 / p99 / max of `v` (sorted in place).

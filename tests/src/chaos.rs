@@ -490,12 +490,4 @@ pub fn run_chaos(o: &ChaosOptions) -> ChaosReport {
     }
 }
 
-/// Quantile `q` (0..1) of `v` by nearest rank; NaN if empty.
-pub fn quantile(v: &[f64], q: f64) -> f64 {
-    let mut v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
-}
+pub use skillfield_client::quantile;

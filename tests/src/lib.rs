@@ -624,3 +624,15 @@ pub fn set_task_when_known(
         std::thread::sleep(Duration::from_millis(100));
     }
 }
+
+/// The environment variable that says every test must run (`.ci/run` sets it): a test that
+/// cannot run here fails instead of passing as skipped.
+pub const REQUIRE_ALL: &str = "SKILLFIELD_REQUIRE_ALL_TESTS";
+
+/// Skips a test that cannot run here (`why`), or fails it where [`REQUIRE_ALL`] is `1`.
+pub fn skip_or_fail(why: &str) {
+    if std::env::var(REQUIRE_ALL).is_ok_and(|v| v == "1") {
+        panic!("{REQUIRE_ALL}=1 but this test cannot run here: {why}");
+    }
+    eprintln!("skipped: {why}");
+}

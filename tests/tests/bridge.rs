@@ -296,7 +296,9 @@ fn hosts_in_two_network_namespaces_joined_by_veth() {
     let hosts = match Hosts::create(&format!("sfA{pid}"), &format!("sfB{pid}"), &net) {
         Ok(h) => h,
         Err(why) => {
-            eprintln!("skipped: cannot create network namespaces here ({why})");
+            skillfield_tests::skip_or_fail(&format!(
+                "cannot create network namespaces here ({why})"
+            ));
             return;
         }
     };

@@ -645,6 +645,32 @@ fn at_least_targets_activate_every_posture_above_the_bound() {
         err.contains("--without nosuch") && err.contains("reach, limits"),
         "{err}"
     );
+    // Bad `--tolerance`, `--timeout`, `--settle-window`: refused naming the flag, before
+    // anything starts.
+    for (flag, value, says) in [
+        ("--tolerance", "-1", "--tolerance -1: a distance in metres"),
+        (
+            "--tolerance",
+            "NaN",
+            "--tolerance NaN: a distance in metres",
+        ),
+        ("--timeout", "0", "--timeout must be > 0"),
+        ("--settle-window", "0", "--settle-window must be > 0"),
+    ] {
+        let err = fails(&[
+            "reach",
+            "--system",
+            &repo("config/systems/icub_reach.toml").to_string_lossy(),
+            "--targets",
+            grid_s,
+            "--out",
+            dir.join("r.csv").to_str().unwrap(),
+            flag,
+            value,
+        ]);
+        assert!(err.contains(says), "{flag} {value}: {err}");
+    }
+    assert!(!dir.join("r.csv").exists(), "nothing is written");
 }
 
 /// `margins` compares reached and selected postures with the limit of each target: a posture

@@ -842,7 +842,9 @@ fn another_user_can_neither_stop_nor_lock_out_a_running_system() {
     let root = nix::unistd::getuid().is_root();
     let setpriv = Path::new("/usr/bin/setpriv");
     if !root || !setpriv.exists() {
-        eprintln!("skipped: needs root and /usr/bin/setpriv to run commands as `nobody`");
+        skillfield_tests::skip_or_fail(
+            "needs root and /usr/bin/setpriv to run commands as `nobody`",
+        );
         return;
     }
     let dir = TempDir::new("users");

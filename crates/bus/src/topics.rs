@@ -323,7 +323,7 @@ slice_topic! {
         pattern: "selection",
         type_name: "skillfield::SelectionHeader/3",
         shape: Shape::Slice,
-        qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 2, observer_buffer: 8 },
+        qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 2, observer_buffer: 16 },
         wakes: None,
         announces: None,
         publishers: "arbiter",

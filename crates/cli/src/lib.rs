@@ -5,10 +5,7 @@
 //! context and a non-zero exit code.
 
 mod demo;
-mod experiments;
-mod fig5;
 mod margins;
-mod plot;
 mod progress;
 mod reach;
 mod recording;
@@ -36,7 +33,7 @@ pub enum Command {
     /// then reach random targets, Exp. 1 (shoulder-roll constraint) and Exp. 2 (joint limits)
     /// through the running system; tables as CSV and Markdown. `--core` prints the model-core
     /// tour instead (Fig. 3, a planar arm's two elbows, the DNF selecting one).
-    Demo(experiments::DemoArgs),
+    Demo(demo::DemoArgs),
     /// Forward kinematics of a robot file: joints (CSV or one posture) in, hand position out
     /// (CSV on stdout).
     Fk(robot::FkArgs),
@@ -176,7 +173,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Demo(args) => {
-            experiments::run(&args, &mut std::io::stdout().lock(), &mut std::io::stderr())
+            demo::demo(&args, &mut std::io::stdout().lock(), &mut std::io::stderr())
         }
         Command::Fk(args) => robot::fk(&args, &mut std::io::stdout().lock()),
         Command::Babble(args) => robot::babble(&args, &mut std::io::stderr().lock()),
@@ -201,12 +198,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             );
             Ok(())
         }
-        Command::Reach(args) => reach::reach(
-            &args,
-            &args.ns,
-            &mut std::io::stdout().lock(),
-            &mut std::io::stderr(),
-        ),
+        Command::Reach(args) => {
+            reach::reach(&args, &mut std::io::stdout().lock(), &mut std::io::stderr())
+        }
         Command::Service(s) => {
             let role = match &s {
                 runtime::Service::Simulator(_) => "simulator",

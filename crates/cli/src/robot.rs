@@ -3,9 +3,7 @@
 //! These two commands play the simulator's part outside the running system: they are the only
 //! commands that evaluate the forward kinematics. Skills learn from the datasets they write.
 
-use crate::progress;
 use anyhow::{Context, Result, bail};
-use rand::{Rng, SeedableRng, rngs::StdRng};
 use skillfield_kinematics::Robot;
 use skillfield_skill::Dataset;
 use std::io::Write;
@@ -120,80 +118,17 @@ pub fn fk(args: &FkArgs, out: &mut dyn Write) -> Result<()> {
     Ok(())
 }
 
-/// Posture `i` (row-major, the last joint fastest) of the regular grid of `n` values per
-/// joint between `limits`, into `q`; the end points are the limits exactly.
-pub(crate) fn grid_posture(limits: &[(f64, f64)], n: u64, i: u64, q: &mut [f64]) {
-    let mut rest = i;
-    for k in (0..limits.len()).rev() {
-        let idx = rest % n;
-        rest /= n;
-        let (lo, hi) = limits[k];
-        q[k] = if idx + 1 == n {
-            hi
-        } else {
-            lo + (hi - lo) * idx as f64 / (n - 1) as f64
-        };
-    }
-}
-
-/// Samples postures of `robot` (a grid of `grid` values per joint, limits included, or `random`
-/// uniform postures from `seed`) and records joints, hand position and posture quality.
-pub fn babble_dataset(
-    robot: &Robot,
-    grid: Option<u32>,
-    random: Option<u64>,
-    seed: u64,
-    source: &str,
-) -> Result<Dataset> {
-    let limits = robot.limits();
-    let dof = robot.dof();
-    let mut columns: Vec<String> = robot.joint_names().iter().map(|s| s.to_string()).collect();
-    columns.extend(["x", "y", "z", "quality"].map(String::from));
-    let mut data = Dataset::new(columns, source);
-    let total: u64 = match (grid, random) {
-        (Some(n), _) => (n as u64)
-            .checked_pow(dof as u32)
-            .filter(|&t| t <= 100_000_000)
-            .with_context(|| format!("grid {n}: {n}^{dof} postures is too many"))?,
-        (None, Some(n)) => n,
-        (None, None) => bail!("give a grid size or a number of random postures"),
-    };
-    let bar = progress::bar(total, "babbling");
-    let mut rng = StdRng::seed_from_u64(seed);
-    let mut q = vec![0.0; dof];
-    let mut row = Vec::with_capacity(dof + 4);
-    for i in 0..total {
-        match grid {
-            Some(n) => grid_posture(&limits, n as u64, i, &mut q),
-            None => {
-                for (v, (lo, hi)) in q.iter_mut().zip(&limits) {
-                    *v = rng.random_range(*lo..=*hi);
-                }
-            }
-        }
-        let p = robot.hand_position(&q)?;
-        row.clear();
-        row.extend_from_slice(&q);
-        row.extend_from_slice(&p);
-        row.push(robot.quality(&q)?);
-        data.push_row(&row);
-        if i % 1024 == 0 {
-            bar.set_position(i);
-        }
-    }
-    bar.finish_and_clear();
-    Ok(data)
-}
-
 /// `babble`: sample postures, record joints, hand position and posture quality.
 pub fn babble(args: &BabbleArgs, log: &mut dyn Write) -> Result<()> {
     let robot = Robot::load(&args.robot)?;
-    let data = babble_dataset(
+    let bar = crate::progress::Bar::new();
+    let data = skillfield_launch::babble_dataset(
         &robot,
         args.grid,
         args.random,
         args.seed,
         &args.out.display().to_string(),
+        &|w, d, t| bar.report(w, d, t),
     )?;
     data.write_csv_atomic(&args.out)?;
     writeln!(

@@ -50,19 +50,16 @@ pub struct QueryArgs {
 pub fn train(args: &TrainArgs, out: &mut dyn Write) -> Result<()> {
     let (spec, text) = SkillSpec::load(&args.skill)?;
     let data = Dataset::read_csv(&args.data)?;
-    let bar = progress::bar(0, "training");
+    let bar = progress::Bar::new();
     let start = Instant::now();
     let (skill, report) = skillfield_skill::train(
         &spec,
         &text,
         &args.skill.display().to_string(),
         &data,
-        &|done, rows| {
-            bar.set_length(rows as u64);
-            bar.set_position(done as u64);
-        },
+        &|done, rows| bar.report("training", done as u64, rows as u64),
     )?;
-    bar.finish_and_clear();
+    drop(bar);
     let took = start.elapsed();
     let bytes = file::save(&skill, &args.out)?;
     let s = skill.net.stats();
@@ -224,7 +221,7 @@ pub fn query(args: &QueryArgs, out: &mut dyn Write) -> Result<()> {
             args.want,
             given.join(" ")
         );
-        crate::plot::activation_slices(field, &act, &title, path)?;
+        skillfield_experiments::plot::activation_slices(field, &act, &title, path)?;
         writeln!(out, "wrote {}", path.display())?;
     }
     Ok(())

@@ -5,7 +5,6 @@ use nalgebra::{Matrix3, Vector3};
 use skillfield_kinematics::{OracleOptions, Robot, best_margin};
 use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 fn config(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -434,35 +433,33 @@ fn unreachable_targets_give_none() {
     );
 }
 
+/// Over 100 random targets the oracle's mean margin is above the generating postures' (each
+/// target's limit is at least its generating posture's margin, and on average clearly more:
+/// the oracle searches the whole solution set). Its time per target is measured by
+/// `cargo bench -p skillfield-kinematics --bench oracle`.
 #[test]
-fn icub_mean_best_margin_and_time_over_100_random_targets() {
+fn icub_mean_best_margin_over_100_random_targets_beats_the_generating_postures() {
     let arm = icub();
     let opts = OracleOptions::default();
     let mut rng = Rng(100);
-    let (mut sum, mut sum_gen, mut worst_gap, mut worst_err) = (0.0, 0.0, 0.0f64, 0.0f64);
-    let (mut total, mut slowest) = (0.0, 0.0f64);
+    let (mut sum, mut sum_gen) = (0.0, 0.0);
     for _ in 0..100 {
         let q0 = rng.posture(&arm);
         let p = arm.hand_position(&q0).unwrap();
         let m0 = arm.limit_margin(&q0).unwrap();
-        let start = Instant::now();
         let got = best_margin(&arm, p, &opts).unwrap().unwrap();
-        let secs = start.elapsed().as_secs_f64();
-        total += secs;
-        slowest = slowest.max(secs);
+        assert!(got.margin >= m0 - 1e-6 && got.hand_error < 1e-4, "{got:?}");
         sum += got.margin;
         sum_gen += m0;
-        worst_gap = worst_gap.max(m0 - got.margin);
-        worst_err = worst_err.max(got.hand_error);
-        assert!(got.margin >= m0 - 1e-6 && got.hand_error < 1e-4, "{got:?}");
     }
+    let (mean, mean_gen) = (sum / 100.0, sum_gen / 100.0);
     eprintln!(
-        "iCub, 100 targets (hand positions of uniform in-limit postures, seed 100): mean best \
-         margin {:.5} (generating postures {:.5}); largest generating - oracle {worst_gap:.2e}; \
-         largest hand error {worst_err:.2e} m; {:.2} ms per target (slowest {:.2} ms)",
-        sum / 100.0,
-        sum_gen / 100.0,
-        total * 10.0,
-        slowest * 1e3
+        "iCub, 100 targets (seed 100): mean best margin {mean:.5}, generating postures {mean_gen:.5}"
+    );
+    // Measured: 0.180 against 0.093 (seed 100); a random posture is rarely the best of its
+    // solution set.
+    assert!(
+        mean > 1.3 * mean_gen,
+        "mean best margin {mean} is not clearly above the generating postures' {mean_gen}"
     );
 }

@@ -10,7 +10,10 @@
 //!   and stopped at run time on request ([`request_start`], [`request_stop`]), supervised like
 //!   the system's own.
 //! - [`terminate`]: SIGTERM, a grace period, SIGKILL, reaped.
+//! - [`resolve_skills`]: every skill of a system with its trained file, trained (babbling the
+//!   robot) where it is missing and cached.
 
+mod cache;
 mod exe;
 mod policy;
 mod request;
@@ -18,6 +21,10 @@ mod spec;
 mod supervisor;
 mod terminate;
 
+pub use cache::{
+    Progress, babble_dataset, ensure_skill, grid_posture, no_progress, resolve_skills,
+    train_to_file,
+};
 pub use exe::skillfield_exe;
 pub use policy::{Backoff, Decision, RestartPolicy};
 pub use request::{Started, launcher_info, request_start, request_stop};

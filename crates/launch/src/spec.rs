@@ -6,7 +6,6 @@ use skillfield_bus::ProcessKind;
 use skillfield_bus::process::ProcessId;
 use skillfield_system::BridgeSection;
 use std::ffi::OsString;
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 
 /// One process: its kind and its configuration.
@@ -15,10 +14,7 @@ pub enum ProcessSpec {
     /// The simulator (`skillfield service simulator`).
     Simulator(skillfield_simulator::Config),
     /// The arbiter of a system file (`skillfield service arbiter`).
-    Arbiter {
-        /// The system file.
-        system: PathBuf,
-    },
+    Arbiter(skillfield_arbiter::Process),
     /// A skill (`skillfield service skill`).
     Skill(skillfield_skill_service::Config),
     /// The bridge to other hosts (`skillfield bridge`).
@@ -30,7 +26,7 @@ impl ProcessSpec {
     pub fn kind(&self) -> ProcessKind {
         match self {
             ProcessSpec::Simulator(_) => ProcessKind::Simulator,
-            ProcessSpec::Arbiter { .. } => ProcessKind::Arbiter,
+            ProcessSpec::Arbiter(_) => ProcessKind::Arbiter,
             ProcessSpec::Skill(_) => ProcessKind::Skill,
             ProcessSpec::Bridge(_) => ProcessKind::Bridge,
         }
@@ -41,35 +37,15 @@ impl ProcessSpec {
         let mut a: Vec<OsString> = match self {
             ProcessSpec::Bridge(_) => vec!["bridge".into()],
             ProcessSpec::Simulator(_) => vec!["service".into(), "simulator".into()],
-            ProcessSpec::Arbiter { .. } => vec!["service".into(), "arbiter".into()],
+            ProcessSpec::Arbiter(_) => vec!["service".into(), "arbiter".into()],
             ProcessSpec::Skill(_) => vec!["service".into(), "skill".into()],
         };
         a.extend(["--namespace".into(), namespace.into()]);
         match self {
             ProcessSpec::Simulator(cfg) => a.extend(cfg.to_args()),
-            ProcessSpec::Arbiter { system } => {
-                a.push("--system".into());
-                a.push(system.clone().into());
-            }
+            ProcessSpec::Arbiter(p) => a.extend(p.to_args()),
             ProcessSpec::Skill(cfg) => a.extend(cfg.to_args()),
-            ProcessSpec::Bridge(b) => {
-                let mut opt = |flag: &str, v: &str| {
-                    a.push(flag.into());
-                    a.push(v.into());
-                };
-                if let Some(d) = &b.domain {
-                    opt("--domain", d);
-                }
-                if let Some(h) = &b.host {
-                    opt("--host", h);
-                }
-                for e in &b.listen {
-                    opt("--listen", e);
-                }
-                for e in &b.connect {
-                    opt("--connect", e);
-                }
-            }
+            ProcessSpec::Bridge(b) => a.extend(b.to_args()),
         }
         a
     }

@@ -310,9 +310,9 @@ impl Launcher {
             ),
             proc(
                 "arbiter",
-                ProcessSpec::Arbiter {
+                ProcessSpec::Arbiter(skillfield_arbiter::Process {
                     system: sys.file.clone(),
-                },
+                }),
                 sys.arbiter.restart,
             ),
         ];

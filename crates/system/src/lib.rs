@@ -176,6 +176,29 @@ pub struct BridgeSection {
     pub restart: Restart,
 }
 
+impl BridgeSection {
+    /// The arguments of the bridge process (after `--namespace NS`) that run this section
+    /// (the bridge's tests parse them back).
+    pub fn to_args(&self) -> Vec<std::ffi::OsString> {
+        let mut a: Vec<std::ffi::OsString> = Vec::new();
+        // `--flag=value`: a value that starts with `-` is not taken for a flag.
+        let mut opt = |flag: &str, v: &str| a.push(format!("{flag}={v}").into());
+        if let Some(d) = &self.domain {
+            opt("--domain", d);
+        }
+        if let Some(h) = &self.host {
+            opt("--host", h);
+        }
+        for e in &self.listen {
+            opt("--listen", e);
+        }
+        for e in &self.connect {
+            opt("--connect", e);
+        }
+        a
+    }
+}
+
 /// Simulator settings.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]

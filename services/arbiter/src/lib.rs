@@ -33,6 +33,21 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+/// What the launcher and tests start an arbiter process with, turned into the process's
+/// command line by [`Process::to_args`] (the other options keep their defaults).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Process {
+    /// The system file.
+    pub system: PathBuf,
+}
+
+impl Process {
+    /// The arguments of the arbiter process (after `--namespace NS`).
+    pub fn to_args(&self) -> Vec<std::ffi::OsString> {
+        vec!["--system".into(), self.system.clone().into()]
+    }
+}
+
 /// Options of the arbiter process.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
@@ -313,4 +328,29 @@ pub fn run(args: &Args) -> Result<()> {
     let _ = housekeeper.join();
     tracing::info!(ticks = arb.ticks(), "stopped");
     Ok(())
+}
+
+#[cfg(test)]
+mod process_tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: Args,
+    }
+
+    #[test]
+    fn a_process_survives_its_command_line() {
+        let p = Process {
+            system: PathBuf::from("/a b/-odd.toml"),
+        };
+        let mut line: Vec<std::ffi::OsString> =
+            vec!["arbiter".into(), "--namespace".into(), "x".into()];
+        line.extend(p.to_args());
+        let back = Cli::try_parse_from(line).unwrap();
+        assert_eq!(back.args.namespace, "x");
+        assert_eq!(back.args.system, p.system);
+    }
 }

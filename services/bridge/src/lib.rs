@@ -534,3 +534,35 @@ pub(crate) fn finite(decl: &TopicDecl, bytes: &[u8]) -> bool {
         true
     }
 }
+
+#[cfg(test)]
+mod section_tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: Args,
+    }
+
+    #[test]
+    fn a_bridge_section_survives_its_command_line() {
+        let full = skillfield_system::BridgeSection {
+            domain: Some("lab-1".into()),
+            host: Some("-robot".into()),
+            listen: vec!["tcp/127.0.0.1:7447".into(), "tcp/[::1]:7448".into()],
+            connect: vec!["tcp/10.0.0.2:7447".into()],
+            ..Default::default()
+        };
+        for b in [skillfield_system::BridgeSection::default(), full] {
+            let mut line: Vec<std::ffi::OsString> =
+                vec!["bridge".into(), "--namespace".into(), "x".into()];
+            line.extend(b.to_args());
+            let a = Cli::try_parse_from(line).unwrap().args;
+            assert_eq!(a.namespace, "x");
+            assert_eq!((a.domain, a.host), (b.domain, b.host));
+            assert_eq!((a.listen, a.connect), (b.listen, b.connect));
+        }
+    }
+}

@@ -58,7 +58,7 @@ pub struct Args {
     /// along the arm's latest motion is replaced by the observed change of the task value over
     /// that motion (a secant on what the state reports) and the row asks for the gain that
     /// slope promises over a short step; elsewhere the row holds the bound; the climb ends
-    /// once the observed value stops rising, until the next selection (issue 14's V10).
+    /// once the observed value stops rising, until the next selection.
     #[arg(long, default_value = "learned")]
     pub climb_slope: ClimbSlope,
 }
