@@ -21,7 +21,8 @@
 //! `SKILLFIELD_BENCH_WINDOW` (s, default 20) is each latency/CPU window; `SKILLFIELD_BENCH_TARGETS`
 //! (default 30) the closed loop's target count. Prints a table and writes
 //! `target/bridge-bench.csv`.
-#![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
+#![allow(clippy::unwrap_used)]
+#![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // a harness: a panic is a failed run
 
 use skillfield_bus::{Bus, ResponseHeader, Wake, drain, now_ns, topics, wait_once};
 use skillfield_client::quantile;

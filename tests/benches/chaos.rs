@@ -8,6 +8,7 @@
 //! that end within 1 mm and the worst error; the time from a kill until the system commands
 //! again, per kind of process (p50, max; goal <= 500 ms for every kind); the joint jump at each
 //! simulator restart (goal 0); what was left behind.
+#![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario
 
 use skillfield_tests::chaos::{ChaosOptions, VICTIMS, quantile, run_chaos};
 use skillfield_tests::{Namespace, TempDir};

@@ -2,7 +2,8 @@
 //! system, then starts and stops a skill (`skill start` / `skill stop`) 100 times and reports
 //! failures, the time per cycle, the arbiter's memory before and after, and the files of the
 //! namespace that the cycles left behind (in /dev/shm and iceoryx2's /tmp/iceoryx2).
-#![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
+#![allow(clippy::unwrap_used)]
+#![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // a harness: a panic is a failed run
 
 use skillfield_tests::{
     Group, Namespace, TempDir, babble_and_train, find_processes, repo, run, skillfield,

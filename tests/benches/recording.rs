@@ -11,7 +11,8 @@
 //! - the rates the viewer delivered the arm frames and the field images at.
 //!
 //! Prints a table and writes `target/recording-bench.csv`.
-#![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
+#![allow(clippy::unwrap_used)]
+#![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // a harness: a panic is a failed run
 
 use skillfield_tests::{
     Group, Namespace, TempDir, find_processes, launch_for_bench, proc_usage, recorded_seq, repo,

@@ -7,7 +7,8 @@
 //! memory per process (/proc), how long a SIGKILLed skill takes to leave the superposition,
 //! and how long a newly started skill takes to contribute. Prints a table and writes
 //! `target/runtime-bench.csv`.
-#![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
+#![allow(clippy::unwrap_used)]
+#![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // a harness: a panic is a failed run
 
 use skillfield_tests::{
     Namespace, TempDir, find_processes, launch_for_bench, ok_in, proc_usage, repo, run, signal,
@@ -19,27 +20,11 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 const WINDOW: Duration = Duration::from_secs(10);
 
-/// Seconds since the epoch of a tracing timestamp `2026-12-14T16:16:44.745039Z` (UTC).
+/// Seconds since the epoch of the timestamp a tracing log line starts with
+/// (`2026-12-14T16:16:44.745039Z`, RFC 3339 in UTC).
 fn log_time(line: &str) -> Option<f64> {
-    let ts = line.split_whitespace().next()?;
-    let (date, time) = ts.trim_end_matches('Z').split_once('T')?;
-    let d: Vec<i64> = date
-        .split('-')
-        .map(|v| v.parse().ok())
-        .collect::<Option<_>>()?;
-    let t: Vec<f64> = time
-        .split(':')
-        .map(|v| v.parse().ok())
-        .collect::<Option<_>>()?;
-    // Days from civil (Howard Hinnant's algorithm).
-    let (y, m, dd) = (d[0] - (d[1] <= 2) as i64, d[1], d[2]);
-    let era = y.div_euclid(400);
-    let yoe = y - era * 400;
-    let mp = (m + 9) % 12;
-    let doy = (153 * mp + 2) / 5 + dd - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    let days = era * 146_097 + doe - 719_468;
-    Some(days as f64 * 86_400.0 + t[0] * 3600.0 + t[1] * 60.0 + t[2])
+    let ts = humantime::parse_rfc3339(line.split_whitespace().next()?).ok()?;
+    Some(ts.duration_since(UNIX_EPOCH).ok()?.as_secs_f64())
 }
 
 fn find_log(log: &str, needle: &str) -> Option<f64> {

@@ -4,6 +4,7 @@
 //! `CARGO_BIN_EXE_<name>` only covers binaries of the package under test, and the binaries
 //! live in other packages, so [`binary`] builds them once per test process with the same
 //! cargo and profile that built the test, then returns their path.
+#![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario
 
 pub mod chaos;
 

@@ -4,7 +4,8 @@
 //! budget is five). Every target set at least a second after the last restart ends within
 //! 1 mm, nothing hangs (a hard deadline), and after the stop no process and no file of the
 //! namespace is left; the recording of the whole run reads back and replays.
-#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
+#![allow(clippy::unwrap_used)]
+#![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // test helpers may unwrap: a panic is a test failure
 
 use skillfield_client::ReachStatus;
 use skillfield_tests::chaos::{ChaosOptions, run_chaos};

@@ -1,5 +1,6 @@
 //! `skillfield demo` end to end through the real binary.
-#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
+#![allow(clippy::unwrap_used)]
+#![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // test helpers may unwrap: a panic is a test failure
 
 use skillfield_tests::{run, skillfield};
 use std::time::Duration;

@@ -1,6 +1,7 @@
 //! The offline CLI through the real binary: fk, babble, train, inspect, query, and bad input
 //! (clear error naming the file, non-zero exit, no partial output).
-#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
+#![allow(clippy::unwrap_used)]
+#![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // test helpers may unwrap: a panic is a test failure
 
 use skillfield_tests::{
     TempDir, babble_and_train, expect_failure, expect_success, repo, skillfield,

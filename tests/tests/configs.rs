@@ -1,6 +1,7 @@
 //! Every shipped config file loads and checks: robots, skill specs, systems; and every
 //! system's skills share its motor field.
-#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
+#![allow(clippy::unwrap_used)]
+#![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // test helpers may unwrap: a panic is a test failure
 
 use skillfield_tests::repo;
 

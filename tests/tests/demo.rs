@@ -2,7 +2,8 @@
 //! babbles through the simulator, trains, runs the three experiments through the running
 //! system, and writes its tables and pictures (Fig. 4's postures, Fig. 5's joint field on a
 //! 6^4 field here instead of 20^4).
-#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
+#![allow(clippy::unwrap_used)]
+#![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // test helpers may unwrap: a panic is a test failure
 
 use skillfield_tests::{Namespace, TempDir, expect_success, find_processes, skillfield};
 use std::time::Duration;

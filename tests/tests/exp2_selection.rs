@@ -6,7 +6,8 @@
 //! DNF and quality task of `config/systems/icub_exp2.toml`; the grid comes from
 //! `skillfield babble`. (The test plays the simulator where it checks the selected postures:
 //! it evaluates the robot's kinematics.)
-#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
+#![allow(clippy::unwrap_used)]
+#![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // test helpers may unwrap: a panic is a test failure
 
 use skillfield_dnf::{Dnf, superpose};
 use skillfield_kinematics::Robot;

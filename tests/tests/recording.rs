@@ -5,7 +5,8 @@
 //!
 //! Same rules as the runtime tests: a namespace per test, hard deadlines, guards that stop
 //! every process, one test at a time.
-#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
+#![allow(clippy::unwrap_used)]
+#![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // test helpers may unwrap: a panic is a test failure
 
 use skillfield_bus::raw::RawMessage;
 use skillfield_bus::{Bus, State};

@@ -4,7 +4,8 @@
 //! Every test uses its own namespace, a hard deadline on every wait, and guards that stop
 //! and reap every process it started. The tests run one at a time (a lock): each starts
 //! several 1 kHz processes and the machine has 2 cores.
-#![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
+#![allow(clippy::unwrap_used)]
+#![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // test helpers may unwrap: a panic is a test failure
 
 use skillfield_client::ReachStatus;
 use skillfield_system::System;

@@ -6,7 +6,6 @@ use anyhow::Result;
 use skillfield_experiments::demo::DemoOptions;
 use std::io::Write;
 use std::path::PathBuf;
-use std::time::Duration;
 
 /// Options of `skillfield demo`.
 #[derive(Debug, Clone, clap::Args)]
@@ -67,7 +66,7 @@ pub fn demo(args: &DemoArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result
         targets: args.targets,
         seed: args.seed,
         sweep: args.sweep,
-        timeout: Duration::from_secs_f64(args.timeout),
+        timeout: crate::seconds(args.timeout),
         fig5_units: args.fig5_units,
         record: args.record.clone(),
         namespace: args.ns.namespace.clone(),

@@ -81,6 +81,15 @@ pub fn short(s: &str) -> String {
     skillfield_population::shorten(s, 60)
 }
 
+/// `s` seconds as a duration: infinity is the longest one, a negative or NaN value zero
+/// (which the options' checks refuse, naming the flag).
+pub fn seconds(s: f64) -> std::time::Duration {
+    if s == f64::INFINITY {
+        return std::time::Duration::MAX;
+    }
+    std::time::Duration::try_from_secs_f64(s).unwrap_or_default()
+}
+
 /// `text` with every '...'-quoted value longer than 60 characters shortened ([`short`]).
 fn shorten_quoted(text: &str) -> String {
     let mut out = String::new();

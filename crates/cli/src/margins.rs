@@ -131,16 +131,36 @@ pub fn margins(args: &MarginsArgs, out: &mut dyn Write) -> Result<()> {
     if !(args.max_velocity.is_finite() && args.max_velocity > 0.0) {
         bail!("--max-velocity must be > 0");
     }
+    timing_table(&robot, &args.results, &files, args.max_velocity, out)?;
+    if let Some(path) = &args.out {
+        let without_results = targets.len() - table.iter().map(|x| x.1.len()).sum::<usize>();
+        let given = args
+            .targets
+            .as_ref()
+            .map(|tp| (tp, &targets[..without_results], &lims[..without_results]));
+        write_rows(path, given, &table)?;
+    }
+    Ok(())
+}
+
+/// The reach and time of the results files that have `reach`'s columns for them.
+fn timing_table(
+    robot: &Robot,
+    paths: &[PathBuf],
+    files: &[Vec<ReachRow>],
+    max_velocity: f64,
+    out: &mut dyn Write,
+) -> Result<()> {
     // The reach and time of the files that have `reach`'s columns for them.
     let mut timed = Vec::new();
-    for (p, r) in args.results.iter().zip(&files) {
-        timed.push((p, timing(&robot, r, args.max_velocity)?));
+    for (p, r) in paths.iter().zip(files) {
+        timed.push((p, timing(robot, r, max_velocity)?));
     }
     if !timed.is_empty() {
         writeln!(
             out,
             "\nReach and time (minimum-time move: the largest joint distance from `start_<joint>` to the final posture / {} rad/s; `seconds` includes the settle test's window, `arrived_s` is when the hand came within 1 mm of where it ends; walk: the largest joint distance from the selection to the final posture):\n",
-            args.max_velocity
+            max_velocity
         )?;
         writeln!(
             out,
@@ -166,36 +186,42 @@ pub fn margins(args: &MarginsArgs, out: &mut dyn Write) -> Result<()> {
             )?;
         }
     }
-    if let Some(path) = &args.out {
-        let fmt = |v: Option<f64>| v.map_or("NaN".to_string(), |v| format!("{v:.6}"));
-        let mut text = String::from("file,target_x,target_y,target_z,limit,reached,selected\n");
-        let mut line = |file: &str, t: [f64; 3], r: &Row| {
-            text.push_str(&format!(
-                "{file},{},{},{},{},{},{}\n",
-                t[0],
-                t[1],
-                t[2],
-                fmt(r.1),
-                fmt(r.2),
-                fmt(r.3)
-            ));
-        };
-        if let Some(tp) = &args.targets {
-            for (t, l) in targets
-                .iter()
-                .zip(&lims)
-                .take(targets.len() - table.iter().map(|x| x.1.len()).sum::<usize>())
-            {
-                line(&tp.display().to_string(), *t, &(*t, *l, None, None));
-            }
+    Ok(())
+}
+
+/// The targets of `--targets` (their file, the targets, their limits).
+type Given<'a> = (&'a PathBuf, &'a [[f64; 3]], &'a [Option<f64>]);
+
+/// `--out`: one row per target (of `--targets`, with their limits) and per results row.
+fn write_rows(
+    path: &std::path::Path,
+    given: Option<Given<'_>>,
+    table: &[(String, Vec<Row>)],
+) -> Result<()> {
+    let fmt = |v: Option<f64>| v.map_or("NaN".to_string(), |v| format!("{v:.6}"));
+    let mut text = String::from("file,target_x,target_y,target_z,limit,reached,selected\n");
+    let mut line = |file: &str, t: [f64; 3], r: &Row| {
+        text.push_str(&format!(
+            "{file},{},{},{},{},{},{}\n",
+            t[0],
+            t[1],
+            t[2],
+            fmt(r.1),
+            fmt(r.2),
+            fmt(r.3)
+        ));
+    };
+    if let Some((tp, targets, lims)) = given {
+        for (t, l) in targets.iter().zip(lims) {
+            line(&tp.display().to_string(), *t, &(*t, *l, None, None));
         }
-        for (name, rs) in &table {
-            for r in rs {
-                line(name, r.0, r);
-            }
-        }
-        skillfield_skill::atomic::write_atomic(path, |w| w.write_all(text.as_bytes()))
-            .with_context(|| format!("{}: cannot write", path.display()))?;
     }
+    for (name, rs) in table {
+        for r in rs {
+            line(name, r.0, r);
+        }
+    }
+    skillfield_skill::atomic::write_atomic(path, |w| w.write_all(text.as_bytes()))
+        .with_context(|| format!("{}: cannot write", path.display()))?;
     Ok(())
 }

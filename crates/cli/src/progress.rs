@@ -15,32 +15,47 @@ pub fn bar(total: u64, what: &str) -> ProgressBar {
     bar
 }
 
-/// A progress bar fed by a library's [`skillfield_launch::Progress`] reports: it shows the
-/// stage it is told (babbling, training) and clears itself when a stage is done.
-pub struct Bar(ProgressBar);
+/// A progress bar fed by a library's [`skillfield_launch::Progress`] reports: nothing is
+/// drawn until the first report; each stage (a new name, or a count that starts over) gets a
+/// bar of its own, cleared when the stage is done.
+pub struct Bar(std::sync::Mutex<Option<ProgressBar>>);
 
 impl Bar {
-    /// A hidden bar until the first report.
+    /// No bar until the first report.
     pub fn new() -> Self {
-        Bar(bar(0, ""))
+        Bar(std::sync::Mutex::new(None))
     }
 
-    /// Takes one report.
+    /// Takes one report (from any thread).
     pub fn report(&self, what: &str, done: u64, total: u64) {
-        if self.0.message() != what {
-            self.0.reset();
-            self.0.set_message(what.to_string());
+        let Ok(mut cur) = self.0.lock() else {
+            return;
+        };
+        let fresh = cur
+            .as_ref()
+            .is_none_or(|b| b.is_finished() || b.message() != what || done < b.position());
+        if fresh {
+            if let Some(old) = cur.take() {
+                old.finish_and_clear();
+            }
+            *cur = Some(bar(total, what));
         }
-        self.0.set_length(total);
-        self.0.set_position(done);
-        if total > 0 && done >= total {
-            self.0.finish_and_clear();
+        if let Some(b) = cur.as_ref() {
+            b.set_length(total);
+            b.set_position(done);
+            if total > 0 && done >= total {
+                b.finish_and_clear();
+            }
         }
     }
 }
 
 impl Drop for Bar {
     fn drop(&mut self) {
-        self.0.finish_and_clear();
+        if let Ok(mut cur) = self.0.lock()
+            && let Some(b) = cur.take()
+        {
+            b.finish_and_clear();
+        }
     }
 }

@@ -4,10 +4,9 @@
 use crate::runtime::{Ns, as_flag};
 use anyhow::Result;
 use skillfield_client::{ReachOptions, summary, write_csv};
-use skillfield_experiments::reach::{ReachRun, run};
+use skillfield_experiments::reach::{ReachRun, read_targets, run};
 use std::io::Write;
 use std::path::PathBuf;
-use std::time::Duration;
 
 /// Options of `skillfield reach`.
 #[derive(Debug, Clone, clap::Args)]
@@ -54,10 +53,10 @@ impl ReachArgs {
     /// The options of pursuing each target, checked (the error names the flag).
     pub fn options(&self) -> Result<ReachOptions> {
         let o = ReachOptions {
-            timeout: Duration::try_from_secs_f64(self.timeout).unwrap_or_default(),
+            timeout: crate::seconds(self.timeout),
             tolerance: self.tolerance,
             settle: self.settle,
-            settle_window: Duration::try_from_secs_f64(self.settle_window).unwrap_or_default(),
+            settle_window: crate::seconds(self.settle_window),
         };
         o.check()
             .map_err(|e| as_flag(e, &["timeout", "settle", "settle-window", "tolerance"]))?;
@@ -67,11 +66,15 @@ impl ReachArgs {
 
 /// `reach`.
 pub fn reach(args: &ReachArgs, out: &mut dyn Write, log: &mut dyn Write) -> Result<()> {
-    let options = args.options()?;
-    let mut r = ReachRun::from_file(&args.system, &args.targets)?;
+    // Checked in this order: the system and `--without`, the options, the targets.
+    let mut r = ReachRun::new(&args.system, Vec::new());
     r.attach = args.attach;
     r.without = args.without.clone();
+    r.load_system()?;
+    let options = args.options()?;
     r.options = options;
+    r.targets = read_targets(&args.targets)?;
+    r.targets_source = args.targets.display().to_string();
     r.record = args.record.clone();
     r.namespace = args.ns.namespace.clone();
     let bar = crate::progress::Bar::new();

@@ -214,9 +214,6 @@ pub fn as_flag(e: skillfield_client::Error, options: &[&str]) -> anyhow::Error {
 impl SkillStartArgs {
     /// The start as the client takes it.
     fn to_start(&self) -> Result<SkillStart> {
-        if !(self.timeout.is_finite() && self.timeout > 0.0) {
-            bail!("--timeout must be a number of seconds > 0");
-        }
         Ok(SkillStart {
             file: self.file.clone(),
             name: self.name.clone(),
@@ -225,7 +222,7 @@ impl SkillStartArgs {
             climb: self.climb,
             climb_slope: self.climb_slope,
             restart: self.restart,
-            timeout: Duration::from_secs_f64(self.timeout.max(0.1)),
+            timeout: crate::seconds(self.timeout),
         })
     }
 }
@@ -336,7 +333,7 @@ pub fn task(cmd: &TaskCmd, ns: &Ns, out: &mut dyn Write) -> Result<()> {
         TaskCmd::Clear { field } => {
             client
                 .clear_task(field)
-                .map_err(|e| anyhow::anyhow!("task clear: {e}"))?;
+                .map_err(|e| anyhow::Error::new(e).context("task clear"))?;
             writeln!(out, "task `{}` cleared", crate::short(field))?;
         }
     }

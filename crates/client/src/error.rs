@@ -33,10 +33,11 @@ pub enum Error {
     #[error(transparent)]
     Bus(#[from] BusError),
     /// Starting or asking the launcher failed (its message, with context).
-    #[error("{0:#}")]
+    #[error(transparent)]
     Launch(#[from] anyhow::Error),
-    /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    /// A file could not be read or written (or a process not started); the reason is the
+    /// source.
+    #[error("{path}")]
     Io {
         /// The file.
         path: String,

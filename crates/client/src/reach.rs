@@ -40,7 +40,7 @@ impl ReachOptions {
         if self.timeout.is_zero() {
             return Err(Error::Invalid("timeout must be > 0 s".into()));
         }
-        if !(self.settle.is_finite() && self.settle > 0.0) {
+        if self.settle.is_nan() || self.settle <= 0.0 {
             return Err(Error::Invalid("settle must be a distance > 0 m".into()));
         }
         if self.settle_window.is_zero() {
@@ -175,6 +175,12 @@ impl<'a> Reacher<'a> {
             selection_buf: Vec::new(),
             newest: None,
         })
+    }
+
+    /// Takes a status seen before the first target (where the arm starts it from, should
+    /// no newer one have come by then).
+    pub fn seen(&mut self, status: Status) {
+        self.newest = Some(status);
     }
 
     /// The options.

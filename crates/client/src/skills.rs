@@ -201,7 +201,9 @@ impl Client {
             )));
         }
         if a.timeout.is_zero() {
-            return Err(Error::Invalid("the timeout must be > 0 s".into()));
+            return Err(Error::Invalid(
+                "timeout must be a number of seconds > 0".into(),
+            ));
         }
         // Loaded whole: a file that is not a trained skill is refused here, before a process
         // starts.

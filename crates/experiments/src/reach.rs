@@ -92,7 +92,12 @@ pub fn read_targets(path: &Path) -> Result<Vec<Target>> {
 /// Waits until the system runs: with `--attach`, the arbiter and a simulator (the skills
 /// named in the system file that do not run are named at once, and the run goes on with
 /// those that do); a system this command launched, every skill of it too.
-fn wait_up(args: &ReachRun, client: &Client, sys: &System, log: &mut dyn Write) -> Result<()> {
+fn wait_up(
+    args: &ReachRun,
+    client: &Client,
+    sys: &System,
+    log: &mut dyn Write,
+) -> Result<skillfield_bus::Status> {
     let names: Vec<String> = sys.skills.iter().map(|s| s.name.clone()).collect();
     let all_there = |s: &skillfield_bus::Status| {
         let have = status_skills(s);
@@ -100,7 +105,7 @@ fn wait_up(args: &ReachRun, client: &Client, sys: &System, log: &mut dyn Write) 
     };
     let simulated = |s: &skillfield_bus::Status| s.state_age_ms >= 0.0;
     if !args.attach {
-        client
+        return client
             .wait_status(Duration::from_secs(60), |s| simulated(s) && all_there(s))?
             .with_context(|| {
                 format!(
@@ -108,8 +113,7 @@ fn wait_up(args: &ReachRun, client: &Client, sys: &System, log: &mut dyn Write) 
                     args.namespace,
                     names.join(", ")
                 )
-            })?;
-        return Ok(());
+            });
     }
     let up = client
         .wait_status(Duration::from_secs(10), simulated)?
@@ -147,27 +151,36 @@ fn wait_up(args: &ReachRun, client: &Client, sys: &System, log: &mut dyn Write) 
             }
         )?;
     }
-    Ok(())
+    Ok(up)
 }
 
 /// The system file, without the skills of `--without`.
 fn load_system(args: &ReachRun) -> Result<System> {
-    let mut sys = System::load(&args.system)?;
-    for w in &args.without {
-        if !sys.skills.iter().any(|e| e.name == *w) {
-            bail!(
-                "--without {w}: {} has no skill `{w}` (it has: {})",
-                args.system.display(),
-                sys.skills
-                    .iter()
-                    .map(|e| e.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            );
+    args.load_system()
+}
+
+impl ReachRun {
+    /// The system file, without the skills of `without` (an unknown one is refused, naming
+    /// the skills the file has).
+    pub fn load_system(&self) -> Result<System> {
+        let args = self;
+        let mut sys = System::load(&args.system)?;
+        for w in &args.without {
+            if !sys.skills.iter().any(|e| e.name == *w) {
+                bail!(
+                    "--without {w}: {} has no skill `{w}` (it has: {})",
+                    args.system.display(),
+                    sys.skills
+                        .iter()
+                        .map(|e| e.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+            }
+            sys.skills.retain(|e| e.name != *w);
         }
-        sys.skills.retain(|e| e.name != *w);
+        Ok(sys)
     }
-    Ok(sys)
 }
 
 /// The system to reach with: the running one (`--attach`), or one launched for the run.
@@ -237,7 +250,7 @@ fn run_targets(
         Some(f) => Some(Recorder::start(&args.namespace, f, Some(&args.system))?),
         None => None,
     };
-    wait_up(args, &client, &sys, log)?;
+    let up = wait_up(args, &client, &sys, log)?;
     // Check every target before moving anything.
     let infos = client.skill_infos()?;
     for (i, (t, tasks)) in args.targets.iter().enumerate() {
@@ -248,6 +261,7 @@ fn run_targets(
         }
     }
     let mut reacher = Reacher::new(&client, joints, args.options)?;
+    reacher.seen(up);
     let mut rows = Vec::with_capacity(args.targets.len());
     for (i, (target, tasks)) in args.targets.iter().enumerate() {
         let mut supervise = || -> skillfield_client::Result<()> {

@@ -109,7 +109,9 @@ fn select(joints: &FieldSpec, input: &[f32]) -> Result<(Option<Vec<f64>>, usize,
     Ok((posture, peaks, steps))
 }
 
-fn planar(target: [f64; 2], out: &mut dyn Write) -> Result<()> {
+/// The planar arm's network, trained on a 121x121 joint grid (its forward kinematics make the
+/// samples).
+fn train_planar(out: &mut dyn Write) -> Result<(FieldSpec, FieldSpec, SigmaPi)> {
     let reach = L1 + L2;
     let joints = FieldSpec::new(
         "joints",
@@ -164,7 +166,11 @@ fn planar(target: [f64; 2], out: &mut dyn Write) -> Result<()> {
         s.possible,
         s.total_bytes() as f64 / 1e3
     )?;
+    Ok((joints, hand, net))
+}
 
+fn planar(target: [f64; 2], out: &mut dyn Write) -> Result<()> {
+    let (joints, hand, net) = train_planar(out)?;
     let ut = hand
         .encode(&target)
         .with_context(|| format!("encoding target {target:?}"))?;
@@ -217,11 +223,21 @@ fn planar(target: [f64; 2], out: &mut dyn Write) -> Result<()> {
         dist(p, target)
     )?;
 
-    // The field selects one branch (Eq. 12-14 with the tuned preset; Eq. 19 with one skill).
+    combine(&joints, &response, target, out)
+}
+
+/// The field selects one branch of `response` (Eq. 12-14 with the tuned preset; Eq. 19 with
+/// one skill), then with a second response that prefers one elbow sign.
+fn combine(
+    joints: &FieldSpec,
+    response: &[f32],
+    target: [f64; 2],
+    out: &mut dyn Write,
+) -> Result<()> {
     let plateau = Plateau::default();
     let mut input = vec![0f32; response.len()];
-    superpose(&[(1.0, &response)], &plateau, &mut input)?;
-    let (q, peaks, steps) = select(&joints, &input)?;
+    superpose(&[(1.0, response)], &plateau, &mut input)?;
+    let (q, peaks, steps) = select(joints, &input)?;
     match q {
         Some(q) => {
             let p = fk(&q);
@@ -253,8 +269,8 @@ fn planar(target: [f64; 2], out: &mut dyn Write) -> Result<()> {
         let mask = joints
             .encode_mask(|c| sign * c[1] > 0.1)
             .to_dense(joints.units());
-        let regime = superpose(&[(0.6, &response), (0.4, &mask)], &plateau, &mut input)?;
-        let (q, peaks, _) = select(&joints, &input)?;
+        let regime = superpose(&[(0.6, response), (0.4, &mask)], &plateau, &mut input)?;
+        let (q, peaks, _) = select(joints, &input)?;
         let (sel, err) = match &q {
             Some(q) => (fmt_q(q), format!("{:.3}", dist(fk(q), target))),
             None => ("none".into(), "-".into()),

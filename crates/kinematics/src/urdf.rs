@@ -46,6 +46,34 @@ fn origin_matrix(pose: &urdf_rs::Pose) -> Matrix4<f64> {
         * Rotation3::from_euler_angles(r, p, yaw).to_homogeneous()
 }
 
+/// The joints from `root` to `tip`, walked up from the tip through each link's parent joint.
+fn walk_chain<'m>(
+    model: &'m urdf_rs::Robot,
+    file: &str,
+    root: &str,
+    tip: &str,
+) -> Result<Vec<&'m urdf_rs::Joint>, RobotError> {
+    let mut path: Vec<&urdf_rs::Joint> = Vec::new();
+    let mut link = tip;
+    while link != root {
+        match model.joints.iter().find(|j| j.child.link == link) {
+            Some(j) => {
+                path.push(j);
+                link = &j.parent.link;
+            }
+            None => {
+                return Err(RobotError::NoChain {
+                    file: file.to_string(),
+                    root: root.to_string(),
+                    tip: tip.to_string(),
+                });
+            }
+        }
+    }
+    path.reverse();
+    Ok(path)
+}
+
 pub(crate) fn chain(
     name: &str,
     urdf_text: &str,
@@ -68,25 +96,7 @@ pub(crate) fn chain(
             });
         }
     }
-    // Walk from the tip up to the root through each link's parent joint.
-    let mut path: Vec<&urdf_rs::Joint> = Vec::new();
-    let mut link = tip;
-    while link != root {
-        match model.joints.iter().find(|j| j.child.link == link) {
-            Some(j) => {
-                path.push(j);
-                link = &j.parent.link;
-            }
-            None => {
-                return Err(RobotError::NoChain {
-                    file: file.to_string(),
-                    root: root.to_string(),
-                    tip: tip.to_string(),
-                });
-            }
-        }
-    }
-    path.reverse();
+    let path = walk_chain(&model, file, root, tip)?;
 
     let invalid = |what: String| RobotError::Invalid {
         file: file.to_string(),

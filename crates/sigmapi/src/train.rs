@@ -66,24 +66,7 @@ pub(crate) fn train_batch<S: AsRef<[f64]>>(
     }
 
     // 2: bucket (sample, activation) by row unit.
-    let mut bucket_ptr = vec![0usize; rows + 1];
-    for a in &row_acts {
-        for &r in a.indices() {
-            bucket_ptr[r as usize + 1] += 1;
-        }
-    }
-    for r in 0..rows {
-        bucket_ptr[r + 1] += bucket_ptr[r];
-    }
-    let mut fill = bucket_ptr.clone();
-    let mut bucket = vec![(0u32, 0f32); bucket_ptr[rows]];
-    for (t, a) in row_acts.iter().enumerate() {
-        for (r, u) in a.iter() {
-            let slot = &mut fill[r as usize];
-            bucket[*slot] = (t as u32, u);
-            *slot += 1;
-        }
-    }
+    let (bucket_ptr, bucket) = bucket_by_row(rows, &row_acts);
     drop(row_acts);
 
     // 4: rows in parallel, chunks balanced by the product-unit work of their samples.
@@ -98,18 +81,7 @@ pub(crate) fn train_batch<S: AsRef<[f64]>>(
             .map(|&(t, _)| colacts.ptr[t as usize + 1] - colacts.ptr[t as usize])
             .sum()
     };
-    let total: usize = (0..rows).map(work).sum();
-    let mut bounds = vec![0usize];
-    let mut acc = 0usize;
-    for r in 0..rows {
-        acc += work(r);
-        if bounds.len() < threads && acc * threads >= total * bounds.len() {
-            bounds.push(r + 1);
-        }
-    }
-    if *bounds.last().expect("bounds start with 0") != rows {
-        bounds.push(rows);
-    }
+    let bounds = balanced_bounds(rows, threads, work);
 
     let done = std::sync::atomic::AtomicUsize::new(0);
     let report = |rows_done: usize| {
@@ -282,4 +254,46 @@ pub(crate) fn merge_max(a: &Weights, b: &Weights) -> (Weights, usize) {
         indptr.push(indices.len());
     }
     (Weights::new(a.shape(), indptr, indices, data), updated)
+}
+
+/// Step 2: the (sample, activation) pairs of `row_acts` bucketed by row unit: `bucket[ptr[r]..
+/// ptr[r + 1]]` are row `r`'s, in sample order.
+fn bucket_by_row(rows: usize, row_acts: &[SparseActivation]) -> (Vec<usize>, Vec<(u32, f32)>) {
+    let mut bucket_ptr = vec![0usize; rows + 1];
+    for a in row_acts {
+        for &r in a.indices() {
+            bucket_ptr[r as usize + 1] += 1;
+        }
+    }
+    for r in 0..rows {
+        bucket_ptr[r + 1] += bucket_ptr[r];
+    }
+    let mut fill = bucket_ptr.clone();
+    let mut bucket = vec![(0u32, 0f32); bucket_ptr[rows]];
+    for (t, a) in row_acts.iter().enumerate() {
+        for (r, u) in a.iter() {
+            let slot = &mut fill[r as usize];
+            bucket[*slot] = (t as u32, u);
+            *slot += 1;
+        }
+    }
+    (bucket_ptr, bucket)
+}
+
+/// Row ranges for `threads` workers, balanced by `work(row)`: the bounds `0 = b0 < b1 < ... =
+/// rows`.
+fn balanced_bounds(rows: usize, threads: usize, work: impl Fn(usize) -> usize) -> Vec<usize> {
+    let total: usize = (0..rows).map(&work).sum();
+    let mut bounds = vec![0usize];
+    let mut acc = 0usize;
+    for r in 0..rows {
+        acc += work(r);
+        if bounds.len() < threads && acc * threads >= total * bounds.len() {
+            bounds.push(r + 1);
+        }
+    }
+    if *bounds.last().expect("bounds start with 0") != rows {
+        bounds.push(rows);
+    }
+    bounds
 }

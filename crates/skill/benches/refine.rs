@@ -4,7 +4,8 @@
 //!
 //! `cargo bench -p skillfield-skill --bench refine` (environment: see `measure`);
 //! `... -- diagnose` lists the reaches of the closed-loop test that end more than 0.01 mm off.
-#![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
+#![allow(clippy::unwrap_used)]
+#![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // a harness: a panic is a failed run
 
 #[path = "../tests/common/refine_loop.rs"]
 mod refine_loop;

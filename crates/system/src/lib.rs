@@ -598,73 +598,9 @@ impl System {
             what,
         };
         let dir = base;
-        if !(raw.rate_hz.is_finite() && raw.rate_hz > 0.0 && raw.rate_hz <= 10_000.0) {
-            return Err(bad(format!(
-                "rate_hz {} must lie in (0, 10000]",
-                raw.rate_hz
-            )));
-        }
-        if !(raw.stale_ms.is_finite() && raw.stale_ms > 0.0) {
-            return Err(bad(format!("stale_ms {} must be > 0", raw.stale_ms)));
-        }
-        if !(raw.simulator.max_velocity.is_finite() && raw.simulator.max_velocity > 0.0) {
-            return Err(bad(format!(
-                "simulator.max_velocity {} must be > 0",
-                raw.simulator.max_velocity
-            )));
-        }
-        if !(raw.arbiter.lookahead.is_finite() && raw.arbiter.lookahead >= 0.0) {
-            return Err(bad(format!(
-                "arbiter.lookahead {} must be >= 0",
-                raw.arbiter.lookahead
-            )));
-        }
-        if let Some(l) = raw.arbiter.lower_step
-            && !(l.is_finite() && l > 0.0)
-        {
-            return Err(bad(format!("arbiter.lower_step {l} must be > 0")));
-        }
-        if let Some(g) = raw.arbiter.lower_gate
-            && !(g.is_finite() && g >= 0.0)
-        {
-            return Err(bad(format!("arbiter.lower_gate {g} must be >= 0")));
-        }
-        let d = raw.arbiter.lead_damping;
-        if !(d.is_finite() && d >= 0.0) {
-            return Err(bad(format!("arbiter.lead_damping {d} must be >= 0")));
-        }
+        check_numbers(&raw, &bad)?;
         let motor = field_from_decl(&raw.motor).map_err(|e| bad(format!("[motor] {e}")))?;
-        let mut dnf = match raw.dnf.preset.as_deref() {
-            None | Some("selective") => DnfParams::selective(),
-            Some("paper") => DnfParams::paper(),
-            Some(other) => {
-                return Err(bad(format!(
-                    "[dnf] preset `{other}`: expected \"selective\" or \"paper\""
-                )));
-            }
-        };
-        let d = &raw.dnf;
-        for (slot, v) in [
-            (&mut dnf.tau, d.tau),
-            (&mut dnf.h, d.h),
-            (&mut dnf.w_e, d.w_e),
-            (&mut dnf.w_i, d.w_i),
-            (&mut dnf.sigma_e, d.sigma_e),
-            (&mut dnf.input_gain, d.input_gain),
-        ] {
-            if let Some(v) = v {
-                *slot = v;
-            }
-        }
-        dnf.validate().map_err(|e| bad(format!("[dnf] {e}")))?;
-        let mut plateau = Plateau::default();
-        if let Some(t) = d.plateau_threshold {
-            plateau.threshold = t;
-        }
-        if let Some(w) = d.plateau_width {
-            plateau.width = w;
-        }
-        plateau.validate().map_err(|e| bad(format!("[dnf] {e}")))?;
+        let (dnf, plateau) = dnf_of(&raw.dnf, &bad)?;
         if let Some(rt) = raw.realtime
             && !(1..=99).contains(&rt.priority)
         {
@@ -763,6 +699,85 @@ pub fn init_logging(role: &str) {
         .with_target(false)
         .try_init();
     tracing::info!(role, pid = std::process::id(), "started");
+}
+
+/// The system's numbers that must be finite and in range: rate, staleness, the simulator's
+/// speed, the arbiter's settings.
+fn check_numbers(raw: &Raw, bad: &dyn Fn(String) -> SystemError) -> Result<(), SystemError> {
+    if !(raw.rate_hz.is_finite() && raw.rate_hz > 0.0 && raw.rate_hz <= 10_000.0) {
+        return Err(bad(format!(
+            "rate_hz {} must lie in (0, 10000]",
+            raw.rate_hz
+        )));
+    }
+    if !(raw.stale_ms.is_finite() && raw.stale_ms > 0.0) {
+        return Err(bad(format!("stale_ms {} must be > 0", raw.stale_ms)));
+    }
+    if !(raw.simulator.max_velocity.is_finite() && raw.simulator.max_velocity > 0.0) {
+        return Err(bad(format!(
+            "simulator.max_velocity {} must be > 0",
+            raw.simulator.max_velocity
+        )));
+    }
+    if !(raw.arbiter.lookahead.is_finite() && raw.arbiter.lookahead >= 0.0) {
+        return Err(bad(format!(
+            "arbiter.lookahead {} must be >= 0",
+            raw.arbiter.lookahead
+        )));
+    }
+    if let Some(l) = raw.arbiter.lower_step
+        && !(l.is_finite() && l > 0.0)
+    {
+        return Err(bad(format!("arbiter.lower_step {l} must be > 0")));
+    }
+    if let Some(g) = raw.arbiter.lower_gate
+        && !(g.is_finite() && g >= 0.0)
+    {
+        return Err(bad(format!("arbiter.lower_gate {g} must be >= 0")));
+    }
+    let d = raw.arbiter.lead_damping;
+    if !(d.is_finite() && d >= 0.0) {
+        return Err(bad(format!("arbiter.lead_damping {d} must be >= 0")));
+    }
+    Ok(())
+}
+
+/// The DNF's parameters and plateau of a `[dnf]` section: a preset with overrides, checked.
+fn dnf_of(
+    d: &DnfSection,
+    bad: &dyn Fn(String) -> SystemError,
+) -> Result<(DnfParams, Plateau), SystemError> {
+    let mut dnf = match d.preset.as_deref() {
+        None | Some("selective") => DnfParams::selective(),
+        Some("paper") => DnfParams::paper(),
+        Some(other) => {
+            return Err(bad(format!(
+                "[dnf] preset `{other}`: expected \"selective\" or \"paper\""
+            )));
+        }
+    };
+    for (slot, v) in [
+        (&mut dnf.tau, d.tau),
+        (&mut dnf.h, d.h),
+        (&mut dnf.w_e, d.w_e),
+        (&mut dnf.w_i, d.w_i),
+        (&mut dnf.sigma_e, d.sigma_e),
+        (&mut dnf.input_gain, d.input_gain),
+    ] {
+        if let Some(v) = v {
+            *slot = v;
+        }
+    }
+    dnf.validate().map_err(|e| bad(format!("[dnf] {e}")))?;
+    let mut plateau = Plateau::default();
+    if let Some(t) = d.plateau_threshold {
+        plateau.threshold = t;
+    }
+    if let Some(w) = d.plateau_width {
+        plateau.width = w;
+    }
+    plateau.validate().map_err(|e| bad(format!("[dnf] {e}")))?;
+    Ok((dnf, plateau))
 }
 
 #[cfg(test)]

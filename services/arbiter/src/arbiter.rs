@@ -284,21 +284,14 @@ impl Arbiter {
         self.tasks.take_update()
     }
 
-    /// One control tick at `now`: superposes the active skills' responses (Eq. 19), steps
-    /// the DNF (Eq. 12-14), and with a peak and a live simulator reads out the selection
-    /// (Eq. 17) once it has formed and refines it (Eq. 18, through the skills' local models).
-    pub fn on_tick(&mut self, now: Instant) -> Result<Tick> {
-        self.ticks += 1;
-        self.tick_rate.count(now);
-        let stale = self.cfg.stale;
-
-        // Re-select from scratch when the superposition changes discretely (a skill joins or
-        // leaves it, or a skill's targets change): an established peak would otherwise hold on
-        // against a stronger new plateau (the tuned field is strongly hysteretic). Inputs that
-        // move gradually (the same targets) keep the peak, which then follows them.
+    /// Re-selects from scratch when the superposition changes discretely (a skill joins or
+    /// leaves it, or a skill's targets change): an established peak would otherwise hold on
+    /// against a stronger new plateau (the tuned field is strongly hysteretic). Inputs that
+    /// move gradually (the same targets) keep the peak, which then follows them.
+    fn reselect_if_changed(&mut self, now: Instant) {
         let mut signature: Vec<(u64, u64)> = self
             .skills
-            .active(now, stale)
+            .active(now, self.cfg.stale)
             .filter_map(|s| s.header.map(|h| (h.skill_id, h.targets_seq)))
             .collect();
         signature.sort_unstable();
@@ -316,6 +309,17 @@ impl Arbiter {
             self.forming = Forming::default();
             self.signature = signature;
         }
+    }
+
+    /// One control tick at `now`: superposes the active skills' responses (Eq. 19), steps
+    /// the DNF (Eq. 12-14), and with a peak and a live simulator reads out the selection
+    /// (Eq. 17) once it has formed and refines it (Eq. 18, through the skills' local models).
+    pub fn on_tick(&mut self, now: Instant) -> Result<Tick> {
+        self.ticks += 1;
+        self.tick_rate.count(now);
+        let stale = self.cfg.stale;
+
+        self.reselect_if_changed(now);
         let responses: Vec<(f32, &[f32])> = self
             .skills
             .active(now, stale)

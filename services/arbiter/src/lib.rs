@@ -151,9 +151,124 @@ impl Schedule {
     }
 }
 
-/// Runs the arbiter until SIGINT or SIGTERM: the wait set's loop reads the bus and hands each
-/// event to its handler on [`Arbiter`].
-pub fn run(args: &Args) -> Result<()> {
+/// What the arbiter publishes each tick.
+struct Outs {
+    command: skillfield_bus::Outbox<skillfield_bus::Command>,
+    selection: skillfield_bus::SliceOutbox<SelectionHeader>,
+    input: skillfield_bus::SliceOutbox<skillfield_bus::DnfInputHeader>,
+    status: skillfield_bus::Outbox<Status>,
+    last_status: Instant,
+}
+
+impl Outs {
+    fn open(bus: &Bus, units: usize) -> Result<Self> {
+        Ok(Outs {
+            command: bus.publisher()?,
+            selection: bus.slice_publisher(units)?,
+            input: bus.slice_publisher(units)?,
+            status: bus.publisher()?,
+            last_status: Instant::now() - Duration::from_secs(1),
+        })
+    }
+
+    /// A tick's command, and the selection, DNF input and status where due (the status
+    /// every 10 ms).
+    fn publish(&mut self, arb: &mut Arbiter, tick: &Tick, now: Instant) -> Result<()> {
+        if let Some(c) = tick.command {
+            self.command.send(c)?;
+        }
+        if tick.selection_due {
+            let (h, output) = arb.selection();
+            self.selection.send(&h, output)?;
+        }
+        if tick.input_due {
+            let (h, input) = arb.dnf_input();
+            self.input.send(&h, input)?;
+        }
+        if now.duration_since(self.last_status) >= Duration::from_millis(10) {
+            self.last_status = now;
+            self.status.send(arb.status(now))?;
+        }
+        Ok(())
+    }
+}
+
+/// The skills' response inboxes, and the skills refused for want of room.
+#[derive(Default)]
+struct Inboxes {
+    inboxes: BTreeMap<String, SliceInbox<ResponseHeader>>,
+    turned_away: std::collections::BTreeSet<String>,
+}
+
+impl Inboxes {
+    /// Takes a housekeeping report (`cleaned` dead processes' resources, the skills `listed`):
+    /// drops the skills that left, opens the ones that joined.
+    fn update(
+        &mut self,
+        arb: &mut Arbiter,
+        bus: &Bus,
+        cleaned: usize,
+        listed: Vec<String>,
+        now: Instant,
+    ) {
+        if cleaned > 0 {
+            tracing::info!(cleaned, "removed the resources of dead processes");
+        }
+        self.inboxes.retain(|skill, inbox| {
+            let alive = inbox.has_publisher();
+            if !alive {
+                arb.on_skill_left(skill);
+            }
+            alive
+        });
+        // A skill refused for want of room is not opened again on every report (opening
+        // a service maps files on this thread) until it leaves the listing.
+        self.turned_away.retain(|s| listed.contains(s));
+        for skill in listed {
+            if self.inboxes.contains_key(&skill) || self.turned_away.contains(&skill) {
+                continue;
+            }
+            match bus.slice_subscriber_of::<ResponseHeader>(&skill) {
+                Ok(inbox) if inbox.has_publisher() => {
+                    if arb.on_skill_joined(&skill, now).is_ok() {
+                        self.inboxes.insert(skill, inbox);
+                    } else {
+                        self.turned_away.insert(skill);
+                    }
+                }
+                Ok(_) => {}
+                Err(e) if e.is_missing() => {}
+                Err(e) => {
+                    tracing::debug!(skill = %skill, error = %format!("{:#}", anyhow::Error::from(e)), "not ready yet");
+                }
+            }
+        }
+    }
+}
+
+/// Applies the task requests, one at a time: the table goes out after each, so that every
+/// requester sees its own id (and the very first, empty table goes out at once).
+fn serve_tasks(
+    arb: &mut Arbiter,
+    requests: &skillfield_bus::Inbox<Task>,
+    table_out: &skillfield_bus::Outbox<TaskTable>,
+) -> Result<()> {
+    loop {
+        if let Some(table) = arb.take_table_update() {
+            table_out.send(table)?;
+        }
+        match requests.next()? {
+            Some(req) => {
+                let _ = arb.on_task_request(&req);
+            }
+            None => break,
+        }
+    }
+    Ok(())
+}
+
+/// The system, the arbiter it configures with `args`' options, and the tick rate.
+fn configure(args: &Args) -> Result<(System, Arbiter, f64)> {
     let sys = System::load(&args.system)?;
     let rate = args.rate.unwrap_or(sys.rate_hz);
     anyhow::ensure!(rate.is_finite() && rate > 0.0, "--rate must be > 0");
@@ -161,9 +276,16 @@ pub fn run(args: &Args) -> Result<()> {
     cfg.compose.gain = args.gain;
     cfg.reselect = args.reselect;
     cfg.settle = args.settle;
-    let motor_name = cfg.motor.name().to_string();
-    let mut arb =
+    let arb =
         Arbiter::new(cfg, Instant::now()).with_context(|| format!("{}", args.system.display()))?;
+    Ok((sys, arb, rate))
+}
+
+/// Runs the arbiter until SIGINT or SIGTERM: the wait set's loop reads the bus and hands each
+/// event to its handler on [`Arbiter`].
+pub fn run(args: &Args) -> Result<()> {
+    let (sys, mut arb, rate) = configure(args)?;
+    let motor_name = sys.motor.name().to_string();
 
     // One arbiter per namespace: a second would take over the task table.
     let _role = skillfield_bus::process::RoleLock::acquire(
@@ -173,10 +295,7 @@ pub fn run(args: &Args) -> Result<()> {
     )?;
     let mut watch = skillfield_bus::process::LauncherWatch::new(args.launcher);
     let bus = Bus::open(&args.namespace, "arbiter")?;
-    let command_out = bus.publisher::<skillfield_bus::Command>()?;
-    let selection_out = bus.slice_publisher::<SelectionHeader>(arb.units())?;
-    let input_out = bus.slice_publisher::<skillfield_bus::DnfInputHeader>(arb.units())?;
-    let status_out = bus.publisher::<Status>()?;
+    let mut outs = Outs::open(&bus, arb.units())?;
     let table_out = bus.publisher::<TaskTable>()?;
     let requests = bus.subscriber::<Task>()?;
     let state_in = bus.subscriber::<State>()?;
@@ -212,11 +331,9 @@ pub fn run(args: &Args) -> Result<()> {
         args.realtime.or(sys.realtime.map(|r| r.priority)),
         "arbiter",
     );
-    let mut inboxes: BTreeMap<String, SliceInbox<ResponseHeader>> = BTreeMap::new();
-    let mut turned_away: std::collections::BTreeSet<String> = Default::default();
+    let mut skills = Inboxes::default();
     let mut schedule = Schedule::new(rate, Instant::now());
     let mut last_sweep = Instant::now() - Duration::from_secs(1);
-    let mut last_status = Instant::now() - Duration::from_secs(1);
     loop {
         let mut rescan = false;
         let mut got_state = false;
@@ -252,77 +369,20 @@ pub fn run(args: &Args) -> Result<()> {
         }
         // Skills joining and leaving, from the housekeeping thread's findings.
         while let Ok((cleaned, listed)) = found_rx.try_recv() {
-            if cleaned > 0 {
-                tracing::info!(cleaned, "removed the resources of dead processes");
-            }
-            inboxes.retain(|skill, inbox| {
-                let alive = inbox.has_publisher();
-                if !alive {
-                    arb.on_skill_left(skill);
-                }
-                alive
-            });
-            // A skill refused for want of room is not opened again on every report (opening
-            // a service maps files on this thread) until it leaves the listing.
-            turned_away.retain(|s| listed.contains(s));
-            for skill in listed {
-                if inboxes.contains_key(&skill) || turned_away.contains(&skill) {
-                    continue;
-                }
-                match bus.slice_subscriber_of::<ResponseHeader>(&skill) {
-                    Ok(inbox) if inbox.has_publisher() => {
-                        if arb.on_skill_joined(&skill, now).is_ok() {
-                            inboxes.insert(skill, inbox);
-                        } else {
-                            turned_away.insert(skill);
-                        }
-                    }
-                    Ok(_) => {}
-                    Err(e) if e.is_missing() => {}
-                    Err(e) => {
-                        tracing::debug!(skill = %skill, error = %format!("{:#}", anyhow::Error::from(e)), "not ready yet");
-                    }
-                }
-            }
+            skills.update(&mut arb, &bus, cleaned, listed, now);
         }
-        // The table goes out after each request, so that every requester sees its own id
-        // (and the very first, empty table goes out at once).
-        loop {
-            if let Some(table) = arb.take_table_update() {
-                table_out.send(table)?;
-            }
-            match requests.next()? {
-                Some(req) => {
-                    let _ = arb.on_task_request(&req);
-                }
-                None => break,
-            }
-        }
+        serve_tasks(&mut arb, &requests, &table_out)?;
         if let Some(s) = state_in.latest()? {
             arb.on_state(s, now);
         }
-        for (skill, inbox) in &inboxes {
+        for (skill, inbox) in &skills.inboxes {
             inbox.latest_with(|h, v| arb.on_response(skill, h, v, now))?;
         }
         if !is_tick {
             continue;
         }
         let tick = arb.on_tick(now)?;
-        if let Some(c) = tick.command {
-            command_out.send(c)?;
-        }
-        if tick.selection_due {
-            let (h, output) = arb.selection();
-            selection_out.send(&h, output)?;
-        }
-        if tick.input_due {
-            let (h, input) = arb.dnf_input();
-            input_out.send(&h, input)?;
-        }
-        if now.duration_since(last_status) >= Duration::from_millis(10) {
-            last_status = now;
-            status_out.send(arb.status(now))?;
-        }
+        outs.publish(&mut arb, &tick, now)?;
     }
     drop(rescan_tx);
     let _ = housekeeper.join();

@@ -147,6 +147,74 @@ struct Arm {
     scene_out: Every<Channel<SceneUpdate>>,
 }
 
+impl Arm {
+    /// The links' frames as transforms, each relative to its parent.
+    fn log_frames(&self, frames: &[Matrix4<f64>], t_ns: u64) {
+        let mut out = FrameTransforms::default();
+        for (k, m) in frames.iter().enumerate() {
+            let (parent, rel) = if k == 0 {
+                ("world".to_string(), *m)
+            } else {
+                let inv = frames[k - 1]
+                    .try_inverse()
+                    .unwrap_or_else(Matrix4::identity);
+                (self.frames[k - 1].clone(), inv * m)
+            };
+            out.transforms
+                .push(frame(&parent, &self.frames[k], &rel, t_ns));
+        }
+        self.frames_out
+            .channel
+            .log_with_meta(&out, PartialMetadata::with_log_time(t_ns));
+    }
+
+    /// The 3-D scene: the arm, the hand, the target and the selection's ghost.
+    fn log_scene(&self, frames: &[Matrix4<f64>], hand: [f64; 3], t_ns: u64) {
+        let mut entities = vec![arm_entity(
+            "arm",
+            frames,
+            colour(0.85, 0.85, 0.9, 1.0),
+            t_ns,
+        )];
+        entities.push(sphere("hand", hand, 0.02, colour(0.2, 0.6, 1.0, 1.0), t_ns));
+        if let Some((target, _)) = &self.target {
+            entities.push(sphere(
+                "target",
+                *target,
+                0.02,
+                colour(1.0, 0.3, 0.2, 1.0),
+                t_ns,
+            ));
+        }
+        if let Some(sel) = &self.selected
+            && let Ok(ghost) = self.robot.frames(sel)
+        {
+            entities.push(arm_entity(
+                "selection",
+                &ghost,
+                colour(0.3, 1.0, 0.4, 0.35),
+                t_ns,
+            ));
+        }
+        let mut update = SceneUpdate {
+            entities,
+            ..Default::default()
+        };
+        if self.selected.is_none() {
+            update
+                .deletions
+                .push(foxglove::messages::SceneEntityDeletion {
+                    timestamp: Some(stamp(t_ns)),
+                    r#type: 0,
+                    id: "selection".into(),
+                });
+        }
+        self.scene_out
+            .channel
+            .log_with_meta(&update, PartialMetadata::with_log_time(t_ns));
+    }
+}
+
 /// The channels of one recording or view, and what is needed to derive the viewer's.
 pub struct Channels {
     ctx: Arc<Context>,
@@ -402,72 +470,10 @@ impl Channels {
             return;
         };
         if frames_due {
-            let mut out = FrameTransforms::default();
-            for (k, m) in frames.iter().enumerate() {
-                let (parent, rel) = if k == 0 {
-                    ("world".to_string(), *m)
-                } else {
-                    let inv = frames[k - 1]
-                        .try_inverse()
-                        .unwrap_or_else(Matrix4::identity);
-                    (arm.frames[k - 1].clone(), inv * m)
-                };
-                out.transforms
-                    .push(frame(&parent, &arm.frames[k], &rel, t_ns));
-            }
-            arm.frames_out
-                .channel
-                .log_with_meta(&out, PartialMetadata::with_log_time(t_ns));
+            arm.log_frames(&frames, t_ns);
         }
         if scene_due {
-            let mut entities = vec![arm_entity(
-                "arm",
-                &frames,
-                colour(0.85, 0.85, 0.9, 1.0),
-                t_ns,
-            )];
-            entities.push(sphere(
-                "hand",
-                s.hand,
-                0.02,
-                colour(0.2, 0.6, 1.0, 1.0),
-                t_ns,
-            ));
-            if let Some((target, _)) = &arm.target {
-                entities.push(sphere(
-                    "target",
-                    *target,
-                    0.02,
-                    colour(1.0, 0.3, 0.2, 1.0),
-                    t_ns,
-                ));
-            }
-            if let Some(sel) = &arm.selected
-                && let Ok(ghost) = arm.robot.frames(sel)
-            {
-                entities.push(arm_entity(
-                    "selection",
-                    &ghost,
-                    colour(0.3, 1.0, 0.4, 0.35),
-                    t_ns,
-                ));
-            }
-            let mut update = SceneUpdate {
-                entities,
-                ..Default::default()
-            };
-            if arm.selected.is_none() {
-                update
-                    .deletions
-                    .push(foxglove::messages::SceneEntityDeletion {
-                        timestamp: Some(stamp(t_ns)),
-                        r#type: 0,
-                        id: "selection".into(),
-                    });
-            }
-            arm.scene_out
-                .channel
-                .log_with_meta(&update, PartialMetadata::with_log_time(t_ns));
+            arm.log_scene(&frames, s.hand, t_ns);
         }
     }
 

@@ -122,6 +122,77 @@ pub fn run(args: &Args) -> Result<()> {
     simulate(&args.namespace, &args.config(), args.launcher)
 }
 
+/// The commands the simulator takes.
+#[derive(Default)]
+struct Intake {
+    /// The posture commanded last.
+    target: Option<Vec<f64>>,
+    /// The last command applied: (origin, seq, state_sent_ns).
+    applied: (u64, u64, u64),
+    /// The last command seen, (origin, seq): a restarted arbiter counts from 1 again.
+    last_command: (u64, u64),
+    /// State -> command latency: from publishing a state to receiving the command computed
+    /// from it (wall clock, microseconds), for the log line at shutdown.
+    latencies_us: Vec<u32>,
+}
+
+impl Intake {
+    /// Takes a command for an arm of `dof` joints (a malformed one is logged and ignored).
+    fn take(&mut self, c: &Command, dof: usize) {
+        if c.dof as usize == dof && c.joints[..dof].iter().all(|v| v.is_finite()) {
+            if (c.origin, c.seq) != self.last_command
+                && c.state_sent_ns > 0
+                && self.latencies_us.len() < 10_000_000
+            {
+                let lat = now_ns().saturating_sub(c.state_sent_ns) / 1000;
+                self.latencies_us.push(lat.min(u32::MAX as u64) as u32);
+            }
+            self.last_command = (c.origin, c.seq);
+            self.target = Some(c.joints[..dof].to_vec());
+            self.applied = (c.origin, c.seq, c.state_sent_ns);
+        } else {
+            tracing::warn!(seq = c.seq, dof = c.dof, "ignoring a malformed command");
+        }
+    }
+
+    /// The state -> command latency's log line at shutdown (over `seconds` of running).
+    fn log_latencies(&mut self, seconds: f64) {
+        if !self.latencies_us.is_empty() {
+            self.latencies_us.sort_unstable();
+            let p = |q: f64| {
+                self.latencies_us[((self.latencies_us.len() - 1) as f64 * q).round() as usize]
+            };
+            tracing::info!(
+                commands = self.latencies_us.len(),
+                p50_us = p(0.5),
+                p99_us = p(0.99),
+                max_us = p(1.0),
+                seconds,
+                "state->command latency"
+            );
+        }
+    }
+}
+
+/// The posture the simulator starts from: `cfg.initial` inside the limits, or the middle of
+/// the joint ranges; the rate and speed checked.
+fn initial_posture(robot: &Robot, cfg: &Config) -> Result<Vec<f64>> {
+    let dof = robot.dof();
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    if !positive(cfg.rate) || !positive(cfg.max_velocity) {
+        bail!("--rate and --max-velocity must be > 0");
+    }
+    let limits = robot.limits();
+    Ok(match &cfg.initial {
+        Some(v) if v.len() == dof => robot.clamp(v),
+        Some(v) => bail!(
+            "--initial: {} values, the robot has {dof} learned joints",
+            v.len()
+        ),
+        None => limits.iter().map(|(lo, hi)| (lo + hi) / 2.0).collect(),
+    })
+}
+
 /// Runs the simulator of `cfg` in `namespace` until SIGINT or SIGTERM, or until `launcher`
 /// (the process that started it) is gone. A namespace has one simulator: a second is refused.
 pub fn simulate(namespace: &str, cfg: &Config, launcher: Option<ProcessId>) -> Result<()> {
@@ -133,19 +204,8 @@ pub fn simulate(namespace: &str, cfg: &Config, launcher: Option<ProcessId>) -> R
             cfg.robot.display()
         );
     }
-    let positive = |v: f64| v.is_finite() && v > 0.0;
-    if !positive(cfg.rate) || !positive(cfg.max_velocity) {
-        bail!("--rate and --max-velocity must be > 0");
-    }
     let limits = robot.limits();
-    let mut q: Vec<f64> = match &cfg.initial {
-        Some(v) if v.len() == dof => robot.clamp(v),
-        Some(v) => bail!(
-            "--initial: {} values, the robot has {dof} learned joints",
-            v.len()
-        ),
-        None => limits.iter().map(|(lo, hi)| (lo + hi) / 2.0).collect(),
-    };
+    let mut q = initial_posture(&robot, cfg)?;
     let _role = RoleLock::acquire(
         namespace,
         "simulator",
@@ -164,16 +224,9 @@ pub fn simulate(namespace: &str, cfg: &Config, launcher: Option<ProcessId>) -> R
     let dt = period.as_secs_f64();
     let max_step = cfg.max_velocity * dt;
     let start = Instant::now();
-    let mut target: Option<Vec<f64>> = None;
-    // The last command applied: (origin, seq, state_sent_ns).
-    let mut applied = (0u64, 0u64, 0u64);
+    let mut intake = Intake::default();
     let origin = skillfield_bus::incarnation();
     let mut seq = 0u64;
-    // State -> command latency: from publishing a state to receiving the command computed
-    // from it (wall clock, microseconds), for the log line at shutdown.
-    let mut latencies_us: Vec<u32> = Vec::new();
-    // The last command seen, (origin, seq): a restarted arbiter counts from 1 again.
-    let mut last_command = (0u64, 0u64);
     tracing::info!(robot = robot.name(), dof, rate = cfg.rate, initial = ?q, "simulating");
     // The state at tick `seq` of posture `q`.
     let state = |seq: u64, q: &[f64], moving: bool, applied: (u64, u64, u64)| -> Result<State> {
@@ -198,7 +251,7 @@ pub fn simulate(namespace: &str, cfg: &Config, launcher: Option<ProcessId>) -> R
     // State 1 is the posture it starts from, before any command moves it (a restarted
     // simulator's first state is where the one before it stopped).
     seq += 1;
-    state_out.send(state(seq, &q, false, applied)?)?;
+    state_out.send(state(seq, &q, false, intake.applied)?)?;
     skillfield_bus::process::realtime_or_warn(cfg.realtime, "simulator");
     // Ticks on absolute deadlines, so the rate holds whatever a tick costs; commands are taken
     // as they arrive (woken by the command event) and applied at the next tick.
@@ -227,20 +280,7 @@ pub fn simulate(namespace: &str, cfg: &Config, launcher: Option<ProcessId>) -> R
             skillfield_bus::drain(&command_wake);
         }
         while let Some(c) = commands.next()? {
-            if c.dof as usize == dof && c.joints[..dof].iter().all(|v| v.is_finite()) {
-                if (c.origin, c.seq) != last_command
-                    && c.state_sent_ns > 0
-                    && latencies_us.len() < 10_000_000
-                {
-                    let lat = now_ns().saturating_sub(c.state_sent_ns) / 1000;
-                    latencies_us.push(lat.min(u32::MAX as u64) as u32);
-                }
-                last_command = (c.origin, c.seq);
-                target = Some(c.joints[..dof].to_vec());
-                applied = (c.origin, c.seq, c.state_sent_ns);
-            } else {
-                tracing::warn!(seq = c.seq, dof = c.dof, "ignoring a malformed command");
-            }
+            intake.take(&c, dof);
         }
         let now = Instant::now();
         if watch.gone(now) {
@@ -255,25 +295,14 @@ pub fn simulate(namespace: &str, cfg: &Config, launcher: Option<ProcessId>) -> R
             // Far behind (the machine stalled): skip the missed ticks instead of bursting.
             next_tick = now + period;
         }
-        let moving = match &target {
+        let moving = match &intake.target {
             Some(t) => integrate(&mut q, t, max_step, &limits),
             None => false,
         };
         seq += 1;
-        state_out.send(state(seq, &q, moving, applied)?)?;
+        state_out.send(state(seq, &q, moving, intake.applied)?)?;
     }
-    if !latencies_us.is_empty() {
-        latencies_us.sort_unstable();
-        let p = |q: f64| latencies_us[((latencies_us.len() - 1) as f64 * q).round() as usize];
-        tracing::info!(
-            commands = latencies_us.len(),
-            p50_us = p(0.5),
-            p99_us = p(0.99),
-            max_us = p(1.0),
-            seconds = start.elapsed().as_secs_f64(),
-            "state->command latency"
-        );
-    }
+    intake.log_latencies(start.elapsed().as_secs_f64());
     tracing::info!(ticks = seq, "stopped");
     Ok(())
 }

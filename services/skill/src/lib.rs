@@ -614,112 +614,135 @@ impl SkillNode {
             header.flags = header.flags.with_model_pending();
         }
         if let (true, Some(s)) = (has_task, self.state) {
-            let n = self.skill.motor().ndim();
-            let posture = &s.joints[..n];
-            // Where the local model is computed: at the command (inside the motor field's
-            // domain) if there is one, else at the observed posture.
-            let at = self
-                .command
-                .as_ref()
-                .filter(|(c, _, _)| self.skill.motor().check_value(c).is_ok());
-            let mut err2 = 0.0;
-            let mut rows = 0usize;
-            for (field, (t, target)) in self.task_fields.iter().zip(&self.targets).enumerate() {
-                let Some((goal, relation)) = target else {
-                    continue;
-                };
-                let observed = observe(&t.sources, &s);
-                // What the refinement steers to: an at-least target already met counts as
-                // no error (its row then holds the value where it is).
-                let target = relation.steer_to(goal, &observed);
-                err2 += target
-                    .iter()
-                    .zip(&observed)
-                    .map(|(a, b)| (a - b).powi(2))
-                    .sum::<f64>();
-                if refining {
-                    let (model_at, observed_there, target_there) = match at {
-                        Some((cmd, _, _)) => {
-                            let there = refine::carry(
-                                &self.skill,
-                                t.index,
-                                &observed,
-                                posture,
-                                cmd,
-                                &self.opts,
-                            )?;
-                            let steer = relation.steer_to(goal, &there);
-                            (cmd.as_slice(), there, steer)
-                        }
-                        None => (posture, observed.clone(), target.clone()),
-                    };
-                    // Climbing: an at-least target steers toward the top of its field
-                    // (below the bound too: the same direction, the same climb).
-                    let climbing = self.climb && *relation == Relation::AtLeast;
-                    let observed_climb = climbing && self.climb_slope == ClimbSlope::Observed;
-                    let target_there = if climbing && !observed_climb {
-                        self.skill.net.fields()[t.index]
-                            .dims()
-                            .iter()
-                            .map(|d| d.hi)
-                            .collect()
-                    } else {
-                        target_there
-                    };
-                    let mut model = refine::local_model(
-                        &self.skill,
-                        t.index,
-                        &target_there,
-                        &observed_there,
-                        model_at,
-                        &self.opts,
-                    )?;
-                    if observed_climb {
-                        let motor = self.skill.motor();
-                        let (g_at, g_q) =
-                            (motor.value_to_grid(model_at), motor.value_to_grid(posture));
-                        // A command far from the arm is a new selection: a new climb.
-                        if g_at
-                            .iter()
-                            .zip(&g_q)
-                            .any(|(a, b)| (a - b).abs() > CLIMB_AGAIN)
-                        {
-                            self.episode = Episode::default();
-                        }
-                        if !self.episode.done
-                            && observed_slope(&mut model, &self.secant, field, &g_at, &g_q)
-                        {
-                            let value: f64 = self.skill.net.fields()[t.index]
-                                .value_to_grid(&observed)
-                                .iter()
-                                .sum();
-                            self.episode.climbed(value);
-                        }
-                    }
-                    if rows + model.task_dims <= MAX_TASK_DIMS {
-                        for k in 0..model.task_dims {
-                            header.error[rows + k] = model.error[k] as f32;
-                            for i in 0..n {
-                                header.jacobian[rows + k][i] = model.jacobian[k * n + i] as f32;
-                            }
-                        }
-                        rows += model.task_dims;
-                    }
-                }
-            }
-            header.task_error = err2.sqrt() as f32;
-            if refining {
-                (header.command_seq, header.command_origin) =
-                    at.map_or((0, 0), |(_, seq, origin)| (*seq, *origin));
-                // The gradient contribution: the local model (Jacobian and error) from which
-                // the arbiter composes the skills' refinement steps by priority.
-                header.flags = ResponseFlags::new(true, true);
-                header.task_dims = rows as u32;
-            }
+            self.models(&s, refining)?;
         }
+        let header = &mut self.header;
         header.seq += 1;
         header.sent_ns = now_ns();
         Ok((&self.header, &self.response))
+    }
+
+    /// The task error at the observed state `s` and, when `refining`, every task field's local
+    /// model (the gradient contribution) into the header.
+    fn models(&mut self, s: &State, refining: bool) -> Result<()> {
+        let n = self.skill.motor().ndim();
+        let posture = &s.joints[..n];
+        // Where the local model is computed: at the command (inside the motor field's
+        // domain) if there is one, else at the observed posture.
+        let at = self
+            .command
+            .clone()
+            .filter(|(c, _, _)| self.skill.motor().check_value(c).is_ok());
+        let mut err2 = 0.0;
+        let mut rows = 0usize;
+        for field in 0..self.task_fields.len() {
+            let Some((goal, relation)) = self.targets[field].clone() else {
+                continue;
+            };
+            let observed = observe(&self.task_fields[field].sources, s);
+            // What the refinement steers to: an at-least target already met counts as no
+            // error (its row then holds the value where it is).
+            let target = relation.steer_to(&goal, &observed);
+            err2 += target
+                .iter()
+                .zip(&observed)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>();
+            if !refining {
+                continue;
+            }
+            let model =
+                self.field_model(field, (&goal, relation), &observed, posture, at.as_ref())?;
+            let header = &mut self.header;
+            if rows + model.task_dims <= MAX_TASK_DIMS {
+                for k in 0..model.task_dims {
+                    header.error[rows + k] = model.error[k] as f32;
+                    for i in 0..n {
+                        header.jacobian[rows + k][i] = model.jacobian[k * n + i] as f32;
+                    }
+                }
+                rows += model.task_dims;
+            }
+        }
+        let header = &mut self.header;
+        header.task_error = err2.sqrt() as f32;
+        if refining {
+            (header.command_seq, header.command_origin) =
+                at.map_or((0, 0), |(_, seq, origin)| (seq, origin));
+            // The gradient contribution: the local model (Jacobian and error) from which the
+            // arbiter composes the skills' refinement steps by priority.
+            header.flags = ResponseFlags::new(true, true);
+            header.task_dims = rows as u32;
+        }
+        Ok(())
+    }
+
+    /// The local model of task field `field` toward `goal` (observed value `observed` at
+    /// `posture`): at the command `at` (the observed value carried there by the network) or
+    /// at the posture; a climbing at-least target steers to the top of its field, with the
+    /// observed slope where `climb_slope` says so ([`observed_slope`]).
+    fn field_model(
+        &mut self,
+        field: usize,
+        (goal, relation): (&[f64], Relation),
+        observed: &[f64],
+        posture: &[f64],
+        at: Option<&(Vec<f64>, u64, u64)>,
+    ) -> Result<refine::LocalModel> {
+        let index = self.task_fields[field].index;
+        let (model_at, observed_there, target_there) = match at {
+            Some((cmd, _, _)) => {
+                let there = refine::carry(&self.skill, index, observed, posture, cmd, &self.opts)?;
+                let steer = relation.steer_to(goal, &there);
+                (cmd.as_slice(), there, steer)
+            }
+            None => (
+                posture,
+                observed.to_vec(),
+                relation.steer_to(goal, observed),
+            ),
+        };
+        // Climbing: an at-least target steers toward the top of its field (below the bound
+        // too: the same direction, the same climb).
+        let climbing = self.climb && relation == Relation::AtLeast;
+        let observed_climb = climbing && self.climb_slope == ClimbSlope::Observed;
+        let target_there = if climbing && !observed_climb {
+            self.skill.net.fields()[index]
+                .dims()
+                .iter()
+                .map(|d| d.hi)
+                .collect()
+        } else {
+            target_there
+        };
+        let mut model = refine::local_model(
+            &self.skill,
+            index,
+            &target_there,
+            &observed_there,
+            model_at,
+            &self.opts,
+        )?;
+        if observed_climb {
+            let motor = self.skill.motor();
+            let (g_at, g_q) = (motor.value_to_grid(model_at), motor.value_to_grid(posture));
+            // A command far from the arm is a new selection: a new climb.
+            if g_at
+                .iter()
+                .zip(&g_q)
+                .any(|(a, b)| (a - b).abs() > CLIMB_AGAIN)
+            {
+                self.episode = Episode::default();
+            }
+            if !self.episode.done && observed_slope(&mut model, &self.secant, field, &g_at, &g_q) {
+                let value: f64 = self.skill.net.fields()[index]
+                    .value_to_grid(observed)
+                    .iter()
+                    .sum();
+                self.episode.climbed(value);
+            }
+        }
+        Ok(model)
     }
 }
 
@@ -768,8 +791,12 @@ fn observed_slope(
     true
 }
 
-/// Runs the skill until SIGINT, SIGTERM or a stop request.
-pub fn run(args: &Args) -> Result<()> {
+/// The transposed copy of a skill's weights, built on a thread (with how long it took).
+type Transposing = std::thread::JoinHandle<(Result<Skill, skillfield_skill::SkillError>, Duration)>;
+
+/// The skill's node from its file and `args`, its name, and the thread building its
+/// transposed weights (for the local models) if it needs them.
+fn start_node(args: &Args) -> Result<(SkillNode, String, Option<Transposing>)> {
     let t0 = std::time::Instant::now();
     let skill = skillfield_skill::file::load(&args.file)?;
     tracing::info!(
@@ -806,7 +833,32 @@ pub fn run(args: &Args) -> Result<()> {
             (r, t.elapsed())
         }));
     }
+    Ok((node, name_s, transposing))
+}
 
+/// Gives the node its local models once the transposed weights are built.
+fn models_when_ready(node: &mut SkillNode, transposing: &mut Option<Transposing>) -> Result<()> {
+    if transposing
+        .as_ref()
+        .is_some_and(std::thread::JoinHandle::is_finished)
+        && let Some(t) = transposing.take()
+    {
+        let (r, took) = t
+            .join()
+            .map_err(|_| anyhow::anyhow!("building the transposed weights panicked"))?;
+        node.models_ready(r?);
+        tracing::info!(
+            transpose_ms = took.as_secs_f64() * 1e3,
+            "local models from now on"
+        );
+    }
+    Ok(())
+}
+
+/// Runs the skill until SIGINT, SIGTERM or a stop request.
+pub fn run(args: &Args) -> Result<()> {
+    let (mut node, name_s, mut transposing) = start_node(args)?;
+    let origin = args.file.display().to_string();
     let bus = Bus::open(&args.namespace, &format!("skill-{name_s}"))?;
     let running = bus.list_skills()?;
     if running.len() >= MAX_SKILLS && !running.contains(&name_s) {
@@ -898,20 +950,7 @@ pub fn run(args: &Args) -> Result<()> {
                     .then(|| (&h.command[..dof], h.command_seq, h.origin)),
             );
         }
-        if transposing
-            .as_ref()
-            .is_some_and(std::thread::JoinHandle::is_finished)
-            && let Some(t) = transposing.take()
-        {
-            let (r, took) = t
-                .join()
-                .map_err(|_| anyhow::anyhow!("building the transposed weights panicked"))?;
-            node.models_ready(r?);
-            tracing::info!(
-                transpose_ms = took.as_secs_f64() * 1e3,
-                "local models from now on"
-            );
-        }
+        models_when_ready(&mut node, &mut transposing)?;
         let (header, response) = node.on_tick()?;
         outbox.send(header, response)?;
         responses += 1;
