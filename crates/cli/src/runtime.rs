@@ -59,16 +59,9 @@ pub struct LaunchArgs {
     pub ns: Ns,
 }
 
-/// `launch`: runs the system until Ctrl-C or SIGTERM.
+/// `launch`: runs the system until Ctrl-C or SIGTERM (what is left of the namespace once
+/// every process has ended is removed by [`crate::run`], as after every command).
 pub fn launch(args: &LaunchArgs, ns: &Ns, log: &mut dyn Write) -> Result<()> {
-    let r = run_launched(args, ns, log);
-    // Once every process of the namespace has ended, nothing of it is left behind (a refused
-    // launch removes nothing: the running system's processes are alive).
-    let _ = skillfield_bus::remove_if_unused(&ns.namespace);
-    r
-}
-
-fn run_launched(args: &LaunchArgs, ns: &Ns, log: &mut dyn Write) -> Result<()> {
     let mut sys = System::load(&args.system)?;
     resolve_skills(&mut sys, log)?;
     let mut launcher = Launcher::start(&sys, &ns.namespace)?;

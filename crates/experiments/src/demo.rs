@@ -386,11 +386,12 @@ impl Runner<'_> {
         &self,
         system: &Path,
         without: &[&str],
-        targets: &[Target],
+        (targets, source): (&[Target], &Path),
         name: &str,
         log: &mut dyn Write,
     ) -> Result<Vec<ReachRow>> {
         let mut r = ReachRun::new(system, targets.to_vec());
+        r.targets_source = source.display().to_string();
         r.without = without.iter().map(|w| w.to_string()).collect();
         r.options = ReachOptions {
             timeout: self.o.timeout,
@@ -664,13 +665,14 @@ pub fn run(
     let hands: Vec<Vec<f64>> = (0..b.targets.rows())
         .map(|i| hand(&b.targets, i).to_vec())
         .collect();
-    let ta = targets_file(&dir.join("a_targets.csv"), &["x", "y", "z"], &hands)?;
+    let ta_path = dir.join("a_targets.csv");
+    let ta = targets_file(&ta_path, &["x", "y", "z"], &hands)?;
     writeln!(
         log,
         "(a) {} random reachable targets, kinematics skill alone",
         ta.len()
     )?;
-    let a = runner.run(&reach_sys, &[], &ta, "a_reach", log)?;
+    let a = runner.run(&reach_sys, &[], (&ta, &ta_path), "a_reach", log)?;
     // 3b. Exp. 1: one point, the shoulder roll swept over its range.
     let (rlo, rhi) = lim[1];
     let p = hand(&b.front, 0);
@@ -680,25 +682,28 @@ pub fn run(
             vec![p[0], p[1], p[2], r]
         })
         .collect();
-    let tb = targets_file(
-        &dir.join("b_targets.csv"),
-        &["x", "y", "z", "shoulder_roll"],
-        &sweep,
-    )?;
+    let tb_path = dir.join("b_targets.csv");
+    let tb = targets_file(&tb_path, &["x", "y", "z", "shoulder_roll"], &sweep)?;
     writeln!(log, "(b) Exp. 1: the shoulder roll swept at one point")?;
-    let b_rows = runner.run(&exp1_sys, &[], &tb, "b_exp1", log)?;
+    let b_rows = runner.run(&exp1_sys, &[], (&tb, &tb_path), "b_exp1", log)?;
     // 3c. Exp. 2: the targets of (a) with the joint-limit skill, and the same system without
     // it (the reach alone at the same priority).
     writeln!(
         log,
         "(c) Exp. 2: the targets of (a) with the joint-limit skill"
     )?;
-    let c = runner.run(&exp2_sys, &[], &ta, "c_exp2", log)?;
+    let c = runner.run(&exp2_sys, &[], (&ta, &ta_path), "c_exp2", log)?;
     writeln!(
         log,
         "(c) Exp. 2: the same targets without the joint-limit skill"
     )?;
-    let c0 = runner.run(&exp2_sys, &["limits"], &ta, "c_exp2_without_limits", log)?;
+    let c0 = runner.run(
+        &exp2_sys,
+        &["limits"],
+        (&ta, &ta_path),
+        "c_exp2_without_limits",
+        log,
+    )?;
     // 4. Tables and pictures.
     let mut rep = Report {
         out,

@@ -49,13 +49,6 @@ impl ReachRun {
             namespace: skillfield_bus::DEFAULT_NAMESPACE.into(),
         }
     }
-
-    /// The same run over the targets of a targets CSV ([`read_targets`]).
-    pub fn from_file(system: impl Into<PathBuf>, targets: &Path) -> Result<Self> {
-        let mut r = Self::new(system, read_targets(targets)?);
-        r.targets_source = targets.display().to_string();
-        Ok(r)
-    }
 }
 
 /// One target: the hand's position and the other task fields' targets (name, value).

@@ -293,14 +293,7 @@ fn decode_v2<R: Read>(r: &mut R, len: u64, stored: u32, file: &str) -> Result<Sk
             source,
         })?;
         crc.update(&body);
-        let found = crc.finalize();
-        if found != stored {
-            return Err(FileError::Checksum {
-                file: file.to_string(),
-                stored,
-                found,
-            });
-        }
+        check_crc(file, stored, crc.finalize())?;
         return Err(invalid(format!(
             "the sizes (head {head_len}, {rows} rows, {nnz} weights) do not add up to the payload's {len} bytes"
         )));
@@ -318,14 +311,7 @@ fn decode_v2<R: Read>(r: &mut R, len: u64, stored: u32, file: &str) -> Result<Sk
         fill(r, buf, file, len)?;
         crc.update(buf);
     }
-    let found = crc.finalize();
-    if found != stored {
-        return Err(FileError::Checksum {
-            file: file.to_string(),
-            stored,
-            found,
-        });
-    }
+    check_crc(file, stored, crc.finalize())?;
     if cfg!(target_endian = "big") {
         indptr.iter_mut().for_each(|x| *x = u64::from_le(*x));
         indices.iter_mut().for_each(|x| *x = u32::from_le(*x));
@@ -357,17 +343,22 @@ fn decode_all<T: serde::de::DeserializeOwned>(bytes: &[u8], what: &str) -> Resul
     Ok(v)
 }
 
+/// The payload's checksum `found` against the `stored` one.
+fn check_crc(file: &str, stored: u32, found: u32) -> Result<(), FileError> {
+    if found == stored {
+        return Ok(());
+    }
+    Err(FileError::Checksum {
+        file: file.to_string(),
+        stored,
+        found,
+    })
+}
+
 /// A version-1 payload (bincode throughout).
 fn decode_v1(body: &[u8], stored: u32, file: &str) -> Result<Skill, FileError> {
+    check_crc(file, stored, crc32fast::hash(body))?;
     let file = file.to_string();
-    let found = crc32fast::hash(body);
-    if found != stored {
-        return Err(FileError::Checksum {
-            file,
-            stored,
-            found,
-        });
-    }
     let p: Payload = decode_all(body, "the payload").map_err(|message| FileError::Invalid {
         file: file.clone(),
         message,
