@@ -38,6 +38,8 @@ pub struct Dnf {
     box_lo: Vec<usize>,
     box_hi: Vec<usize>,
     any_positive: bool,
+    /// Flat indices of the units with `f(u) > 0` (capacity `len`: filling it never allocates).
+    active: Vec<usize>,
     /// Scratch boxes and odometer for the convolution passes.
     src_lo: Vec<usize>,
     src_hi: Vec<usize>,
@@ -91,6 +93,7 @@ impl Dnf {
             box_lo: vec![0; nd],
             box_hi: vec![0; nd],
             any_positive: false,
+            active: Vec::with_capacity(len),
             src_lo: vec![0; nd],
             src_hi: vec![0; nd],
             dst_lo: vec![0; nd],
@@ -189,14 +192,19 @@ impl Dnf {
             p.h - p.w_i * self.total_out
         };
         let gain = p.input_gain;
-        // Gaussian part of Eq. 14, on the previous output (before u changes).
-        let conv_in_b = if self.any_positive {
+        // Gaussian part of Eq. 14, on the previous output (before u changes): scattered from
+        // each active unit when they are few, else separable over their bounding box.
+        let scatter = self.any_positive && self.scatter_is_cheaper();
+        let conv_in_b = if self.any_positive && !scatter {
             Some(self.convolve())
         } else {
             None
         };
         for (u, &s) in self.u.iter_mut().zip(input) {
             *u += (-*u + bias + gain * s) * inv_tau;
+        }
+        if scatter {
+            self.scatter_kernel(p.w_e * inv_tau);
         }
         if let Some(in_b) = conv_in_b {
             let conv = if in_b { &self.buf_b } else { &self.buf_a };
@@ -459,6 +467,7 @@ impl Dnf {
         let row_len = self.shape[last];
         let mut total = 0.0f32;
         let mut any = false;
+        self.active.clear();
         for d in 0..nd {
             self.box_lo[d] = usize::MAX;
             self.box_hi[d] = 0;
@@ -480,6 +489,13 @@ impl Dnf {
             if row_sum > 0.0 {
                 total += row_sum;
                 any = true;
+                let base = r * row_len;
+                self.active.extend(
+                    orow.iter()
+                        .enumerate()
+                        .filter(|(_, f)| **f > 0.0)
+                        .map(|(i, _)| base + i),
+                );
                 let first = orow.iter().position(|&f| f > 0.0).unwrap_or(0);
                 let lastp = orow.iter().rposition(|&f| f > 0.0).unwrap_or(row_len - 1);
                 self.box_lo[last] = self.box_lo[last].min(first);
@@ -496,6 +512,72 @@ impl Dnf {
         }
         self.total_out = total;
         self.any_positive = any;
+    }
+
+    /// Whether scattering the kernel from each active unit, `(2r + 1)^d` updates each, costs
+    /// less than the separable passes over the active box expanded by the radius, about
+    /// `(2r + 1)` updates per unit of that box and pass. A few scattered active units (a peak
+    /// forming while others fade, far apart on a 5-D grid) span nearly the whole field with
+    /// their box.
+    fn scatter_is_cheaper(&self) -> bool {
+        let r = self.radius;
+        let width = 2 * r + 1;
+        let nd = self.shape.len();
+        let boxed: usize = (0..nd)
+            .map(|d| {
+                (self.box_hi[d] + r).min(self.shape[d] - 1) - self.box_lo[d].saturating_sub(r) + 1
+            })
+            .product();
+        let per_unit = width.saturating_pow(u32::try_from(nd - 1).unwrap_or(u32::MAX));
+        self.active.len().saturating_mul(per_unit) < boxed
+    }
+
+    /// Adds `scale * sum_j kernel(c - c_j) f(u_j)` over the active units `j` to `u`: the same
+    /// Gaussian part of Eq. 14 as [`Dnf::convolve`] (a separable kernel with zero padding),
+    /// summed per unit instead of per pass.
+    fn scatter_kernel(&mut self, scale: f32) {
+        let nd = self.shape.len();
+        let r = self.radius;
+        // The convolution's scratch boxes, unused on this path: the neighbourhood `lo..=hi`
+        // of the active unit at `at`, walked by the odometer `c`.
+        let (lo, hi, at, c) = (
+            &mut self.src_lo,
+            &mut self.src_hi,
+            &mut self.dst_lo,
+            &mut self.coord,
+        );
+        for &j in &self.active {
+            let f = self.out[j];
+            let mut rem = j;
+            for d in (0..nd).rev() {
+                at[d] = rem % self.shape[d];
+                rem /= self.shape[d];
+                lo[d] = at[d].saturating_sub(r);
+                hi[d] = (at[d] + r).min(self.shape[d] - 1);
+            }
+            c.copy_from_slice(lo);
+            'walk: loop {
+                let mut w = scale * f;
+                let mut idx = 0usize;
+                for d in 0..nd {
+                    w *= self.kernel[c[d].abs_diff(at[d])];
+                    idx += c[d] * self.strides[d];
+                }
+                self.u[idx] += w;
+                let mut d = nd;
+                loop {
+                    if d == 0 {
+                        break 'walk;
+                    }
+                    d -= 1;
+                    if c[d] < hi[d] {
+                        c[d] += 1;
+                        break;
+                    }
+                    c[d] = lo[d];
+                }
+            }
+        }
     }
 
     /// Separable Gaussian convolution of `out` restricted to the active bounding box expanded by

@@ -236,3 +236,32 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn few_scattered_active_units_step_as_the_brute_force() {
+    // Three active units in far corners of a 4-D grid: their bounding box is the whole field,
+    // so the step scatters the kernel from each of them (the other path of the same Eq. 14).
+    let shape = [6, 5, 6, 5];
+    let selective_explicit = DnfParams {
+        implicit_inhibition: false,
+        ..DnfParams::selective()
+    };
+    for params in [DnfParams::default(), selective_explicit] {
+        let mut dnf = Dnf::new(&shape, params).unwrap();
+        let n: usize = shape.iter().product();
+        let mut u = vec![-0.5f32; n];
+        for (k, i) in [0, n / 2 + 3, n - 1].into_iter().enumerate() {
+            u[i] = 0.3 + 0.4 * k as f32;
+        }
+        dnf.set_state(&u).unwrap();
+        let s: Vec<f32> = (0..n).map(|i| ((i * 7) % 11) as f32 / 11.0).collect();
+        let expected = brute_step(&dnf, &s);
+        dnf.step(&s).unwrap();
+        for (i, (a, b)) in dnf.state().iter().zip(&expected).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-5,
+                "unit {i}: scattered {a} vs brute force {b}"
+            );
+        }
+    }
+}
