@@ -5,6 +5,7 @@
 //! context and a non-zero exit code.
 
 mod demo;
+mod init;
 mod margins;
 mod progress;
 mod reach;
@@ -34,6 +35,9 @@ pub enum Command {
     /// through the running system; tables as CSV and Markdown. `--core` prints the model-core
     /// tour instead (Fig. 3, a planar arm's two elbows, the DNF selecting one).
     Demo(demo::DemoArgs),
+    /// Make a robot file, a reach skill, a joint-limit skill and a system for an arm from its
+    /// URDF, sized from its kinematics; then `launch` and `reach` work as for the iCub.
+    Init(init::InitArgs),
     /// Forward kinematics of a robot file: joints (CSV or one posture) in, hand position out
     /// (CSV on stdout).
     Fk(robot::FkArgs),
@@ -184,6 +188,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Demo(args) => {
             demo::demo(&args, &mut std::io::stdout().lock(), &mut std::io::stderr())
         }
+        Command::Init(args) => init::init(&args, &mut std::io::stdout().lock()),
         Command::Fk(args) => robot::fk(&args, &mut std::io::stdout().lock()),
         Command::Babble(args) => robot::babble(&args, &mut std::io::stderr().lock()),
         Command::Train(args) => skills::train(&args, &mut std::io::stdout().lock()),

@@ -30,10 +30,12 @@ pub struct BabbleArgs {
     /// Robot file (TOML).
     #[arg(long)]
     pub robot: PathBuf,
-    /// A regular grid of this many values per joint, limits included (N^joints postures).
+    /// A regular grid of this many values per joint, the ends of the learned ranges
+    /// included (N^joints postures).
     #[arg(long, value_parser = clap::value_parser!(u32).range(2..))]
     pub grid: Option<u32>,
-    /// This many postures drawn uniformly inside the joint limits.
+    /// This many postures drawn uniformly inside the learned ranges (the joint limits unless
+    /// the robot file narrows them).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub random: Option<u64>,
     /// Seed of the random postures.
@@ -42,6 +44,9 @@ pub struct BabbleArgs {
     /// Output CSV: the joints by name, then x,y,z (m) and quality.
     #[arg(long)]
     pub out: PathBuf,
+    /// Write only the hand positions (x,y,z): reachable targets for `reach --targets`.
+    #[arg(long)]
+    pub targets: bool,
 }
 
 /// `fk`: joints in, joints plus hand position out, as CSV on stdout.
@@ -130,6 +135,24 @@ pub fn babble(args: &BabbleArgs, log: &mut dyn Write) -> Result<()> {
         &args.out.display().to_string(),
         &|w, d, t| bar.report(w, d, t),
     )?;
+    let data = if args.targets {
+        let cols = [
+            data.require_column("x")?,
+            data.require_column("y")?,
+            data.require_column("z")?,
+        ];
+        let mut hand = skillfield_skill::Dataset::new(
+            ["x", "y", "z"].map(String::from).to_vec(),
+            data.source(),
+        );
+        for i in 0..data.rows() {
+            let r = data.row(i);
+            hand.push_row(&cols.map(|c| r[c]));
+        }
+        hand
+    } else {
+        data
+    };
     data.write_csv_atomic(&args.out)?;
     writeln!(
         log,

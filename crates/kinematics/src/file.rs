@@ -30,6 +30,8 @@ struct DhLink {
     max: f64,
     /// Present: the joint is not learned and held at this value.
     fixed: Option<f64>,
+    /// The learned range `[lo, hi]` inside `[min, max]` (default: the limits).
+    range: Option<[f64; 2]>,
 }
 
 #[derive(Deserialize)]
@@ -46,6 +48,8 @@ struct UrdfFile {
     /// Values of the other movable joints, by URDF joint name (default 0).
     #[serde(default)]
     hold: BTreeMap<String, f64>,
+    /// The tool point `[x, y, z]` in the tip link's frame (m): the hand is there.
+    tool: Option<[f64; 3]>,
 }
 
 #[derive(Deserialize)]
@@ -55,6 +59,8 @@ struct LearnedJoint {
     joint: String,
     /// Name to use (default: the URDF joint name).
     name: Option<String>,
+    /// The learned range `[lo, hi]` inside the URDF limits (default: the limits).
+    range: Option<[f64; 2]>,
 }
 
 pub(crate) fn load(path: &Path) -> Result<Robot, RobotError> {
@@ -100,6 +106,7 @@ pub(crate) fn parse(text: &str, file: &str, dir: &Path) -> Result<Robot, RobotEr
                     min: l.min,
                     max: l.max,
                     hold: l.fixed,
+                    range: l.range.map(|[lo, hi]| (lo, hi)),
                 })
                 .collect();
             Robot::new(f.name, base, joints).map_err(|e| rename(e, file))
@@ -113,17 +120,23 @@ pub(crate) fn parse(text: &str, file: &str, dir: &Path) -> Result<Robot, RobotEr
                     file: urdf_file.clone(),
                     source,
                 })?;
-            let learned: Vec<(String, String)> = f
-                .learned
-                .into_iter()
-                .map(|l| {
-                    let name = l.name.unwrap_or_else(|| l.joint.clone());
-                    (l.joint, name)
-                })
-                .collect();
-            Robot::from_urdf_str(
-                &f.name, &urdf_text, &urdf_file, &f.root, &f.tip, &learned, &f.hold,
-            )
+            let arm = crate::UrdfArm {
+                name: f.name,
+                root: f.root,
+                tip: f.tip,
+                learned: f
+                    .learned
+                    .into_iter()
+                    .map(|l| crate::LearnedJoint {
+                        name: l.name.unwrap_or_else(|| l.joint.clone()),
+                        joint: l.joint,
+                        range: l.range.map(|[lo, hi]| (lo, hi)),
+                    })
+                    .collect(),
+                hold: f.hold,
+                tool: f.tool,
+            };
+            Robot::from_urdf_str(&arm, &urdf_text, &urdf_file)
         }
         other => Err(RobotError::Invalid {
             file: file.to_string(),

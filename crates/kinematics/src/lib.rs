@@ -30,6 +30,7 @@ mod urdf;
 
 pub use error::{PostureError, RobotError};
 pub use oracle::{BestPosture, OracleOptions, best_margin};
+pub use urdf::{LearnedJoint, UrdfArm, UrdfJoint, UrdfJointKind, urdf_chain};
 
 use nalgebra::{Matrix4, Rotation3, Unit, Vector3};
 use std::path::Path;
@@ -75,6 +76,9 @@ pub struct Joint {
     pub max: f64,
     /// `Some(v)`: not learned, held at `v`. `None`: learned.
     pub hold: Option<f64>,
+    /// The learned range `(lo, hi)` inside the limits: what babbling samples and the motor
+    /// field covers; `None`: the limits. The limits stay what the simulator enforces.
+    pub range: Option<(f64, f64)>,
 }
 
 impl Joint {
@@ -152,6 +156,15 @@ impl Robot {
                     j.name, j.min, j.max
                 )));
             }
+            if let Some((lo, hi)) = j.range
+                && !(lo.is_finite() && hi.is_finite() && lo < hi && lo >= j.min && hi <= j.max)
+            {
+                return Err(invalid(format!(
+                    "joint `{}`: learned range [{lo}, {hi}] must have lo < hi inside the \
+                     limits [{}, {}]",
+                    j.name, j.min, j.max
+                )));
+            }
         }
         let learned: Vec<usize> = (0..joints.len())
             .filter(|&k| joints[k].is_learned())
@@ -178,19 +191,14 @@ impl Robot {
         file::parse(text, origin, dir)
     }
 
-    /// Builds a robot from URDF text: the chain from link `root` to link `tip`; the joints
-    /// in `learned` (URDF joint name, name to use) are learned, in chain order; every other
-    /// movable joint is held at its value in `hold` (by URDF joint name), or 0.
-    pub fn from_urdf_str(
-        name: &str,
-        urdf_text: &str,
-        origin: &str,
-        root: &str,
-        tip: &str,
-        learned: &[(String, String)],
-        hold: &std::collections::BTreeMap<String, f64>,
-    ) -> Result<Self, RobotError> {
-        urdf::chain(name, urdf_text, origin, root, tip, learned, hold)
+    /// Builds a robot from URDF text (`origin` names it in errors): the chain of `arm` from
+    /// its root link to its tip link, its learned joints (in chain order, each once) with
+    /// their learned ranges, every other movable joint held at its value in `arm.hold` (by
+    /// URDF joint name) or 0, and the hand at `arm.tool` in the tip frame. A closed loop, a
+    /// prismatic, planar or floating joint on the chain, and learned joints out of chain
+    /// order are refused, naming the joint.
+    pub fn from_urdf_str(arm: &UrdfArm, urdf_text: &str, origin: &str) -> Result<Self, RobotError> {
+        urdf::chain(arm, urdf_text, origin)
     }
 
     /// The robot's name.
@@ -212,11 +220,22 @@ impl Robot {
     pub fn dof(&self) -> usize {
         self.learned.len()
     }
-    /// Limits `(min, max)` of the learned joints.
+    /// Limits `(min, max)` of the learned joints: what the simulator enforces.
     pub fn limits(&self) -> Vec<(f64, f64)> {
         self.learned
             .iter()
             .map(|&k| (self.joints[k].min, self.joints[k].max))
+            .collect()
+    }
+    /// Learned ranges `(lo, hi)` of the learned joints (inside the limits; the limits where a
+    /// robot file gives none): what babbling samples and the motor field covers.
+    pub fn ranges(&self) -> Vec<(f64, f64)> {
+        self.learned
+            .iter()
+            .map(|&k| {
+                let j = &self.joints[k];
+                j.range.unwrap_or((j.min, j.max))
+            })
             .collect()
     }
 

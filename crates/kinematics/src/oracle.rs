@@ -484,6 +484,7 @@ mod tests {
             min: -2.0,
             max: 2.0,
             hold,
+            range: None,
         };
         let base = Matrix4::new_rotation(Vector3::new(0.3, -0.2, 0.5));
         let robot = Robot::new(

@@ -46,48 +46,75 @@ fn origin_matrix(pose: &urdf_rs::Pose) -> Matrix4<f64> {
         * Rotation3::from_euler_angles(r, p, yaw).to_homogeneous()
 }
 
+/// How a joint of a URDF chain moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UrdfJointKind {
+    /// `revolute`: a rotation within its limits.
+    Revolute,
+    /// `continuous`: a rotation without limits.
+    Continuous,
+    /// `fixed`: no joint value.
+    Fixed,
+}
+
+/// One joint on the chain from a root link to a tip link, as the URDF has it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UrdfJoint {
+    /// The URDF joint name.
+    pub name: String,
+    /// Its type.
+    pub kind: UrdfJointKind,
+    /// Its limits (rad): the URDF's for a revolute joint, `(-pi, pi)` for a continuous one,
+    /// `(0, 0)` for a fixed one.
+    pub limits: (f64, f64),
+}
+
+/// A learned joint of a URDF robot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnedJoint {
+    /// The URDF joint name.
+    pub joint: String,
+    /// The name datasets and skills use.
+    pub name: String,
+    /// The learned range inside the limits (`None`: the limits).
+    pub range: Option<(f64, f64)>,
+}
+
+/// What to read out of a URDF: the chain from `root` to `tip`, its learned joints (in chain
+/// order), the values of the other movable joints, and a tool point.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct UrdfArm {
+    /// The robot's name.
+    pub name: String,
+    /// The root link.
+    pub root: String,
+    /// The tip link.
+    pub tip: String,
+    /// The learned joints, in chain order.
+    pub learned: Vec<LearnedJoint>,
+    /// Values of the other movable joints by URDF joint name (default 0).
+    pub hold: BTreeMap<String, f64>,
+    /// The tool point in the tip link's frame (m); the hand is there (default: the origin).
+    pub tool: Option<[f64; 3]>,
+}
+
+fn parse_urdf(urdf_text: &str, file: &str) -> Result<urdf_rs::Robot, RobotError> {
+    let cleaned = strip_empty_textures(urdf_text);
+    urdf_rs::read_from_string(&cleaned).map_err(|e| RobotError::Urdf {
+        file: file.to_string(),
+        message: e.to_string(),
+    })
+}
+
 /// The joints from `root` to `tip`, walked up from the tip through each link's parent joint.
+/// A link with two parent joints or a walk that comes back to a link (a closed loop) is
+/// refused: a serial chain has neither.
 fn walk_chain<'m>(
     model: &'m urdf_rs::Robot,
     file: &str,
     root: &str,
     tip: &str,
 ) -> Result<Vec<&'m urdf_rs::Joint>, RobotError> {
-    let mut path: Vec<&urdf_rs::Joint> = Vec::new();
-    let mut link = tip;
-    while link != root {
-        match model.joints.iter().find(|j| j.child.link == link) {
-            Some(j) => {
-                path.push(j);
-                link = &j.parent.link;
-            }
-            None => {
-                return Err(RobotError::NoChain {
-                    file: file.to_string(),
-                    root: root.to_string(),
-                    tip: tip.to_string(),
-                });
-            }
-        }
-    }
-    path.reverse();
-    Ok(path)
-}
-
-pub(crate) fn chain(
-    name: &str,
-    urdf_text: &str,
-    file: &str,
-    root: &str,
-    tip: &str,
-    learned: &[(String, String)],
-    hold: &BTreeMap<String, f64>,
-) -> Result<Robot, RobotError> {
-    let cleaned = strip_empty_textures(urdf_text);
-    let model = urdf_rs::read_from_string(&cleaned).map_err(|e| RobotError::Urdf {
-        file: file.to_string(),
-        message: e.to_string(),
-    })?;
     for link in [root, tip] {
         if !model.links.iter().any(|l| l.name == link) {
             return Err(RobotError::NoSuchLink {
@@ -96,77 +123,206 @@ pub(crate) fn chain(
             });
         }
     }
-    let path = walk_chain(&model, file, root, tip)?;
+    let mut path: Vec<&urdf_rs::Joint> = Vec::new();
+    let mut seen: Vec<&str> = vec![tip];
+    let mut link = tip;
+    while link != root {
+        let mut parents = model.joints.iter().filter(|j| j.child.link == link);
+        let Some(j) = parents.next() else {
+            return Err(RobotError::NoChain {
+                file: file.to_string(),
+                root: root.to_string(),
+                tip: tip.to_string(),
+            });
+        };
+        if let Some(other) = parents.next() {
+            return Err(RobotError::Invalid {
+                file: file.to_string(),
+                what: format!(
+                    "link `{link}` is the child of two joints (`{}` and `{}`): a closed loop, \
+                     not a serial chain",
+                    j.name, other.name
+                ),
+            });
+        }
+        path.push(j);
+        link = &j.parent.link;
+        if seen.contains(&link) {
+            return Err(RobotError::Invalid {
+                file: file.to_string(),
+                what: format!(
+                    "the walk from `{tip}` toward `{root}` comes back to link `{link}` through \
+                     joint `{}`: a closed loop, not a serial chain",
+                    j.name
+                ),
+            });
+        }
+        seen.push(link);
+    }
+    path.reverse();
+    Ok(path)
+}
 
+fn kind_of(j: &urdf_rs::Joint, file: &str) -> Result<UrdfJointKind, RobotError> {
+    match j.joint_type {
+        urdf_rs::JointType::Revolute => Ok(UrdfJointKind::Revolute),
+        urdf_rs::JointType::Continuous => Ok(UrdfJointKind::Continuous),
+        urdf_rs::JointType::Fixed => Ok(UrdfJointKind::Fixed),
+        ref other => Err(RobotError::Invalid {
+            file: file.to_string(),
+            what: format!(
+                "joint `{}` on the chain is {}: only revolute, continuous and fixed joints are \
+                 supported (choose a root and tip around it)",
+                j.name,
+                format!("{other:?}").to_lowercase()
+            ),
+        }),
+    }
+}
+
+fn limits_of(j: &urdf_rs::Joint, kind: UrdfJointKind) -> (f64, f64) {
+    match kind {
+        UrdfJointKind::Revolute => (j.limit.lower, j.limit.upper),
+        UrdfJointKind::Continuous => (-std::f64::consts::PI, std::f64::consts::PI),
+        UrdfJointKind::Fixed => (0.0, 0.0),
+    }
+}
+
+/// The joints on the chain from link `root` to link `tip` of a URDF (`file` names it in
+/// errors), in chain order, with their types and limits.
+pub fn urdf_chain(
+    urdf_text: &str,
+    file: &str,
+    root: &str,
+    tip: &str,
+) -> Result<Vec<UrdfJoint>, RobotError> {
+    let model = parse_urdf(urdf_text, file)?;
+    walk_chain(&model, file, root, tip)?
+        .into_iter()
+        .map(|j| {
+            let kind = kind_of(j, file)?;
+            Ok(UrdfJoint {
+                name: j.name.clone(),
+                kind,
+                limits: limits_of(j, kind),
+            })
+        })
+        .collect()
+}
+
+/// Checks that the learned joints are movable joints of the chain, each once, in chain order,
+/// and that every held joint is on the chain and not learned.
+fn check_learned(arm: &UrdfArm, path: &[&urdf_rs::Joint], file: &str) -> Result<(), RobotError> {
     let invalid = |what: String| RobotError::Invalid {
         file: file.to_string(),
         what,
     };
-    let mut joints = Vec::with_capacity(path.len());
-    for j in &path {
-        let origin = origin_matrix(&j.origin);
-        let learned_as = learned.iter().find(|(urdf, _)| *urdf == j.name);
-        let joint = match j.joint_type {
-            urdf_rs::JointType::Fixed => Joint {
-                name: j.name.clone(),
-                model: JointModel::Fixed { origin },
-                min: 0.0,
-                max: 0.0,
-                hold: None,
-            },
-            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
-                let axis = Unit::try_new(Vector3::from(j.axis.xyz.0), 1e-12)
-                    .ok_or_else(|| invalid(format!("joint `{}` has a zero axis", j.name)))?;
-                let (min, max) = if j.joint_type == urdf_rs::JointType::Continuous {
-                    (-std::f64::consts::PI, std::f64::consts::PI)
-                } else {
-                    (j.limit.lower, j.limit.upper)
-                };
-                Joint {
-                    name: learned_as.map_or_else(|| j.name.clone(), |(_, n)| n.clone()),
-                    model: JointModel::Revolute { origin, axis },
-                    min,
-                    max,
-                    hold: match learned_as {
-                        Some(_) => None,
-                        None => Some(hold.get(&j.name).copied().unwrap_or(0.0)),
-                    },
-                }
-            }
-            ref other => {
-                return Err(invalid(format!(
-                    "joint `{}`: type {other:?} is not supported (revolute, continuous, fixed)",
-                    j.name
-                )));
-            }
-        };
-        joints.push(joint);
-    }
-    for (urdf_name, _) in learned {
-        if !path.iter().any(|j| {
-            j.name == *urdf_name
+    let position = |name: &str| {
+        path.iter().position(|j| {
+            j.name == name
                 && matches!(
                     j.joint_type,
                     urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous
                 )
-        }) {
+        })
+    };
+    let mut last: Option<(usize, &str)> = None;
+    for (k, l) in arm.learned.iter().enumerate() {
+        if arm.learned[..k].iter().any(|o| o.joint == l.joint) {
+            return Err(invalid(format!("joint `{}` is learned twice", l.joint)));
+        }
+        let Some(at) = position(&l.joint) else {
             return Err(RobotError::NoSuchJoint {
                 file: file.to_string(),
-                joint: urdf_name.clone(),
-                root: root.to_string(),
-                tip: tip.to_string(),
+                joint: l.joint.clone(),
+                root: arm.root.clone(),
+                tip: arm.tip.clone(),
             });
+        };
+        if let Some((before, name)) = last
+            && at < before
+        {
+            return Err(invalid(format!(
+                "learned joints must be in chain order: `{}` comes before `{name}` on the \
+                 chain from `{}` to `{}`",
+                l.joint, arm.root, arm.tip
+            )));
+        }
+        last = Some((at, &l.joint));
+        if arm.hold.contains_key(&l.joint) {
+            return Err(invalid(format!(
+                "joint `{}` is both learned and held",
+                l.joint
+            )));
         }
     }
-    if let Some(unknown) = hold.keys().find(|k| !path.iter().any(|j| &j.name == *k)) {
+    if let Some(unknown) = arm.hold.keys().find(|k| position(k).is_none()) {
         return Err(RobotError::NoSuchJoint {
             file: file.to_string(),
             joint: unknown.clone(),
-            root: root.to_string(),
-            tip: tip.to_string(),
+            root: arm.root.clone(),
+            tip: arm.tip.clone(),
         });
     }
-    Robot::new(name, Matrix4::identity(), joints).map_err(|e| match e {
+    Ok(())
+}
+
+pub(crate) fn chain(arm: &UrdfArm, urdf_text: &str, file: &str) -> Result<Robot, RobotError> {
+    let model = parse_urdf(urdf_text, file)?;
+    let path = walk_chain(&model, file, &arm.root, &arm.tip)?;
+    check_learned(arm, &path, file)?;
+    let invalid = |what: String| RobotError::Invalid {
+        file: file.to_string(),
+        what,
+    };
+    let mut joints = Vec::with_capacity(path.len() + 1);
+    for j in &path {
+        let origin = origin_matrix(&j.origin);
+        let kind = kind_of(j, file)?;
+        let (min, max) = limits_of(j, kind);
+        let joint = if kind == UrdfJointKind::Fixed {
+            Joint {
+                name: j.name.clone(),
+                model: JointModel::Fixed { origin },
+                min,
+                max,
+                hold: None,
+                range: None,
+            }
+        } else {
+            let axis = Unit::try_new(Vector3::from(j.axis.xyz.0), 1e-12)
+                .ok_or_else(|| invalid(format!("joint `{}` has a zero axis", j.name)))?;
+            let learned_as = arm.learned.iter().find(|l| l.joint == j.name);
+            Joint {
+                name: learned_as.map_or_else(|| j.name.clone(), |l| l.name.clone()),
+                model: JointModel::Revolute { origin, axis },
+                min,
+                max,
+                hold: match learned_as {
+                    Some(_) => None,
+                    None => Some(arm.hold.get(&j.name).copied().unwrap_or(0.0)),
+                },
+                range: learned_as.and_then(|l| l.range),
+            }
+        };
+        joints.push(joint);
+    }
+    if let Some([x, y, z]) = arm.tool {
+        if ![x, y, z].iter().all(|v| v.is_finite()) {
+            return Err(invalid(format!("tool point [{x}, {y}, {z}] is not finite")));
+        }
+        joints.push(Joint {
+            name: format!("{}-tool", arm.tip),
+            model: JointModel::Fixed {
+                origin: Translation3::new(x, y, z).to_homogeneous(),
+            },
+            min: 0.0,
+            max: 0.0,
+            hold: None,
+            range: None,
+        });
+    }
+    Robot::new(arm.name.clone(), Matrix4::identity(), joints).map_err(|e| match e {
         RobotError::Invalid { what, .. } => invalid(what),
         other => other,
     })

@@ -36,7 +36,7 @@ pub fn grid_posture(limits: &[(f64, f64)], n: u64, i: u64, q: &mut [f64]) {
     }
 }
 
-/// Samples postures of `robot` (a grid of `grid` values per joint, limits included, or `random`
+/// Samples postures of `robot` inside its learned ranges (a grid of `grid` values per joint, ends included, or `random`
 /// uniform postures from `seed`) and records joints, hand position and posture quality.
 pub fn babble_dataset(
     robot: &Robot,
@@ -46,7 +46,7 @@ pub fn babble_dataset(
     source: &str,
     progress: Progress<'_>,
 ) -> Result<Dataset> {
-    let limits = robot.limits();
+    let limits = robot.ranges();
     let dof = robot.dof();
     let mut columns: Vec<String> = robot.joint_names().iter().map(|s| s.to_string()).collect();
     columns.extend(["x", "y", "z", "quality"].map(String::from));

@@ -15,6 +15,7 @@
 
 mod cache;
 mod exe;
+pub mod init;
 mod policy;
 mod request;
 mod spec;

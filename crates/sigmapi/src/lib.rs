@@ -339,6 +339,10 @@ impl SigmaPi {
     pub fn weights(&self) -> &Weights {
         &self.weights
     }
+    /// The weight matrix, taking the network apart (no copy of the weights).
+    pub fn into_weights(self) -> Weights {
+        self.weights
+    }
     /// The total number of values in one training sample: the sum of the fields' dimensions.
     pub fn sample_len(&self) -> usize {
         self.fields.iter().map(|f| f.ndim()).sum()

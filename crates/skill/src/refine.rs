@@ -153,8 +153,8 @@ impl Skill {
         };
         let Skill { meta, net } = self;
         let fields = net.fields().to_vec();
-        let weights = net.weights().clone();
-        drop(net);
+        // Taken, not cloned: a 10^5-unit skill's weights are a gigabyte.
+        let weights = net.into_weights();
         let net =
             SigmaPi::from_weights(fields, options, weights).map_err(|source| SkillError::Net {
                 skill: meta.name.clone(),

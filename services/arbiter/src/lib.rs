@@ -332,7 +332,8 @@ pub fn run(args: &Args) -> Result<()> {
         "arbiter",
     );
     let mut skills = Inboxes::default();
-    let mut schedule = Schedule::new(rate, Instant::now());
+    let began = Instant::now();
+    let mut schedule = Schedule::new(rate, began);
     let mut last_sweep = Instant::now() - Duration::from_secs(1);
     loop {
         let mut rescan = false;
@@ -386,7 +387,10 @@ pub fn run(args: &Args) -> Result<()> {
     }
     drop(rescan_tx);
     let _ = housekeeper.join();
-    tracing::info!(ticks = arb.ticks(), "stopped");
+    let seconds = began.elapsed().as_secs_f64();
+    #[allow(clippy::cast_precision_loss)]
+    let rate_hz = arb.ticks() as f64 / seconds.max(1e-9);
+    tracing::info!(ticks = arb.ticks(), seconds, rate_hz, "arbiter stopped");
     Ok(())
 }
 

@@ -175,21 +175,21 @@ impl Intake {
 }
 
 /// The posture the simulator starts from: `cfg.initial` inside the limits, or the middle of
-/// the joint ranges; the rate and speed checked.
+/// the learned ranges; the rate and speed checked.
 fn initial_posture(robot: &Robot, cfg: &Config) -> Result<Vec<f64>> {
     let dof = robot.dof();
     let positive = |v: f64| v.is_finite() && v > 0.0;
     if !positive(cfg.rate) || !positive(cfg.max_velocity) {
         bail!("--rate and --max-velocity must be > 0");
     }
-    let limits = robot.limits();
+    let ranges = robot.ranges();
     Ok(match &cfg.initial {
         Some(v) if v.len() == dof => robot.clamp(v),
         Some(v) => bail!(
             "--initial: {} values, the robot has {dof} learned joints",
             v.len()
         ),
-        None => limits.iter().map(|(lo, hi)| (lo + hi) / 2.0).collect(),
+        None => ranges.iter().map(|(lo, hi)| (lo + hi) / 2.0).collect(),
     })
 }
 

@@ -1,0 +1,299 @@
+//! Own-arm harness: for each arm of `config/arms/` (made by `skillfield init`), babble and
+//! train its skills, reach random reachable targets through the real binary, and report
+//! precision, time to the first command, the arbiter's rate and memory.
+//!
+//! `cargo bench -p skillfield-tests --bench arms` (both arms, 200 targets each);
+//! `cargo bench -p skillfield-tests --bench arms -- ur5e 50` for one arm and 50 targets.
+//! Targets are hand positions of random postures within the learned ranges
+//! (`babble --random N --seed 1 --targets`). Prints a table per arm and writes
+//! `target/arms-bench.csv`.
+#![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
+#![allow(clippy::too_many_lines)] // a harness reads as one scenario
+
+use skillfield_tests::{
+    Namespace, TempDir, find_processes, ok_in, proc_usage, repo, skillfield_in,
+};
+use std::collections::BTreeMap;
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+/// Nearest-rank quantile of sorted values.
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    #[allow(
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
+        clippy::cast_precision_loss
+    )]
+    let k = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
+    sorted[k - 1]
+}
+
+fn column(text: &str, name: &str) -> Vec<String> {
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let k = header
+        .iter()
+        .position(|c| *c == name)
+        .unwrap_or_else(|| panic!("no column {name}"));
+    lines
+        .map(|l| l.split(',').nth(k).unwrap().to_string())
+        .collect()
+}
+
+fn numbers(text: &str, name: &str) -> Vec<f64> {
+    let mut v: Vec<f64> = column(text, name)
+        .iter()
+        .filter_map(|s| s.parse().ok())
+        .filter(|x: &f64| x.is_finite())
+        .collect();
+    v.sort_by(f64::total_cmp);
+    v
+}
+
+/// Runs `skillfield ARGS` to its end, sampling the peak RSS (kB) of it and of the processes
+/// whose command lines contain each of `watch` (label, parts); returns (wall seconds, peaks).
+fn run_watched(
+    cache: &std::path::Path,
+    args: &[&str],
+    watch: &[(&str, Vec<String>)],
+) -> (f64, BTreeMap<String, u64>) {
+    let start = Instant::now();
+    let mut child = skillfield_in(cache, args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let err = child.stderr.take().unwrap();
+    let reader = std::thread::spawn(move || std::io::read_to_string(err).unwrap_or_default());
+    let mut peaks: BTreeMap<String, u64> = BTreeMap::new();
+    let deadline = Duration::from_secs(3600);
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            let log = reader.join().unwrap();
+            assert!(status.success(), "skillfield {args:?} failed:\n{log}");
+            peaks.insert("log".into(), 0);
+            std::fs::write(cache.join(format!("{}.log", args[0])), &log).unwrap();
+            return (start.elapsed().as_secs_f64(), peaks);
+        }
+        assert!(
+            start.elapsed() < deadline,
+            "skillfield {args:?}: past the deadline"
+        );
+        if let Some((_, _, hwm)) = proc_usage(child.id()) {
+            let p = peaks.entry("command".into()).or_default();
+            *p = (*p).max(hwm);
+        }
+        for (label, parts) in watch {
+            let parts: Vec<&str> = parts.iter().map(String::as_str).collect();
+            for pid in find_processes(&parts) {
+                if let Some((_, rss, hwm)) = proc_usage(pid) {
+                    let p = peaks.entry(format!("{label}_peak")).or_default();
+                    *p = (*p).max(hwm);
+                    let s = peaks.entry(format!("{label}_rss")).or_default();
+                    *s = (*s).max(rss);
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+fn arm(name: &str, targets: u32, dir: &TempDir) -> Vec<(String, String)> {
+    let cache = dir.join(&format!("{name}-cache"));
+    std::fs::create_dir_all(&cache).unwrap();
+    let system = repo(&format!("config/arms/{name}/system.toml"));
+    let robot = repo(&format!("config/arms/{name}/robot.toml"));
+    let (system, robot) = (system.to_str().unwrap(), robot.to_str().unwrap());
+    let mut rows: Vec<(String, String)> = vec![("arm".into(), name.into())];
+
+    // Babble and train each skill as `launch` would on first use (timed, peak memory).
+    let sys = skillfield_system::System::load(std::path::Path::new(system)).unwrap();
+    let mut train_s = 0.0;
+    let mut train_peak = 0u64;
+    for s in &sys.skills {
+        let grid = s
+            .babble
+            .as_ref()
+            .and_then(|b| b.grid)
+            .unwrap_or(10)
+            .to_string();
+        let data = dir.join(&format!("{name}-{}-grid.csv", s.name));
+        let spec = s.spec.as_ref().unwrap();
+        let t = Instant::now();
+        ok_in(
+            &cache,
+            &[
+                "babble",
+                "--robot",
+                robot,
+                "--grid",
+                &grid,
+                "--out",
+                data.to_str().unwrap(),
+            ],
+        );
+        let out = cache.join(format!("{}.skill", s.name));
+        let (secs, peaks) = run_watched(
+            &cache,
+            &[
+                "train",
+                "--skill",
+                spec.to_str().unwrap(),
+                "--data",
+                data.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            &[],
+        );
+        train_s += t.elapsed().as_secs_f64().max(secs);
+        train_peak = train_peak.max(peaks.get("command").copied().unwrap_or(0));
+    }
+    rows.push(("babble_train_s".into(), format!("{train_s:.1}")));
+    rows.push((
+        "train_peak_mb".into(),
+        format!("{:.0}", train_peak as f64 / 1024.0),
+    ));
+
+    let t_csv = dir.join(&format!("{name}-targets.csv"));
+    ok_in(
+        &cache,
+        &[
+            "babble",
+            "--robot",
+            robot,
+            "--random",
+            &targets.to_string(),
+            "--seed",
+            "1",
+            "--targets",
+            "--out",
+            t_csv.to_str().unwrap(),
+        ],
+    );
+    let ns = Namespace::new(name);
+    let out = dir.join(&format!("{name}-results.csv"));
+    let watch = [
+        (
+            "reach_skill",
+            vec![
+                "service skill".to_string(),
+                ns.name().to_string(),
+                "reach".to_string(),
+            ],
+        ),
+        (
+            "arbiter",
+            vec!["service arbiter".to_string(), ns.name().to_string()],
+        ),
+    ];
+    let (secs, peaks) = run_watched(
+        &cache,
+        &[
+            "reach",
+            "--system",
+            system,
+            "--targets",
+            t_csv.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--namespace",
+            ns.name(),
+        ],
+        &watch,
+    );
+    let text = std::fs::read_to_string(&out).unwrap();
+    std::fs::copy(&out, repo(&format!("target/arms-bench-{name}.csv"))).unwrap();
+    let err_mm: Vec<f64> = numbers(&text, "error_m").iter().map(|e| e * 1e3).collect();
+    let n = column(&text, "status").len();
+    let statuses = column(&text, "status");
+    let count = |s: &str| statuses.iter().filter(|x| *x == s).count();
+    let within5 = err_mm.iter().filter(|e| **e <= 5.0).count();
+    let first = numbers(&text, "first_command_s");
+    rows.push(("targets".into(), n.to_string()));
+    for s in ["converged", "missed", "timeout", "no-solution"] {
+        rows.push((s.into(), count(s).to_string()));
+    }
+    rows.push(("median_mm".into(), format!("{:.3}", quantile(&err_mm, 0.5))));
+    rows.push(("p95_mm".into(), format!("{:.2}", quantile(&err_mm, 0.95))));
+    rows.push(("max_mm".into(), format!("{:.1}", quantile(&err_mm, 1.0))));
+    rows.push((
+        "within_5mm_pct".into(),
+        format!("{:.1}", 100.0 * within5 as f64 / n as f64),
+    ));
+    rows.push((
+        "first_command_p50_ms".into(),
+        format!("{:.0}", 1e3 * quantile(&first, 0.5)),
+    ));
+    rows.push((
+        "first_command_p95_ms".into(),
+        format!("{:.0}", 1e3 * quantile(&first, 0.95)),
+    ));
+    // The arbiter's and the simulator's own counts, logged at shutdown.
+    let log = std::fs::read_to_string(cache.join("reach.log")).unwrap();
+    let field = |line: &str, key: &str| -> Option<f64> {
+        line.split_whitespace()
+            .find_map(|w| w.strip_prefix(&format!("{key}=")))
+            .and_then(|v| v.parse().ok())
+    };
+    if let Some(l) = log.lines().find(|l| l.contains("state->command latency")) {
+        let (c, s) = (
+            field(l, "commands").unwrap_or(0.0),
+            field(l, "seconds").unwrap_or(1.0),
+        );
+        rows.push(("commands_per_s".into(), format!("{:.0}", c / s)));
+        rows.push((
+            "state_to_command_p50_us".into(),
+            format!("{:.0}", field(l, "p50_us").unwrap_or(f64::NAN)),
+        ));
+        rows.push((
+            "state_to_command_p99_us".into(),
+            format!("{:.0}", field(l, "p99_us").unwrap_or(f64::NAN)),
+        ));
+    }
+    if let Some(l) = log.lines().find(|l| l.contains("arbiter stopped")) {
+        rows.push((
+            "arbiter_ticks_per_s".into(),
+            format!("{:.0}", field(l, "rate_hz").unwrap_or(f64::NAN)),
+        ));
+    }
+    rows.push(("reach_wall_s".into(), format!("{secs:.0}")));
+    for (k, v) in &peaks {
+        if k != "log" && k != "command" {
+            rows.push((format!("{k}_mb"), format!("{:.0}", *v as f64 / 1024.0)));
+        }
+    }
+    rows
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with("--"))
+        .collect();
+    let arms: Vec<&str> = args
+        .iter()
+        .map(String::as_str)
+        .filter(|a| a.parse::<u32>().is_err())
+        .collect();
+    let arms = if arms.is_empty() {
+        vec!["ur5e", "panda"]
+    } else {
+        arms
+    };
+    let targets = args
+        .iter()
+        .find_map(|a| a.parse::<u32>().ok())
+        .unwrap_or(200);
+    let dir = TempDir::new("arms-bench");
+    let mut csv = String::from("arm,key,value\n");
+    for a in arms {
+        let rows = arm(a, targets, &dir);
+        println!("\n{a}:");
+        for (k, v) in &rows {
+            println!("  {k:<28} {v}");
+            csv.push_str(&format!("{a},{k},{v}\n"));
+        }
+    }
+    std::fs::write(repo("target/arms-bench.csv"), csv).unwrap();
+}
