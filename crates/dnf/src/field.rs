@@ -38,6 +38,9 @@ pub struct Dnf {
     box_lo: Vec<usize>,
     box_hi: Vec<usize>,
     any_positive: bool,
+    /// The largest change of `u` in the last step (infinite before the first, and after
+    /// [`Dnf::reset`] or [`Dnf::set_state`]).
+    last_change: f32,
     /// Flat indices of the units with `f(u) > 0` (capacity `len`: filling it never allocates).
     active: Vec<usize>,
     /// Scratch boxes and odometer for the convolution passes.
@@ -93,6 +96,7 @@ impl Dnf {
             box_lo: vec![0; nd],
             box_hi: vec![0; nd],
             any_positive: false,
+            last_change: f32::INFINITY,
             active: Vec::with_capacity(len),
             src_lo: vec![0; nd],
             src_hi: vec![0; nd],
@@ -150,6 +154,16 @@ impl Dnf {
     pub fn reset(&mut self) {
         self.u.fill(self.params.h);
         self.refresh_output();
+        self.last_change = f32::INFINITY;
+    }
+
+    /// The largest change of any unit's `u` in the last [`Dnf::step`]: a field whose input
+    /// has not changed since and whose last change is tiny is at its fixed point (to that
+    /// change), so another step would leave it where it is (infinite before the first step
+    /// and after a reset or [`Dnf::set_state`]).
+    #[must_use]
+    pub fn last_change(&self) -> f32 {
+        self.last_change
     }
 
     /// Overwrites the activation `u` (for tests and warm starts).
@@ -165,6 +179,7 @@ impl Dnf {
         }
         self.u.copy_from_slice(u);
         self.refresh_output();
+        self.last_change = f32::INFINITY;
         Ok(())
     }
 
@@ -185,6 +200,7 @@ impl Dnf {
         }
         let p = self.params;
         let inv_tau = 1.0 / p.tau;
+        self.prev.copy_from_slice(&self.u);
         // Global part of Eq. 14: -w_i * sum_j f(u_j); constant over the field.
         let bias = if p.implicit_inhibition {
             p.h
@@ -234,6 +250,11 @@ impl Dnf {
             }
         }
         self.refresh_output();
+        self.last_change = self
+            .u
+            .iter()
+            .zip(&self.prev)
+            .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
         Ok(())
     }
 
@@ -313,14 +334,8 @@ impl Dnf {
         tol: f32,
     ) -> Result<usize, DnfError> {
         for n in 1..=max_steps {
-            self.prev.copy_from_slice(&self.u);
             self.step(input)?;
-            let max_du = self
-                .u
-                .iter()
-                .zip(&self.prev)
-                .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
-            if max_du < tol {
+            if self.last_change < tol {
                 return Ok(n);
             }
         }

@@ -7,7 +7,7 @@ use crate::rate::RateMeter;
 use crate::refiner::{RefineSettings, Refiner};
 use crate::skills::{JoinRefusal, Skills};
 use crate::tasks::{TaskBook, TaskRefusal};
-use anyhow::{Context, Result};
+use anyhow::Result;
 use skillfield_bus::{
     Command, DnfInputHeader, MAX_DOF, ResponseHeader, SelectionHeader, State, Status, Task,
     TaskTable, name_str, now_ns,
@@ -146,6 +146,14 @@ pub struct Arbiter {
     selected: Option<Vec<f64>>,
     /// The active skills' (id, targets) at the last tick: a change re-selects.
     signature: Vec<(u64, u64)>,
+    /// The active skills' (id, [`Slot::version`](crate::skills::Slot)) of the last
+    /// superposition: while it and the field are unchanged, the tick skips both.
+    input_key: Vec<(u64, u64)>,
+    /// The field's readout (Eq. 17) since its last step, `None` at rest.
+    readout: Option<Option<Vec<f64>>>,
+    /// Ticks that skipped the superposition and the field's step (the field settled on an
+    /// unchanged input).
+    settled_ticks: u64,
     regime: Regime,
     has_solution: bool,
     ticks: u64,
@@ -155,6 +163,10 @@ pub struct Arbiter {
     input_seq: u64,
     status_seq: u64,
 }
+
+/// A field whose last step changed no unit by more than this is settled (see
+/// [`Arbiter::superpose_and_step`]).
+pub const SETTLED: f32 = 1e-6;
 
 impl Arbiter {
     /// An arbiter with no skills, no tasks and the field at rest.
@@ -185,6 +197,9 @@ impl Arbiter {
             command: None,
             selected: None,
             signature: Vec::new(),
+            input_key: Vec::new(),
+            readout: None,
+            settled_ticks: 0,
             regime: Regime::Strict,
             has_solution: false,
             ticks: 0,
@@ -303,12 +318,53 @@ impl Arbiter {
                 );
             }
             self.dnf.reset();
+            self.readout = None;
             self.refiner.reset();
             self.command = None;
             self.selected = None;
             self.forming = Forming::default();
             self.signature = signature;
         }
+    }
+
+    /// Superposes the active skills' responses (Eq. 19) and steps the DNF (Eq. 12-14), unless
+    /// neither can change anything: the same responses as at the last superposition and a
+    /// field whose last step changed no unit by more than [`SETTLED`] (its fixed point for that
+    /// input, to within `SETTLED / (1 - 1 / tau)`, the sum of the steps it skips).
+    fn superpose_and_step(&mut self, now: Instant) -> Result<()> {
+        let mut key: Vec<(u64, u64)> = self
+            .skills
+            .active(now, self.cfg.stale)
+            .filter_map(|s| s.header.map(|h| (h.skill_id, s.version)))
+            .collect();
+        key.sort_unstable();
+        let same_input = key == self.input_key && self.ticks > 1;
+        if same_input && self.dnf.last_change() <= SETTLED {
+            self.settled_ticks += 1;
+            return Ok(());
+        }
+        if !same_input {
+            let responses: Vec<(f32, &[f32])> = self
+                .skills
+                .active(now, self.cfg.stale)
+                .map(|s| (s.header.map_or(0.0, |h| h.priority), s.response.as_slice()))
+                .collect();
+            if responses.is_empty() {
+                self.input.fill(0.0);
+            } else {
+                self.regime = superpose(&responses, &self.cfg.plateau, &mut self.input)?;
+            }
+            self.input_key = key;
+        }
+        self.dnf.step(&self.input)?;
+        self.readout = None;
+        Ok(())
+    }
+
+    /// Ticks that skipped the superposition and the field's step (see
+    /// [`Arbiter::superpose_and_step`]).
+    pub fn settled_ticks(&self) -> u64 {
+        self.settled_ticks
     }
 
     /// One control tick at `now`: superposes the active skills' responses (Eq. 19), steps
@@ -320,26 +376,23 @@ impl Arbiter {
         let stale = self.cfg.stale;
 
         self.reselect_if_changed(now);
-        let responses: Vec<(f32, &[f32])> = self
-            .skills
-            .active(now, stale)
-            .map(|s| (s.header.map_or(0.0, |h| h.priority), s.response.as_slice()))
-            .collect();
-        if responses.is_empty() {
-            self.input.fill(0.0);
-        } else {
-            self.regime = superpose(&responses, &self.cfg.plateau, &mut self.input)?;
-        }
-        self.dnf.step(&self.input)?;
+        self.superpose_and_step(now)?;
 
         // A command needs a peak (a solution) and a live simulator (a fresh state).
         let state_fresh = self
             .state
             .is_some_and(|(_, t)| now.duration_since(t) <= stale);
-        let solution = !self.dnf.is_at_rest() && state_fresh;
+        let readout = self
+            .readout
+            .get_or_insert_with(|| {
+                (!self.dnf.is_at_rest())
+                    .then(|| self.dnf.readout_grid())
+                    .flatten()
+            })
+            .clone();
+        let solution = readout.is_some() && state_fresh;
         let mut command = None;
-        if solution {
-            let grid = self.dnf.readout_grid().context("a peak has a readout")?;
+        if let (true, Some(grid)) = (solution, readout) {
             let selected = self.cfg.motor.grid_to_value(&grid);
             let formed = self.forming.formed(grid);
             let jumped = match &self.selected {

@@ -390,7 +390,13 @@ pub fn run(args: &Args) -> Result<()> {
     let seconds = began.elapsed().as_secs_f64();
     #[allow(clippy::cast_precision_loss)]
     let rate_hz = arb.ticks() as f64 / seconds.max(1e-9);
-    tracing::info!(ticks = arb.ticks(), seconds, rate_hz, "arbiter stopped");
+    tracing::info!(
+        ticks = arb.ticks(),
+        settled_ticks = arb.settled_ticks(),
+        seconds,
+        rate_hz,
+        "arbiter stopped"
+    );
     Ok(())
 }
 

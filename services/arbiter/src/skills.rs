@@ -20,6 +20,9 @@ pub struct Slot {
     pub refused: bool,
     /// It has contributed to the superposition (logged once).
     pub contributed: bool,
+    /// Counts the changes of what the superposition reads of it (the response's values and
+    /// its priority): an unchanged version is an unchanged input.
+    pub version: u64,
 }
 
 impl Slot {
@@ -93,6 +96,7 @@ impl Skills {
                 rate: RateMeter::new(now),
                 refused: false,
                 contributed: false,
+                version: 0,
             },
         );
         Ok(())
@@ -135,7 +139,11 @@ impl Skills {
         }
         slot.refused = mismatch;
         if !mismatch {
-            slot.response.copy_from_slice(values);
+            let priority = slot.header.map(|o| o.priority);
+            if slot.response.as_slice() != values || priority != Some(h.priority) {
+                slot.response.copy_from_slice(values);
+                slot.version += 1;
+            }
             if !slot.contributed && h.flags.has_task() {
                 slot.contributed = true;
                 tracing::info!(skill = %skill, "skill contributes");

@@ -564,3 +564,54 @@ fn a_pending_model_holds_the_refinement() {
         run(true)
     );
 }
+
+#[test]
+fn a_settled_field_on_an_unchanged_input_is_not_stepped_and_a_changed_input_steps_it() {
+    let mut rig = Rig::new();
+    let mut a = Script::new("a", [3.0 * STEP, 5.0 * STEP], 1.0);
+    rig.join(&a);
+    rig.until_command(&mut [&mut a], 600);
+    // The same response every tick: the field settles, then its steps are skipped while the
+    // selection and the command stay.
+    for _ in 0..1500 {
+        rig.tick(&mut [&mut a]);
+    }
+    let skipped = rig.arb.settled_ticks();
+    assert!(
+        skipped > 500,
+        "only {skipped} of 1500 ticks skipped the settled field"
+    );
+    let peak = |out: &[f32]| {
+        (0..out.len())
+            .max_by(|&i, &j| out[i].total_cmp(&out[j]))
+            .unwrap()
+    };
+    let before = peak(rig.arb.selection().1);
+    let c = rig.tick(&mut [&mut a]).unwrap();
+    assert_eq!(rig.arb.settled_ticks(), skipped + 1);
+    assert!(
+        near(&c, [3.0 * STEP, 5.0 * STEP], STEP / 2.0),
+        "{:?}",
+        &c.joints[..2]
+    );
+    // A response that moves (a new target nearby): every tick steps again and the peak
+    // follows it.
+    a.response = motor()
+        .encode(&[4.0 * STEP, 5.0 * STEP])
+        .unwrap()
+        .to_dense(100);
+    for _ in 0..20 {
+        rig.tick(&mut [&mut a]);
+    }
+    assert_eq!(
+        rig.arb.settled_ticks(),
+        skipped + 1,
+        "a changed input is stepped"
+    );
+    for _ in 0..1500 {
+        rig.tick(&mut [&mut a]);
+    }
+    // The field's output (not the latched selection, which moves only past `reselect`).
+    let after = peak(rig.arb.selection().1);
+    assert_ne!(before, after, "the peak follows the input");
+}
