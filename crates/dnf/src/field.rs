@@ -347,6 +347,10 @@ impl Dnf {
     #[must_use]
     pub fn is_at_rest(&self) -> bool {
         let t = self.params.rest_threshold;
+        if t >= 0.0 {
+            // Only the units with f > 0 (listed by the last refresh) can exceed it.
+            return !self.active.iter().any(|&i| self.out[i] > t);
+        }
         !self.out.iter().any(|&f| f > t)
     }
 
@@ -454,7 +458,10 @@ impl Dnf {
         let nd = self.shape.len();
         let mut acc = vec![0.0f64; nd];
         let mut total = 0.0f64;
-        for (i, &f) in self.out.iter().enumerate() {
+        // A unit with f = 0 adds nothing: the units with f > 0, listed by the last refresh in
+        // increasing order, give the same sums in the same order as the whole field.
+        for &i in &self.active {
+            let f = self.out[i];
             if f > t {
                 let w = f64::from(f);
                 total += w;
