@@ -13,7 +13,7 @@
 //! | `tasks/request` | [`Task`] | CLI -> arbiter | |
 //! | `tasks` | [`TaskTable`] (history 1) | arbiter -> skills, CLI | `tasks` |
 //! | `status` | [`Status`] (history 1) | arbiter -> CLI | |
-//! | `skills/<name>/response` | `[f32]` + [`ResponseHeader`] | skill -> arbiter | `arbiter/wake` |
+//! | `skills/<name>/response` | `[f32]` + [`ResponseHeader`] (history 1) | skill -> arbiter | `arbiter/wake` |
 //! | `skills/<name>/info` | [`SkillInfo`] (history 1) | skill -> CLI | |
 //! | `system` | [`SystemInfo`] (history 1) | launcher -> CLI, skills started by `skill start` | |
 //! | `launcher/request` | [`LaunchRequest`] | CLI (`skill start|stop`), client library -> launcher | |
@@ -393,7 +393,9 @@ slice_topic! {
         pattern: "skills/{skill}/response",
         type_name: "skillfield::ResponseHeader/6",
         shape: Shape::Slice,
-        qos: Qos { max_publishers: 1, max_subscribers: 1 + OBSERVERS, history: 0, buffer: 4, observer_buffer: 8 },
+        // History 1: a reader that connects after a response was sent (a recorder opening a
+        // skill that just joined) still gets it, on the skill's next send.
+        qos: Qos { max_publishers: 1, max_subscribers: 1 + OBSERVERS, history: 1, buffer: 4, observer_buffer: 8 },
         wakes: Some(&ARBITER_WAKE),
         announces: Some(&ANNOUNCE),
         publishers: "the skill",
