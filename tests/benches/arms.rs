@@ -11,7 +11,7 @@
 #![allow(clippy::too_many_lines)] // a harness reads as one scenario
 
 use skillfield_tests::{
-    Namespace, TempDir, find_processes, ok_in, proc_usage, repo, skillfield_in,
+    Namespace, TempDir, find_processes, ok_in, proc_usage, repo, skillfield_bin, skillfield_in,
 };
 use std::collections::BTreeMap;
 use std::process::Stdio;
@@ -285,6 +285,9 @@ fn main() {
         .iter()
         .find_map(|a| a.parse::<u32>().ok())
         .unwrap_or(200);
+    // Built (or found current) before anything is timed: the first arm's babble and training
+    // would otherwise count the build.
+    skillfield_bin();
     let dir = TempDir::new("arms-bench");
     let mut csv = String::from("arm,key,value\n");
     for a in arms {

@@ -164,8 +164,10 @@ pub struct Arbiter {
     status_seq: u64,
 }
 
-/// A field whose last step changed no unit by more than this is settled (see
-/// [`Arbiter::superpose_and_step`]).
+/// A field whose last step changed no unit by more than this is settled: while the active
+/// skills' responses and priorities stay as they were, [`Arbiter::on_tick`] neither
+/// superposes them again nor steps the field (its fixed point for that input, to within
+/// `SETTLED / (1 - 1 / tau)`), and keeps its readout.
 pub const SETTLED: f32 = 1e-6;
 
 impl Arbiter {
@@ -361,8 +363,7 @@ impl Arbiter {
         Ok(())
     }
 
-    /// Ticks that skipped the superposition and the field's step (see
-    /// [`Arbiter::superpose_and_step`]).
+    /// Ticks that skipped the superposition and the field's step (a field settled on an unchanged input: its last step moved no unit by more than 1e-6).
     pub fn settled_ticks(&self) -> u64 {
         self.settled_ticks
     }

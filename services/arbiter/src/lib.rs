@@ -387,6 +387,12 @@ pub fn run(args: &Args) -> Result<()> {
     }
     drop(rescan_tx);
     let _ = housekeeper.join();
+    log_stopped(&arb, began);
+    Ok(())
+}
+
+/// The arbiter's counts since `began`, logged as it stops (the harnesses read them).
+fn log_stopped(arb: &Arbiter, began: Instant) {
     let seconds = began.elapsed().as_secs_f64();
     #[allow(clippy::cast_precision_loss)]
     let rate_hz = arb.ticks() as f64 / seconds.max(1e-9);
@@ -397,7 +403,6 @@ pub fn run(args: &Args) -> Result<()> {
         rate_hz,
         "arbiter stopped"
     );
-    Ok(())
 }
 
 #[cfg(test)]
