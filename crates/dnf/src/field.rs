@@ -347,11 +347,8 @@ impl Dnf {
     #[must_use]
     pub fn is_at_rest(&self) -> bool {
         let t = self.params.rest_threshold;
-        if t >= 0.0 {
-            // Only the units with f > 0 (listed by the last refresh) can exceed it.
-            return !self.active.iter().any(|&i| self.out[i] > t);
-        }
-        !self.out.iter().any(|&f| f > t)
+        // Only the units with f > 0 (listed by the last refresh) can exceed it (t >= 0).
+        !self.active.iter().any(|&i| self.out[i] > t)
     }
 
     /// Number of units whose output exceeds [`DnfParams::rest_threshold`].

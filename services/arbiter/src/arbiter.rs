@@ -149,8 +149,8 @@ pub struct Arbiter {
     /// The active skills' (id, [`Slot::version`](crate::skills::Slot)) of the last
     /// superposition: while it and the field are unchanged, the tick skips both.
     input_key: Vec<(u64, u64)>,
-    /// The field's readout (Eq. 17) since its last step, `None` at rest.
-    readout: Option<Option<Vec<f64>>>,
+    /// The field's readout (Eq. 17) after its last step, `None` at rest.
+    readout: Option<Vec<f64>>,
     /// Ticks that skipped the superposition and the field's step (the field settled on an
     /// unchanged input).
     settled_ticks: u64,
@@ -306,12 +306,7 @@ impl Arbiter {
     /// against a stronger new plateau (the tuned field is strongly hysteretic). Inputs that
     /// move gradually (the same targets) keep the peak, which then follows them.
     fn reselect_if_changed(&mut self, now: Instant) {
-        let mut signature: Vec<(u64, u64)> = self
-            .skills
-            .active(now, self.cfg.stale)
-            .filter_map(|s| s.header.map(|h| (h.skill_id, h.targets_seq)))
-            .collect();
-        signature.sort_unstable();
+        let signature = self.active_key(now, |_, h| h.targets_seq);
         if signature != self.signature {
             if !self.signature.is_empty() || !signature.is_empty() {
                 tracing::info!(
@@ -320,7 +315,7 @@ impl Arbiter {
                 );
             }
             self.dnf.reset();
-            self.readout = None;
+            self.readout = self.dnf.readout_grid();
             self.refiner.reset();
             self.command = None;
             self.selected = None;
@@ -334,13 +329,8 @@ impl Arbiter {
     /// field whose last step changed no unit by more than [`SETTLED`] (its fixed point for that
     /// input, to within `SETTLED / (1 - 1 / tau)`, the sum of the steps it skips).
     fn superpose_and_step(&mut self, now: Instant) -> Result<()> {
-        let mut key: Vec<(u64, u64)> = self
-            .skills
-            .active(now, self.cfg.stale)
-            .filter_map(|s| s.header.map(|h| (h.skill_id, s.version)))
-            .collect();
-        key.sort_unstable();
-        let same_input = key == self.input_key && self.ticks > 1;
+        let key = self.active_key(now, |s, _| s.version);
+        let same_input = key == self.input_key;
         if same_input && self.dnf.last_change() <= SETTLED {
             self.settled_ticks += 1;
             return Ok(());
@@ -359,11 +349,28 @@ impl Arbiter {
             self.input_key = key;
         }
         self.dnf.step(&self.input)?;
-        self.readout = None;
+        self.readout = self.dnf.readout_grid();
         Ok(())
     }
 
-    /// Ticks that skipped the superposition and the field's step (a field settled on an unchanged input: its last step moved no unit by more than 1e-6).
+    /// The active skills' `(skill_id, of(slot, header))`, sorted by id: what a tick compares
+    /// with the last one to see that the superposition changed.
+    fn active_key(
+        &self,
+        now: Instant,
+        of: impl Fn(&crate::skills::Slot, &ResponseHeader) -> u64,
+    ) -> Vec<(u64, u64)> {
+        let mut key: Vec<(u64, u64)> = self
+            .skills
+            .active(now, self.cfg.stale)
+            .filter_map(|s| s.header.as_ref().map(|h| (h.skill_id, of(s, h))))
+            .collect();
+        key.sort_unstable();
+        key
+    }
+
+    /// Ticks that skipped the superposition and the field's step (a field settled on an
+    /// unchanged input: its last step moved no unit by more than 1e-6).
     pub fn settled_ticks(&self) -> u64 {
         self.settled_ticks
     }
@@ -383,14 +390,7 @@ impl Arbiter {
         let state_fresh = self
             .state
             .is_some_and(|(_, t)| now.duration_since(t) <= stale);
-        let readout = self
-            .readout
-            .get_or_insert_with(|| {
-                (!self.dnf.is_at_rest())
-                    .then(|| self.dnf.readout_grid())
-                    .flatten()
-            })
-            .clone();
+        let readout = self.readout.clone();
         let solution = readout.is_some() && state_fresh;
         let mut command = None;
         if let (true, Some(grid)) = (solution, readout) {
