@@ -1,0 +1,193 @@
+//! Bus load harness: what the paper's Exp. 2 system (config/systems/icub_exp2.toml: reach and
+//! joint limits) puts on the bus while it reaches, through the real binaries.
+//!
+//! `cargo bench -p skillfield-tests --bench bus_load` launches the system, records every topic
+//! for a window of `SKILLFIELD_BENCH_WINDOW` seconds (default 6) while the reach target moves
+//! to a new point every 2 s (so responses change as well as repeat), and reports:
+//! - bytes per second and messages per second on each topic (the recorded message bytes:
+//!   header and payload, as they travelled), and the skills' responses together,
+//! - CPU (% of one core) and RSS of each process over the window,
+//! - state -> command latency p50/p99/max (the simulator's distribution, whole run).
+//!
+//! Prints a table and writes `target/bus-load-bench.csv` (`SKILLFIELD_BENCH_TAG` names the
+//! run in the file, e.g. `before` and `after` of a change).
+#![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
+#![allow(clippy::too_many_lines)] // a harness reads as one scenario
+
+use skillfield_tests::{
+    Group, Namespace, TempDir, find_processes, launch_for_bench, ok_in, proc_usage, repo,
+    skillfield_in,
+};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::time::{Duration, Instant};
+
+/// The targets the reach moves through during the window: reachable points, from
+/// `skillfield babble --robot config/robots/icub_right_arm.toml --random 3 --seed 1 --targets`.
+const TARGETS: [&str; 3] = [
+    "hand=-0.1744,0.4058,0.2719",
+    "hand=0.0595,0.2420,0.4315",
+    "hand=-0.2299,0.3733,0.0868",
+];
+
+fn main() {
+    let window: f64 = std::env::var("SKILLFIELD_BENCH_WINDOW")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(6.0);
+    let tag = std::env::var("SKILLFIELD_BENCH_TAG").unwrap_or_else(|_| "run".into());
+    let dir = TempDir::new("busload");
+    let cache = dir.join("cache");
+    let ns = Namespace::new("busload");
+    let sys = repo("config/systems/icub_exp2.toml");
+    let log_path = dir.join("launch.log");
+    let mut group = launch_for_bench(&cache, &sys, ns.name(), &["reach", "limits"], &log_path);
+    let file = dir.join("run.mcap");
+    let mut rec = Group::spawn(
+        &mut skillfield_in(
+            &cache,
+            &[
+                "record",
+                "--namespace",
+                ns.name(),
+                "--out",
+                file.to_str().unwrap(),
+                "--duration",
+                &format!("{}", window + 1.0),
+            ],
+        ),
+        &dir.join("record.log"),
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let procs: Vec<(&str, Vec<String>)> = vec![
+        ("simulator", vec!["service simulator".into()]),
+        ("arbiter", vec!["service arbiter".into()]),
+        ("skill reach", vec!["service skill".into(), "--name reach".into()]),
+        ("skill limits", vec!["service skill".into(), "--name limits".into()]),
+        ("recorder", vec!["record --namespace".into()]),
+    ];
+    let pids: Vec<(&str, u32)> = procs
+        .iter()
+        .map(|(label, parts)| {
+            let mut parts: Vec<&str> = parts.iter().map(String::as_str).collect();
+            parts.push(ns.name());
+            (*label, *find_processes(&parts).first().unwrap_or(&0))
+        })
+        .collect();
+    let before: Vec<_> = pids
+        .iter()
+        .map(|(_, p)| proc_usage(*p).unwrap_or_default())
+        .collect();
+    let t0 = Instant::now();
+    let mut k = 0;
+    while t0.elapsed().as_secs_f64() < window {
+        ok_in(
+            &cache,
+            &["task", "set", TARGETS[k % TARGETS.len()], "--namespace", ns.name()],
+        );
+        k += 1;
+        let next = Duration::from_secs_f64((2.0 * k as f64).min(window));
+        std::thread::sleep(next.saturating_sub(t0.elapsed()));
+    }
+    let dt = t0.elapsed().as_secs_f64();
+    let after: Vec<_> = pids
+        .iter()
+        .map(|(_, p)| proc_usage(*p).unwrap_or_default())
+        .collect();
+    rec.stop(Duration::from_secs(30));
+    group.stop(Duration::from_secs(20));
+
+    let mut rows: Vec<(String, String)> = Vec::new();
+    let log = std::fs::read_to_string(&log_path).unwrap_or_default();
+    let latency = log
+        .lines()
+        .find(|l| l.contains("state->command latency"))
+        .unwrap_or("");
+    let field = |k: &str| {
+        latency
+            .split(&format!("{k}="))
+            .nth(1)
+            .and_then(|s| s.split_whitespace().next())
+            .unwrap_or("?")
+            .to_string()
+    };
+    rows.push((
+        "state->command latency p50 / p99 / max (us)".into(),
+        format!("{} / {} / {}", field("p50_us"), field("p99_us"), field("max_us")),
+    ));
+    for (((label, _), b), a) in pids.iter().zip(&before).zip(&after) {
+        let hz = 100.0; // USER_HZ
+        rows.push((
+            format!("{label}: CPU % of a core / RSS MB"),
+            format!(
+                "{:.1} / {:.1}",
+                100.0 * a.0.saturating_sub(b.0) as f64 / hz / dt,
+                a.1 as f64 / 1024.0
+            ),
+        ));
+    }
+    // The recording: bytes and messages per topic over the state topic's span.
+    let bytes = std::fs::read(&file).unwrap();
+    let mut per: BTreeMap<String, (u64, u64)> = BTreeMap::new();
+    let (mut first, mut last) = (u64::MAX, 0);
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if let Some(topic) = m.channel.topic.strip_prefix("/bus/") {
+            let e = per.entry(topic.to_string()).or_default();
+            e.0 += 1;
+            e.1 += m.data.len() as u64;
+            if topic == "state" {
+                first = first.min(m.log_time);
+                last = last.max(m.log_time);
+            }
+        }
+    }
+    let span = (last.saturating_sub(first)) as f64 * 1e-9;
+    assert!(span > 0.5, "the recording holds under half a second of state");
+    rows.push(("recorded span (s)".into(), format!("{span:.2}")));
+    let mut responses = (0, 0);
+    let mut total = 0;
+    for (topic, (n, b)) in &per {
+        total += b;
+        if topic.ends_with("/response") {
+            responses.0 += n;
+            responses.1 += b;
+        }
+        rows.push((
+            format!("bus {topic}: bytes/s / messages/s"),
+            format!("{:.0} / {:.1}", *b as f64 / span, *n as f64 / span),
+        ));
+    }
+    rows.push((
+        "bus: skills' responses together: bytes/s / messages/s".into(),
+        format!(
+            "{:.0} / {:.1}",
+            responses.1 as f64 / span,
+            responses.0 as f64 / span
+        ),
+    ));
+    rows.push((
+        "bus: every topic together: bytes/s".into(),
+        format!("{:.0}", total as f64 / span),
+    ));
+
+    println!("bus load, config/systems/icub_exp2.toml, window {window} s, run {tag}");
+    let width = rows.iter().map(|r| r.0.len()).max().unwrap_or(0);
+    for (k, v) in &rows {
+        println!("  {k:<width$}  {v}");
+    }
+    let out = repo("target/bus-load-bench.csv");
+    let new = !out.exists();
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&out)
+        .unwrap();
+    if new {
+        writeln!(f, "run,what,value").unwrap();
+    }
+    for (k, v) in &rows {
+        writeln!(f, "{tag},\"{k}\",\"{v}\"").unwrap();
+    }
+    println!("appended to {}", out.display());
+}
