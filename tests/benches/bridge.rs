@@ -73,7 +73,14 @@ fn publish(ns: String, skills: Vec<String>, from_ns: u64, stop: Arc<AtomicBool>)
         .iter()
         .map(|s| bus.slice_publisher_of::<ResponseHeader>(s, UNITS).unwrap())
         .collect();
-    let values: Vec<f32> = (0..UNITS).map(|i| (i % 97) as f32 / 97.0).collect();
+    // The worst case of a field on the wire: nearly every unit non-zero, and a new content in
+    // every message (a real skill sends its header alone while its response is unchanged).
+    let values: Vec<skillfield_bus::Unit> = (0..UNITS)
+        .map(|i| skillfield_bus::Unit {
+            index: i as u32,
+            value: (1 + i % 97) as f32 / 97.0,
+        })
+        .collect();
     let period = Duration::from_secs_f64(1.0 / RATE_HZ);
     let mut next = Instant::now();
     let (mut seq, mut counted) = (0, 0);
@@ -86,12 +93,17 @@ fn publish(ns: String, skills: Vec<String>, from_ns: u64, stop: Arc<AtomicBool>)
                 name: skillfield_bus::name(s).unwrap(),
                 host: skillfield_bus::name("benchA").unwrap(),
                 seq,
-                units: UNITS as u32,
+                content: skillfield_bus::Content {
+                    seq,
+                    origin: 1,
+                    units: UNITS as u32,
+                    carried: true.into(),
+                },
                 priority: 1.0,
                 sent_ns,
                 ..Default::default()
             };
-            out.send(&h, &values).unwrap();
+            out.send_raw(&h, &values).unwrap();
         }
         next += period;
         let now = Instant::now();
@@ -120,6 +132,7 @@ fn read(ns: String, skills: Vec<String>, from_ns: u64, stop: Arc<AtomicBool>) ->
         })
         .collect();
     let mut copy = vec![0f32; UNITS];
+    let mut held = skillfield_bus::field::FieldCopy::new();
     let mut lat = Vec::new();
     while !stop.load(Ordering::Relaxed) {
         if wait_once(&ws, Duration::from_millis(50), |_| {}).unwrap() == Wake::Stop {
@@ -129,7 +142,8 @@ fn read(ns: String, skills: Vec<String>, from_ns: u64, stop: Arc<AtomicBool>) ->
         for i in &inboxes {
             while let Some(sent) = i
                 .next_with(|h, v, _| {
-                    copy.copy_from_slice(v);
+                    held.apply(&h.content, v).unwrap();
+                    skillfield_bus::field::dense_into(v, &mut copy);
                     h.sent_ns
                 })
                 .unwrap()

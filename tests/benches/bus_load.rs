@@ -62,8 +62,14 @@ fn main() {
     let procs: Vec<(&str, Vec<String>)> = vec![
         ("simulator", vec!["service simulator".into()]),
         ("arbiter", vec!["service arbiter".into()]),
-        ("skill reach", vec!["service skill".into(), "--name reach".into()]),
-        ("skill limits", vec!["service skill".into(), "--name limits".into()]),
+        (
+            "skill reach",
+            vec!["service skill".into(), "--name reach".into()],
+        ),
+        (
+            "skill limits",
+            vec!["service skill".into(), "--name limits".into()],
+        ),
         ("recorder", vec!["record --namespace".into()]),
     ];
     let pids: Vec<(&str, u32)> = procs
@@ -83,7 +89,13 @@ fn main() {
     while t0.elapsed().as_secs_f64() < window {
         ok_in(
             &cache,
-            &["task", "set", TARGETS[k % TARGETS.len()], "--namespace", ns.name()],
+            &[
+                "task",
+                "set",
+                TARGETS[k % TARGETS.len()],
+                "--namespace",
+                ns.name(),
+            ],
         );
         k += 1;
         let next = Duration::from_secs_f64((2.0 * k as f64).min(window));
@@ -113,7 +125,12 @@ fn main() {
     };
     rows.push((
         "state->command latency p50 / p99 / max (us)".into(),
-        format!("{} / {} / {}", field("p50_us"), field("p99_us"), field("max_us")),
+        format!(
+            "{} / {} / {}",
+            field("p50_us"),
+            field("p99_us"),
+            field("max_us")
+        ),
     ));
     for (((label, _), b), a) in pids.iter().zip(&before).zip(&after) {
         let hz = 100.0; // USER_HZ
@@ -143,7 +160,10 @@ fn main() {
         }
     }
     let span = (last.saturating_sub(first)) as f64 * 1e-9;
-    assert!(span > 0.5, "the recording holds under half a second of state");
+    assert!(
+        span > 0.5,
+        "the recording holds under half a second of state"
+    );
     rows.push(("recorded span (s)".into(), format!("{span:.2}")));
     let mut responses = (0, 0);
     let mut total = 0;

@@ -1,9 +1,12 @@
 //! Transport benchmark: the one-way latency of a skill's response (a [`ResponseHeader`] plus
-//! one `f32` per motor unit) from a publisher process to a subscriber process, over
+//! the field's non-zero units; here every unit is non-zero and every message a new content:
+//! the worst case, twice the bytes of a dense `f32` field) from a publisher process to a
+//! subscriber process, over
 //!
-//! * **iceoryx2**, through the bus API exactly as in production: [`ResponseOutbox::send`]
+//! * **iceoryx2**, through the bus API exactly as in production: [`ResponseOutbox::publish`]
 //!   (which also notifies `arbiter/wake`) in the parent, and in the child a `WaitSet` on the
-//!   `arbiter/wake` listener, [`drain`], then [`ResponseInbox::latest`] copying the payload out;
+//!   `arbiter/wake` listener, [`drain`], then [`ResponseInbox::latest_into`] and the field
+//!   copied out dense;
 //! * a **Unix domain socket** (`UnixStream`), the same message as a serde struct with a
 //!   `Vec<f32>`, bincode-encoded in length-prefixed frames and decoded on the receiving side.
 //!
@@ -19,8 +22,8 @@
 //! writes it as CSV to `$CARGO_TARGET_DIR/transport-bench.csv` (default: the workspace's
 //! `target/`), and every measured message to `transport-bench-raw.csv` next to it.
 //!
-//! [`ResponseOutbox::send`]: skillfield_bus::SliceOutbox::send
-//! [`ResponseInbox::latest`]: skillfield_bus::SliceInbox::latest
+//! [`ResponseOutbox::publish`]: skillfield_bus::SliceOutbox::publish
+//! [`ResponseInbox::latest_into`]: skillfield_bus::SliceInbox::latest_into
 
 use serde::{Deserialize, Serialize};
 use skillfield_bus::{Bus, ResponseHeader, Wake, drain, now_ns, wait_once};
@@ -104,14 +107,13 @@ fn socket_path(namespace: &str, size: usize) -> PathBuf {
 }
 
 /// A header like a skill's, for message `seq`.
-fn header(size: usize, seq: u64) -> ResponseHeader {
+fn header(seq: u64) -> ResponseHeader {
     ResponseHeader {
         name: skillfield_bus::name("bench").unwrap_or_default(),
         skill_id: 0x5eed,
         field_hash: 0xf1e1d,
         seq,
         priority: 1.0,
-        units: size as u32,
         ..ResponseHeader::default()
     }
 }
@@ -224,6 +226,7 @@ fn child_iceoryx2(
         .attach_notification(&wake)
         .map_err(|e| format!("attaching the wake listener: {e:?}"))?;
     let mut response = vec![0f32; size];
+    let mut copy = skillfield_bus::field::FieldCopy::new();
     let mut got = Received::default();
     say("READY");
     while Instant::now() < deadline {
@@ -236,7 +239,10 @@ fn child_iceoryx2(
             break;
         }
         let t0 = now_ns();
-        if let Some(h) = inbox.latest(&mut response)? {
+        if let Some((h, update)) = inbox.latest_into(&mut copy)? {
+            if let Some(units) = copy.units().filter(|_| update.is_ok()) {
+                skillfield_bus::field::dense_into(units, &mut response);
+            }
             let t = now_ns();
             let ok = response.len() == size && marked(&response, h.seq);
             if got.record(h.seq, h.sent_ns, (t0, t), ok, warmup, count) {
@@ -482,14 +488,14 @@ fn run_case(
         Transport::Iceoryx2 => {
             let bus = Bus::open(namespace, &format!("bench-pub-{size}"))?;
             // The service exists before the child opens it.
-            let outbox = bus.slice_publisher_of::<ResponseHeader>(&skill_name(size), size)?;
+            let mut outbox = bus.slice_publisher_of::<ResponseHeader>(&skill_name(size), size)?;
             let mut child = ChildGuard::spawn(transport, size, namespace, warmup, count)?;
             child.expect("READY", HANDSHAKE)?;
             paced(total, |seq| {
                 mark(&mut payload, seq);
-                let mut h = header(size, seq);
+                let mut h = header(seq);
                 h.sent_ns = now_ns();
-                outbox.send(&h, &payload)?;
+                outbox.publish(&mut h, &payload)?;
                 tx(seq, h.sent_ns);
                 Ok(())
             })?;
@@ -506,13 +512,13 @@ fn run_case(
             let mut stream = accept_within(&listener, HANDSHAKE)?;
             stream.set_write_timeout(Some(IO_TIMEOUT))?;
             child.expect("READY", HANDSHAKE)?;
-            let h = header(size, 0);
+            let h = header(0);
             let mut msg = WireResponse {
                 name: h.name,
                 skill_id: h.skill_id,
                 field_hash: h.field_hash,
                 priority: h.priority,
-                units: h.units,
+                units: size as u32,
                 activation: payload,
                 ..WireResponse::default()
             };

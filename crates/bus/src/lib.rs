@@ -30,6 +30,7 @@
 //! signals that handler records (SIGCONT, SIGTSTP, SIGURG, ...) only wake the loop.
 
 mod error;
+pub mod field;
 mod messages;
 mod ports;
 pub mod process;
@@ -39,7 +40,7 @@ pub mod view;
 
 pub use error::{BusError, IpcError};
 pub use messages::*;
-pub use ports::{Inbox, Outbox, SliceInbox, SliceOutbox};
+pub use ports::{FieldUpdate, Inbox, Outbox, SliceInbox, SliceOutbox};
 pub use topics::{EventDecl, Message, Notification, Shape, SliceHeader, Topic, TopicDecl};
 
 use error::{ipc, ipc_at};
@@ -289,13 +290,13 @@ impl Bus {
         &self,
         skill: Option<&str>,
         create: bool,
-    ) -> Result<publish_subscribe::PortFactory<Svc, [f32], H>, BusError> {
+    ) -> Result<publish_subscribe::PortFactory<Svc, [Unit], H>, BusError> {
         let t = H::TOPIC;
         let name = t.service(skill)?;
         let builder = self
             .node
             .service_builder(&service_name(&name)?)
-            .publish_subscribe::<[f32]>()
+            .publish_subscribe::<[Unit]>()
             .user_header::<H>();
         if create {
             Self::with_qos(builder, t)
@@ -749,7 +750,7 @@ pub(crate) mod tests {
         let _launch_reply = bus.publisher::<LaunchReply>().unwrap();
         let _selection = bus.slice_publisher::<SelectionHeader>(3).unwrap();
         let _input = bus.slice_publisher::<DnfInputHeader>(3).unwrap();
-        let response = bus
+        let mut response = bus
             .slice_publisher_of::<ResponseHeader>("probe", 3)
             .unwrap();
         let responses = bus.slice_subscriber_of::<ResponseHeader>("probe").unwrap();
@@ -781,12 +782,12 @@ pub(crate) mod tests {
         assert_eq!(state_in.latest().unwrap(), Some(s));
         assert!(drain_for(&woken, Notification::Wake), "the state woke");
 
-        let h = ResponseHeader {
+        let mut h = ResponseHeader {
             seq: 3,
             flags: ResponseFlags::new(true, false),
             ..ResponseHeader::default()
         };
-        let e = response.send(&h, &[1.0, 2.0]).unwrap_err();
+        let e = response.publish(&mut h, &[1.0, 2.0]).unwrap_err();
         assert!(
             matches!(
                 e,
@@ -798,13 +799,22 @@ pub(crate) mod tests {
             ),
             "{e}"
         );
-        response.send(&h, &[1.0, 2.0, 3.0]).unwrap();
-        let got = responses
-            .latest_with(|h, v| (*h, v.to_vec()))
-            .unwrap()
+        let mut copy = field::FieldCopy::new();
+        assert!(response.publish(&mut h, &[1.0, 0.0, 3.0]).unwrap());
+        let (got, update) = responses.latest_into(&mut copy).unwrap().unwrap();
+        assert_eq!(update, Ok(field::Update::Changed));
+        assert_eq!((got.seq, got.content.units), (3, 3));
+        let mut dense = [0.0; 3];
+        field::dense_into(copy.units().unwrap(), &mut dense);
+        assert_eq!(dense, [1.0, 0.0, 3.0]);
+        // The same field again travels as the header alone.
+        h.seq = 4;
+        assert!(!response.publish(&mut h, &[1.0, 0.0, 3.0]).unwrap());
+        let carried = responses
+            .each_with(|h, v| (h.seq, h.content.carried.get(), v.len()))
             .unwrap();
-        assert_eq!(got, (h, vec![1.0, 2.0, 3.0]));
-        assert!(got.0.flags.has_task() && !got.0.flags.has_model());
+        assert_eq!(carried, Some((4, false, 0)));
+        assert!(got.flags.has_task() && !got.flags.has_model());
     }
 
     #[test]

@@ -185,6 +185,38 @@ impl From<Relation> for RelationCode {
     }
 }
 
+/// One unit of a field on the wire: its index (row-major over the field's dimensions, as
+/// `FieldSpec` flattens them) and its activation. The slice topics carry a field as the units
+/// whose activation is not zero, in ascending index order: a reach response (a solution
+/// manifold) or a DNF peak touches a small part of the field.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
+#[type_name("skillfield::Unit/1")]
+#[repr(C)]
+pub struct Unit {
+    /// Row-major index of the unit in its field.
+    pub index: u32,
+    /// Its activation (never zero on the wire).
+    pub value: f32,
+}
+
+/// What a slice message says about its field's content (part of every slice header). A
+/// publisher sends the content (its non-zero [`Unit`]s) when it changes, to a reader that
+/// connected since, and at least once a second; in between, its messages carry the header
+/// alone and say which content is still current.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
+#[repr(C)]
+pub struct Content {
+    /// Counts the changes of the content, from 1 (0: the message holds no field).
+    pub seq: u64,
+    /// The incarnation ([`crate::incarnation`]) of the publisher that counted `seq`.
+    pub origin: u64,
+    /// Units of the field.
+    pub units: u32,
+    /// Whether the payload holds the content; if not, it is empty and the content is the one
+    /// last carried under the same `seq` and `origin`.
+    pub carried: Flag,
+}
+
 /// The simulator's state, published every tick.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("skillfield::State/2")]
@@ -239,10 +271,10 @@ pub struct Command {
     pub joints: [f64; MAX_DOF],
 }
 
-/// The user header of a skill's response. The payload is a slice of `f32`, one activation per
-/// unit of the skill's motor field.
+/// The user header of a skill's response. The payload is the response on the skill's motor
+/// field as its non-zero [`Unit`]s, when [`Content::carried`] (else empty: unchanged).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::ResponseHeader/6")]
+#[type_name("skillfield::ResponseHeader/7")]
 #[repr(C)]
 pub struct ResponseHeader {
     /// The skill's name.
@@ -282,12 +314,12 @@ pub struct ResponseHeader {
     /// Counts the changes of the skill's task targets (its response manifold): the arbiter
     /// re-selects from scratch when a skill's targets change.
     pub targets_seq: u64,
+    /// The response's content on the motor field (its `units` are the field's).
+    pub content: Content,
     /// Priority `a_k` of Eq. 19 (before normalisation).
     pub priority: f32,
     /// What the header carries.
     pub flags: ResponseFlags,
-    /// Units of the motor field (the payload length).
-    pub units: u32,
     /// The task error `|target - observed|` (task-field units, e.g. metres), for status.
     pub task_error: f32,
     /// Task dimensions `m` of the local model.
@@ -298,14 +330,13 @@ pub struct ResponseHeader {
     pub jacobian: [[f32; MAX_DOF]; MAX_TASK_DIMS],
     /// The task error in task-field grid steps (length `task_dims`).
     pub error: [f32; MAX_TASK_DIMS],
-    /// Zero (makes the layout free of padding, so the bytes on the wire are all defined).
-    pub _pad: u32,
 }
 
 /// The user header of the arbiter's DNF input (the superposition of the skills' responses,
-/// Eq. 19), published for viewers at about 20 Hz; the payload is one `f32` per motor unit.
+/// Eq. 19), published for viewers at about 20 Hz; the payload is the input's non-zero
+/// [`Unit`]s when [`Content::carried`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::DnfInputHeader/1")]
+#[type_name("skillfield::DnfInputHeader/2")]
 #[repr(C)]
 pub struct DnfInputHeader {
     /// Counter, from 1.
@@ -314,6 +345,8 @@ pub struct DnfInputHeader {
     pub sent_ns: u64,
     /// Hash of the motor field.
     pub field_hash: u64,
+    /// The input's content.
+    pub content: Content,
     /// Dimensions of the motor field.
     pub ndim: u32,
     /// Whether the superposition is weighted (else strict priorities).
@@ -326,10 +359,10 @@ pub struct DnfInputHeader {
     pub hi: [f64; MAX_DOF],
 }
 
-/// The user header of the arbiter's selection; the payload is the DNF output (one `f32` per
-/// motor unit).
+/// The user header of the arbiter's selection; the payload is the DNF output's non-zero
+/// [`Unit`]s when [`Content::carried`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::SelectionHeader/3")]
+#[type_name("skillfield::SelectionHeader/4")]
 #[repr(C)]
 pub struct SelectionHeader {
     /// Counter, from 1.
@@ -341,6 +374,8 @@ pub struct SelectionHeader {
     pub sent_ns: u64,
     /// Hash of the arbiter's motor field.
     pub field_hash: u64,
+    /// The DNF output's content.
+    pub content: Content,
     /// Whether the field holds a peak (a solution); else it is at rest.
     pub has_peak: Flag,
     /// Joints.

@@ -1,7 +1,9 @@
 //! The generic ports: publishers and subscribers of sized messages ([`Outbox`], [`Inbox`])
-//! and of field-sized `[f32]` slices with a header ([`SliceOutbox`], [`SliceInbox`]).
+//! and of fields (sparse [`Unit`] slices) with a header ([`SliceOutbox`], [`SliceInbox`]).
 
 use crate::error::{BusError, ipc, ipc_at};
+use crate::field::{FieldCopy, FieldEncoder, FieldError, Update};
+use crate::messages::Unit;
 use crate::topics::{Message, Qos, SliceHeader};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -9,6 +11,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
+use std::time::Instant;
 
 use crate::Svc;
 
@@ -146,41 +149,47 @@ impl<T: Message> Inbox<T> {
     }
 }
 
-/// A publisher of field-sized `[f32]` samples with a header `H` (responses, the selection).
-/// It notifies the topic's wake-up event after each send, and holds a notifier on its
-/// announce event (discovery) for its lifetime.
+/// A publisher of a field with a header `H` (responses, the selection, the DNF input): each
+/// sample carries the field's non-zero [`Unit`]s when its content changed or a reader needs
+/// it, else the header alone ([`crate::field`]). It notifies the topic's wake-up event after
+/// each send, and holds a notifier on its announce event (discovery) for its lifetime.
 pub struct SliceOutbox<H: SliceHeader> {
-    _svc: publish_subscribe::PortFactory<Svc, [f32], H>,
-    publisher: Publisher<Svc, [f32], H>,
+    svc: publish_subscribe::PortFactory<Svc, [Unit], H>,
+    publisher: Publisher<Svc, [Unit], H>,
     wake: Option<Wakeup>,
     _announce: Option<Wakeup>,
-    units: usize,
+    encoder: FieldEncoder,
 }
 
 impl<H: SliceHeader> SliceOutbox<H> {
     pub(crate) fn new(
-        svc: publish_subscribe::PortFactory<Svc, [f32], H>,
+        svc: publish_subscribe::PortFactory<Svc, [Unit], H>,
         units: usize,
         wake: Option<Wakeup>,
         announce: Option<Wakeup>,
     ) -> Result<Self, BusError> {
         let publisher = svc
             .publisher_builder()
-            .initial_max_slice_len(units)
+            .initial_max_slice_len(units.max(1))
             .create()
             .map_err(ipc_at("publishing on", H::TOPIC.pattern))?;
         Ok(Self {
-            _svc: svc,
+            svc,
             publisher,
             wake,
             _announce: announce,
-            units,
+            encoder: FieldEncoder::new(units),
         })
     }
 
     /// The id of this publisher (what its samples carry as their origin).
     pub fn id(&self) -> u128 {
         self.publisher.id().value()
+    }
+
+    /// Units of the field.
+    pub fn units(&self) -> usize {
+        self.encoder.units()
     }
 
     /// Connects subscribers that appeared since the last send and delivers the history.
@@ -190,24 +199,50 @@ impl<H: SliceHeader> SliceOutbox<H> {
             .map_err(ipc_at("connecting subscribers of", H::TOPIC.pattern))
     }
 
-    /// Publishes one sample (`values.len()` must be the field's units) and notifies the
-    /// wake-up event, if any.
-    pub fn send(&self, header: &H, values: &[f32]) -> Result<(), BusError> {
-        if values.len() != self.units {
+    /// Publishes the dense field `field` (one value per unit) with `header`, whose content
+    /// this sets: the non-zero units if the content changed or a reader needs it, else the
+    /// header alone. Notifies the wake-up event, if any. Returns whether the content changed.
+    pub fn publish(&mut self, header: &mut H, field: &[f32]) -> Result<bool, BusError> {
+        if field.len() != self.encoder.units() {
             return Err(BusError::Length {
                 what: H::TOPIC.pattern,
-                got: values.len(),
-                units: self.units,
+                got: field.len(),
+                units: self.encoder.units(),
             });
         }
-        let mut s = self
-            .publisher
-            .loan_slice_uninit(self.units)
-            .map_err(ipc_at("loaning a sample on", H::TOPIC.pattern))?;
-        *s.user_header_mut() = *header;
-        s.write_from_slice(values)
-            .send()
-            .map_err(ipc_at("sending on", H::TOPIC.pattern))?;
+        let changed = self.encoder.set_dense(field);
+        self.send_current(header)?;
+        Ok(changed)
+    }
+
+    /// [`SliceOutbox::publish`] with the field given as its non-zero units (ascending,
+    /// inside the field).
+    pub fn publish_units(
+        &mut self,
+        header: &mut H,
+        units: impl IntoIterator<Item = Unit>,
+    ) -> Result<bool, BusError> {
+        let changed = self.encoder.set_units(units);
+        self.send_current(header)?;
+        Ok(changed)
+    }
+
+    fn send_current(&mut self, header: &mut H) -> Result<(), BusError> {
+        let readers = self.svc.dynamic_config().number_of_subscribers();
+        let units = self.encoder.units();
+        let (content, payload) = self.encoder.next_message(readers, Instant::now());
+        *header.content_mut() = content;
+        send_sample(&self.publisher, header, payload, units)?;
+        if let Some(w) = &self.wake {
+            w.notify()?;
+        }
+        Ok(())
+    }
+
+    /// Sends one sample exactly as given (header and payload: a replay, a bridge), and
+    /// notifies the wake-up event, if any.
+    pub fn send_raw(&self, header: &H, payload: &[Unit]) -> Result<(), BusError> {
+        send_sample(&self.publisher, header, payload, self.encoder.units())?;
         if let Some(w) = &self.wake {
             w.notify()?;
         }
@@ -215,15 +250,44 @@ impl<H: SliceHeader> SliceOutbox<H> {
     }
 }
 
-/// A reader of field-sized `[f32]` samples with a header `H`.
+fn send_sample<H: SliceHeader>(
+    publisher: &Publisher<Svc, [Unit], H>,
+    header: &H,
+    payload: &[Unit],
+    units: usize,
+) -> Result<(), BusError> {
+    if payload.len() > units {
+        return Err(BusError::Length {
+            what: H::TOPIC.pattern,
+            got: payload.len(),
+            units,
+        });
+    }
+    let mut s = publisher
+        .loan_slice_uninit(payload.len())
+        .map_err(ipc_at("loaning a sample on", H::TOPIC.pattern))?;
+    *s.user_header_mut() = *header;
+    s.write_from_slice(payload)
+        .send()
+        .map_err(ipc_at("sending on", H::TOPIC.pattern))?;
+    Ok(())
+}
+
+/// What the pending samples did to a [`FieldCopy`]: an [`Update`], or the error of a sample
+/// whose units were malformed.
+pub type FieldUpdate = Result<Update, FieldError>;
+
+/// A reader of a field with a header `H` ([`SliceOutbox`]); what a sample carries is the
+/// field's non-zero units or nothing (its header says which: [`crate::Content`]), to be
+/// kept in a [`crate::field::FieldCopy`].
 pub struct SliceInbox<H: SliceHeader> {
-    svc: publish_subscribe::PortFactory<Svc, [f32], H>,
-    subscriber: Subscriber<Svc, [f32], H>,
+    svc: publish_subscribe::PortFactory<Svc, [Unit], H>,
+    subscriber: Subscriber<Svc, [Unit], H>,
 }
 
 impl<H: SliceHeader> SliceInbox<H> {
     pub(crate) fn new(
-        svc: publish_subscribe::PortFactory<Svc, [f32], H>,
+        svc: publish_subscribe::PortFactory<Svc, [Unit], H>,
         qos: Qos,
     ) -> Result<Self, BusError> {
         let mut b = svc.subscriber_builder().buffer_size(qos.buffer);
@@ -236,26 +300,27 @@ impl<H: SliceHeader> SliceInbox<H> {
         Ok(Self { svc, subscriber })
     }
 
-    /// Calls `f` with the newest pending sample (older ones are consumed) and returns what it
-    /// returns; `None` if nothing new arrived. The values are read in place, not copied.
-    pub fn latest_with<R>(&self, f: impl FnOnce(&H, &[f32]) -> R) -> Result<Option<R>, BusError> {
-        let mut newest = None;
+    /// Calls `f` with each pending sample, the oldest first, and returns what the last call
+    /// returned; `None` if nothing new arrived. A reader of a field must see every sample
+    /// (one of them may carry the content the newest one only names); the units are read in
+    /// place, not copied.
+    pub fn each_with<R>(&self, mut f: impl FnMut(&H, &[Unit]) -> R) -> Result<Option<R>, BusError> {
+        let mut last = None;
         while let Some(s) = self
             .subscriber
             .receive()
             .map_err(ipc_at("receiving on", H::TOPIC.pattern))?
         {
-            // At most two samples are borrowed at once: the newest so far and this one.
-            newest = Some(s);
+            last = Some(f(s.user_header(), s.payload()));
         }
-        Ok(newest.map(|s| f(s.user_header(), s.payload())))
+        Ok(last)
     }
 
     /// Calls `f` with the next pending sample (the oldest first) and the id of the publisher
     /// that sent it, if any.
     pub fn next_with<R>(
         &self,
-        f: impl FnOnce(&H, &[f32], u128) -> R,
+        f: impl FnOnce(&H, &[Unit], u128) -> R,
     ) -> Result<Option<R>, BusError> {
         Ok(self
             .subscriber
@@ -270,14 +335,32 @@ impl<H: SliceHeader> SliceInbox<H> {
             }))
     }
 
-    /// Copies the newest pending sample into `out` (resized) and returns its header; `None`
-    /// if nothing new arrived.
-    pub fn latest(&self, out: &mut Vec<f32>) -> Result<Option<H>, BusError> {
-        self.latest_with(|h, v| {
-            out.clear();
-            out.extend_from_slice(v);
+    /// The newest pending sample's header, and the field as `copy` holds it after every
+    /// pending sample (`Ok(None)` if nothing new arrived). A sample with bad units leaves
+    /// `copy` as it was and is reported as `Err` in the result.
+    pub fn latest_into(&self, copy: &mut FieldCopy) -> Result<Option<(H, FieldUpdate)>, BusError> {
+        let mut changed = false;
+        let mut error = None;
+        let last = self.each_with(|h, payload| {
+            match copy.apply(h.content(), payload) {
+                Ok(Update::Changed) => changed = true,
+                Ok(_) => {}
+                Err(e) => error = Some(e),
+            }
             *h
-        })
+        })?;
+        Ok(last.map(|h| {
+            let update = if let Some(e) = error {
+                Err(e)
+            } else if changed {
+                Ok(Update::Changed)
+            } else if copy.units().is_some() {
+                Ok(Update::Unchanged)
+            } else {
+                Ok(Update::Unknown)
+            };
+            (h, update)
+        }))
     }
 
     /// True while the service has a publisher (for a skill's responses: false once the skill

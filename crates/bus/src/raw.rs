@@ -1,8 +1,9 @@
 //! Any topic's messages as plain bytes, for a recorder, a replay and a bridge: they move
 //! messages they need not understand. A message is its type's `#[repr(C)]` layout, little
 //! endian as on this machine, with no padding (the message types are [`bytemuck::Pod`], which
-//! checks that at compile time); a slice topic's sample is its header followed by its `f32`
-//! values. The bytes are exactly what the shared memory holds, so a replayed message equals
+//! checks that at compile time); a slice topic's sample is its header followed by the
+//! field's non-zero [`Unit`]s (8 bytes each: `u32` index, `f32` value), or by nothing when the
+//! header says the content is unchanged ([`crate::field`]). The bytes are exactly what the shared memory holds, so a replayed message equals
 //! the recorded one.
 //!
 //! [`Bus::raw_subscriber`] and [`Bus::raw_publisher`] pick the message type from the topic's
@@ -27,33 +28,46 @@ pub struct RawMessage {
     pub publisher: u128,
 }
 
-/// The size a topic's samples have: fixed (a message), or a header plus `f32` values.
+/// The size a topic's samples have: fixed (a message), or a header plus [`Unit`]s.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Layout {
     /// Exactly this many bytes.
     Fixed(usize),
-    /// A header of this many bytes, then any number of `f32`.
+    /// A header of this many bytes, then any number of [`Unit`]s.
     Slice(usize),
 }
 
 impl Layout {
-    /// Checks `n` bytes against the layout; for a slice, returns its number of values.
+    /// Checks `n` bytes against the layout; for a slice, returns its number of units.
     pub fn check(self, n: usize) -> Option<usize> {
+        let unit = size_of::<Unit>();
         match self {
             Self::Fixed(size) => (n == size).then_some(0),
             Self::Slice(header) => {
-                (n >= header && (n - header).is_multiple_of(4)).then(|| (n - header) / 4)
+                (n >= header && (n - header).is_multiple_of(unit)).then(|| (n - header) / unit)
             }
         }
     }
 
-    /// "144 bytes", "a 400-byte header and 4-byte values".
+    /// "144 bytes", "a 400-byte header and 8-byte units".
     pub fn describe(self) -> String {
         match self {
             Self::Fixed(size) => format!("{size} bytes"),
-            Self::Slice(h) => format!("a {h}-byte header and 4-byte values"),
+            Self::Slice(h) => format!("a {h}-byte header and 8-byte units"),
         }
     }
+}
+
+/// The header and the units of a slice message's bytes (checked against `H`'s layout).
+pub fn slice_parts<H: SliceHeader>(bytes: &[u8]) -> Option<(H, Vec<Unit>)> {
+    let hsize = size_of::<H>();
+    Layout::Slice(hsize).check(bytes.len())?;
+    let header: H = bytemuck::pod_read_unaligned(&bytes[..hsize]);
+    let units = bytes[hsize..]
+        .chunks_exact(size_of::<Unit>())
+        .map(bytemuck::pod_read_unaligned)
+        .collect();
+    Some((header, units))
 }
 
 /// What [`Bus::raw_subscriber`] returns: a reader of one live topic.
@@ -101,7 +115,7 @@ struct SliceReader<H: SliceHeader>(SliceInbox<H>);
 impl<H: SliceHeader> Reader for SliceReader<H> {
     fn next(&self) -> Result<Option<RawMessage>, BusError> {
         self.0.next_with(|h, v, publisher| {
-            let mut bytes = Vec::with_capacity(size_of::<H>() + 4 * v.len());
+            let mut bytes = Vec::with_capacity(size_of::<H>() + size_of_val(v));
             bytes.extend_from_slice(bytemuck::bytes_of(h));
             bytes.extend_from_slice(bytemuck::cast_slice(v));
             RawMessage {
@@ -133,20 +147,19 @@ impl<T: Message> Writer for MessageWriter<T> {
     }
 }
 
-/// A slice writer: its publisher is made on the first message (which gives the units).
+/// A slice writer: its publisher is made on the first message (whose header gives the
+/// field's units).
 struct SliceWriter<'b, H: SliceHeader> {
     bus: &'b Bus,
     skill: Option<String>,
     out: Option<(SliceOutbox<H>, usize)>,
-    values: Vec<f32>,
 }
 
 impl<H: SliceHeader> Writer for SliceWriter<'_, H> {
     fn send(&mut self, service: &str, bytes: &[u8]) -> Result<(), BusError> {
-        let hsize = size_of::<H>();
-        let units = Layout::Slice(hsize)
-            .check(bytes.len())
-            .ok_or_else(|| bytes_error(H::TOPIC, service, bytes.len()))?;
+        let (header, payload) =
+            slice_parts::<H>(bytes).ok_or_else(|| bytes_error(H::TOPIC, service, bytes.len()))?;
+        let units = header.content().units as usize;
         if self.out.as_ref().is_none_or(|(_, u)| *u != units) {
             // A new field size needs a new publisher (a replayed skill retrained in between).
             self.out = None;
@@ -154,15 +167,8 @@ impl<H: SliceHeader> Writer for SliceWriter<'_, H> {
             let (wake, announce) = self.bus.notifiers(H::TOPIC)?;
             self.out = Some((SliceOutbox::new(svc, units, wake, announce)?, units));
         }
-        let header: H = bytemuck::pod_read_unaligned(&bytes[..hsize]);
-        self.values.clear();
-        self.values.extend(
-            bytes[hsize..]
-                .chunks_exact(4)
-                .map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]])),
-        );
         let (out, _) = self.out.as_ref().expect("made above");
-        out.send(&header, &self.values)
+        out.send_raw(&header, &payload)
     }
     fn id(&self) -> Option<u128> {
         self.out.as_ref().map(|(o, _)| o.id())
@@ -282,7 +288,6 @@ impl Bus {
                         bus: self,
                         skill: skill.map(str::to_string),
                         out: None,
-                        values: Vec::new(),
                     }));
                 }
             };
@@ -359,8 +364,8 @@ mod tests {
         }
         assert_eq!(Layout::Fixed(144).check(144), Some(0));
         assert_eq!(Layout::Fixed(144).check(143), None);
-        assert_eq!(Layout::Slice(8).check(8 + 12), Some(3));
-        assert_eq!(Layout::Slice(8).check(8 + 13), None);
+        assert_eq!(Layout::Slice(8).check(8 + 24), Some(3));
+        assert_eq!(Layout::Slice(8).check(8 + 20), None);
         assert_eq!(Layout::Slice(8).check(4), None);
     }
 
@@ -411,12 +416,33 @@ mod tests {
         let h = ResponseHeader {
             seq: 3,
             sent_ns: 9,
-            units: 3,
+            content: Content {
+                seq: 1,
+                origin: 5,
+                units: 3,
+                carried: true.into(),
+            },
             ..Default::default()
         };
         let mut sample = bytemuck::bytes_of(&h).to_vec();
-        sample.extend_from_slice(bytemuck::cast_slice(&[1.0f32, 0.0, 0.25]));
+        let units = [
+            Unit {
+                index: 0,
+                value: 1.0,
+            },
+            Unit {
+                index: 2,
+                value: 0.25,
+            },
+        ];
+        sample.extend_from_slice(bytemuck::cast_slice(&units));
         resp.send(&sample[..sample.len() - 2]).unwrap_err();
+        let mut too_many = sample.clone();
+        too_many.extend_from_slice(bytemuck::cast_slice(&units));
+        assert!(
+            resp.send(&too_many).is_err(),
+            "four units for a field of three"
+        );
         resp.send(&sample).unwrap();
         let live = bus.topic("skills/probe/response").unwrap().unwrap();
         let r_in = bus.raw_subscriber(&live).unwrap();

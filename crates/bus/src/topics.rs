@@ -8,12 +8,12 @@
 //! |---|---|---|---|
 //! | `state` | [`State`] | simulator -> arbiter, skills | `state` |
 //! | `command` | [`Command`] | arbiter -> simulator | `command` |
-//! | `selection` | `[f32]` + [`SelectionHeader`] (history 1) | arbiter -> skills, CLI | |
-//! | `dnf/input` | `[f32]` + [`DnfInputHeader`] (history 1, about 20 Hz) | arbiter -> recorder, viewer | |
+//! | `selection` | `[Unit]` + [`SelectionHeader`] (history 1) | arbiter -> skills, CLI | |
+//! | `dnf/input` | `[Unit]` + [`DnfInputHeader`] (history 1, about 20 Hz) | arbiter -> recorder, viewer | |
 //! | `tasks/request` | [`Task`] | CLI -> arbiter | |
 //! | `tasks` | [`TaskTable`] (history 1) | arbiter -> skills, CLI | `tasks` |
 //! | `status` | [`Status`] (history 1) | arbiter -> CLI | |
-//! | `skills/<name>/response` | `[f32]` + [`ResponseHeader`] (history 1) | skill -> arbiter | `arbiter/wake` |
+//! | `skills/<name>/response` | `[Unit]` + [`ResponseHeader`] (history 1) | skill -> arbiter | `arbiter/wake` |
 //! | `skills/<name>/info` | [`SkillInfo`] (history 1) | skill -> CLI | |
 //! | `system` | [`SystemInfo`] (history 1) | launcher -> CLI, skills started by `skill start` | |
 //! | `launcher/request` | [`LaunchRequest`] | CLI (`skill start|stop`), client library -> launcher | |
@@ -191,8 +191,14 @@ pub trait Topic: std::fmt::Debug + ZeroCopySend + bytemuck::Pod + Default + 'sta
 /// A [`Topic`] whose samples are the message itself.
 pub trait Message: Topic {}
 
-/// A [`Topic`] whose samples are a slice of `f32` with the message as header.
-pub trait SliceHeader: Topic {}
+/// A [`Topic`] whose samples are a field's non-zero [`Unit`]s with the message as header
+/// ([`crate::field`]).
+pub trait SliceHeader: Topic {
+    /// What the header says about the field's content.
+    fn content(&self) -> &Content;
+    /// The same, to set.
+    fn content_mut(&mut self) -> &mut Content;
+}
 
 /// Declares a topic whose samples are `$ty` itself.
 macro_rules! message_topic {
@@ -220,7 +226,8 @@ macro_rules! stamp {
     };
 }
 
-/// Declares a topic whose samples are `[f32]` with `$ty` as header.
+/// Declares a topic whose samples are `[Unit]` with `$ty` (which has a `content` field) as
+/// header.
 macro_rules! slice_topic {
     ($(#[$doc:meta])* $name:ident: $ty:ty $(, stamp $stamp:ident)? = $decl:expr) => {
         $(#[$doc])*
@@ -231,7 +238,14 @@ macro_rules! slice_topic {
                 stamp!(self $(, $stamp)?)
             }
         }
-        impl SliceHeader for $ty {}
+        impl SliceHeader for $ty {
+            fn content(&self) -> &Content {
+                &self.content
+            }
+            fn content_mut(&mut self) -> &mut Content {
+                &mut self.content
+            }
+        }
     };
 }
 
@@ -321,7 +335,7 @@ slice_topic! {
     /// The DNF output, the selected posture and the command, every tenth tick.
     SELECTION: SelectionHeader, stamp sent_ns = TopicDecl {
         pattern: "selection",
-        type_name: "skillfield::SelectionHeader/3",
+        type_name: "skillfield::SelectionHeader/4",
         shape: Shape::Slice,
         qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 2, observer_buffer: 16 },
         wakes: None,
@@ -335,7 +349,7 @@ slice_topic! {
     /// The DNF's input, for viewers (the selection carries its output).
     DNF_INPUT: DnfInputHeader, stamp sent_ns = TopicDecl {
         pattern: "dnf/input",
-        type_name: "skillfield::DnfInputHeader/1",
+        type_name: "skillfield::DnfInputHeader/2",
         shape: Shape::Slice,
         qos: Qos { max_publishers: 2, max_subscribers: 2 * OBSERVERS, history: 1, buffer: 2, observer_buffer: 4 },
         wakes: None,
@@ -391,7 +405,7 @@ slice_topic! {
     /// A skill's response on the motor field and its local model.
     RESPONSE: ResponseHeader, stamp sent_ns = TopicDecl {
         pattern: "skills/{skill}/response",
-        type_name: "skillfield::ResponseHeader/6",
+        type_name: "skillfield::ResponseHeader/7",
         shape: Shape::Slice,
         // History 1: a reader that connects after a response was sent (a recorder opening a
         // skill that just joined) still gets it, on the skill's next send.

@@ -152,7 +152,6 @@ pub struct Reacher<'a> {
     options: ReachOptions,
     joint_names: Vec<String>,
     selections: SliceInbox<SelectionHeader>,
-    selection_buf: Vec<f32>,
     /// The newest status seen: where the arm is when the next target is set.
     newest: Option<Status>,
 }
@@ -172,7 +171,6 @@ impl<'a> Reacher<'a> {
             // The DNF's selection (Eq. 17 readout of its peak), recorded beside the reached
             // posture: what the field chose before the refinement moved the arm.
             selections: client.bus().slice_subscriber::<SelectionHeader>()?,
-            selection_buf: Vec::new(),
             newest: None,
         })
     }
@@ -216,7 +214,7 @@ impl<'a> Reacher<'a> {
             .send_task("hand", Some((&target, Relation::Equal)))?;
         let mut f = self.follow(start, set_ns, &table, target, between)?;
         let hand = f.last.state.hand;
-        let selected = match self.selections.latest(&mut self.selection_buf)? {
+        let selected = match self.selections.each_with(|h, _| *h)? {
             Some(h) if h.has_peak.get() && h.dof as usize == dof => h.posture[..dof].to_vec(),
             _ => vec![f64::NAN; dof],
         };

@@ -10,7 +10,7 @@ use crate::tasks::{TaskBook, TaskRefusal};
 use anyhow::Result;
 use skillfield_bus::{
     Command, DnfInputHeader, MAX_DOF, ResponseHeader, SelectionHeader, State, Status, Task,
-    TaskTable, name_str, now_ns,
+    TaskTable, Unit, name_str, now_ns,
 };
 use skillfield_dnf::{Dnf, DnfParams, Plateau, Regime, superpose};
 use skillfield_population::FieldSpec;
@@ -275,9 +275,10 @@ impl Arbiter {
         self.skills.names()
     }
 
-    /// A skill's response (its header and one value per motor unit).
-    pub fn on_response(&mut self, skill: &str, h: &ResponseHeader, values: &[f32], now: Instant) {
-        self.skills.respond(skill, h, values, now);
+    /// A skill's response: its header and what it carried (the response's non-zero units,
+    /// or nothing when unchanged: [`skillfield_bus::field`]).
+    pub fn on_response(&mut self, skill: &str, h: &ResponseHeader, payload: &[Unit], now: Instant) {
+        self.skills.respond(skill, h, payload, now);
     }
 
     /// A task request (set or clear one task).

@@ -177,13 +177,14 @@ impl Outs {
         if let Some(c) = tick.command {
             self.command.send(c)?;
         }
+        // Both travel as their non-zero units when they changed, else as the header alone.
         if tick.selection_due {
-            let (h, output) = arb.selection();
-            self.selection.send(&h, output)?;
+            let (mut h, output) = arb.selection();
+            self.selection.publish(&mut h, output)?;
         }
         if tick.input_due {
-            let (h, input) = arb.dnf_input();
-            self.input.send(&h, input)?;
+            let (mut h, input) = arb.dnf_input();
+            self.input.publish(&mut h, input)?;
         }
         if now.duration_since(self.last_status) >= Duration::from_millis(10) {
             self.last_status = now;
@@ -377,7 +378,8 @@ pub fn run(args: &Args) -> Result<()> {
             arb.on_state(s, now);
         }
         for (skill, inbox) in &skills.inboxes {
-            inbox.latest_with(|h, v| arb.on_response(skill, h, v, now))?;
+            // Every pending sample: one may carry the content the newest only names.
+            inbox.each_with(|h, v| arb.on_response(skill, h, v, now))?;
         }
         if !is_tick {
             continue;

@@ -1,7 +1,8 @@
 //! The skills the arbiter has discovered: each one's newest response and how it stands.
 
 use crate::rate::RateMeter;
-use skillfield_bus::{MAX_SKILLS, ResponseHeader, SkillState, SkillStatus, name};
+use skillfield_bus::field::{FieldCopy, Update, dense_into};
+use skillfield_bus::{MAX_SKILLS, ResponseHeader, SkillState, SkillStatus, Unit, name};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
@@ -10,6 +11,12 @@ use std::time::{Duration, Instant};
 pub struct Slot {
     /// The newest response (one value per motor unit).
     pub response: Vec<f32>,
+    /// The response as it travelled (its non-zero units), and which content it is: a skill
+    /// sends it when it changes and its header alone in between.
+    copy: FieldCopy,
+    /// The slot holds the content the newest header names (else the skill is not in the
+    /// superposition until it comes: at most [`skillfield_bus::field::KEYFRAME`]).
+    pub has_content: bool,
     /// Its header; `None` before the first response.
     pub header: Option<ResponseHeader>,
     /// When it arrived.
@@ -30,9 +37,11 @@ impl Slot {
         self.last_rx.map(|t| now.duration_since(t))
     }
 
-    /// In the superposition: not refused, fresh, with a task.
+    /// In the superposition: not refused, fresh, with a task and the content its header
+    /// names.
     pub fn is_active(&self, now: Instant, stale: Duration) -> bool {
         !self.refused
+            && self.has_content
             && self.age(now).is_some_and(|a| a <= stale)
             && self.header.is_some_and(|h| h.flags.has_task())
     }
@@ -91,6 +100,8 @@ impl Skills {
             skill.to_string(),
             Slot {
                 response: vec![0.0; self.units],
+                copy: FieldCopy::new(),
+                has_content: false,
                 header: None,
                 last_rx: None,
                 rate: RateMeter::new(now),
@@ -117,17 +128,17 @@ impl Skills {
         self.slots.keys().map(String::as_str)
     }
 
-    /// Takes a response of skill `skill`: a skill whose motor field (hash or size) differs is
-    /// refused, with one log line when that starts. Unknown skills are ignored.
-    pub fn respond(&mut self, skill: &str, h: &ResponseHeader, values: &[f32], now: Instant) {
+    /// Takes a response of skill `skill` (its header and what it carried: the response's
+    /// non-zero units, or nothing if unchanged). A skill whose motor field (hash or size)
+    /// differs, or whose units are malformed, is refused, with one log line when that starts.
+    /// Unknown skills are ignored.
+    pub fn respond(&mut self, skill: &str, h: &ResponseHeader, payload: &[Unit], now: Instant) {
         let Some(slot) = self.slots.get_mut(skill) else {
             return;
         };
         slot.rate.count(now);
         slot.last_rx = Some(now);
-        let mismatch = h.field_hash != self.motor_hash
-            || h.units as usize != self.units
-            || values.len() != self.units;
+        let mismatch = h.field_hash != self.motor_hash || h.content.units as usize != self.units;
         if mismatch && !slot.refused {
             tracing::warn!(
                 skill = %skill,
@@ -137,18 +148,36 @@ impl Skills {
                 self.motor_name
             );
         }
-        slot.refused = mismatch;
+        let mut refused = mismatch;
         if !mismatch {
+            match slot.copy.apply(&h.content, payload) {
+                Ok(Update::Changed) => {
+                    dense_into(slot.copy.units().unwrap_or(&[]), &mut slot.response);
+                    slot.has_content = true;
+                    slot.version += 1;
+                }
+                Ok(Update::Unchanged) => slot.has_content = true,
+                Ok(Update::Unknown) => {
+                    slot.copy.clear();
+                    slot.has_content = false;
+                }
+                Err(e) => {
+                    if !slot.refused {
+                        tracing::warn!(skill = %skill, "refusing skill `{skill}`: its response is malformed: {e}");
+                    }
+                    refused = true;
+                }
+            }
             let priority = slot.header.map(|o| o.priority);
-            if slot.response.as_slice() != values || priority != Some(h.priority) {
-                slot.response.copy_from_slice(values);
+            if priority != Some(h.priority) {
                 slot.version += 1;
             }
-            if !slot.contributed && h.flags.has_task() {
+            if !refused && !slot.contributed && h.flags.has_task() {
                 slot.contributed = true;
                 tracing::info!(skill = %skill, "skill contributes");
             }
         }
+        slot.refused = refused;
         slot.header = Some(*h);
     }
 

@@ -3,8 +3,10 @@
 #![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
 use skillfield_arbiter::{Arbiter, ComposeOptions, Config, RefineSettings};
+use skillfield_bus::field::FieldEncoder;
 use skillfield_bus::{
-    Command, MAX_DOF, MAX_SKILLS, ResponseFlags, ResponseHeader, SkillState, State, Status, name,
+    Command, MAX_DOF, MAX_SKILLS, ResponseFlags, ResponseHeader, SkillState, State, Status, Unit,
+    name,
 };
 use skillfield_dnf::{DnfParams, Plateau};
 use skillfield_population::{Dim, FieldSpec};
@@ -41,6 +43,9 @@ struct Script {
     name: &'static str,
     header: ResponseHeader,
     response: Vec<f32>,
+    /// What puts the response on the wire (its units when it changed, else the header
+    /// alone), as a skill's outbox does.
+    wire: FieldEncoder,
 }
 
 impl Script {
@@ -52,7 +57,6 @@ impl Script {
             field_hash: m.stable_hash(),
             priority,
             flags: ResponseFlags::new(true, false),
-            units: m.units() as u32,
             targets_seq: 1,
             ..ResponseHeader::default()
         };
@@ -60,7 +64,17 @@ impl Script {
             name: skill,
             header,
             response: m.encode(&at).unwrap().to_dense(m.units()),
+            wire: FieldEncoder::new(m.units()),
         }
+    }
+
+    /// The next message of its response, as a skill with one reader sends it at `now`.
+    fn message(&mut self, now: Instant) -> (ResponseHeader, Vec<Unit>) {
+        self.wire.set_dense(&self.response);
+        let (content, payload) = self.wire.next_message(1, now);
+        let mut h = self.header;
+        h.content = content;
+        (h, payload.to_vec())
     }
 
     /// Its local model: `task_dims` rows of `jacobian` (grid steps per grid step) and the
@@ -136,7 +150,7 @@ impl Rig {
             k.header.seq += 1;
             k.header.state_seq = self.state_seq;
             k.header.state_origin = self.sim_origin;
-            let (h, r) = (k.header, k.response.clone());
+            let (h, r) = k.message(now);
             self.arb.on_response(k.name, &h, &r, now);
         }
         let tick = self.arb.on_tick(now).unwrap();
@@ -511,7 +525,12 @@ fn after_a_simulator_restart_the_command_is_refined_as_before() {
     rig.state_seq = 0;
     rig.tick(&mut []);
     let now = rig.now();
-    rig.arb.on_response("a", &stale, &a.response.clone(), now);
+    let (mut h, units) = a.message(now);
+    h = ResponseHeader {
+        content: h.content,
+        ..stale
+    };
+    rig.arb.on_response("a", &h, &units, now);
     // A new target: another selection, another off-grid goal.
     a.header.targets_seq += 1;
     a.response = motor()

@@ -44,8 +44,9 @@ pub enum FrameError {
         /// What its layout needs.
         expected: String,
     },
-    /// A float that is NaN or infinite.
-    #[error("a value is not finite")]
+    /// A float that is NaN or infinite, or a field's units that are not ascending, inside
+    /// the field and non-zero.
+    #[error("a value is not finite, or a field's units are malformed")]
     NotFinite,
 }
 
@@ -177,11 +178,27 @@ mod tests {
             Err(FrameError::NotAFrame(7))
         );
         assert_eq!(Frame::peer_of(b"xx"), "unknown (not a frame)");
-        // A response: header plus values; an infinite value is refused.
-        let h = ResponseHeader::default();
-        let mut r = bytemuck::bytes_of(&h).to_vec();
-        r.extend_from_slice(bytemuck::cast_slice(&[0.5f32, f32::INFINITY]));
-        let f = Frame::encode("hostB", RESPONSE.type_name, &r);
-        assert_eq!(Frame::decode(&f, &RESPONSE), Err(FrameError::NotFinite));
+        // A response: header plus units; an infinite value, a unit outside the field and
+        // units out of order are refused.
+        let mut h = ResponseHeader::default();
+        h.content.units = 4;
+        h.content.carried = true.into();
+        let unit = |index, value| skillfield_bus::Unit { index, value };
+        let framed = |units: &[skillfield_bus::Unit]| {
+            let mut r = bytemuck::bytes_of(&h).to_vec();
+            r.extend_from_slice(bytemuck::cast_slice(units));
+            Frame::encode("hostB", RESPONSE.type_name, &r)
+        };
+        assert!(Frame::decode(&framed(&[unit(0, 0.5), unit(3, 1.0)]), &RESPONSE).is_ok());
+        for bad in [
+            [unit(0, 0.5), unit(1, f32::INFINITY)],
+            [unit(0, 0.5), unit(4, 1.0)],
+            [unit(2, 0.5), unit(1, 1.0)],
+        ] {
+            assert_eq!(
+                Frame::decode(&framed(&bad), &RESPONSE),
+                Err(FrameError::NotFinite)
+            );
+        }
     }
 }

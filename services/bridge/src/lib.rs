@@ -498,18 +498,20 @@ pub fn run(args: &Args) -> Result<Report> {
     Ok(report)
 }
 
-/// Whether the floats of a message of `decl` are finite (the checked layout given).
+/// Whether the floats of a message of `decl` are finite, and a field's units well-formed
+/// (the checked layout given).
 pub(crate) fn finite(decl: &TopicDecl, bytes: &[u8]) -> bool {
     use skillfield_bus::{Command, ResponseHeader, SelectionHeader, State, Task};
     fn read<T: bytemuck::Pod>(b: &[u8]) -> T {
         bytemuck::pod_read_unaligned(&b[..size_of::<T>()])
     }
     let all = |v: &[f64]| v.iter().all(|x| x.is_finite());
-    let values_ok = |h: usize| {
-        bytes[h..]
-            .chunks_exact(4)
-            .all(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]]).is_finite())
-    };
+    // A field's units: well-formed (ascending, inside the field, finite and non-zero).
+    fn units_ok<H: skillfield_bus::SliceHeader>(bytes: &[u8]) -> bool {
+        skillfield_bus::raw::slice_parts::<H>(bytes).is_some_and(|(h, units)| {
+            skillfield_bus::field::check_units(h.content().units, &units).is_ok()
+        })
+    }
     let p = decl.pattern;
     if p == topics::STATE.pattern {
         let s: State = read(bytes);
@@ -520,16 +522,16 @@ pub(crate) fn finite(decl: &TopicDecl, bytes: &[u8]) -> bool {
         all(&read::<Task>(bytes).values)
     } else if p == topics::SELECTION.pattern {
         let h: SelectionHeader = read(bytes);
-        all(&h.posture) && all(&h.command) && values_ok(size_of::<SelectionHeader>())
+        all(&h.posture) && all(&h.command) && units_ok::<SelectionHeader>(bytes)
     } else if p == topics::RESPONSE.pattern {
         let h: ResponseHeader = read(bytes);
         h.priority.is_finite()
             && h.task_error.is_finite()
             && h.jacobian.iter().flatten().all(|x| x.is_finite())
             && h.error.iter().all(|x| x.is_finite())
-            && values_ok(size_of::<ResponseHeader>())
+            && units_ok::<ResponseHeader>(bytes)
     } else if p == topics::DNF_INPUT.pattern {
-        values_ok(size_of::<skillfield_bus::DnfInputHeader>())
+        units_ok::<skillfield_bus::DnfInputHeader>(bytes)
     } else {
         true
     }

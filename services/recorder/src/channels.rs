@@ -24,7 +24,9 @@ use foxglove::messages::{
 use foxglove::{Channel, Context, PartialMetadata, RawChannel, Schema};
 use nalgebra::{Matrix4, Rotation3, UnitQuaternion};
 use serde::Serialize;
-use skillfield_bus::raw::{Layout, RawMessage, layout};
+use skillfield_bus::SliceHeader;
+use skillfield_bus::field::{FieldCopy, dense_into};
+use skillfield_bus::raw::{Layout, RawMessage, layout, slice_parts};
 use skillfield_bus::topics::{self, TopicDecl};
 use skillfield_bus::view::{LauncherView, StatusView};
 use skillfield_bus::{
@@ -53,7 +55,9 @@ pub fn raw_schema(t: &TopicDecl) -> Option<Schema> {
             "byte_order": "little", "defined_in": "skillfield-bus, crates/bus/src/messages.rs",
         }),
         Layout::Slice(header) => serde_json::json!({
-            "type": t.type_name, "layout": "slice", "header_bytes": header, "value": "f32",
+            "type": t.type_name, "layout": "slice", "header_bytes": header,
+            "element": {"bytes": 8, "fields": [["index", "u32"], ["value", "f32"]]},
+            "element_meaning": "the field's non-zero units, ascending; none when the header's content is not carried (unchanged)",
             "byte_order": "little", "defined_in": "skillfield-bus, crates/bus/src/messages.rs",
         }),
     };
@@ -235,6 +239,8 @@ pub struct Channels {
     shape: Option<Vec<usize>>,
     /// The last hand position (from the state).
     hand: Option<[f64; 3]>,
+    /// Each slice service's field as last carried (it travels only when it changes).
+    fields: BTreeMap<String, FieldCopy>,
 }
 
 /// Parses a log time into a protobuf timestamp.
@@ -295,6 +301,7 @@ impl Channels {
             responses: BTreeMap::new(),
             shape: None,
             hand: None,
+            fields: BTreeMap::new(),
             namespace: namespace.to_string(),
             ctx: ctx.clone(),
         }
@@ -379,8 +386,11 @@ impl Channels {
                 if let Some(h) = header::<DnfInputHeader>(bytes) {
                     let n = (h.ndim as usize).min(h.shape.len());
                     self.shape = Some(h.shape[..n].iter().map(|&u| u as usize).collect());
-                    if self.input.due(t_ns) {
-                        self.log_image(Which::Input, &values::<DnfInputHeader>(bytes), t_ns);
+                    if let Some(units) = self.take_field::<DnfInputHeader>(service, bytes)
+                        && self.input.due(t_ns)
+                    {
+                        let v = self.dense_field(service, units);
+                        self.log_image(Which::Input, &v, t_ns);
                     }
                 }
             }
@@ -390,8 +400,11 @@ impl Channels {
                         let dof = (h.dof as usize).min(h.posture.len());
                         arm.selected = h.has_peak.get().then(|| h.posture[..dof].to_vec());
                     }
-                    if self.output.due(t_ns) {
-                        self.log_image(Which::Output, &values::<SelectionHeader>(bytes), t_ns);
+                    if let Some(units) = self.take_field::<SelectionHeader>(service, bytes)
+                        && self.output.due(t_ns)
+                    {
+                        let v = self.dense_field(service, units);
+                        self.log_image(Which::Output, &v, t_ns);
                     }
                 }
             }
@@ -411,13 +424,35 @@ impl Channels {
                         IMAGE_PERIOD,
                     )
                 });
-                if ch.due(t_ns) {
-                    let v = values::<ResponseHeader>(bytes);
+                let due = ch.due(t_ns);
+                if let Some(units) = self.take_field::<ResponseHeader>(service, bytes)
+                    && due
+                {
+                    let v = self.dense_field(service, units);
                     self.log_image(Which::Response(skill), &v, t_ns);
                 }
             }
             _ => {}
         }
+    }
+
+    /// Takes a slice sample of `service` into its field's copy; the field's units if this
+    /// reader holds the content the sample names (a reader that joined late waits for it to
+    /// travel again: at most a second). Malformed units are dropped.
+    fn take_field<H: SliceHeader>(&mut self, service: &str, bytes: &[u8]) -> Option<usize> {
+        let (h, units) = slice_parts::<H>(bytes)?;
+        let copy = self.fields.entry(service.to_string()).or_default();
+        copy.apply(h.content(), &units).ok()?;
+        copy.units().map(|_| h.content().units as usize)
+    }
+
+    /// The field of `service` as last taken, dense (`units` values).
+    fn dense_field(&self, service: &str, units: usize) -> Vec<f32> {
+        let mut dense = vec![0.0; units];
+        if let Some(u) = self.fields.get(service).and_then(FieldCopy::units) {
+            dense_into(u, &mut dense);
+        }
+        dense
     }
 
     fn named(&self, q: &[f64]) -> BTreeMap<&str, f64> {
@@ -547,14 +582,6 @@ fn header<H: bytemuck::Pod>(bytes: &[u8]) -> Option<H> {
     let h = size_of::<H>();
     Layout::Slice(h).check(bytes.len())?;
     Some(bytemuck::pod_read_unaligned(&bytes[..h]))
-}
-
-/// The values of a slice sample (checked by [`header`]): copied only when drawn.
-fn values<H>(bytes: &[u8]) -> Vec<f32> {
-    bytes[size_of::<H>()..]
-        .chunks_exact(4)
-        .map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]]))
-        .collect()
 }
 
 fn frame(parent: &str, child: &str, m: &Matrix4<f64>, t_ns: u64) -> FrameTransform {

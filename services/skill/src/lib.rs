@@ -414,7 +414,6 @@ impl SkillNode {
                 ^ skillfield_skill::fnv1a(name_s.as_bytes(), skillfield_skill::FNV_OFFSET),
             field_hash: motor.stable_hash(),
             priority,
-            units: motor.units() as u32,
             origin: skillfield_bus::incarnation(),
             ..ResponseHeader::default()
         };
@@ -868,7 +867,7 @@ pub fn run(args: &Args) -> Result<()> {
             running.len()
         );
     }
-    let outbox = bus
+    let mut outbox = bus
         .slice_publisher_of::<ResponseHeader>(&name_s, node.units())
         .with_context(|| {
             format!("starting skill `{name_s}` (is a skill of that name already running?)")
@@ -943,7 +942,7 @@ pub fn run(args: &Args) -> Result<()> {
         if let Some(s) = state_in.latest()? {
             node.on_state(s);
         }
-        if let Some(h) = selection_in.latest_with(|h, _| *h)? {
+        if let Some(h) = selection_in.each_with(|h, _| *h)? {
             let dof = (h.dof as usize).min(MAX_DOF);
             node.on_command(
                 (h.has_peak.get() && h.command_seq > 0)
@@ -952,7 +951,10 @@ pub fn run(args: &Args) -> Result<()> {
         }
         models_when_ready(&mut node, &mut transposing)?;
         let (header, response) = node.on_tick()?;
-        outbox.send(header, response)?;
+        // The response travels when it changed (a new target, a new model of it) or a
+        // reader needs it; else the header alone (crate skillfield_bus::field).
+        let mut header = *header;
+        outbox.publish(&mut header, response)?;
         responses += 1;
     }
     tracing::info!(skill = %name_s, responses, "stopped");
