@@ -30,6 +30,26 @@ const TARGETS: [&str; 3] = [
     "hand=-0.2299,0.3733,0.0868",
 ];
 
+/// The content and units of a recorded field message (`None` for other topics).
+fn field_of(
+    decl: &skillfield_bus::TopicDecl,
+    bytes: &[u8],
+) -> Option<(skillfield_bus::Content, Vec<skillfield_bus::Unit>)> {
+    use skillfield_bus::raw::slice_parts;
+    use skillfield_bus::{DnfInputHeader, ResponseHeader, SelectionHeader, SliceHeader, topics};
+    fn parts<H: SliceHeader>(
+        bytes: &[u8],
+    ) -> Option<(skillfield_bus::Content, Vec<skillfield_bus::Unit>)> {
+        slice_parts::<H>(bytes).map(|(h, u)| (*h.content(), u))
+    }
+    match decl.pattern {
+        p if p == topics::RESPONSE.pattern => parts::<ResponseHeader>(bytes),
+        p if p == topics::SELECTION.pattern => parts::<SelectionHeader>(bytes),
+        p if p == topics::DNF_INPUT.pattern => parts::<DnfInputHeader>(bytes),
+        _ => None,
+    }
+}
+
 fn main() {
     let window: f64 = std::env::var("SKILLFIELD_BENCH_WINDOW")
         .ok()
@@ -146,6 +166,9 @@ fn main() {
     // The recording: bytes and messages per topic over the state topic's span.
     let bytes = std::fs::read(&file).unwrap();
     let mut per: BTreeMap<String, (u64, u64)> = BTreeMap::new();
+    // Per field topic, over the messages that carry a content: (messages, units, runs of
+    // consecutive units, the field's units): what other encodings would cost.
+    let mut forms: BTreeMap<String, (u64, u64, u64, u64)> = BTreeMap::new();
     let (mut first, mut last) = (u64::MAX, 0);
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
@@ -153,6 +176,20 @@ fn main() {
             let e = per.entry(topic.to_string()).or_default();
             e.0 += 1;
             e.1 += m.data.len() as u64;
+            if let Some((decl, _)) = skillfield_bus::topics::topic_of(topic)
+                && let Some((content, units)) = field_of(decl, &m.data)
+                && content.carried.get()
+            {
+                let f = forms.entry(topic.to_string()).or_default();
+                f.0 += 1;
+                f.1 += units.len() as u64;
+                f.2 += units
+                    .iter()
+                    .enumerate()
+                    .filter(|(k, u)| *k == 0 || units[k - 1].index + 1 != u.index)
+                    .count() as u64;
+                f.3 += u64::from(content.units);
+            }
             if topic == "state" {
                 first = first.min(m.log_time);
                 last = last.max(m.log_time);
@@ -190,6 +227,27 @@ fn main() {
         "bus: every topic together: bytes/s".into(),
         format!("{:.0}", total as f64 / span),
     ));
+    for (topic, (n, units, runs, field)) in &forms {
+        let n = (*n).max(1) as f64;
+        rows.push((
+            format!("{topic}, per carried content: units / runs / field units"),
+            format!(
+                "{:.0} / {:.0} / {:.0}",
+                *units as f64 / n,
+                *runs as f64 / n,
+                *field as f64 / n
+            ),
+        ));
+        rows.push((
+            format!("{topic}, payload bytes as units / as runs / dense"),
+            format!(
+                "{:.0} / {:.0} / {:.0}",
+                8.0 * *units as f64 / n,
+                (4.0 * *units as f64 + 8.0 * *runs as f64) / n,
+                4.0 * *field as f64 / n
+            ),
+        ));
+    }
 
     println!("bus load, config/systems/icub_exp2.toml, window {window} s, run {tag}");
     let width = rows.iter().map(|r| r.0.len()).max().unwrap_or(0);
