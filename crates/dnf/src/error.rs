@@ -56,4 +56,18 @@ pub enum DnfError {
         /// Length of the response.
         got: usize,
     },
+    /// The support floor of a [`crate::SparseDnf`] is negative or not finite.
+    #[error("the support floor {0} must be finite and >= 0")]
+    Floor(f32),
+    /// A sparse input unit is outside the grid, out of ascending order, negative or not
+    /// finite.
+    #[error(
+        "sparse input unit {index} = {value}: units must ascend inside the grid, with finite values >= 0"
+    )]
+    SparseInput {
+        /// The unit's flat index.
+        index: u32,
+        /// Its value.
+        value: f32,
+    },
 }

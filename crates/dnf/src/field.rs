@@ -258,68 +258,10 @@ impl Dnf {
         Ok(())
     }
 
-    /// Solves `c = k * sum_i f(a_i - c)` for `c >= 0`, where `a` is the explicit part of the step
-    /// (currently in `u`) and `k = w_i / tau`: the backward-Euler global inhibition. The left
-    /// side minus the right side is strictly increasing in `c`, so the root is unique; a
-    /// safeguarded Newton iteration over the units with `a_i > 0` finds it.
+    /// The backward-Euler global inhibition's shift for the explicit part of the step now
+    /// in `u` ([`implicit_shift`]).
     fn implicit_shift(&mut self, k: f32) -> f32 {
-        // Gather candidates (units that can be active after the step) into scratch.
-        let mut n = 0;
-        let mut sum0 = 0.0f64;
-        for &a in &self.u {
-            if a > 0.0 {
-                self.prev_scratch[n] = a;
-                n += 1;
-                sum0 += f64::from(a.min(1.0));
-            }
-        }
-        if n == 0 {
-            return 0.0;
-        }
-        let cand = &self.prev_scratch[..n];
-        let k = f64::from(k);
-        let g = |c: f64| -> (f64, f64) {
-            let mut s = 0.0f64;
-            let mut ramp = 0usize;
-            for &a in cand {
-                let v = f64::from(a) - c;
-                if v >= 1.0 {
-                    s += 1.0;
-                } else if v > 0.0 {
-                    s += v;
-                    ramp += 1;
-                }
-            }
-            #[allow(clippy::cast_precision_loss)]
-            let slope = 1.0 + k * ramp as f64;
-            (c - k * s, slope)
-        };
-        // Bracket: g(0) <= 0, g(k * sum0) >= 0.
-        let (mut lo, mut hi) = (0.0f64, k * sum0);
-        let mut c = 0.0f64;
-        for _ in 0..100 {
-            let (gv, slope) = g(c);
-            if gv.abs() <= 1e-9 * (1.0 + c.abs()) {
-                break;
-            }
-            if gv < 0.0 {
-                lo = c;
-            } else {
-                hi = c;
-            }
-            let mut next = c - gv / slope;
-            if !(next > lo && next < hi) {
-                next = 0.5 * (lo + hi);
-            }
-            if (hi - lo) <= 1e-12 * (1.0 + hi) {
-                c = 0.5 * (lo + hi);
-                break;
-            }
-            c = next;
-        }
-        #[allow(clippy::cast_possible_truncation)]
-        let c = c as f32;
-        c
+        implicit_shift(&self.u, &mut self.prev_scratch, k)
     }
 
     /// Steps with a constant `input` until the largest change of `u` in one step is below
@@ -451,32 +393,14 @@ impl Dnf {
     /// Map it to the motor domain with the unit centres: `x_d = lo_d + c_d * spacing_d`.
     #[must_use]
     pub fn readout_grid(&self) -> Option<Vec<f64>> {
-        let t = self.params.rest_threshold;
-        let nd = self.shape.len();
-        let mut acc = vec![0.0f64; nd];
-        let mut total = 0.0f64;
         // A unit with f = 0 adds nothing: the units with f > 0, listed by the last refresh in
         // increasing order, give the same sums in the same order as the whole field.
-        for &i in &self.active {
-            let f = self.out[i];
-            if f > t {
-                let w = f64::from(f);
-                total += w;
-                for ((a, &s), &n) in acc.iter_mut().zip(&self.strides).zip(&self.shape) {
-                    #[allow(clippy::cast_precision_loss)]
-                    let c = ((i / s) % n) as f64;
-                    *a += w * c;
-                }
-            }
-        }
-        if total > 0.0 {
-            for a in &mut acc {
-                *a /= total;
-            }
-            Some(acc)
-        } else {
-            None
-        }
+        readout(
+            self.active.iter().map(|&i| (i, self.out[i])),
+            &self.shape,
+            &self.strides,
+            self.params.rest_threshold,
+        )
     }
 
     /// Recomputes `out = f(u)` (Eq. 13), its sum and the bounding box of units with `f > 0`.
@@ -747,5 +671,101 @@ fn conv_pass(src: &[f32], dst: &mut [f32], pass: &Pass<'_>, coord: &mut [usize])
                 }
             },
         );
+    }
+}
+
+/// Solves `c = k * sum_i f(a_i - c)` for `c >= 0`, where `a` is the explicit part of the step
+/// (`u`, of which only the positive values matter; `scratch` holds at least as many) and
+/// `k = w_i / tau`: the backward-Euler global inhibition. The left side minus the right side
+/// is strictly increasing in `c`, so the root is unique; a safeguarded Newton iteration over
+/// the units with `a_i > 0` finds it.
+pub(crate) fn implicit_shift(u: &[f32], scratch: &mut [f32], k: f32) -> f32 {
+    // Gather candidates (units that can be active after the step) into scratch.
+    let mut n = 0;
+    let mut sum0 = 0.0f64;
+    for &a in u {
+        if a > 0.0 {
+            scratch[n] = a;
+            n += 1;
+            sum0 += f64::from(a.min(1.0));
+        }
+    }
+    if n == 0 {
+        return 0.0;
+    }
+    let cand = &scratch[..n];
+    let k = f64::from(k);
+    let g = |c: f64| -> (f64, f64) {
+        let mut s = 0.0f64;
+        let mut ramp = 0usize;
+        for &a in cand {
+            let v = f64::from(a) - c;
+            if v >= 1.0 {
+                s += 1.0;
+            } else if v > 0.0 {
+                s += v;
+                ramp += 1;
+            }
+        }
+        #[allow(clippy::cast_precision_loss)]
+        let slope = 1.0 + k * ramp as f64;
+        (c - k * s, slope)
+    };
+    // Bracket: g(0) <= 0, g(k * sum0) >= 0.
+    let (mut lo, mut hi) = (0.0f64, k * sum0);
+    let mut c = 0.0f64;
+    for _ in 0..100 {
+        let (gv, slope) = g(c);
+        if gv.abs() <= 1e-9 * (1.0 + c.abs()) {
+            break;
+        }
+        if gv < 0.0 {
+            lo = c;
+        } else {
+            hi = c;
+        }
+        let mut next = c - gv / slope;
+        if !(next > lo && next < hi) {
+            next = 0.5 * (lo + hi);
+        }
+        if (hi - lo) <= 1e-12 * (1.0 + hi) {
+            c = 0.5 * (lo + hi);
+            break;
+        }
+        c = next;
+    }
+    #[allow(clippy::cast_possible_truncation)]
+    let c = c as f32;
+    c
+}
+
+/// The population readout (Eq. 17, normalised) of the units `(flat index, output)`: the
+/// output-weighted mean grid position of those above `t`; `None` if there are none.
+pub(crate) fn readout(
+    units: impl Iterator<Item = (usize, f32)>,
+    shape: &[usize],
+    strides: &[usize],
+    t: f32,
+) -> Option<Vec<f64>> {
+    let mut acc = vec![0.0f64; shape.len()];
+    let mut total = 0.0f64;
+    for (i, f) in units {
+        if f > t {
+            let w = f64::from(f);
+            total += w;
+            for ((a, &s), &n) in acc.iter_mut().zip(strides).zip(shape) {
+                #[allow(clippy::cast_precision_loss)]
+                let c = ((i / s) % n) as f64;
+                *a += w * c;
+            }
+        }
+    }
+    if total > 0.0 {
+        for a in &mut acc {
+            *a /= total;
+        }
+        Some(acc)
+    } else {
+        None
     }
 }

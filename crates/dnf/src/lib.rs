@@ -84,9 +84,11 @@
 mod error;
 mod field;
 mod params;
+mod sparse;
 mod superpose;
 
 pub use error::DnfError;
 pub use field::Dnf;
 pub use params::DnfParams;
+pub use sparse::SparseDnf;
 pub use superpose::{Plateau, Regime, normalized_priorities, regime, superpose};

@@ -1,0 +1,458 @@
+//! A dynamic neural field restricted to the support of its input (Eq. 12-14 on a subset of
+//! the grid), for motor fields too large to step densely (10^6-10^7 units at 6-7 joints).
+//!
+//! [`SparseDnf`] tracks only the units whose input exceeds its *floor*, and those that
+//! were active (`f(u) > 0`) when the input last changed; every other unit is taken to be at
+//! rest with output 0 and is never stepped. Among the tracked units the dynamics are those of
+//! [`crate::Dnf`]: the same Euler step of Eq. 12, the same ramp output (Eq. 13), and the same
+//! kernel of Eq. 14, whose Gaussian part is the product of the same 1-D taps over the same
+//! box radius (so between two tracked units the weight is exactly the dense field's) and
+//! whose global part is one sum (implicit, as in the tuned preset, or explicit). The lateral
+//! excitation is scattered from the active units along a neighbour graph over the tracked
+//! units, built when the tracked set changes.
+//!
+//! What it changes against the dense field: a unit outside the tracked set cannot become
+//! active. In the dense field a unit with little or no input next to a peak can be lifted
+//! above threshold by its neighbours (the peak's rim); here it is not, so a peak is at most
+//! as wide as the input's support and its readout can differ where the rim is lopsided. And a
+//! unit that joins the tracked set starts at rest (`u = h`), where the dense field's unit had
+//! relaxed toward its own input. From rest with a constant input (how the arbiter selects
+//! after a new target) the two agree when the selected peak lies where the input exceeds the
+//! floor: with the tuned preset a peak is 3-5 units, on the input's plateau, and over 30
+//! random two-branch manifolds in 4-D, with and without a joint-limit-like skill superposed,
+//! the readouts agreed within 1e-5 grid steps at every floor tried up to 0.69, while the
+//! field tracked 0.7-1 % of the units at the input threshold (tests/sparse.rs).
+
+use crate::field::{implicit_shift, readout};
+use crate::{DnfError, DnfParams};
+
+/// A dynamic neural field over the support of its input (see the module doc).
+#[derive(Debug, Clone)]
+pub struct SparseDnf {
+    params: DnfParams,
+    shape: Vec<usize>,
+    strides: Vec<usize>,
+    len: usize,
+    kernel: Vec<f32>,
+    radius: usize,
+    floor: f32,
+    /// Tracked units: ascending flat indices.
+    units: Vec<u32>,
+    /// Their input, activation `u` (Eq. 12) and output `f(u)` (Eq. 13).
+    input: Vec<f32>,
+    u: Vec<f32>,
+    out: Vec<f32>,
+    /// Neighbour graph over the tracked units (CSR, the unit itself included): the
+    /// neighbours of unit `k` are `nbr[nbr_start[k]..nbr_start[k + 1]]` (positions in
+    /// `units`), with the product of the kernel taps `nbr_w`.
+    nbr_start: Vec<usize>,
+    nbr: Vec<u32>,
+    nbr_w: Vec<f32>,
+    /// Positions of the tracked units with `f(u) > 0`.
+    active: Vec<u32>,
+    total_out: f32,
+    last_change: f32,
+    /// Scratch: the lateral sums, `u` before the step, the inhibition solve, and a new
+    /// tracked set.
+    lateral: Vec<f32>,
+    prev: Vec<f32>,
+    scratch: Vec<f32>,
+    next_units: Vec<u32>,
+    next_input: Vec<f32>,
+    coord: Vec<usize>,
+}
+
+impl SparseDnf {
+    /// A field over a grid of `shape` (row-major, last dimension fastest) that tracks the
+    /// units whose input exceeds `floor` (0: every unit with input), at rest, with no input.
+    /// [`DnfParams::input_threshold`] is the natural floor: a unit below it cannot rise
+    /// above threshold on its input alone, only as the rim of a neighbour's peak.
+    ///
+    /// # Errors
+    /// As [`crate::Dnf::new`]; [`DnfError::Floor`] for a negative or non-finite floor, and
+    /// [`DnfError::ShapeTooLarge`] for more than `u32::MAX` units.
+    pub fn new(shape: &[usize], params: DnfParams, floor: f32) -> Result<Self, DnfError> {
+        params.validate()?;
+        if shape.is_empty() {
+            return Err(DnfError::EmptyShape);
+        }
+        if let Some(dim) = shape.iter().position(|&n| n == 0) {
+            return Err(DnfError::ZeroLengthDimension { dim });
+        }
+        let len = shape
+            .iter()
+            .try_fold(1usize, |acc, &n| acc.checked_mul(n))
+            .filter(|&n| u32::try_from(n).is_ok())
+            .ok_or_else(|| DnfError::ShapeTooLarge {
+                shape: shape.to_vec(),
+            })?;
+        if !(floor.is_finite() && floor >= 0.0) {
+            return Err(DnfError::Floor(floor));
+        }
+        let nd = shape.len();
+        let mut strides = vec![1usize; nd];
+        for d in (0..nd - 1).rev() {
+            strides[d] = strides[d + 1] * shape[d + 1];
+        }
+        let kernel = params.kernel_taps();
+        let radius = kernel.len() - 1;
+        Ok(Self {
+            params,
+            shape: shape.to_vec(),
+            strides,
+            len,
+            kernel,
+            radius,
+            floor,
+            units: Vec::new(),
+            input: Vec::new(),
+            u: Vec::new(),
+            out: Vec::new(),
+            nbr_start: vec![0],
+            nbr: Vec::new(),
+            nbr_w: Vec::new(),
+            active: Vec::new(),
+            total_out: 0.0,
+            last_change: f32::INFINITY,
+            lateral: Vec::new(),
+            prev: Vec::new(),
+            scratch: Vec::new(),
+            next_units: Vec::new(),
+            next_input: Vec::new(),
+            coord: vec![0; nd],
+        })
+    }
+
+    /// The grid shape.
+    #[must_use]
+    pub fn shape(&self) -> &[usize] {
+        &self.shape
+    }
+
+    /// Units of the whole grid.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Always false: a field has at least one unit.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The parameters the field was built with.
+    #[must_use]
+    pub fn params(&self) -> &DnfParams {
+        &self.params
+    }
+
+    /// Units tracked now.
+    #[must_use]
+    pub fn tracked(&self) -> usize {
+        self.units.len()
+    }
+
+    /// Edges of the neighbour graph (each unit's own included).
+    #[must_use]
+    pub fn edges(&self) -> usize {
+        self.nbr.len()
+    }
+
+    /// Units whose output is above zero.
+    #[must_use]
+    pub fn active_len(&self) -> usize {
+        self.active.len()
+    }
+
+    /// Sets the input from a dense field (one value per grid unit).
+    ///
+    /// # Errors
+    /// [`DnfError::LengthMismatch`] if `input` does not have one value per unit.
+    pub fn set_input_dense(&mut self, input: &[f32]) -> Result<(), DnfError> {
+        if input.len() != self.len {
+            return Err(DnfError::LengthMismatch {
+                expected: self.len,
+                got: input.len(),
+            });
+        }
+        #[allow(clippy::cast_possible_truncation)] // len fits u32 (checked in new)
+        self.set_input(
+            input
+                .iter()
+                .enumerate()
+                .filter(|(_, v)| **v > 0.0)
+                .map(|(i, &v)| (i as u32, v)),
+        )
+    }
+
+    /// Sets the input from its units above zero, `(flat index, value)` in ascending index
+    /// order (others are 0). The tracked set becomes the units with input above the floor
+    /// and those active now; a unit that joins starts at rest, one that leaves is at rest.
+    /// When the set is unchanged only the input values change (no graph rebuild).
+    ///
+    /// # Errors
+    /// [`DnfError::SparseInput`] for an index outside the grid, out of order, or a value
+    /// that is not finite.
+    pub fn set_input(
+        &mut self,
+        input: impl IntoIterator<Item = (u32, f32)>,
+    ) -> Result<(), DnfError> {
+        self.next_units.clear();
+        self.next_input.clear();
+        let mut active = self
+            .active
+            .iter()
+            .map(|&k| self.units[k as usize])
+            .peekable();
+        let mut last: Option<u32> = None;
+        for (i, v) in input {
+            if i as usize >= self.len || last.is_some_and(|l| i <= l) || !v.is_finite() || v < 0.0 {
+                return Err(DnfError::SparseInput { index: i, value: v });
+            }
+            last = Some(i);
+            // Active units below `i` that have no input stay tracked with input 0.
+            while let Some(&a) = active.peek()
+                && a < i
+            {
+                self.next_units.push(a);
+                self.next_input.push(0.0);
+                active.next();
+            }
+            let is_active = active.peek() == Some(&i);
+            if is_active {
+                active.next();
+            }
+            if v > self.floor || is_active {
+                self.next_units.push(i);
+                self.next_input.push(v);
+            }
+        }
+        for a in active {
+            self.next_units.push(a);
+            self.next_input.push(0.0);
+        }
+        if self.next_units == self.units {
+            std::mem::swap(&mut self.input, &mut self.next_input);
+            return Ok(());
+        }
+        // A new tracked set: carry `u` over for the units that stay.
+        let mut u = Vec::with_capacity(self.next_units.len());
+        let mut old = 0;
+        for &i in &self.next_units {
+            while old < self.units.len() && self.units[old] < i {
+                old += 1;
+            }
+            u.push(if old < self.units.len() && self.units[old] == i {
+                self.u[old]
+            } else {
+                self.params.h
+            });
+        }
+        std::mem::swap(&mut self.units, &mut self.next_units);
+        std::mem::swap(&mut self.input, &mut self.next_input);
+        self.u = u;
+        self.out = vec![0.0; self.units.len()];
+        self.lateral = vec![0.0; self.units.len()];
+        self.prev = vec![0.0; self.units.len()];
+        self.scratch = vec![0.0; self.units.len()];
+        self.build_graph();
+        self.refresh_output();
+        self.last_change = f32::INFINITY;
+        Ok(())
+    }
+
+    /// Puts every unit back at rest (`u = h`); the input stays.
+    pub fn reset(&mut self) {
+        self.u.fill(self.params.h);
+        self.refresh_output();
+        self.last_change = f32::INFINITY;
+    }
+
+    /// One Euler step of Eq. 12 over the tracked units, with the input last set: as
+    /// [`crate::Dnf::step`], the lateral excitation taken from the output before the step.
+    pub fn step(&mut self) {
+        let p = self.params;
+        let inv_tau = 1.0 / p.tau;
+        let bias = if p.implicit_inhibition {
+            p.h
+        } else {
+            p.h - p.w_i * self.total_out
+        };
+        // Gaussian part of Eq. 14, scattered from the active units along the graph.
+        self.lateral.fill(0.0);
+        for &j in &self.active {
+            let j = j as usize;
+            let f = self.out[j];
+            let (a, b) = (self.nbr_start[j], self.nbr_start[j + 1]);
+            for (&i, &w) in self.nbr[a..b].iter().zip(&self.nbr_w[a..b]) {
+                self.lateral[i as usize] += w * f;
+            }
+        }
+        let scale = p.w_e * inv_tau;
+        self.prev.copy_from_slice(&self.u);
+        for ((u, &s), &l) in self.u.iter_mut().zip(&self.input).zip(&self.lateral) {
+            *u += (-*u + bias + p.input_gain * s) * inv_tau;
+            *u += scale * l;
+        }
+        if p.implicit_inhibition && p.w_i > 0.0 {
+            let c = implicit_shift(&self.u, &mut self.scratch, p.w_i * inv_tau);
+            if c > 0.0 {
+                for u in &mut self.u {
+                    *u -= c;
+                }
+            }
+        }
+        self.refresh_output();
+        self.last_change = self
+            .u
+            .iter()
+            .zip(&self.prev)
+            .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+    }
+
+    /// Steps until the largest change of `u` in one step is below `tol`, or `max_steps`
+    /// steps were made; returns the steps made.
+    pub fn run_until_settled(&mut self, max_steps: usize, tol: f32) -> usize {
+        for n in 1..=max_steps {
+            self.step();
+            if self.last_change < tol {
+                return n;
+            }
+        }
+        max_steps
+    }
+
+    /// The largest change of a tracked unit's `u` in the last step (infinite before the first
+    /// step and after a change of the tracked set or a reset).
+    #[must_use]
+    pub fn last_change(&self) -> f32 {
+        self.last_change
+    }
+
+    /// `sum_j f(u_j)`.
+    #[must_use]
+    pub fn total_output(&self) -> f32 {
+        self.total_out
+    }
+
+    /// Largest output value.
+    #[must_use]
+    pub fn max_output(&self) -> f32 {
+        self.active
+            .iter()
+            .map(|&k| self.out[k as usize])
+            .fold(0.0, f32::max)
+    }
+
+    /// True when no unit's output exceeds [`DnfParams::rest_threshold`].
+    #[must_use]
+    pub fn is_at_rest(&self) -> bool {
+        let t = self.params.rest_threshold;
+        !self.active.iter().any(|&k| self.out[k as usize] > t)
+    }
+
+    /// The units with output above zero, `(flat index, f(u))`, ascending.
+    pub fn output_units(&self) -> impl Iterator<Item = (u32, f32)> + '_ {
+        self.active
+            .iter()
+            .map(|&k| (self.units[k as usize], self.out[k as usize]))
+    }
+
+    /// The output of every grid unit (0 off the tracked set) into `out`.
+    ///
+    /// # Errors
+    /// [`DnfError::LengthMismatch`] if `out` does not have one value per unit.
+    pub fn output_into(&self, out: &mut [f32]) -> Result<(), DnfError> {
+        if out.len() != self.len {
+            return Err(DnfError::LengthMismatch {
+                expected: self.len,
+                got: out.len(),
+            });
+        }
+        out.fill(0.0);
+        for (i, f) in self.output_units() {
+            out[i as usize] = f;
+        }
+        Ok(())
+    }
+
+    /// Population readout (Eq. 17, normalised) in grid coordinates, as
+    /// [`crate::Dnf::readout_grid`]; `None` at rest.
+    #[must_use]
+    pub fn readout_grid(&self) -> Option<Vec<f64>> {
+        readout(
+            self.output_units().map(|(i, f)| (i as usize, f)),
+            &self.shape,
+            &self.strides,
+            self.params.rest_threshold,
+        )
+    }
+
+    fn refresh_output(&mut self) {
+        self.active.clear();
+        let mut total = 0.0f32;
+        for (k, (o, &u)) in self.out.iter_mut().zip(&self.u).enumerate() {
+            // Eq. 13: ramp clamped to [0, 1].
+            let f = u.clamp(0.0, 1.0);
+            *o = f;
+            if f > 0.0 {
+                total += f;
+                #[allow(clippy::cast_possible_truncation)] // positions fit u32 (len does)
+                self.active.push(k as u32);
+            }
+        }
+        self.total_out = total;
+    }
+
+    /// The neighbour graph: for each tracked unit, the tracked units within the kernel's box
+    /// radius, with the product of the taps. A recursive range search over the sorted units
+    /// (row-major order is lexicographic in the coordinates), one dimension at a time, that
+    /// skips every empty sub-box: its cost follows the neighbours found, not the box volume.
+    fn build_graph(&mut self) {
+        self.nbr_start.clear();
+        self.nbr.clear();
+        self.nbr_w.clear();
+        self.nbr_start.push(0);
+        let nd = self.shape.len();
+        let mut coord = std::mem::take(&mut self.coord);
+        for k in 0..self.units.len() {
+            let mut rem = self.units[k] as usize;
+            for d in (0..nd).rev() {
+                coord[d] = rem % self.shape[d];
+                rem /= self.shape[d];
+            }
+            self.search(0, self.units.len(), 0, 0, 1.0, &coord);
+            self.nbr_start.push(self.nbr.len());
+        }
+        self.coord = coord;
+    }
+
+    /// Adds the tracked units among `units[lo..hi]` (those whose coordinates before `d` are
+    /// the query's neighbours, flat offset `base`) within the radius of `at` in dimensions
+    /// `d..`, with weight `w` times their taps.
+    fn search(&mut self, lo: usize, hi: usize, d: usize, base: usize, w: f32, at: &[usize]) {
+        let r = self.radius;
+        let first = at[d].saturating_sub(r);
+        let last = (at[d] + r).min(self.shape[d] - 1);
+        let mut from = lo;
+        for c in first..=last {
+            let start = base + c * self.strides[d];
+            let end = start + self.strides[d];
+            let a = from + self.units[from..hi].partition_point(|&v| (v as usize) < start);
+            let b = a + self.units[a..hi].partition_point(|&v| (v as usize) < end);
+            from = b;
+            if a == b {
+                continue;
+            }
+            let wc = w * self.kernel[c.abs_diff(at[d])];
+            if d + 1 == self.shape.len() {
+                #[allow(clippy::cast_possible_truncation)] // positions fit u32
+                self.nbr.push(a as u32);
+                self.nbr_w.push(wc);
+            } else {
+                self.search(a, b, d + 1, start, wc, at);
+            }
+        }
+    }
+}
