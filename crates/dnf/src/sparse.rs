@@ -42,10 +42,11 @@ pub struct SparseDnf {
     input: Vec<f32>,
     u: Vec<f32>,
     out: Vec<f32>,
-    /// Neighbour graph over the tracked units (CSR, the unit itself included): the
-    /// neighbours of unit `k` are `nbr[nbr_start[k]..nbr_start[k + 1]]` (positions in
-    /// `units`), with the product of the kernel taps `nbr_w`.
-    nbr_start: Vec<usize>,
+    /// Neighbour graph over the tracked units, built row by row as units first become
+    /// active (the unit itself included): the neighbours of unit `k` are
+    /// `nbr[row[k].0..row[k].1]` (positions in `units`), with the product of the kernel taps
+    /// `nbr_w`; `row[k].0 == usize::MAX` until built.
+    row: Vec<(usize, usize)>,
     nbr: Vec<u32>,
     nbr_w: Vec<f32>,
     /// Positions of the tracked units with `f(u) > 0`.
@@ -108,7 +109,7 @@ impl SparseDnf {
             input: Vec::new(),
             u: Vec::new(),
             out: Vec::new(),
-            nbr_start: vec![0],
+            row: Vec::new(),
             nbr: Vec::new(),
             nbr_w: Vec::new(),
             active: Vec::new(),
@@ -153,7 +154,9 @@ impl SparseDnf {
         self.units.len()
     }
 
-    /// Edges of the neighbour graph (each unit's own included).
+    /// Edges of the neighbour graph built so far (each unit's own included): a unit's row is
+    /// built when it first becomes active, and the graph is dropped when the tracked set
+    /// changes.
     #[must_use]
     pub fn edges(&self) -> usize {
         self.nbr.len()
@@ -256,7 +259,9 @@ impl SparseDnf {
         self.lateral = vec![0.0; self.units.len()];
         self.prev = vec![0.0; self.units.len()];
         self.scratch = vec![0.0; self.units.len()];
-        self.build_graph();
+        self.row = vec![(usize::MAX, 0); self.units.len()];
+        self.nbr.clear();
+        self.nbr_w.clear();
         self.refresh_output();
         self.last_change = f32::INFINITY;
         Ok(())
@@ -281,10 +286,13 @@ impl SparseDnf {
         };
         // Gaussian part of Eq. 14, scattered from the active units along the graph.
         self.lateral.fill(0.0);
-        for &j in &self.active {
-            let j = j as usize;
+        for k in 0..self.active.len() {
+            let j = self.active[k] as usize;
+            if self.row[j].0 == usize::MAX {
+                self.build_row(j);
+            }
             let f = self.out[j];
-            let (a, b) = (self.nbr_start[j], self.nbr_start[j + 1]);
+            let (a, b) = self.row[j];
             for (&i, &w) in self.nbr[a..b].iter().zip(&self.nbr_w[a..b]) {
                 self.lateral[i as usize] += w * f;
             }
@@ -405,26 +413,21 @@ impl SparseDnf {
         self.total_out = total;
     }
 
-    /// The neighbour graph: for each tracked unit, the tracked units within the kernel's box
+    /// The neighbour row of tracked unit `k`: the tracked units within the kernel's box
     /// radius, with the product of the taps. A recursive range search over the sorted units
     /// (row-major order is lexicographic in the coordinates), one dimension at a time, that
     /// skips every empty sub-box: its cost follows the neighbours found, not the box volume.
-    fn build_graph(&mut self) {
-        self.nbr_start.clear();
-        self.nbr.clear();
-        self.nbr_w.clear();
-        self.nbr_start.push(0);
+    fn build_row(&mut self, k: usize) {
         let nd = self.shape.len();
         let mut coord = std::mem::take(&mut self.coord);
-        for k in 0..self.units.len() {
-            let mut rem = self.units[k] as usize;
-            for d in (0..nd).rev() {
-                coord[d] = rem % self.shape[d];
-                rem /= self.shape[d];
-            }
-            self.search(0, self.units.len(), 0, 0, 1.0, &coord);
-            self.nbr_start.push(self.nbr.len());
+        let mut rem = self.units[k] as usize;
+        for d in (0..nd).rev() {
+            coord[d] = rem % self.shape[d];
+            rem /= self.shape[d];
         }
+        let start = self.nbr.len();
+        self.search(0, self.units.len(), 0, 0, 1.0, &coord);
+        self.row[k] = (start, self.nbr.len());
         self.coord = coord;
     }
 

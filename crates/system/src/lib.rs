@@ -17,6 +17,8 @@
 //! range = [[-1.667, 0.087], [0.0, 2.806], [-0.646, 1.745], [0.096, 1.850]]
 //! [dnf]
 //! preset = "selective"    # or "paper"; any DnfParams field may be overridden here
+//! # support_floor = 0.3   # optional: the field tracks the units whose input exceeds this
+//! #                       # (default -h / input_gain; 0: every unit with input)
 //! [simulator]
 //! max_velocity = 1.5      # rad/s
 //! restart = "on-failure"  # or "never" (also under [arbiter] and per [[skill]])
@@ -111,6 +113,11 @@ pub struct DnfSection {
     /// Plateau ramp width.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plateau_width: Option<f32>,
+    /// The field tracks the units whose input exceeds this (the DNF restricted to its
+    /// input's support, `skillfield_dnf::SparseDnf`); default the input threshold
+    /// `-h / input_gain`; 0 tracks every unit with input.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub support_floor: Option<f32>,
 }
 
 /// What the launcher does when a process of the system ends.
@@ -538,6 +545,8 @@ pub struct System {
     pub dnf: DnfParams,
     /// Plateau nonlinearity of Eq. 19.
     pub plateau: Plateau,
+    /// The DNF's support floor (`[dnf] support_floor`; `None`: the input threshold).
+    pub support_floor: Option<f32>,
     /// Simulator settings.
     pub simulator: SimulatorSection,
     /// Arbiter settings.
@@ -630,6 +639,7 @@ impl System {
             motor,
             dnf,
             plateau,
+            support_floor: raw.dnf.support_floor,
             simulator: raw.simulator,
             arbiter: raw.arbiter,
             realtime: raw.realtime,
@@ -777,6 +787,13 @@ fn dnf_of(
         plateau.width = w;
     }
     plateau.validate().map_err(|e| bad(format!("[dnf] {e}")))?;
+    if let Some(f) = d.support_floor
+        && !(f.is_finite() && f >= 0.0)
+    {
+        return Err(bad(format!(
+            "[dnf] support_floor {f} must be finite and >= 0"
+        )));
+    }
     Ok((dnf, plateau))
 }
 

@@ -12,7 +12,7 @@ use skillfield_bus::{
     Command, DnfInputHeader, MAX_DOF, ResponseHeader, SelectionHeader, State, Status, Task,
     TaskTable, Unit, name_str, now_ns,
 };
-use skillfield_dnf::{Dnf, DnfParams, Plateau, Regime, superpose};
+use skillfield_dnf::{DnfParams, Plateau, Regime, SparseDnf, superpose};
 use skillfield_population::FieldSpec;
 use std::time::{Duration, Instant};
 
@@ -65,6 +65,9 @@ pub struct Config {
     pub motor: FieldSpec,
     /// DNF parameters.
     pub dnf: DnfParams,
+    /// The field tracks the units whose input exceeds this ([`SparseDnf`]; `None`: the
+    /// input threshold `-h / input_gain`, below which a unit cannot rise on its input alone).
+    pub support_floor: Option<f32>,
     /// The plateau nonlinearity of Eq. 19.
     pub plateau: Plateau,
     /// A skill whose newest response is older than this drops out; a state older than this
@@ -87,6 +90,7 @@ impl Config {
         Self {
             motor: sys.motor.clone(),
             dnf: sys.dnf,
+            support_floor: sys.support_floor,
             plateau: sys.plateau,
             stale: Duration::from_secs_f64(sys.stale_ms / 1e3),
             compose: ComposeOptions {
@@ -127,7 +131,8 @@ pub struct Arbiter {
     units: usize,
     dof: usize,
     spacing: Vec<f64>,
-    dnf: Dnf,
+    /// The field (Eq. 12-14) on the units of the superposition above the support floor.
+    dnf: SparseDnf,
     input: Vec<f32>,
     skills: Skills,
     tasks: TaskBook,
@@ -187,7 +192,11 @@ impl Arbiter {
             units,
             dof,
             spacing: motor.dims().iter().map(|d| d.spacing()).collect(),
-            dnf: Dnf::new(&motor.shape(), cfg.dnf)?,
+            dnf: SparseDnf::new(
+                &motor.shape(),
+                cfg.dnf,
+                cfg.support_floor.unwrap_or(cfg.dnf.input_threshold()),
+            )?,
             input: vec![0.0; units],
             skills: Skills::new(units, motor_hash, motor.name()),
             tasks: TaskBook::new(),
@@ -348,8 +357,9 @@ impl Arbiter {
                 self.regime = superpose(&responses, &self.cfg.plateau, &mut self.input)?;
             }
             self.input_key = key;
+            self.dnf.set_input_dense(&self.input)?;
         }
-        self.dnf.step(&self.input)?;
+        self.dnf.step();
         self.readout = self.dnf.readout_grid();
         Ok(())
     }
@@ -482,8 +492,8 @@ impl Arbiter {
         (h, &self.input)
     }
 
-    /// The selection to publish: its header (counted) and the DNF output.
-    pub fn selection(&mut self) -> (SelectionHeader, &[f32]) {
+    /// The selection to publish: its header (counted) and the DNF output's units above zero.
+    pub fn selection(&mut self) -> (SelectionHeader, impl Iterator<Item = Unit> + '_) {
         self.selection_seq += 1;
         let mut h = SelectionHeader {
             seq: self.selection_seq,
@@ -501,7 +511,12 @@ impl Arbiter {
             h.command_seq = self.command_seq;
             h.command[..self.dof].copy_from_slice(c);
         }
-        (h, self.dnf.output())
+        (
+            h,
+            self.dnf
+                .output_units()
+                .map(|(index, value)| Unit { index, value }),
+        )
     }
 
     /// The status at `now` (counted).

@@ -180,7 +180,7 @@ impl Outs {
         // Both travel as their non-zero units when they changed, else as the header alone.
         if tick.selection_due {
             let (mut h, output) = arb.selection();
-            self.selection.publish(&mut h, output)?;
+            self.selection.publish_units(&mut h, output)?;
         }
         if tick.input_due {
             let (mut h, input) = arb.dnf_input();

@@ -27,6 +27,7 @@ fn config() -> Config {
     Config {
         motor: motor(),
         dnf: DnfParams::selective(),
+        support_floor: None,
         plateau: Plateau::default(),
         stale: Duration::from_millis(200),
         compose: ComposeOptions::default(),
@@ -216,10 +217,11 @@ fn a_selection_is_commanded_only_once_the_peak_has_formed() {
     );
     // The selection published with it names the posture and the peak.
     let (h, out) = rig.arb.selection();
+    let out: Vec<Unit> = out.collect();
     assert!(h.has_peak.get());
     assert_eq!(&h.posture[..2], &c.joints[..2]);
-    assert_eq!(out.len(), 100);
-    assert!(out.iter().any(|&v| v > 0.5));
+    assert!(out.iter().all(|u| u.index < 100 && u.value > 0.0));
+    assert!(out.iter().any(|u| u.value > 0.5));
 }
 
 #[test]
@@ -600,12 +602,12 @@ fn a_settled_field_on_an_unchanged_input_is_not_stepped_and_a_changed_input_step
         skipped > 500,
         "only {skipped} of 1500 ticks skipped the settled field"
     );
-    let peak = |out: &[f32]| {
-        (0..out.len())
-            .max_by(|&i, &j| out[i].total_cmp(&out[j]))
+    let peak = |out: &mut dyn Iterator<Item = Unit>| {
+        out.max_by(|a, b| a.value.total_cmp(&b.value))
             .unwrap()
+            .index
     };
-    let before = peak(rig.arb.selection().1);
+    let before = peak(&mut rig.arb.selection().1);
     let c = rig.tick(&mut [&mut a]).unwrap();
     assert_eq!(rig.arb.settled_ticks(), skipped + 1);
     assert!(
@@ -631,6 +633,6 @@ fn a_settled_field_on_an_unchanged_input_is_not_stepped_and_a_changed_input_step
         rig.tick(&mut [&mut a]);
     }
     // The field's output (not the latched selection, which moves only past `reselect`).
-    let after = peak(rig.arb.selection().1);
+    let after = peak(&mut rig.arb.selection().1);
     assert_ne!(before, after, "the peak follows the input");
 }

@@ -1,0 +1,190 @@
+//! Harness: the field restricted to its input's support ([`SparseDnf`]) against the dense
+//! field ([`Dnf`]) on 4- to 7-joint grids of 10 units per joint (10^4 to 10^7 units), with
+//! manifold-shaped inputs: the solution manifold of a 3-D hand target is (joints - 3)-
+//! dimensional, here two flat patches of that dimension (half-width 3 grid steps, random
+//! orientation and place; levels 1.0 and 0.9) with the fields' population-code tuning
+//! (sigma 0.65 grid steps, cut below 0.01).
+//!
+//! `cargo bench -p skillfield-dnf --bench sparse` prints, per size: the input's units and the
+//! units above the input threshold (the tracked set), the graph's edges, the time to set the
+//! input (tracked set and graph), the time per step while the peak forms and once settled,
+//! the steps to settle, the dense step for comparison (at 10^7 units the dense field needs
+//! 7 x 40 MB), and the distance of the two readouts (grid steps) once both settled. Writes
+//! `target/dnf-sparse-bench.csv`.
+#![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
+#![allow(clippy::too_many_lines)] // a harness reads as one scenario
+
+use rand::{Rng, SeedableRng};
+use skillfield_dnf::{Dnf, DnfParams, SparseDnf};
+use std::io::Write;
+use std::time::Instant;
+
+/// Two flat patches of dimension `k` through the grid `shape`: units above zero, ascending.
+fn patches(shape: &[usize], k: usize, seed: u64) -> Vec<(u32, f32)> {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let nd = shape.len();
+    let sigma = 0.65f64;
+    let cut2 = 2.0 * sigma * sigma * 100f64.ln(); // distance^2 where the tuning is 0.01
+    let mut bases = Vec::new();
+    for level in [1.0f32, 0.9] {
+        let centre: Vec<f64> = shape
+            .iter()
+            .map(|&n| rng.random_range(3.0..(n as f64 - 4.0)))
+            .collect();
+        // k orthonormal directions (Gram-Schmidt on random vectors).
+        let mut dirs: Vec<Vec<f64>> = Vec::new();
+        while dirs.len() < k {
+            let mut v: Vec<f64> = (0..nd).map(|_| rng.random_range(-1.0..1.0)).collect();
+            for d in &dirs {
+                let dot: f64 = v.iter().zip(d).map(|(a, b)| a * b).sum();
+                for (x, y) in v.iter_mut().zip(d) {
+                    *x -= dot * y;
+                }
+            }
+            let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if norm > 0.1 {
+                dirs.push(v.iter().map(|x| x / norm).collect());
+            }
+        }
+        bases.push((level, centre, dirs));
+    }
+    let len: usize = shape.iter().product();
+    let mut out = Vec::new();
+    let mut c = vec![0usize; nd];
+    for i in 0..len {
+        let mut rem = i;
+        for d in (0..nd).rev() {
+            c[d] = rem % shape[d];
+            rem /= shape[d];
+        }
+        let mut best = 0.0f32;
+        for (level, centre, dirs) in &bases {
+            let rel: Vec<f64> = c.iter().zip(centre).map(|(&x, y)| x as f64 - y).collect();
+            let mut d2: f64 = rel.iter().map(|x| x * x).sum();
+            let mut outside = 0.0f64;
+            for dir in dirs {
+                let t: f64 = rel.iter().zip(dir).map(|(a, b)| a * b).sum();
+                d2 -= t * t;
+                outside += (t.abs() - 3.0).max(0.0).powi(2);
+            }
+            let d2 = d2.max(0.0) + outside;
+            if d2 <= cut2 {
+                best = best.max(level * (-d2 / (2.0 * sigma * sigma)).exp() as f32);
+            }
+        }
+        if best >= 0.01 {
+            out.push((i as u32, best));
+        }
+    }
+    out
+}
+
+fn main() {
+    let p = DnfParams::selective();
+    let floor = p.input_threshold();
+    let mut rows = Vec::new();
+    println!(
+        "{:>6} {:>9} {:>9} {:>9} {:>7} {:>9} {:>8} {:>11} {:>11} {:>7} {:>9} {:>9}",
+        "joints",
+        "units",
+        "input",
+        "tracked",
+        "active",
+        "edges",
+        "set ms",
+        "step ms(p)",
+        "step ms(s)",
+        "steps",
+        "dense ms",
+        "readout"
+    );
+    for nd in 4..=7 {
+        let shape = vec![10usize; nd];
+        let len: usize = shape.iter().product();
+        let input = patches(&shape, nd - 3, 11 + nd as u64);
+        let above = input.iter().filter(|(_, v)| *v > floor).count();
+        let mut s = SparseDnf::new(&shape, p, floor).unwrap();
+        let t = Instant::now();
+        s.set_input(input.iter().copied()).unwrap();
+        let set_ms = t.elapsed().as_secs_f64() * 1e3;
+        // Steps while the peak forms, then settled.
+        let mut forming = Vec::new();
+        let mut steps = 0;
+        let mut ever_active = std::collections::BTreeSet::new();
+        let mut max_active = 0;
+        while steps < 3000 {
+            let t = Instant::now();
+            s.step();
+            max_active = max_active.max(s.active_len());
+            ever_active.extend(s.output_units().map(|(i, _)| i));
+            forming.push(t.elapsed().as_secs_f64() * 1e3);
+            steps += 1;
+            if s.last_change() < 1e-6 {
+                break;
+            }
+        }
+        let mut settled = Vec::new();
+        for _ in 0..200 {
+            let t = Instant::now();
+            s.step();
+            settled.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        let median = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let (fm, sm) = (median(&mut forming), median(&mut settled));
+        // The dense field: a few steps for the time, then settled for the readout.
+        let mut d = Dnf::new(&shape, p).unwrap();
+        let mut dense_in = vec![0.0f32; len];
+        for &(i, v) in &input {
+            dense_in[i as usize] = v;
+        }
+        let mut dense_steps = Vec::new();
+        for _ in 0..5 {
+            let t = Instant::now();
+            d.step(&dense_in).unwrap();
+            dense_steps.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        let dm = median(&mut dense_steps);
+        let agree = {
+            d.run_until_settled(&dense_in, 3000, 1e-6).unwrap();
+            match (d.readout_grid(), s.readout_grid()) {
+                (Some(a), Some(b)) => {
+                    let e = a
+                        .iter()
+                        .zip(&b)
+                        .map(|(x, y)| (x - y).powi(2))
+                        .sum::<f64>()
+                        .sqrt();
+                    format!("{e:.1e}")
+                }
+                (a, b) => format!("{} / {}", a.is_some(), b.is_some()),
+            }
+        };
+        println!(
+            "{nd:>6} {len:>9} {:>9} {:>9} {:>7} {:>9} {set_ms:>8.1} {fm:>11.3} {sm:>11.3} {steps:>7} {dm:>9.2} {agree:>9}",
+            input.len(),
+            s.tracked(),
+            ever_active.len(),
+            s.edges(),
+        );
+        assert!(s.tracked() >= above);
+        rows.push(format!(
+            "{nd},{len},{},{},{},{},{max_active},{},{set_ms:.2},{fm:.4},{sm:.4},{steps},{dm:.3},{agree}",
+            input.len(),
+            above,
+            s.tracked(),
+            ever_active.len(),
+            s.edges()
+        ));
+    }
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/dnf-sparse-bench.csv");
+    let mut f = std::fs::File::create(&path).unwrap();
+    writeln!(f, "joints,units,input_units,above_threshold,tracked,ever_active,max_active,edges,set_ms,step_forming_ms,step_settled_ms,steps_to_settle,dense_step_ms,readout_distance").unwrap();
+    for r in rows {
+        writeln!(f, "{r}").unwrap();
+    }
+    println!("wrote {}", path.display());
+}
