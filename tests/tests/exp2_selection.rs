@@ -9,7 +9,7 @@
 #![allow(clippy::unwrap_used)]
 #![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // test helpers may unwrap: a panic is a test failure
 
-use skillfield_dnf::{Dnf, superpose};
+use skillfield_dnf::{Dnf, SparseDnf, superpose, superpose_units};
 use skillfield_kinematics::Robot;
 use skillfield_skill::refine::{RefineOptions, local_model};
 use skillfield_skill::{Dataset, SkillSpec, train};
@@ -66,6 +66,16 @@ fn the_joint_limit_skill_moves_the_selection_away_from_the_limits() {
     let joints = kin.motor().clone();
     // Targets: the hands of postures spread over the joint space (a fixed low-discrepancy set).
     let (mut without, mut with) = (Vec::new(), Vec::new());
+    // The arbiter's sparse superposition and field against the dense ones on the same
+    // trained responses: the largest readout distance (grid steps).
+    let mut sparse_worst = 0.0f64;
+    let units_of = |r: &[f32]| -> Vec<(u32, f32)> {
+        r.iter()
+            .enumerate()
+            .filter(|(_, v)| **v > 0.0)
+            .map(|(i, &v)| (i as u32, v))
+            .collect()
+    };
     for k in 0..16 {
         let hand = robot.hand_position(&spread(k, &limits)).unwrap();
         let rk = kin.query(&[("hand", hand.as_slice())], "joints").unwrap();
@@ -80,7 +90,39 @@ fn the_joint_limit_skill_moves_the_selection_away_from_the_limits() {
             superpose(&responses, &sys.plateau, &mut input).unwrap();
             let mut dnf = Dnf::new(&joints.shape(), sys.dnf).unwrap();
             dnf.run_until_settled(&input, 3000, 1e-5).unwrap();
-            let sel = joints.grid_to_value(&dnf.readout_grid().expect("a peak"));
+            let grid = dnf.readout_grid().expect("a peak");
+            let sel = joints.grid_to_value(&grid);
+            // Sparse: the responses' units, superposed (bit for bit the dense input), and the
+            // field on the input's support (the arbiter's default floor).
+            let units: Vec<Vec<(u32, f32)>> = responses.iter().map(|(_, r)| units_of(r)).collect();
+            let sparse_in: Vec<(f32, &[(u32, f32)])> = responses
+                .iter()
+                .zip(&units)
+                .map(|((a, _), u)| (*a, u.as_slice()))
+                .collect();
+            let mut sparse_input = Vec::new();
+            superpose_units(&sparse_in, &sys.plateau, &mut sparse_input).unwrap();
+            assert_eq!(
+                sparse_input,
+                units_of(&input),
+                "target {k}: the superposition"
+            );
+            let mut field =
+                SparseDnf::new(&joints.shape(), sys.dnf, sys.dnf.input_threshold()).unwrap();
+            field.set_input(sparse_input).unwrap();
+            field.run_until_settled(3000, 1e-5);
+            let sparse_grid = field.readout_grid().expect("a sparse peak");
+            let d = grid
+                .iter()
+                .zip(&sparse_grid)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            assert!(
+                d <= 0.1,
+                "target {k}: dense {grid:?}, sparse {sparse_grid:?}"
+            );
+            sparse_worst = sparse_worst.max(d);
             let reached = robot.hand_position(&sel).unwrap();
             let err = (0..3)
                 .map(|i| (reached[i] - hand[i]).powi(2))
@@ -94,6 +136,7 @@ fn the_joint_limit_skill_moves_the_selection_away_from_the_limits() {
     let (m0, m1) = (mean(&without, |x| x.0), mean(&with, |x| x.0));
     let (e0, e1) = (mean(&without, |x| x.1), mean(&with, |x| x.1));
     eprintln!("selection margin {m0:.3} -> {m1:.3}, hand error {e0:.4} -> {e1:.4} m");
+    eprintln!("sparse field: readouts within {sparse_worst:.2e} grid steps of the dense field");
     assert!(m1 > 1.3 * m0, "margin {m0:.3} -> {m1:.3}");
     // Still on the reach manifold (as coarsely as the 10-unit grid resolves it).
     assert!(

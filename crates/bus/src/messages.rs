@@ -185,6 +185,12 @@ impl From<Relation> for RelationCode {
     }
 }
 
+impl From<Unit> for (u32, f32) {
+    fn from(u: Unit) -> Self {
+        (u.index, u.value)
+    }
+}
+
 /// One unit of a field on the wire: its index (row-major over the field's dimensions, as
 /// `FieldSpec` flattens them) and its activation. The slice topics carry a field as the units
 /// whose activation is not zero, in ascending index order: a reach response (a solution

@@ -181,3 +181,58 @@ fn classify(n: usize, priority: impl Fn(usize) -> f32) -> Regime {
     }
     Regime::Strict
 }
+
+/// [`superpose`] of sparse responses: each `u_k` given as its units above zero, `(flat
+/// index, value)` in ascending index order (what a skill sends), and `out` the units of the
+/// superposition above zero, ascending. Each unit's terms are summed in the order of the
+/// responses, as [`superpose`] sums them, so every value equals the dense superposition's bit
+/// for bit (a unit absent from a response adds the dense field's `+ 0.0`).
+///
+/// # Errors
+/// As [`superpose`] for the priorities and the plateau; on error `out` is left unchanged.
+pub fn superpose_units<T>(
+    responses: &[(f32, &[T])],
+    plateau: &Plateau,
+    out: &mut Vec<(u32, f32)>,
+) -> Result<Regime, DnfError>
+where
+    T: Copy,
+    (u32, f32): From<T>,
+{
+    plateau.validate()?;
+    check_priorities(responses.iter().map(|r| r.0))?;
+    let scale = priority_scale(responses.iter().map(|r| r.0));
+    let (thr, inv_w) = (plateau.threshold, 1.0 / plateau.width);
+    out.clear();
+    let mut merged: Vec<(u32, f32)> = Vec::new();
+    for &(a, resp) in responses {
+        let a = a * scale;
+        if a == 0.0 {
+            continue;
+        }
+        // Merge this response's plateau into the sum so far (both ascending).
+        merged.clear();
+        let mut sum = out.iter().copied().peekable();
+        for &t in resp {
+            let (i, u) = <(u32, f32)>::from(t);
+            while let Some(&(j, v)) = sum.peek()
+                && j < i
+            {
+                merged.push((j, v));
+                sum.next();
+            }
+            let term = a * ((u - thr) * inv_w).clamp(0.0, 1.0);
+            match sum.peek() {
+                Some(&(j, v)) if j == i => {
+                    merged.push((i, v + term));
+                    sum.next();
+                }
+                _ if term > 0.0 => merged.push((i, term)),
+                _ => {}
+            }
+        }
+        merged.extend(sum);
+        std::mem::swap(out, &mut merged);
+    }
+    Ok(classify(responses.len(), |i| responses[i].0))
+}

@@ -224,3 +224,58 @@ fn bad_superposition_inputs_are_typed_errors() {
     assert_eq!(superpose(&[], &p, &mut out).unwrap(), Regime::Strict);
     assert!(out.iter().all(|&x| x == 0.0));
 }
+
+#[test]
+fn the_sparse_superposition_equals_the_dense_one_bit_for_bit() {
+    use rand::{Rng, SeedableRng};
+    use skillfield_dnf::superpose_units;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(23);
+    let len = 2000;
+    for case in 0..200 {
+        let k = rng.random_range(0..5);
+        let responses: Vec<(f32, Vec<(u32, f32)>)> = (0..k)
+            .map(|_| {
+                let density = rng.random_range(0.0..1.0);
+                let mut units = Vec::new();
+                for i in 0..len as u32 {
+                    if rng.random_bool(density) {
+                        units.push((i, rng.random_range(1e-6f32..1.0)));
+                    }
+                }
+                // Priorities that sum below and above 1, with zeros.
+                (rng.random_range(0..4) as f32 * 0.3, units)
+            })
+            .collect();
+        let dense: Vec<Vec<f32>> = responses
+            .iter()
+            .map(|(_, u)| {
+                let mut d = vec![0.0; len];
+                for &(i, v) in u {
+                    d[i as usize] = v;
+                }
+                d
+            })
+            .collect();
+        let dense_in: Vec<(f32, &[f32])> = responses
+            .iter()
+            .zip(&dense)
+            .map(|((a, _), d)| (*a, d.as_slice()))
+            .collect();
+        let sparse_in: Vec<(f32, &[(u32, f32)])> =
+            responses.iter().map(|(a, u)| (*a, u.as_slice())).collect();
+        let plateau = Plateau::default();
+        let mut want = vec![0.0; len];
+        let r1 = superpose(&dense_in, &plateau, &mut want).unwrap();
+        let mut got = Vec::new();
+        let r2 = superpose_units(&sparse_in, &plateau, &mut got).unwrap();
+        assert_eq!(r1, r2, "case {case}: regime");
+        let expected: Vec<(u32, u32)> = want
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| **v != 0.0)
+            .map(|(i, v)| (i as u32, v.to_bits()))
+            .collect();
+        let got: Vec<(u32, u32)> = got.iter().map(|&(i, v)| (i, v.to_bits())).collect();
+        assert_eq!(got, expected, "case {case}");
+    }
+}

@@ -16,7 +16,7 @@
 
 use crate::plot::{HeatPanel, heat_panels, project};
 use anyhow::{Context, Result, bail};
-use skillfield_dnf::{Dnf, DnfParams, Plateau, superpose};
+use skillfield_dnf::{DnfParams, Plateau, SparseDnf, superpose};
 use skillfield_population::FieldSpec;
 use skillfield_skill::{Dataset, Relation, SkillSpec, Target};
 use std::path::Path;
@@ -145,9 +145,13 @@ pub fn build(
     {
         let mut input = vec![0f32; joints.units()];
         superpose(&responses, plateau, &mut input)?;
-        let mut dnf = Dnf::new(&shape, *dnf_params)?;
-        dnf.run_until_settled(&input, 3000, 1e-5)?;
-        let out = dnf.output().to_vec();
+        // The field the arbiter runs: Eq. 12-14 on the input's support above the input
+        // threshold (crates/dnf/src/sparse.rs).
+        let mut dnf = SparseDnf::new(&shape, *dnf_params, dnf_params.input_threshold())?;
+        dnf.set_input_dense(&input)?;
+        dnf.run_until_settled(3000, 1e-5);
+        let mut out = vec![0f32; joints.units()];
+        dnf.output_into(&mut out)?;
         let q = dnf.readout_grid().map(|g| joints.grid_to_value(&g));
         let label = if row == 0 {
             "kinematics alone"

@@ -12,7 +12,7 @@ use skillfield_bus::{
     Command, DnfInputHeader, MAX_DOF, ResponseHeader, SelectionHeader, State, Status, Task,
     TaskTable, Unit, name_str, now_ns,
 };
-use skillfield_dnf::{DnfParams, Plateau, Regime, SparseDnf, superpose};
+use skillfield_dnf::{DnfParams, Plateau, Regime, SparseDnf, superpose_units};
 use skillfield_population::FieldSpec;
 use std::time::{Duration, Instant};
 
@@ -133,7 +133,7 @@ pub struct Arbiter {
     spacing: Vec<f64>,
     /// The field (Eq. 12-14) on the units of the superposition above the support floor.
     dnf: SparseDnf,
-    input: Vec<f32>,
+    input: Vec<(u32, f32)>,
     skills: Skills,
     tasks: TaskBook,
     refiner: Refiner,
@@ -197,7 +197,7 @@ impl Arbiter {
                 cfg.dnf,
                 cfg.support_floor.unwrap_or(cfg.dnf.input_threshold()),
             )?,
-            input: vec![0.0; units],
+            input: Vec::new(),
             skills: Skills::new(units, motor_hash, motor.name()),
             tasks: TaskBook::new(),
             refiner: Refiner::new(motor, cfg.compose, cfg.settle, cfg.refine),
@@ -346,18 +346,18 @@ impl Arbiter {
             return Ok(());
         }
         if !same_input {
-            let responses: Vec<(f32, &[f32])> = self
+            let responses: Vec<(f32, &[Unit])> = self
                 .skills
                 .active(now, self.cfg.stale)
-                .map(|s| (s.header.map_or(0.0, |h| h.priority), s.response.as_slice()))
+                .map(|s| (s.header.map_or(0.0, |h| h.priority), s.response()))
                 .collect();
             if responses.is_empty() {
-                self.input.fill(0.0);
+                self.input.clear();
             } else {
-                self.regime = superpose(&responses, &self.cfg.plateau, &mut self.input)?;
+                self.regime = superpose_units(&responses, &self.cfg.plateau, &mut self.input)?;
             }
             self.input_key = key;
-            self.dnf.set_input_dense(&self.input)?;
+            self.dnf.set_input(self.input.iter().copied())?;
         }
         self.dnf.step();
         self.readout = self.dnf.readout_grid();
@@ -473,8 +473,8 @@ impl Arbiter {
     }
 
     /// The DNF input to publish for viewers (the superposition of the last tick, Eq. 19): its
-    /// header (counted) and the values.
-    pub fn dnf_input(&mut self) -> (DnfInputHeader, &[f32]) {
+    /// header (counted) and its units above zero.
+    pub fn dnf_input(&mut self) -> (DnfInputHeader, impl Iterator<Item = Unit> + '_) {
         self.input_seq += 1;
         let mut h = DnfInputHeader {
             seq: self.input_seq,
@@ -489,7 +489,12 @@ impl Arbiter {
             h.lo[k] = d.lo;
             h.hi[k] = d.hi;
         }
-        (h, &self.input)
+        (
+            h,
+            self.input
+                .iter()
+                .map(|&(index, value)| Unit { index, value }),
+        )
     }
 
     /// The selection to publish: its header (counted) and the DNF output's units above zero.

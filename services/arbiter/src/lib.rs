@@ -184,7 +184,7 @@ impl Outs {
         }
         if tick.input_due {
             let (mut h, input) = arb.dnf_input();
-            self.input.publish(&mut h, input)?;
+            self.input.publish_units(&mut h, input)?;
         }
         if now.duration_since(self.last_status) >= Duration::from_millis(10) {
             self.last_status = now;

@@ -1,7 +1,7 @@
 //! The skills the arbiter has discovered: each one's newest response and how it stands.
 
 use crate::rate::RateMeter;
-use skillfield_bus::field::{FieldCopy, Update, dense_into};
+use skillfield_bus::field::{FieldCopy, Update};
 use skillfield_bus::{MAX_SKILLS, ResponseHeader, SkillState, SkillStatus, Unit, name};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -9,10 +9,8 @@ use std::time::{Duration, Instant};
 /// One skill's newest response and its bookkeeping.
 #[derive(Debug, Clone)]
 pub struct Slot {
-    /// The newest response (one value per motor unit).
-    pub response: Vec<f32>,
-    /// The response as it travelled (its non-zero units), and which content it is: a skill
-    /// sends it when it changes and its header alone in between.
+    /// The newest response as it travelled (its non-zero units), and which content it is: a
+    /// skill sends it when it changes and its header alone in between.
     copy: FieldCopy,
     /// The slot holds the content the newest header names (else the skill is not in the
     /// superposition until it comes: at most [`skillfield_bus::field::KEYFRAME`]).
@@ -33,6 +31,11 @@ pub struct Slot {
 }
 
 impl Slot {
+    /// The newest response's units above zero (ascending; empty before its content came).
+    pub fn response(&self) -> &[Unit] {
+        self.copy.units().unwrap_or(&[])
+    }
+
     fn age(&self, now: Instant) -> Option<Duration> {
         self.last_rx.map(|t| now.duration_since(t))
     }
@@ -99,7 +102,6 @@ impl Skills {
         self.slots.insert(
             skill.to_string(),
             Slot {
-                response: vec![0.0; self.units],
                 copy: FieldCopy::new(),
                 has_content: false,
                 header: None,
@@ -152,7 +154,6 @@ impl Skills {
         if !mismatch {
             match slot.copy.apply(&h.content, payload) {
                 Ok(Update::Changed) => {
-                    dense_into(slot.copy.units().unwrap_or(&[]), &mut slot.response);
                     slot.has_content = true;
                     slot.version += 1;
                 }
