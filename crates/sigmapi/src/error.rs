@@ -102,4 +102,10 @@ pub enum NetError {
         /// The unit.
         unit: usize,
     },
+    /// A sample store holds exactly two fields.
+    #[error("a sample store connects exactly 2 fields; {0} given")]
+    Fields(usize),
+    /// More samples than a sample store indexes (`u32::MAX`).
+    #[error("more than 4294967295 samples")]
+    TooManySamples,
 }

@@ -51,9 +51,11 @@
 //! ```
 
 mod error;
+mod samples;
 mod train;
 
 pub use error::NetError;
+pub use samples::SampleNet;
 pub use sprs::CsMatI;
 
 use skillfield_population::{FieldSpec, SparseActivation};
