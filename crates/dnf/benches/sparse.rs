@@ -103,6 +103,17 @@ fn main() {
         let len: usize = shape.iter().product();
         let input = patches(&shape, nd - 3, 11 + nd as u64);
         let above = input.iter().filter(|(_, v)| *v > floor).count();
+        // The input as a response message would carry it: 8 bytes per unit above zero.
+        let runs = input
+            .iter()
+            .enumerate()
+            .filter(|(k, (i, _))| *k == 0 || input[k - 1].0 + 1 != *i)
+            .count();
+        println!(
+            "  {nd} joints: a response of this input is {:.2} MB as units, {:.2} MB as runs",
+            8.0 * input.len() as f64 / 1e6,
+            (4.0 * input.len() as f64 + 8.0 * runs as f64) / 1e6
+        );
         let mut s = SparseDnf::new(&shape, p, floor).unwrap();
         let t = Instant::now();
         s.set_input(input.iter().copied()).unwrap();

@@ -153,3 +153,78 @@ fn bad_input_is_refused_naming_it() {
         Err(NetError::ActivationLength { .. })
     ));
 }
+
+/// The iCub's right arm (config/robots/icub_right_arm.toml) on the kinematics skill's fields
+/// (config/skills/icub_kinematics.toml: 10^4 joint units on the iKin limits, a 42 x 36 x 41
+/// hand field over the babbled workspace), babbled on the 10-per-joint grid as the demo does:
+/// the sample store's inverse answers equal the trained network's.
+#[test]
+fn on_the_icub_grid_the_sample_store_answers_as_the_kinematics_network() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/robots/icub_right_arm.toml"
+    );
+    let robot = skillfield_kinematics::Robot::load(path).unwrap();
+    let limits = robot.limits();
+    let joints = FieldSpec::new(
+        "joints",
+        ["shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow"]
+            .iter()
+            .zip(&limits)
+            .map(|(n, &(lo, hi))| Dim::new(*n, lo, hi, 10))
+            .collect(),
+        0.65,
+        0.01,
+    )
+    .unwrap();
+    let mut samples = Vec::new();
+    let dims = joints.dims().to_vec();
+    for i in 0..10_000usize {
+        let q: Vec<f64> = (0..4)
+            .map(|d| {
+                let k = (i / 10usize.pow(3 - d as u32)) % 10;
+                dims[d].lo + k as f64 * dims[d].spacing()
+            })
+            .collect();
+        let mut s = q.clone();
+        s.extend(robot.hand_position(&q).unwrap());
+        samples.push(s);
+    }
+    let span = |k: usize| {
+        let v = samples.iter().map(|s| s[4 + k]);
+        (
+            v.clone().fold(f64::INFINITY, f64::min),
+            v.fold(f64::NEG_INFINITY, f64::max),
+        )
+    };
+    let (x, y, z) = (span(0), span(1), span(2));
+    let hand = FieldSpec::new(
+        "hand",
+        vec![
+            Dim::new("x", x.0, x.1, 42),
+            Dim::new("y", y.0, y.1, 36),
+            Dim::new("z", z.0, z.1, 41),
+        ],
+        0.65,
+        0.01,
+    )
+    .unwrap();
+    let mut net = SigmaPi::new(
+        vec![joints.clone(), hand.clone()],
+        NetworkOptions {
+            row_field: 1,
+            ..NetworkOptions::default()
+        },
+    )
+    .unwrap();
+    net.train(&samples).unwrap();
+    let mut store = SampleNet::new(vec![joints, hand.clone()]).unwrap();
+    store.train(&samples).unwrap();
+    for (k, s) in samples.iter().enumerate().step_by(499) {
+        let g = hand.encode(&s[4..]).unwrap();
+        let want = net.query(&[(1, Given::from(&g))], 0).unwrap();
+        let got = store.query(&[(1, Given::from(&g))], 0).unwrap();
+        assert!(want.iter().any(|v| *v > 0.1), "target {k} has an answer");
+        assert_eq!(bits(&got), bits(&want), "target {k}");
+    }
+}
