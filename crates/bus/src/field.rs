@@ -121,7 +121,6 @@ pub struct FieldEncoder {
     /// The content changed since it was last carried.
     dirty: bool,
     last_carried: Option<Instant>,
-    readers: usize,
 }
 
 impl FieldEncoder {
@@ -136,7 +135,6 @@ impl FieldEncoder {
             next: Vec::new(),
             dirty: false,
             last_carried: None,
-            readers: 0,
         }
     }
 
@@ -181,12 +179,10 @@ impl FieldEncoder {
         &self.current
     }
 
-    /// What the next message says and carries, given the readers connected now: the
-    /// content if it changed since it was last carried, if a reader joined, or if
-    /// [`KEYFRAME`] has passed; else the header alone.
-    pub fn next_message(&mut self, readers: usize, now: Instant) -> (Content, &[Unit]) {
-        let joined = readers > self.readers;
-        self.readers = readers;
+    /// What the next message says and carries: the content if it changed since it was last
+    /// carried, if a reader `joined` since the last message, or if [`KEYFRAME`] has passed;
+    /// else the header alone.
+    pub fn next_message(&mut self, joined: bool, now: Instant) -> (Content, &[Unit]) {
         let carry = self.seq > 0
             && (self.dirty
                 || joined
@@ -276,8 +272,8 @@ impl FieldCopy {
 mod tests {
     use super::*;
 
-    fn content_of(e: &mut FieldEncoder, readers: usize, now: Instant) -> (Content, Vec<Unit>) {
-        let (c, p) = e.next_message(readers, now);
+    fn content_of(e: &mut FieldEncoder, joined: bool, now: Instant) -> (Content, Vec<Unit>) {
+        let (c, p) = e.next_message(joined, now);
         (c, p.to_vec())
     }
 
@@ -286,12 +282,12 @@ mod tests {
         let t0 = Instant::now();
         let mut enc = FieldEncoder::new(6);
         let mut copy = FieldCopy::new();
-        let (c, p) = content_of(&mut enc, 1, t0);
+        let (c, p) = content_of(&mut enc, true, t0);
         assert_eq!(c.seq, 0, "no content before the first field");
         assert_eq!(copy.apply(&c, &p), Ok(Update::Unknown));
         let field = [0.0, 0.5, 0.0, 1e-30, -0.0, 0.25];
         assert!(enc.set_dense(&field));
-        let (c, p) = content_of(&mut enc, 1, t0);
+        let (c, p) = content_of(&mut enc, false, t0);
         assert!(c.carried.get());
         assert_eq!(p.len(), 3, "negative zero is zero");
         assert_eq!(copy.apply(&c, &p), Ok(Update::Changed));
@@ -300,14 +296,14 @@ mod tests {
         assert_eq!(back.map(f32::to_bits), field.map(|v| (v + 0.0).to_bits()));
         // The same field again: the header alone.
         assert!(!enc.set_dense(&field));
-        let (c, p) = content_of(&mut enc, 1, t0 + Duration::from_millis(10));
+        let (c, p) = content_of(&mut enc, false, t0 + Duration::from_millis(10));
         assert!(!c.carried.get() && p.is_empty());
         assert_eq!(copy.apply(&c, &p), Ok(Update::Unchanged));
         // Any change of a value is a change.
         let mut f2 = field;
         f2[5] = f32::from_bits(field[5].to_bits() + 1);
         assert!(enc.set_dense(&f2));
-        let (c, p) = content_of(&mut enc, 1, t0 + Duration::from_millis(20));
+        let (c, p) = content_of(&mut enc, false, t0 + Duration::from_millis(20));
         assert_eq!((c.seq, c.carried.get()), (2, true));
         assert_eq!(copy.apply(&c, &p), Ok(Update::Changed));
     }
@@ -317,19 +313,17 @@ mod tests {
         let t0 = Instant::now();
         let mut enc = FieldEncoder::new(4);
         enc.set_dense(&[1.0, 0.0, 0.0, 2.0]);
-        assert!(enc.next_message(1, t0).0.carried.get());
-        assert!(!enc.next_message(1, t0).0.carried.get());
-        // A second reader connects: the next message carries it.
-        assert!(enc.next_message(2, t0).0.carried.get());
-        assert!(!enc.next_message(2, t0).0.carried.get());
-        // A reader leaves: nothing to resend.
-        assert!(!enc.next_message(1, t0).0.carried.get());
+        assert!(enc.next_message(false, t0).0.carried.get());
+        assert!(!enc.next_message(false, t0).0.carried.get());
+        // A reader connects: the next message carries it.
+        assert!(enc.next_message(true, t0).0.carried.get());
+        assert!(!enc.next_message(false, t0).0.carried.get());
         // A late reader holding nothing sees an unknown content until the keyframe.
         let mut late = FieldCopy::new();
-        let (c, p) = content_of(&mut enc, 1, t0 + KEYFRAME / 2);
+        let (c, p) = content_of(&mut enc, false, t0 + KEYFRAME / 2);
         assert_eq!(late.apply(&c, &p), Ok(Update::Unknown));
         assert!(late.units().is_none());
-        let (c, p) = content_of(&mut enc, 1, t0 + KEYFRAME);
+        let (c, p) = content_of(&mut enc, false, t0 + KEYFRAME);
         assert!(c.carried.get());
         assert_eq!(late.apply(&c, &p), Ok(Update::Changed));
     }
@@ -343,9 +337,9 @@ mod tests {
         b.set_dense(&[0.0, 1.0]);
         let t = Instant::now();
         let mut copy = FieldCopy::new();
-        let (c, p) = content_of(&mut a, 1, t);
+        let (c, p) = content_of(&mut a, false, t);
         copy.apply(&c, &p).unwrap();
-        let (mut c, _) = content_of(&mut b, 1, t);
+        let (mut c, _) = content_of(&mut b, false, t);
         c.carried = false.into();
         assert_eq!(copy.apply(&c, &[]), Ok(Update::Unknown));
     }

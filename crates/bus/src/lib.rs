@@ -814,6 +814,15 @@ pub(crate) mod tests {
             .each_with(|h, v| (h.seq, h.content.carried.get(), v.len()))
             .unwrap();
         assert_eq!(carried, Some((4, false, 0)));
+        // A reader that replaces another (the count unchanged: an arbiter restarted between
+        // two sends) gets the content with the next send.
+        drop(responses);
+        let responses = bus.slice_subscriber_of::<ResponseHeader>("probe").unwrap();
+        h.seq = 5;
+        assert!(!response.publish(&mut h, &[1.0, 0.0, 3.0]).unwrap());
+        let mut late = field::FieldCopy::new();
+        let (got, update) = responses.latest_into(&mut late).unwrap().unwrap();
+        assert_eq!((got.seq, update), (5, Ok(field::Update::Changed)));
         assert!(got.flags.has_task() && !got.flags.has_model());
     }
 

@@ -159,6 +159,10 @@ pub struct SliceOutbox<H: SliceHeader> {
     wake: Option<Wakeup>,
     _announce: Option<Wakeup>,
     encoder: FieldEncoder,
+    /// The subscribers connected at the last send (sorted ids): a new id is a reader that
+    /// needs the content, even where another one left in between.
+    readers: Vec<u128>,
+    scratch: Vec<u128>,
 }
 
 impl<H: SliceHeader> SliceOutbox<H> {
@@ -179,6 +183,8 @@ impl<H: SliceHeader> SliceOutbox<H> {
             wake,
             _announce: announce,
             encoder: FieldEncoder::new(units),
+            readers: Vec::new(),
+            scratch: Vec::new(),
         })
     }
 
@@ -228,9 +234,19 @@ impl<H: SliceHeader> SliceOutbox<H> {
     }
 
     fn send_current(&mut self, header: &mut H) -> Result<(), BusError> {
-        let readers = self.svc.dynamic_config().number_of_subscribers();
+        self.scratch.clear();
+        self.svc.dynamic_config().list_subscribers(|d| {
+            self.scratch.push(d.subscriber_id.value());
+            CallbackProgression::Continue
+        });
+        self.scratch.sort_unstable();
+        let joined = self
+            .scratch
+            .iter()
+            .any(|id| self.readers.binary_search(id).is_err());
+        std::mem::swap(&mut self.readers, &mut self.scratch);
         let units = self.encoder.units();
-        let (content, payload) = self.encoder.next_message(readers, Instant::now());
+        let (content, payload) = self.encoder.next_message(joined, Instant::now());
         *header.content_mut() = content;
         send_sample(&self.publisher, header, payload, units)?;
         if let Some(w) = &self.wake {

@@ -72,7 +72,7 @@ impl Script {
     /// The next message of its response, as a skill with one reader sends it at `now`.
     fn message(&mut self, now: Instant) -> (ResponseHeader, Vec<Unit>) {
         self.wire.set_dense(&self.response);
-        let (content, payload) = self.wire.next_message(1, now);
+        let (content, payload) = self.wire.next_message(false, now);
         let mut h = self.header;
         h.content = content;
         (h, payload.to_vec())
