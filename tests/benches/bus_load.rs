@@ -15,8 +15,8 @@
 #![allow(clippy::too_many_lines)] // a harness reads as one scenario
 
 use skillfield_tests::{
-    Group, Namespace, TempDir, find_processes, launch_for_bench, ok_in, proc_usage, repo,
-    skillfield_in,
+    Group, Namespace, TempDir, find_processes, launch_for_bench, logged_latency, ok_in, proc_usage,
+    repo, skillfield_in,
 };
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -131,18 +131,7 @@ fn main() {
 
     let mut rows: Vec<(String, String)> = Vec::new();
     let log = std::fs::read_to_string(&log_path).unwrap_or_default();
-    let latency = log
-        .lines()
-        .find(|l| l.contains("state->command latency"))
-        .unwrap_or("");
-    let field = |k: &str| {
-        latency
-            .split(&format!("{k}="))
-            .nth(1)
-            .and_then(|s| s.split_whitespace().next())
-            .unwrap_or("?")
-            .to_string()
-    };
+    let field = |k: &str| logged_latency(&log, k);
     rows.push((
         "state->command latency p50 / p99 / max (us)".into(),
         format!(

@@ -15,8 +15,8 @@
 #![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // a harness: a panic is a failed run
 
 use skillfield_tests::{
-    Group, Namespace, TempDir, find_processes, launch_for_bench, proc_usage, recorded_seq, repo,
-    skillfield_in, three_skill_system, wait_for,
+    Group, Namespace, TempDir, find_processes, launch_for_bench, logged_latency, proc_usage,
+    recorded_seq, repo, skillfield_in, three_skill_system, wait_for,
 };
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -231,18 +231,7 @@ fn measure(dir: &TempDir, attach: bool, window: Duration, tag: &str) -> Vec<(Str
     }
     group.stop(Duration::from_secs(20));
     let log = std::fs::read_to_string(&log_path).unwrap_or_default();
-    let latency = log
-        .lines()
-        .find(|l| l.contains("state->command latency"))
-        .unwrap_or("");
-    let field = |k: &str| {
-        latency
-            .split(&format!("{k}="))
-            .nth(1)
-            .and_then(|s| s.split_whitespace().next())
-            .unwrap_or("?")
-            .to_string()
-    };
+    let field = |k: &str| logged_latency(&log, k);
     rows.insert(
         0,
         (

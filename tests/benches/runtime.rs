@@ -11,8 +11,8 @@
 #![allow(clippy::too_many_lines)] // a test or a harness reads as one scenario // a harness: a panic is a failed run
 
 use skillfield_tests::{
-    Namespace, TempDir, find_processes, launch_for_bench, ok_in, proc_usage, repo, run, signal,
-    skillfield_in, three_skill_system,
+    Namespace, TempDir, find_processes, launch_for_bench, logged_latency, ok_in, proc_usage, repo,
+    run, signal, skillfield_in, three_skill_system,
 };
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -154,18 +154,7 @@ fn measure(dir: &TempDir, realtime: Option<i32>) -> Vec<(String, String)> {
         .lines()
         .filter(|l| l.contains("skill contributes") && l.contains("limits2"))
         .find_map(log_time);
-    let latency = log
-        .lines()
-        .find(|l| l.contains("state->command latency"))
-        .unwrap_or("");
-    let field = |k: &str| {
-        latency
-            .split(&format!("{k}="))
-            .nth(1)
-            .and_then(|s| s.split_whitespace().next())
-            .unwrap_or("?")
-            .to_string()
-    };
+    let field = |k: &str| logged_latency(&log, k);
 
     let mut rows: Vec<(String, String)> = Vec::new();
     let granted = |who: &str| {

@@ -450,6 +450,17 @@ pub fn recorded_seq(topic: &str, bytes: &[u8]) -> u64 {
     }
 }
 
+/// The value of `key` (`p50_us`, `p99_us`, `max_us`) on the `state->command latency` line
+/// that a launched system's simulator logs as it stops; `?` if the log has none.
+pub fn logged_latency(log: &str, key: &str) -> String {
+    log.lines()
+        .find(|l| l.contains("state->command latency"))
+        .and_then(|l| l.split(&format!("{key}=")).nth(1))
+        .and_then(|s| s.split_whitespace().next())
+        .unwrap_or("?")
+        .to_string()
+}
+
 /// `skillfield ARGS` with the skill cache `cache` and info logs (the benchmarks' runs).
 pub fn skillfield_in(cache: &Path, args: &[&str]) -> Command {
     let mut c = skillfield();

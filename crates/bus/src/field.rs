@@ -162,7 +162,6 @@ impl FieldEncoder {
     fn take_next(&mut self) -> bool {
         // Bitwise: a value that changed by any amount is a change.
         let same = self.seq > 0
-            && self.next.len() == self.current.len()
             && bytemuck::cast_slice::<Unit, u8>(&self.next)
                 == bytemuck::cast_slice::<Unit, u8>(&self.current);
         if same {
@@ -174,33 +173,35 @@ impl FieldEncoder {
         true
     }
 
-    /// The current content's non-zero units.
-    pub fn current(&self) -> &[Unit] {
-        &self.current
+    /// The payload of a message with `content`: the current units if it carries them, else
+    /// none.
+    pub fn payload(&self, content: &Content) -> &[Unit] {
+        if content.carried.get() {
+            &self.current
+        } else {
+            &[]
+        }
     }
 
-    /// What the next message says and carries: the content if it changed since it was last
-    /// carried, if a reader `joined` since the last message, or if [`KEYFRAME`] has passed;
-    /// else the header alone.
-    pub fn next_message(&mut self, joined: bool, now: Instant) -> (Content, &[Unit]) {
+    /// What the next message says: it carries the content ([`FieldEncoder::payload`]) if it
+    /// changed since it was last carried, if a reader `joined` since the last message, or if
+    /// [`KEYFRAME`] has passed; else the header goes alone.
+    pub fn next_message(&mut self, joined: bool, now: Instant) -> Content {
         let carry = self.seq > 0
             && (self.dirty
                 || joined
                 || self
                     .last_carried
                     .is_none_or(|t| now.duration_since(t) >= KEYFRAME));
-        let content = Content {
+        if carry {
+            self.dirty = false;
+            self.last_carried = Some(now);
+        }
+        Content {
             seq: self.seq,
             origin: self.origin,
             units: self.units,
             carried: carry.into(),
-        };
-        if carry {
-            self.dirty = false;
-            self.last_carried = Some(now);
-            (content, &self.current)
-        } else {
-            (content, &[])
         }
     }
 }
@@ -231,20 +232,17 @@ impl FieldCopy {
     }
 
     /// Takes one message's content and payload. A carried content is checked
-    /// ([`check_units`]) before it replaces the one held; on an error nothing changes.
+    /// ([`check_units`]) before it replaces the one held; on an error nothing changes. A
+    /// message naming another content without carrying it leaves nothing held.
     pub fn apply(&mut self, c: &Content, payload: &[Unit]) -> Result<Update, FieldError> {
         let key = (c.origin, c.seq);
-        if c.seq == 0 {
-            self.key = None;
-            self.units.clear();
+        if c.seq == 0 || !c.carried.get() && self.key != Some(key) {
+            // Another content than the one held, not carried: hold none.
+            self.clear();
             return Ok(Update::Unknown);
         }
         if !c.carried.get() {
-            return Ok(if self.key == Some(key) {
-                Update::Unchanged
-            } else {
-                Update::Unknown
-            });
+            return Ok(Update::Unchanged);
         }
         check_units(c.units, payload)?;
         if self.key == Some(key) {
@@ -262,7 +260,7 @@ impl FieldCopy {
     }
 
     /// Forgets the content held.
-    pub fn clear(&mut self) {
+    fn clear(&mut self) {
         self.key = None;
         self.units.clear();
     }
@@ -273,8 +271,8 @@ mod tests {
     use super::*;
 
     fn content_of(e: &mut FieldEncoder, joined: bool, now: Instant) -> (Content, Vec<Unit>) {
-        let (c, p) = e.next_message(joined, now);
-        (c, p.to_vec())
+        let c = e.next_message(joined, now);
+        (c, e.payload(&c).to_vec())
     }
 
     #[test]
@@ -313,11 +311,11 @@ mod tests {
         let t0 = Instant::now();
         let mut enc = FieldEncoder::new(4);
         enc.set_dense(&[1.0, 0.0, 0.0, 2.0]);
-        assert!(enc.next_message(false, t0).0.carried.get());
-        assert!(!enc.next_message(false, t0).0.carried.get());
+        assert!(enc.next_message(false, t0).carried.get());
+        assert!(!enc.next_message(false, t0).carried.get());
         // A reader connects: the next message carries it.
-        assert!(enc.next_message(true, t0).0.carried.get());
-        assert!(!enc.next_message(false, t0).0.carried.get());
+        assert!(enc.next_message(true, t0).carried.get());
+        assert!(!enc.next_message(false, t0).carried.get());
         // A late reader holding nothing sees an unknown content until the keyframe.
         let mut late = FieldCopy::new();
         let (c, p) = content_of(&mut enc, false, t0 + KEYFRAME / 2);

@@ -245,14 +245,8 @@ impl<H: SliceHeader> SliceOutbox<H> {
             .iter()
             .any(|id| self.readers.binary_search(id).is_err());
         std::mem::swap(&mut self.readers, &mut self.scratch);
-        let units = self.encoder.units();
-        let (content, payload) = self.encoder.next_message(joined, Instant::now());
-        *header.content_mut() = content;
-        send_sample(&self.publisher, header, payload, units)?;
-        if let Some(w) = &self.wake {
-            w.notify()?;
-        }
-        Ok(())
+        *header.content_mut() = self.encoder.next_message(joined, Instant::now());
+        self.send_raw(header, self.encoder.payload(header.content()))
     }
 
     /// Sends one sample exactly as given (header and payload: a replay, a bridge), and

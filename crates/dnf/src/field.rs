@@ -60,23 +60,8 @@ impl Dnf {
     /// or the error of [`DnfParams::validate`].
     pub fn new(shape: &[usize], params: DnfParams) -> Result<Self, DnfError> {
         params.validate()?;
-        if shape.is_empty() {
-            return Err(DnfError::EmptyShape);
-        }
-        if let Some(dim) = shape.iter().position(|&n| n == 0) {
-            return Err(DnfError::ZeroLengthDimension { dim });
-        }
-        let len = shape
-            .iter()
-            .try_fold(1usize, |acc, &n| acc.checked_mul(n))
-            .ok_or_else(|| DnfError::ShapeTooLarge {
-                shape: shape.to_vec(),
-            })?;
+        let (len, strides) = grid(shape, usize::MAX)?;
         let nd = shape.len();
-        let mut strides = vec![1usize; nd];
-        for d in (0..nd - 1).rev() {
-            strides[d] = strides[d + 1] * shape[d + 1];
-        }
         let kernel = params.kernel_taps();
         let radius = kernel.len() - 1;
         let mut dnf = Self {
@@ -242,7 +227,7 @@ impl Dnf {
             );
         }
         if p.implicit_inhibition && p.w_i > 0.0 {
-            let c = self.implicit_shift(p.w_i * inv_tau);
+            let c = implicit_shift(&self.u, &mut self.prev_scratch, p.w_i * inv_tau);
             if c > 0.0 {
                 for u in &mut self.u {
                     *u -= c;
@@ -250,18 +235,8 @@ impl Dnf {
             }
         }
         self.refresh_output();
-        self.last_change = self
-            .u
-            .iter()
-            .zip(&self.prev)
-            .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+        self.last_change = largest_change(&self.u, &self.prev);
         Ok(())
-    }
-
-    /// The backward-Euler global inhibition's shift for the explicit part of the step now
-    /// in `u` ([`implicit_shift`]).
-    fn implicit_shift(&mut self, k: f32) -> f32 {
-        implicit_shift(&self.u, &mut self.prev_scratch, k)
     }
 
     /// Steps with a constant `input` until the largest change of `u` in one step is below
@@ -768,4 +743,35 @@ pub(crate) fn readout(
     } else {
         None
     }
+}
+
+/// Checks a grid shape (at least one dimension, none empty, at most `max` units) and returns
+/// its units and row-major strides.
+pub(crate) fn grid(shape: &[usize], max: usize) -> Result<(usize, Vec<usize>), DnfError> {
+    if shape.is_empty() {
+        return Err(DnfError::EmptyShape);
+    }
+    if let Some(dim) = shape.iter().position(|&n| n == 0) {
+        return Err(DnfError::ZeroLengthDimension { dim });
+    }
+    let len = shape
+        .iter()
+        .try_fold(1usize, |acc, &n| acc.checked_mul(n))
+        .filter(|&n| n <= max)
+        .ok_or_else(|| DnfError::ShapeTooLarge {
+            shape: shape.to_vec(),
+        })?;
+    let mut strides = vec![1usize; shape.len()];
+    for d in (0..shape.len() - 1).rev() {
+        strides[d] = strides[d + 1] * shape[d + 1];
+    }
+    Ok((len, strides))
+}
+
+/// The largest change of any unit between `before` and `after` (a step's `last_change`).
+pub(crate) fn largest_change(after: &[f32], before: &[f32]) -> f32 {
+    after
+        .iter()
+        .zip(before)
+        .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()))
 }

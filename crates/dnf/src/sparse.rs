@@ -23,7 +23,7 @@
 //! the readouts agreed within 1e-5 grid steps at every floor tried up to 0.69, while the
 //! field tracked 0.7-1 % of the units at the input threshold (tests/sparse.rs).
 
-use crate::field::{implicit_shift, readout};
+use crate::field::{grid, implicit_shift, largest_change, readout};
 use crate::{DnfError, DnfParams};
 
 /// A dynamic neural field over the support of its input (see the module doc).
@@ -74,27 +74,11 @@ impl SparseDnf {
     /// [`DnfError::ShapeTooLarge`] for more than `u32::MAX` units.
     pub fn new(shape: &[usize], params: DnfParams, floor: f32) -> Result<Self, DnfError> {
         params.validate()?;
-        if shape.is_empty() {
-            return Err(DnfError::EmptyShape);
-        }
-        if let Some(dim) = shape.iter().position(|&n| n == 0) {
-            return Err(DnfError::ZeroLengthDimension { dim });
-        }
-        let len = shape
-            .iter()
-            .try_fold(1usize, |acc, &n| acc.checked_mul(n))
-            .filter(|&n| u32::try_from(n).is_ok())
-            .ok_or_else(|| DnfError::ShapeTooLarge {
-                shape: shape.to_vec(),
-            })?;
+        let (len, strides) = grid(shape, u32::MAX as usize)?;
         if !(floor.is_finite() && floor >= 0.0) {
             return Err(DnfError::Floor(floor));
         }
         let nd = shape.len();
-        let mut strides = vec![1usize; nd];
-        for d in (0..nd - 1).rev() {
-            strides[d] = strides[d + 1] * shape[d + 1];
-        }
         let kernel = params.kernel_taps();
         let radius = kernel.len() - 1;
         Ok(Self {
@@ -312,11 +296,7 @@ impl SparseDnf {
             }
         }
         self.refresh_output();
-        self.last_change = self
-            .u
-            .iter()
-            .zip(&self.prev)
-            .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+        self.last_change = largest_change(&self.u, &self.prev);
     }
 
     /// Steps until the largest change of `u` in one step is below `tol`, or `max_steps`

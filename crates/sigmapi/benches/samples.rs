@@ -66,6 +66,20 @@ fn fields(dof: usize) -> (FieldSpec, FieldSpec) {
     (joints, h)
 }
 
+/// `n` random postures of the `dof`-joint arm (seed 3) with their hands: samples of the
+/// joints then the hand.
+fn babble(dof: usize, n: usize) -> Vec<Vec<f64>> {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    (0..n)
+        .map(|_| {
+            let q: Vec<f64> = (0..dof).map(|_| rng.random_range(-1.5..1.5)).collect();
+            let mut s = q.clone();
+            s.extend(hand(&q));
+            s
+        })
+        .collect()
+}
+
 fn main() {
     let mut rows = Vec::new();
     println!(
@@ -78,15 +92,7 @@ fn main() {
     ] {
         let (joints, h) = fields(dof);
         for n in sizes {
-            let mut rng = rand::rngs::StdRng::seed_from_u64(3);
-            let samples: Vec<Vec<f64>> = (0..n)
-                .map(|_| {
-                    let q: Vec<f64> = (0..dof).map(|_| rng.random_range(-1.5..1.5)).collect();
-                    let mut s = q.clone();
-                    s.extend(hand(&q));
-                    s
-                })
-                .collect();
+            let samples = babble(dof, n);
             let mut store = SampleNet::new(vec![joints.clone(), h.clone()]).unwrap();
             store.train(&samples).unwrap();
             let targets: Vec<[f64; 3]> = samples
@@ -108,15 +114,8 @@ fn main() {
                 }
             }
             let (weights_mb, weights_ms) = if train_weights {
-                let mut rng = rand::rngs::StdRng::seed_from_u64(3);
-                let samples: Vec<Vec<f64>> = (0..n)
-                    .map(|_| {
-                        let q: Vec<f64> = (0..dof).map(|_| rng.random_range(-1.5..1.5)).collect();
-                        let mut s = q.clone();
-                        s.extend(hand(&q));
-                        s
-                    })
-                    .collect();
+                // The same samples again (dropped above while the store was queried alone).
+                let samples = babble(dof, n);
                 let mut net = SigmaPi::new(
                     vec![joints.clone(), h.clone()],
                     NetworkOptions {

@@ -151,19 +151,11 @@ impl SampleNet {
     ///
     /// # Errors
     /// [`NetError::NothingGiven`], [`NetError::NoSuchField`], [`NetError::WantGiven`], or an
-    /// activation that does not fit its field; more than one given field is
-    /// [`NetError::GivenTwice`] (a two-field network has one to give).
+    /// activation that does not fit its field; a field given twice is
+    /// [`NetError::GivenTwice`], and both fields given [`NetError::WantGiven`] (a two-field
+    /// network has one to give).
     pub fn query(&self, given: &[(usize, Given<'_>)], want: usize) -> Result<Vec<f32>, NetError> {
-        let (f, act) = match given {
-            [] => return Err(NetError::NothingGiven),
-            [one] => *one,
-            [(f, _), ..] => {
-                return Err(NetError::GivenTwice {
-                    field: self.fields[(*f).min(1)].name().to_string(),
-                });
-            }
-        };
-        for k in [f, want] {
+        for k in given.iter().map(|(k, _)| *k).chain([want]) {
             if k >= 2 {
                 return Err(NetError::NoSuchField {
                     index: k,
@@ -171,6 +163,21 @@ impl SampleNet {
                 });
             }
         }
+        let (f, act) = match given {
+            [] => return Err(NetError::NothingGiven),
+            [one] => *one,
+            // Two given: the same field twice, or both fields, the wanted one among them.
+            [(a, _), (b, _), ..] if a == b => {
+                return Err(NetError::GivenTwice {
+                    field: self.fields[*a].name().to_string(),
+                });
+            }
+            [..] => {
+                return Err(NetError::WantGiven {
+                    field: self.fields[want].name().to_string(),
+                });
+            }
+        };
         if f == want {
             return Err(NetError::WantGiven {
                 field: self.fields[want].name().to_string(),
@@ -223,17 +230,17 @@ impl SampleNet {
 
 /// The unit nearest to `x` (each coordinate rounded to the grid and clamped into it).
 fn nearest_unit(f: &FieldSpec, x: &[f64]) -> u32 {
-    let mut flat = 0usize;
-    for (v, d) in x.iter().zip(f.dims()) {
-        let p = ((v - d.lo) / d.spacing()).round();
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-        let k = if p.is_finite() && p > 0.0 {
-            (p as usize).min(d.units - 1)
-        } else {
-            0
-        };
-        flat = flat * d.units + k;
-    }
+    let coords: Vec<usize> = f
+        .value_to_grid(x)
+        .iter()
+        .zip(f.dims())
+        .map(|(p, d)| {
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+            let k = p.round().clamp(0.0, (d.units - 1) as f64) as usize;
+            k
+        })
+        .collect();
+    let flat = f.flat_index(&coords).expect("clamped into the grid");
     #[allow(clippy::cast_possible_truncation)] // a field's units fit u32 (FieldSpec checks)
     let flat = flat as u32;
     flat
@@ -245,30 +252,23 @@ fn touching(f: &FieldSpec, g: &[f32]) -> Vec<usize> {
     #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let r = f.radius().ceil() as usize;
     let dims: Vec<usize> = f.dims().iter().map(|d| d.units).collect();
-    let nd = dims.len();
     let mut mark = std::collections::BTreeSet::new();
-    let mut at = vec![0usize; nd];
-    let mut c = vec![0usize; nd];
     for (i, &v) in g.iter().enumerate() {
         if v <= 0.0 {
             continue;
         }
-        let mut rem = i;
-        for d in (0..nd).rev() {
-            at[d] = rem % dims[d];
-            rem /= dims[d];
-        }
+        let at = f.unit_coords(i);
         let lo: Vec<usize> = at.iter().map(|&a| a.saturating_sub(r)).collect();
         let hi: Vec<usize> = at
             .iter()
             .zip(&dims)
             .map(|(&a, &n)| (a + r).min(n - 1))
             .collect();
-        c.copy_from_slice(&lo);
+        // An odometer over the box lo..=hi.
+        let mut c = lo.clone();
         'walk: loop {
-            let flat = c.iter().zip(&dims).fold(0, |acc, (&x, &n)| acc * n + x);
-            mark.insert(flat);
-            let mut d = nd;
+            mark.insert(f.flat_index(&c).expect("inside the grid"));
+            let mut d = c.len();
             loop {
                 if d == 0 {
                     break 'walk;

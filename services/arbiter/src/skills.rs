@@ -12,9 +12,6 @@ pub struct Slot {
     /// The newest response as it travelled (its non-zero units), and which content it is: a
     /// skill sends it when it changes and its header alone in between.
     copy: FieldCopy,
-    /// The slot holds the content the newest header names (else the skill is not in the
-    /// superposition until it comes: at most [`skillfield_bus::field::KEYFRAME`]).
-    pub has_content: bool,
     /// Its header; `None` before the first response.
     pub header: Option<ResponseHeader>,
     /// When it arrived.
@@ -36,6 +33,12 @@ impl Slot {
         self.copy.units().unwrap_or(&[])
     }
 
+    /// The slot holds the content the newest header names (else the skill is not in the
+    /// superposition until it comes: at most [`skillfield_bus::field::KEYFRAME`]).
+    pub fn has_content(&self) -> bool {
+        self.copy.units().is_some()
+    }
+
     fn age(&self, now: Instant) -> Option<Duration> {
         self.last_rx.map(|t| now.duration_since(t))
     }
@@ -44,7 +47,7 @@ impl Slot {
     /// names.
     pub fn is_active(&self, now: Instant, stale: Duration) -> bool {
         !self.refused
-            && self.has_content
+            && self.has_content()
             && self.age(now).is_some_and(|a| a <= stale)
             && self.header.is_some_and(|h| h.flags.has_task())
     }
@@ -103,7 +106,6 @@ impl Skills {
             skill.to_string(),
             Slot {
                 copy: FieldCopy::new(),
-                has_content: false,
                 header: None,
                 last_rx: None,
                 rate: RateMeter::new(now),
@@ -153,15 +155,8 @@ impl Skills {
         let mut refused = mismatch;
         if !mismatch {
             match slot.copy.apply(&h.content, payload) {
-                Ok(Update::Changed) => {
-                    slot.has_content = true;
-                    slot.version += 1;
-                }
-                Ok(Update::Unchanged) => slot.has_content = true,
-                Ok(Update::Unknown) => {
-                    slot.copy.clear();
-                    slot.has_content = false;
-                }
+                Ok(Update::Changed) => slot.version += 1,
+                Ok(Update::Unchanged | Update::Unknown) => {}
                 Err(e) => {
                     if !slot.refused {
                         tracing::warn!(skill = %skill, "refusing skill `{skill}`: its response is malformed: {e}");

@@ -72,10 +72,10 @@ impl Script {
     /// The next message of its response, as a skill with one reader sends it at `now`.
     fn message(&mut self, now: Instant) -> (ResponseHeader, Vec<Unit>) {
         self.wire.set_dense(&self.response);
-        let (content, payload) = self.wire.next_message(false, now);
+        let content = self.wire.next_message(false, now);
         let mut h = self.header;
         h.content = content;
-        (h, payload.to_vec())
+        (h, self.wire.payload(&content).to_vec())
     }
 
     /// Its local model: `task_dims` rows of `jacobian` (grid steps per grid step) and the

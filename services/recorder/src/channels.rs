@@ -24,7 +24,6 @@ use foxglove::messages::{
 use foxglove::{Channel, Context, PartialMetadata, RawChannel, Schema};
 use nalgebra::{Matrix4, Rotation3, UnitQuaternion};
 use serde::Serialize;
-use skillfield_bus::SliceHeader;
 use skillfield_bus::field::{FieldCopy, dense_into};
 use skillfield_bus::raw::{Layout, RawMessage, layout, slice_parts};
 use skillfield_bus::topics::{self, TopicDecl};
@@ -33,6 +32,7 @@ use skillfield_bus::{
     Command, DnfInputHeader, ResponseHeader, SelectionHeader, State, Status, SystemInfo, TaskTable,
     name_str,
 };
+use skillfield_bus::{Content, Unit};
 use skillfield_kinematics::Robot;
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -383,10 +383,10 @@ impl Channels {
                 }
             }
             p if p == topics::DNF_INPUT.pattern => {
-                if let Some(h) = header::<DnfInputHeader>(bytes) {
+                if let Some((h, payload)) = slice_parts::<DnfInputHeader>(bytes) {
                     let n = (h.ndim as usize).min(h.shape.len());
                     self.shape = Some(h.shape[..n].iter().map(|&u| u as usize).collect());
-                    if let Some(units) = self.take_field::<DnfInputHeader>(service, bytes)
+                    if let Some(units) = self.take_field(service, &h.content, &payload)
                         && self.input.due(t_ns)
                     {
                         let v = self.dense_field(service, units);
@@ -395,12 +395,12 @@ impl Channels {
                 }
             }
             p if p == topics::SELECTION.pattern => {
-                if let Some(h) = header::<SelectionHeader>(bytes) {
+                if let Some((h, payload)) = slice_parts::<SelectionHeader>(bytes) {
                     if let Some(arm) = &mut self.arm {
                         let dof = (h.dof as usize).min(h.posture.len());
                         arm.selected = h.has_peak.get().then(|| h.posture[..dof].to_vec());
                     }
-                    if let Some(units) = self.take_field::<SelectionHeader>(service, bytes)
+                    if let Some(units) = self.take_field(service, &h.content, &payload)
                         && self.output.due(t_ns)
                     {
                         let v = self.dense_field(service, units);
@@ -409,9 +409,9 @@ impl Channels {
                 }
             }
             p if p == topics::RESPONSE.pattern => {
-                if header::<ResponseHeader>(bytes).is_none() {
+                let Some((h, payload)) = slice_parts::<ResponseHeader>(bytes) else {
                     return;
-                }
+                };
                 let skill = topics::RESPONSE
                     .instance_of(service)
                     .flatten()
@@ -425,7 +425,7 @@ impl Channels {
                     )
                 });
                 let due = ch.due(t_ns);
-                if let Some(units) = self.take_field::<ResponseHeader>(service, bytes)
+                if let Some(units) = self.take_field(service, &h.content, &payload)
                     && due
                 {
                     let v = self.dense_field(service, units);
@@ -436,14 +436,17 @@ impl Channels {
         }
     }
 
-    /// Takes a slice sample of `service` into its field's copy; the field's units if this
-    /// reader holds the content the sample names (a reader that joined late waits for it to
-    /// travel again: at most a second). Malformed units are dropped.
-    fn take_field<H: SliceHeader>(&mut self, service: &str, bytes: &[u8]) -> Option<usize> {
-        let (h, units) = slice_parts::<H>(bytes)?;
-        let copy = self.fields.entry(service.to_string()).or_default();
-        copy.apply(h.content(), &units).ok()?;
-        copy.units().map(|_| h.content().units as usize)
+    /// Takes a slice sample of `service` (its content and payload) into its field's copy;
+    /// the field's units if this reader holds the content the sample names (a reader that
+    /// joined late waits for it to travel again: at most a second). Malformed units are
+    /// dropped.
+    fn take_field(&mut self, service: &str, content: &Content, payload: &[Unit]) -> Option<usize> {
+        if !self.fields.contains_key(service) {
+            self.fields.insert(service.to_string(), FieldCopy::new());
+        }
+        let copy = self.fields.get_mut(service)?;
+        copy.apply(content, payload).ok()?;
+        copy.units().map(|_| content.units as usize)
     }
 
     /// The field of `service` as last taken, dense (`units` values).
@@ -575,13 +578,6 @@ enum Which {
 
 fn read<T: bytemuck::Pod>(bytes: &[u8]) -> Option<T> {
     (bytes.len() == size_of::<T>()).then(|| bytemuck::pod_read_unaligned(bytes))
-}
-
-/// The header of a slice sample, if the bytes are one.
-fn header<H: bytemuck::Pod>(bytes: &[u8]) -> Option<H> {
-    let h = size_of::<H>();
-    Layout::Slice(h).check(bytes.len())?;
-    Some(bytemuck::pod_read_unaligned(&bytes[..h]))
 }
 
 fn frame(parent: &str, child: &str, m: &Matrix4<f64>, t_ns: u64) -> FrameTransform {
