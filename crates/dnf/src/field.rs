@@ -363,7 +363,8 @@ impl Dnf {
 
     /// Population readout (Eq. 17, normalised): the output-weighted mean position in grid
     /// coordinates, `sum_i f(u_i) c_i / sum_i f(u_i)`, as fractional unit indices per
-    /// dimension. Only units above [`DnfParams::rest_threshold`] contribute. `None` at rest.
+    /// dimension, over the peak: the units above [`DnfParams::rest_threshold`] connected to
+    /// the largest one (grid neighbours); a unit apart from it does not count. `None` at rest.
     ///
     /// Map it to the motor domain with the unit centres: `x_d = lo_d + c_d * spacing_d`.
     #[must_use]
@@ -714,35 +715,80 @@ pub(crate) fn implicit_shift(u: &[f32], scratch: &mut [f32], k: f32) -> f32 {
     c
 }
 
-/// The population readout (Eq. 17, normalised) of the units `(flat index, output)`: the
-/// output-weighted mean grid position of those above `t`; `None` if there are none.
+/// The population readout (Eq. 17, normalised) of the units `(flat index, output)` in
+/// ascending index order: the output-weighted mean grid position of the peak, the units above
+/// `t` connected (grid neighbours: at most one step apart in every dimension) to the unit of
+/// the largest output (the first of equals); `None` if no unit is above `t`.
+///
+/// The paper reads out "a single-peak activation lying on the solution manifold". A selective
+/// field holds one peak, but units above `t` apart from it (the rim of a second hump that has
+/// not died yet, or a twin the inhibition cannot tell apart: a grid over a full turn, `-pi`
+/// and `pi`, has every posture near the ends twice, with equal input) would pull a mean over
+/// the whole field to a posture between them, off the manifold: on the UR5e a selection
+/// between two such twins put the hand 1.8 m from its target. Restricted to the peak, the
+/// readout of a single peak is unchanged.
 pub(crate) fn readout(
     units: impl Iterator<Item = (usize, f32)>,
     shape: &[usize],
     strides: &[usize],
     t: f32,
 ) -> Option<Vec<f64>> {
-    let mut acc = vec![0.0f64; shape.len()];
-    let mut total = 0.0f64;
+    let nd = shape.len();
+    // The units above t with their grid coordinates (ascending index: lexicographic order of
+    // the coordinates, so the first coordinate never decreases).
+    let mut above: Vec<(f32, Vec<usize>)> = Vec::new();
     for (i, f) in units {
         if f > t {
-            let w = f64::from(f);
-            total += w;
-            for ((a, &s), &n) in acc.iter_mut().zip(strides).zip(shape) {
-                #[allow(clippy::cast_precision_loss)]
-                let c = ((i / s) % n) as f64;
-                *a += w * c;
+            let c = strides
+                .iter()
+                .zip(shape)
+                .map(|(&s, &n)| (i / s) % n)
+                .collect();
+            above.push((f, c));
+        }
+    }
+    let best = above
+        .iter()
+        .enumerate()
+        .fold(None::<(usize, f32)>, |b, (k, (f, _))| match b {
+            Some((_, bf)) if bf >= *f => b,
+            _ => Some((k, *f)),
+        })?
+        .0;
+    // Flood fill from the largest unit. A neighbour's first coordinate is within one of the
+    // unit's, so only that stretch of the sorted list is searched.
+    let mut member = vec![false; above.len()];
+    member[best] = true;
+    let mut queue = vec![best];
+    while let Some(k) = queue.pop() {
+        let c0 = above[k].1[0];
+        let from = above.partition_point(|(_, c)| c[0] + 1 < c0);
+        for j in from..above.len() {
+            let cj = &above[j].1;
+            if cj[0] > c0 + 1 {
+                break;
+            }
+            if !member[j] && (0..nd).all(|d| above[k].1[d].abs_diff(cj[d]) <= 1) {
+                member[j] = true;
+                queue.push(j);
             }
         }
     }
-    if total > 0.0 {
-        for a in &mut acc {
-            *a /= total;
+    let mut acc = vec![0.0f64; nd];
+    let mut total = 0.0f64;
+    for ((f, c), _) in above.iter().zip(&member).filter(|(_, m)| **m) {
+        let w = f64::from(*f);
+        total += w;
+        for (a, &x) in acc.iter_mut().zip(c) {
+            #[allow(clippy::cast_precision_loss)]
+            let x = x as f64;
+            *a += w * x;
         }
-        Some(acc)
-    } else {
-        None
     }
+    for a in &mut acc {
+        *a /= total;
+    }
+    Some(acc)
 }
 
 /// Checks a grid shape (at least one dimension, none empty, at most `max` units) and returns

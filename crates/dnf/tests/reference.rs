@@ -204,14 +204,36 @@ fn readout_is_the_output_weighted_mean() {
     let mut dnf = Dnf::new(&[5, 5], DnfParams::default()).unwrap();
     let mut u = vec![-1.0; 25];
     u[dnf.index_of(&[1, 2]).unwrap()] = 1.0;
-    u[dnf.index_of(&[3, 2]).unwrap()] = 0.5;
+    u[dnf.index_of(&[2, 3]).unwrap()] = 0.5;
     dnf.set_state(&u).unwrap();
     let r = dnf.readout_grid().unwrap();
-    assert!((r[0] - (1.0 + 1.5) / 1.5).abs() < 1e-9);
-    assert!((r[1] - 2.0).abs() < 1e-9);
+    assert!((r[0] - (1.0 + 1.0) / 1.5).abs() < 1e-9);
+    assert!((r[1] - (2.0 + 1.5) / 1.5).abs() < 1e-9);
     assert_eq!(dnf.peak_count(), 1); // 0.5 is not above half the max (0.5)
     dnf.reset();
     assert!(dnf.readout_grid().is_none());
+}
+
+#[test]
+fn readout_takes_the_peak_of_the_largest_unit_only() {
+    // Two humps two steps apart: the mean over both (row 2) is on neither.
+    let mut dnf = Dnf::new(&[5, 5], DnfParams::default()).unwrap();
+    let mut u = vec![-1.0; 25];
+    u[dnf.index_of(&[3, 2]).unwrap()] = 1.0;
+    u[dnf.index_of(&[4, 2]).unwrap()] = 1.0;
+    u[dnf.index_of(&[1, 2]).unwrap()] = 0.9;
+    dnf.set_state(&u).unwrap();
+    let r = dnf.readout_grid().unwrap();
+    assert!((r[0] - 3.5).abs() < 1e-9, "{r:?}");
+    assert!((r[1] - 2.0).abs() < 1e-9, "{r:?}");
+    // Equal twins (a grid over a full turn has each posture near -pi and pi twice): the
+    // first one, whole.
+    u[dnf.index_of(&[1, 2]).unwrap()] = 1.0;
+    u[dnf.index_of(&[0, 2]).unwrap()] = 1.0;
+    u[dnf.index_of(&[4, 2]).unwrap()] = 1.0;
+    dnf.set_state(&u).unwrap();
+    let r = dnf.readout_grid().unwrap();
+    assert!((r[0] - 0.5).abs() < 1e-9, "{r:?}");
 }
 
 proptest! {

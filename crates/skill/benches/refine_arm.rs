@@ -1,0 +1,176 @@
+//! The refinement alone on any arm, offline: the reach skill of a robot file trained on its
+//! babbling grid, and the targets and DNF-selected starts of a `reach` results CSV (its
+//! `target_*` and `selected_*` columns), refined in a closed loop where the harness plays the
+//! simulator (true forward kinematics, clamped to the learned ranges). It separates what the
+//! local models and the step do from the processes' timing.
+//!
+//! `cargo bench -p skillfield-skill --bench refine_arm -- ROBOT SPEC RESULTS.csv [STEPS]`
+//! prints, per target, the error at the start and after `STEPS` steps (default 400), and a
+//! summary. With `REFINE_FROM_DNF=1` each start is the settled selection of the sparse DNF
+//! computed here instead of the logged one.
+#![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
+
+use skillfield_dnf::{DnfParams, Plateau, SparseDnf, superpose};
+use skillfield_kinematics::Robot;
+use skillfield_skill::refine::{RefineOptions, step};
+use skillfield_skill::{Dataset, SkillSpec, train};
+
+fn main() {
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with("--"))
+        .collect();
+    if args.len() < 3 {
+        eprintln!("usage: refine_arm ROBOT SPEC RESULTS.csv [STEPS]");
+        return;
+    }
+    let robot = Robot::load(&args[0]).unwrap();
+    let steps: usize = args.get(3).map_or(400, |s| s.parse().unwrap());
+    let from_dnf = std::env::var_os("REFINE_FROM_DNF").is_some();
+    let ranges = robot.ranges();
+    let (skill, hand) = train_reach(&robot, &args[1]);
+
+    let mut rdr = csv::Reader::from_path(&args[2]).unwrap();
+    let head = rdr.headers().unwrap().clone();
+    let col = |name: &str| head.iter().position(|h| h == name).unwrap();
+    let t_cols = [col("target_x"), col("target_y"), col("target_z")];
+    let names = robot.joint_names();
+    let s_cols: Vec<usize> = names
+        .iter()
+        .map(|j| col(&format!("selected_{j}")))
+        .collect();
+    let status = col("status");
+    let opts = RefineOptions::default();
+    let mut finals = Vec::new();
+    for rec in rdr.records() {
+        let rec = rec.unwrap();
+        let target: Vec<f64> = t_cols.iter().map(|&c| rec[c].parse().unwrap()).collect();
+        let logged: Vec<f64> = s_cols.iter().map(|&c| rec[c].parse().unwrap()).collect();
+        let mut q = if from_dnf {
+            let Some(q) = dnf_select(&skill, &target) else {
+                println!("no peak");
+                continue;
+            };
+            q
+        } else {
+            logged
+        };
+        if q.iter().any(|v: &f64| !v.is_finite()) {
+            continue;
+        }
+        let err = |q: &[f64]| {
+            let p = robot.hand_position(q).unwrap();
+            p.iter()
+                .zip(&target)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        let start = err(&q);
+        let mut at = None;
+        for k in 0..steps {
+            let p = robot.hand_position(&q).unwrap();
+            let observed: Vec<f64> = p
+                .iter()
+                .zip(skill.net.fields()[hand].dims())
+                .map(|(v, d)| v.clamp(d.lo, d.hi))
+                .collect();
+            let dq = step(&skill, hand, &target, &observed, &q, &opts).unwrap();
+            for ((v, d), (lo, hi)) in q.iter_mut().zip(&dq).zip(&ranges) {
+                *v = (*v + d).clamp(*lo, *hi);
+            }
+            if at.is_none() && err(&q) <= 1e-3 {
+                at = Some(k + 1);
+            }
+        }
+        let last = err(&q);
+        println!(
+            "{:>8} start {:7.1} mm  end {:7.2} mm  1mm at {:>5}  q {:?}",
+            &rec[status],
+            start * 1e3,
+            last * 1e3,
+            at.map_or("-".into(), |k| k.to_string()),
+            q.iter()
+                .map(|v| (v * 100.0).round() / 100.0)
+                .collect::<Vec<_>>()
+        );
+        finals.push(last);
+    }
+    finals.sort_by(f64::total_cmp);
+    let within = finals.iter().filter(|e| **e <= 5e-3).count();
+    println!(
+        "{} targets: median {:.2} mm, p95 {:.1} mm, within 5 mm {:.1} %",
+        finals.len(),
+        finals[finals.len() / 2] * 1e3,
+        finals[(finals.len() * 95 / 100).min(finals.len() - 1)] * 1e3,
+        100.0 * within as f64 / finals.len() as f64
+    );
+}
+
+/// The settled selection of the arbiter's field for a hand target: inverse query (Eq. 11),
+/// plateau (Eq. 19, priority 1), the sparse DNF (Eq. 12-14) until settled, readout (Eq. 17).
+fn dnf_select(skill: &skillfield_skill::Skill, target: &[f64]) -> Option<Vec<f64>> {
+    let joints = skill.motor();
+    let resp = skill.query(&[("hand", target)], "joints").unwrap();
+    let mut input = vec![0.0; resp.len()];
+    superpose(&[(1.0, &resp)], &Plateau::default(), &mut input).unwrap();
+    let p = DnfParams::selective();
+    let mut dnf = SparseDnf::new(&joints.shape(), p, p.input_threshold()).unwrap();
+    dnf.set_input_dense(&input).unwrap();
+    dnf.run_until_settled(4000, 1e-5);
+    if std::env::var_os("REFINE_DEBUG").is_some() {
+        let shape = joints.shape();
+        let mut out: Vec<(u32, f32)> = dnf.output_units().collect();
+        out.sort_by(|a, b| b.1.total_cmp(&a.1));
+        let coord = |i: u32| {
+            let mut r = i as usize;
+            let mut c = vec![0usize; shape.len()];
+            for k in (0..shape.len()).rev() {
+                c[k] = r % shape[k];
+                r /= shape[k];
+            }
+            c
+        };
+        eprintln!("target {target:?}: {} output units", out.len());
+        for (i, v) in out.iter().take(12) {
+            eprintln!(
+                "  {:?} out {v:.3} input {:.3}",
+                coord(*i),
+                input[*i as usize]
+            );
+        }
+        eprintln!("  readout {:?}", dnf.readout_grid());
+    }
+    Some(joints.grid_to_value(&dnf.readout_grid()?))
+}
+
+/// The reach skill of `spec` trained on `robot`'s babbling grid (10 values per joint over the
+/// learned ranges), with its transposed copy, and the index of its hand field.
+fn train_reach(robot: &Robot, spec: &str) -> (skillfield_skill::Skill, usize) {
+    let dof = robot.dof();
+    let ranges = robot.ranges();
+    let mut columns: Vec<String> = robot.joint_names().iter().map(|s| s.to_string()).collect();
+    columns.extend(["x", "y", "z", "quality"].map(String::from));
+    let mut data = Dataset::new(columns, "grid babbling");
+    let n = 10usize;
+    let mut q = vec![0.0; dof];
+    for i in 0..n.pow(dof as u32) {
+        let mut rest = i;
+        for k in (0..dof).rev() {
+            let idx = rest % n;
+            rest /= n;
+            let (lo, hi) = ranges[k];
+            q[k] = lo + (hi - lo) * idx as f64 / (n - 1) as f64;
+        }
+        let p = robot.hand_position(&q).unwrap();
+        let mut row = q.clone();
+        row.extend_from_slice(&p);
+        row.push(robot.quality(&q).unwrap());
+        data.push_row(&row);
+    }
+    let (spec_file, text) = SkillSpec::load(std::path::Path::new(spec)).unwrap();
+    let (skill, _) = train(&spec_file, &text, spec, &data, &|_, _| {}).unwrap();
+    let skill = skill.with_transpose().unwrap();
+    let hand = skill.field("hand").unwrap().0;
+    (skill, hand)
+}
