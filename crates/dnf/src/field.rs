@@ -363,8 +363,9 @@ impl Dnf {
 
     /// Population readout (Eq. 17, normalised): the output-weighted mean position in grid
     /// coordinates, `sum_i f(u_i) c_i / sum_i f(u_i)`, as fractional unit indices per
-    /// dimension, over the peak: the units above [`DnfParams::rest_threshold`] connected to
-    /// the largest one (grid neighbours); a unit apart from it does not count. `None` at rest.
+    /// dimension, over the peak: the units above [`DnfParams::rest_threshold`] linked to the
+    /// largest one through units within the kernel's radius of each other; a unit farther
+    /// from the peak does not count. `None` at rest.
     ///
     /// Map it to the motor domain with the unit centres: `x_d = lo_d + c_d * spacing_d`.
     #[must_use]
@@ -376,6 +377,7 @@ impl Dnf {
             &self.shape,
             &self.strides,
             self.params.rest_threshold,
+            self.params.kernel_radius(),
         )
     }
 
@@ -717,8 +719,9 @@ pub(crate) fn implicit_shift(u: &[f32], scratch: &mut [f32], k: f32) -> f32 {
 
 /// The population readout (Eq. 17, normalised) of the units `(flat index, output)` in
 /// ascending index order: the output-weighted mean grid position of the peak, the units above
-/// `t` connected (grid neighbours: at most one step apart in every dimension) to the unit of
-/// the largest output (the first of equals); `None` if no unit is above `t`.
+/// `t` linked to the unit of the largest output (the first of equals) through units at most
+/// `reach` grid steps apart in every dimension (the lateral kernel's radius: units that excite
+/// each other); `None` if no unit is above `t`.
 ///
 /// The paper reads out "a single-peak activation lying on the solution manifold". A selective
 /// field holds one peak, but units above `t` apart from it (the rim of a second hump that has
@@ -726,12 +729,14 @@ pub(crate) fn implicit_shift(u: &[f32], scratch: &mut [f32], k: f32) -> f32 {
 /// and `pi`, has every posture near the ends twice, with equal input) would pull a mean over
 /// the whole field to a posture between them, off the manifold: on the UR5e a selection
 /// between two such twins put the hand 1.8 m from its target. Restricted to the peak, the
-/// readout of a single peak is unchanged.
+/// readout of a single peak is unchanged, also where its units above `t` leave a gap
+/// narrower than the kernel's reach along a thin manifold.
 pub(crate) fn readout(
     units: impl Iterator<Item = (usize, f32)>,
     shape: &[usize],
     strides: &[usize],
     t: f32,
+    reach: usize,
 ) -> Option<Vec<f64>> {
     let nd = shape.len();
     // The units above t with their grid coordinates (ascending index: lexicographic order of
@@ -755,20 +760,20 @@ pub(crate) fn readout(
             _ => Some((k, *f)),
         })?
         .0;
-    // Flood fill from the largest unit. A neighbour's first coordinate is within one of the
-    // unit's, so only that stretch of the sorted list is searched.
+    // Flood fill from the largest unit. A linked unit's first coordinate is within `reach` of
+    // the unit's, so only that stretch of the sorted list is searched.
     let mut member = vec![false; above.len()];
     member[best] = true;
     let mut queue = vec![best];
     while let Some(k) = queue.pop() {
         let c0 = above[k].1[0];
-        let from = above.partition_point(|(_, c)| c[0] + 1 < c0);
+        let from = above.partition_point(|(_, c)| c[0] + reach < c0);
         for j in from..above.len() {
             let cj = &above[j].1;
-            if cj[0] > c0 + 1 {
+            if cj[0] > c0 + reach {
                 break;
             }
-            if !member[j] && (0..nd).all(|d| above[k].1[d].abs_diff(cj[d]) <= 1) {
+            if !member[j] && (0..nd).all(|d| above[k].1[d].abs_diff(cj[d]) <= reach) {
                 member[j] = true;
                 queue.push(j);
             }

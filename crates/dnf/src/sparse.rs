@@ -374,6 +374,7 @@ impl SparseDnf {
             &self.shape,
             &self.strides,
             self.params.rest_threshold,
+            self.params.kernel_radius(),
         )
     }
 

@@ -216,21 +216,30 @@ fn readout_is_the_output_weighted_mean() {
 
 #[test]
 fn readout_takes_the_peak_of_the_largest_unit_only() {
-    // Two humps two steps apart: the mean over both (row 2) is on neither.
-    let mut dnf = Dnf::new(&[5, 5], DnfParams::default()).unwrap();
-    let mut u = vec![-1.0; 25];
-    u[dnf.index_of(&[3, 2]).unwrap()] = 1.0;
-    u[dnf.index_of(&[4, 2]).unwrap()] = 1.0;
+    // The kernel reaches 2 grid steps (sigma_e 0.6, 3 sigmas).
+    let p = DnfParams::default();
+    assert_eq!(p.kernel_radius(), 2);
+    let mut dnf = Dnf::new(&[9, 5], p).unwrap();
+    let mut u = vec![-1.0; 45];
+    // Two humps five steps apart: the mean over both (row 4.7) is on neither.
+    u[dnf.index_of(&[6, 2]).unwrap()] = 1.0;
+    u[dnf.index_of(&[7, 2]).unwrap()] = 1.0;
     u[dnf.index_of(&[1, 2]).unwrap()] = 0.9;
     dnf.set_state(&u).unwrap();
     let r = dnf.readout_grid().unwrap();
-    assert!((r[0] - 3.5).abs() < 1e-9, "{r:?}");
+    assert!((r[0] - 6.5).abs() < 1e-9, "{r:?}");
     assert!((r[1] - 2.0).abs() < 1e-9, "{r:?}");
+    // A gap within the kernel's reach (a thin manifold) is one peak.
+    u[dnf.index_of(&[1, 2]).unwrap()] = -1.0;
+    u[dnf.index_of(&[4, 2]).unwrap()] = 1.0;
+    dnf.set_state(&u).unwrap();
+    let r = dnf.readout_grid().unwrap();
+    assert!((r[0] - 17.0 / 3.0).abs() < 1e-9, "{r:?}");
     // Equal twins (a grid over a full turn has each posture near -pi and pi twice): the
     // first one, whole.
-    u[dnf.index_of(&[1, 2]).unwrap()] = 1.0;
+    u[dnf.index_of(&[4, 2]).unwrap()] = -1.0;
     u[dnf.index_of(&[0, 2]).unwrap()] = 1.0;
-    u[dnf.index_of(&[4, 2]).unwrap()] = 1.0;
+    u[dnf.index_of(&[1, 2]).unwrap()] = 1.0;
     dnf.set_state(&u).unwrap();
     let r = dnf.readout_grid().unwrap();
     assert!((r[0] - 0.5).abs() < 1e-9, "{r:?}");
