@@ -7,8 +7,12 @@
 //! `cargo bench -p skillfield-skill --bench refine_arm -- ROBOT SPEC RESULTS.csv [STEPS]`
 //! prints, per target, the error at the start and after `STEPS` steps (default 400), and a
 //! summary. With `REFINE_FROM_DNF=1` each start is the settled selection of the sparse DNF
-//! computed here instead of the logged one.
+//! computed here instead of the logged one. With `REFINE_RESELECT=K` a reach that ends more
+//! than 5 mm off is tried again up to K times from another selection of the field, its input
+//! cleared within `REFINE_AVOID_RADIUS` grid steps (default 1.5) of the selections and ends
+//! tried (a prototype of a re-selection on a stall; the arbiter has none).
 #![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
+#![allow(clippy::too_many_lines)] // a harness reads as one scenario
 
 use skillfield_dnf::{DnfParams, Plateau, SparseDnf, superpose};
 use skillfield_kinematics::Robot;
@@ -27,6 +31,10 @@ fn main() {
     let robot = Robot::load(&args[0]).unwrap();
     let steps: usize = args.get(3).map_or(400, |s| s.parse().unwrap());
     let from_dnf = std::env::var_os("REFINE_FROM_DNF").is_some();
+    let env_f = |k: &str, d: f64| std::env::var(k).ok().map_or(d, |v| v.parse().unwrap());
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let reselect = env_f("REFINE_RESELECT", 0.0) as usize;
+    let avoid_radius = env_f("REFINE_AVOID_RADIUS", 1.5);
     let ranges = robot.ranges();
     let (skill, hand) = train_reach(&robot, &args[1]);
 
@@ -47,7 +55,7 @@ fn main() {
         let target: Vec<f64> = t_cols.iter().map(|&c| rec[c].parse().unwrap()).collect();
         let logged: Vec<f64> = s_cols.iter().map(|&c| rec[c].parse().unwrap()).collect();
         let mut q = if from_dnf {
-            let Some(q) = dnf_select(&skill, &target) else {
+            let Some(q) = dnf_select(&skill, &target, &[], 0.0) else {
                 println!("no peak");
                 continue;
             };
@@ -67,25 +75,47 @@ fn main() {
                 .sqrt()
         };
         let start = err(&q);
-        let mut at = None;
-        for k in 0..steps {
-            let p = robot.hand_position(&q).unwrap();
-            let observed: Vec<f64> = p
-                .iter()
-                .zip(skill.net.fields()[hand].dims())
-                .map(|(v, d)| v.clamp(d.lo, d.hi))
-                .collect();
-            let dq = step(&skill, hand, &target, &observed, &q, &opts).unwrap();
-            for ((v, d), (lo, hi)) in q.iter_mut().zip(&dq).zip(&ranges) {
-                *v = (*v + d).clamp(*lo, *hi);
+        let refine = |q: &mut Vec<f64>| {
+            let mut at = None;
+            for k in 0..steps {
+                let p = robot.hand_position(q).unwrap();
+                let observed: Vec<f64> = p
+                    .iter()
+                    .zip(skill.net.fields()[hand].dims())
+                    .map(|(v, d)| v.clamp(d.lo, d.hi))
+                    .collect();
+                let dq = step(&skill, hand, &target, &observed, q, &opts).unwrap();
+                for ((v, d), (lo, hi)) in q.iter_mut().zip(&dq).zip(&ranges) {
+                    *v = (*v + d).clamp(*lo, *hi);
+                }
+                if at.is_none() && err(q) <= 1e-3 {
+                    at = Some(k + 1);
+                }
             }
-            if at.is_none() && err(&q) <= 1e-3 {
-                at = Some(k + 1);
+            at
+        };
+        let selected = skill.motor().value_to_grid(&q);
+        let mut at = refine(&mut q);
+        let mut last = err(&q);
+        // Re-selection: a reach that stalls short of the target asks the field for another
+        // of its solutions, the input cleared around the selections tried.
+        let mut avoid = vec![selected, skill.motor().value_to_grid(&q)];
+        let mut tries = 0;
+        while last > 5e-3 && tries < reselect {
+            tries += 1;
+            let Some(mut q2) = dnf_select(&skill, &target, &avoid, avoid_radius) else {
+                break;
+            };
+            avoid.push(skill.motor().value_to_grid(&q2));
+            let at2 = refine(&mut q2);
+            avoid.push(skill.motor().value_to_grid(&q2));
+            let e2 = err(&q2);
+            if e2 < last {
+                (q, last, at) = (q2, e2, at2);
             }
         }
-        let last = err(&q);
         println!(
-            "{:>8} start {:7.1} mm  end {:7.2} mm  1mm at {:>5}  q {:?}",
+            "{:>8} start {:7.1} mm  end {:7.2} mm  1mm at {:>5}  reselections {tries}  q {:?}",
             &rec[status],
             start * 1e3,
             last * 1e3,
@@ -109,9 +139,27 @@ fn main() {
 
 /// The settled selection of the arbiter's field for a hand target: inverse query (Eq. 11),
 /// plateau (Eq. 19, priority 1), the sparse DNF (Eq. 12-14) until settled, readout (Eq. 17).
-fn dnf_select(skill: &skillfield_skill::Skill, target: &[f64]) -> Option<Vec<f64>> {
+fn dnf_select(
+    skill: &skillfield_skill::Skill,
+    target: &[f64],
+    avoid: &[Vec<f64>],
+    radius: f64,
+) -> Option<Vec<f64>> {
     let joints = skill.motor();
-    let resp = skill.query(&[("hand", target)], "joints").unwrap();
+    let mut resp = skill.query(&[("hand", target)], "joints").unwrap();
+    for (i, v) in resp.iter_mut().enumerate() {
+        if *v > 0.0 {
+            let c = joints.unit_coords(i);
+            let near = avoid.iter().any(|a| {
+                a.iter()
+                    .zip(&c)
+                    .all(|(x, &k)| (x - k as f64).abs() <= radius)
+            });
+            if near {
+                *v = 0.0;
+            }
+        }
+    }
     let mut input = vec![0.0; resp.len()];
     superpose(&[(1.0, &resp)], &Plateau::default(), &mut input).unwrap();
     let p = DnfParams::selective();
