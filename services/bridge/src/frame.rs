@@ -45,9 +45,9 @@ pub enum FrameError {
         expected: String,
     },
     /// A float that is NaN or infinite, or a field's units that are not ascending, inside
-    /// the field and non-zero.
-    #[error("a value is not finite, or a field's units are malformed")]
-    NotFinite,
+    /// the field and non-zero: what and where (e.g. `joints[2] is NaN`, or the unit).
+    #[error("a bad value: {0}")]
+    NotFinite(String),
 }
 
 /// Splits `n` bytes off the front of `b`.
@@ -119,9 +119,7 @@ impl<'a> Frame<'a> {
                 expected: l.describe(),
             });
         }
-        if !crate::finite(decl, f.payload) {
-            return Err(FrameError::NotFinite);
-        }
+        crate::check_values(decl, f.payload).map_err(FrameError::NotFinite)?;
         Ok(f)
     }
 
@@ -168,7 +166,10 @@ mod tests {
             ..s
         };
         let f = Frame::encode("hostB", STATE.type_name, bytemuck::bytes_of(&nan));
-        assert_eq!(Frame::decode(&f, &STATE), Err(FrameError::NotFinite));
+        assert_eq!(
+            Frame::decode(&f, &STATE).unwrap_err().to_string(),
+            "a bad value: joints[0] is NaN"
+        );
         assert_eq!(
             Frame::decode(b"garbage", &STATE),
             Err(FrameError::NotAFrame(7))
@@ -184,21 +185,37 @@ mod tests {
         h.content.units = 4;
         h.content.carried = true.into();
         let unit = |index, value| skillfield_bus::Unit { index, value };
-        let framed = |units: &[skillfield_bus::Unit]| {
-            let mut r = bytemuck::bytes_of(&h).to_vec();
+        let framed_with = |h: &ResponseHeader, units: &[skillfield_bus::Unit]| {
+            let mut r = bytemuck::bytes_of(h).to_vec();
             r.extend_from_slice(bytemuck::cast_slice(units));
             Frame::encode("hostB", RESPONSE.type_name, &r)
         };
+        let framed = |units: &[skillfield_bus::Unit]| framed_with(&h, units);
         assert!(Frame::decode(&framed(&[unit(0, 0.5), unit(3, 1.0)]), &RESPONSE).is_ok());
-        for bad in [
-            [unit(0, 0.5), unit(1, f32::INFINITY)],
-            [unit(0, 0.5), unit(4, 1.0)],
-            [unit(2, 0.5), unit(1, 1.0)],
+        for (bad, why) in [
+            (
+                [unit(0, 0.5), unit(1, f32::INFINITY)],
+                "units: unit 1 has the value inf, not a finite non-zero activation",
+            ),
+            (
+                [unit(0, 0.5), unit(4, 1.0)],
+                "units: unit 4 is outside the field of 4 units",
+            ),
+            (
+                [unit(2, 0.5), unit(1, 1.0)],
+                "units: unit 1 follows unit 2: the units must ascend",
+            ),
         ] {
             assert_eq!(
                 Frame::decode(&framed(&bad), &RESPONSE),
-                Err(FrameError::NotFinite)
+                Err(FrameError::NotFinite(why.into()))
             );
         }
+        let mut inf = h;
+        inf.jacobian[1][2] = f32::NEG_INFINITY;
+        assert_eq!(
+            Frame::decode(&framed_with(&inf, &[unit(0, 0.5)]), &RESPONSE),
+            Err(FrameError::NotFinite("jacobian[1][2] is -inf".into()))
+        );
     }
 }

@@ -498,42 +498,69 @@ pub fn run(args: &Args) -> Result<Report> {
     Ok(report)
 }
 
-/// Whether the floats of a message of `decl` are finite, and a field's units well-formed
-/// (the checked layout given).
-pub(crate) fn finite(decl: &TopicDecl, bytes: &[u8]) -> bool {
+/// Checks that the floats of a message of `decl` are finite and a field's units well-formed
+/// (the checked layout given); else says which value or unit is bad, e.g. `joints[2] is
+/// NaN`.
+pub(crate) fn check_values(decl: &TopicDecl, bytes: &[u8]) -> Result<(), String> {
     use skillfield_bus::{Command, ResponseHeader, SelectionHeader, State, Task};
     fn read<T: bytemuck::Pod>(b: &[u8]) -> T {
         bytemuck::pod_read_unaligned(&b[..size_of::<T>()])
     }
-    let all = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    /// The first value of `v` that is NaN or infinite, named `name[i]`.
+    fn all<T: Copy + Into<f64>>(name: &str, v: &[T]) -> Result<(), String> {
+        match v
+            .iter()
+            .map(|&x| x.into())
+            .enumerate()
+            .find(|(_, x)| !x.is_finite())
+        {
+            Some((i, x)) => Err(format!("{name}[{i}] is {x}")),
+            None => Ok(()),
+        }
+    }
+    fn one<T: Copy + Into<f64>>(name: &str, x: T) -> Result<(), String> {
+        let x: f64 = x.into();
+        if x.is_finite() {
+            Ok(())
+        } else {
+            Err(format!("{name} is {x}"))
+        }
+    }
     // A field's units: well-formed (ascending, inside the field, finite and non-zero).
-    fn units_ok<H: skillfield_bus::SliceHeader>(bytes: &[u8]) -> bool {
-        skillfield_bus::raw::slice_parts::<H>(bytes).is_some_and(|(h, units)| {
-            skillfield_bus::field::check_units(h.content().units, &units).is_ok()
-        })
+    fn units<H: skillfield_bus::SliceHeader>(bytes: &[u8]) -> Result<(), String> {
+        let (h, units) = skillfield_bus::raw::slice_parts::<H>(bytes)
+            .ok_or_else(|| "units: the payload is not whole units".to_string())?;
+        skillfield_bus::field::check_units(h.content().units, &units)
+            .map_err(|e| format!("units: {e}"))
     }
     let p = decl.pattern;
     if p == topics::STATE.pattern {
         let s: State = read(bytes);
-        all(&s.joints) && all(&s.hand) && s.quality.is_finite()
+        all("joints", &s.joints)?;
+        all("hand", &s.hand)?;
+        one("quality", s.quality)
     } else if p == topics::COMMAND.pattern {
-        all(&read::<Command>(bytes).joints)
+        all("joints", &read::<Command>(bytes).joints)
     } else if p == topics::TASK_REQUEST.pattern {
-        all(&read::<Task>(bytes).values)
+        all("values", &read::<Task>(bytes).values)
     } else if p == topics::SELECTION.pattern {
         let h: SelectionHeader = read(bytes);
-        all(&h.posture) && all(&h.command) && units_ok::<SelectionHeader>(bytes)
+        all("posture", &h.posture)?;
+        all("command", &h.command)?;
+        units::<SelectionHeader>(bytes)
     } else if p == topics::RESPONSE.pattern {
         let h: ResponseHeader = read(bytes);
-        h.priority.is_finite()
-            && h.task_error.is_finite()
-            && h.jacobian.iter().flatten().all(|x| x.is_finite())
-            && h.error.iter().all(|x| x.is_finite())
-            && units_ok::<ResponseHeader>(bytes)
+        one("priority", h.priority)?;
+        one("task_error", h.task_error)?;
+        for (r, row) in h.jacobian.iter().enumerate() {
+            all(&format!("jacobian[{r}]"), row)?;
+        }
+        all("error", &h.error)?;
+        units::<ResponseHeader>(bytes)
     } else if p == topics::DNF_INPUT.pattern {
-        units_ok::<skillfield_bus::DnfInputHeader>(bytes)
+        units::<skillfield_bus::DnfInputHeader>(bytes)
     } else {
-        true
+        Ok(())
     }
 }
 
