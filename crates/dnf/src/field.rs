@@ -739,41 +739,43 @@ pub(crate) fn readout(
     reach: usize,
 ) -> Option<Vec<f64>> {
     let nd = shape.len();
-    // The units above t with their grid coordinates (ascending index: lexicographic order of
-    // the coordinates, so the first coordinate never decreases).
-    let mut above: Vec<(f32, Vec<usize>)> = Vec::new();
+    // The units above t: their outputs, and their grid coordinates `nd` apiece (ascending
+    // index is the lexicographic order of the coordinates: the first never decreases).
+    let mut out: Vec<f32> = Vec::new();
+    let mut coords: Vec<usize> = Vec::new();
     for (i, f) in units {
         if f > t {
-            let c = strides
-                .iter()
-                .zip(shape)
-                .map(|(&s, &n)| (i / s) % n)
-                .collect();
-            above.push((f, c));
+            out.push(f);
+            coords.extend(strides.iter().zip(shape).map(|(&s, &n)| (i / s) % n));
         }
     }
-    let best = above
+    let at: Vec<&[usize]> = coords.chunks_exact(nd).collect();
+    let best = out
         .iter()
         .enumerate()
-        .fold(None::<(usize, f32)>, |b, (k, (f, _))| match b {
-            Some((_, bf)) if bf >= *f => b,
-            _ => Some((k, *f)),
+        .fold(None::<(usize, f32)>, |b, (k, &f)| match b {
+            Some((_, bf)) if bf >= f => b,
+            _ => Some((k, f)),
         })?
         .0;
     // Flood fill from the largest unit. A linked unit's first coordinate is within `reach` of
     // the unit's, so only that stretch of the sorted list is searched.
-    let mut member = vec![false; above.len()];
+    let mut member = vec![false; out.len()];
     member[best] = true;
     let mut queue = vec![best];
     while let Some(k) = queue.pop() {
-        let c0 = above[k].1[0];
-        let from = above.partition_point(|(_, c)| c[0] + reach < c0);
-        for j in from..above.len() {
-            let cj = &above[j].1;
-            if cj[0] > c0 + reach {
+        let c0 = at[k][0];
+        let from = at.partition_point(|c| c[0] + reach < c0);
+        for j in from..out.len() {
+            if at[j][0] > c0 + reach {
                 break;
             }
-            if !member[j] && (0..nd).all(|d| above[k].1[d].abs_diff(cj[d]) <= reach) {
+            if !member[j]
+                && at[k]
+                    .iter()
+                    .zip(at[j])
+                    .all(|(a, b)| a.abs_diff(*b) <= reach)
+            {
                 member[j] = true;
                 queue.push(j);
             }
@@ -781,10 +783,10 @@ pub(crate) fn readout(
     }
     let mut acc = vec![0.0f64; nd];
     let mut total = 0.0f64;
-    for ((f, c), _) in above.iter().zip(&member).filter(|(_, m)| **m) {
-        let w = f64::from(*f);
+    for k in (0..out.len()).filter(|&k| member[k]) {
+        let w = f64::from(out[k]);
         total += w;
-        for (a, &x) in acc.iter_mut().zip(c) {
+        for (a, &x) in acc.iter_mut().zip(at[k]) {
             #[allow(clippy::cast_precision_loss)]
             let x = x as f64;
             *a += w * x;

@@ -59,6 +59,20 @@ fn babble(n: usize, seed: u64, joints: &FieldSpec) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// The weights the samples train (Eq. 20), the hand field indexing them.
+fn trained_weights(joints: &FieldSpec, hand: &FieldSpec, samples: &[Vec<f64>]) -> SigmaPi {
+    let mut net = SigmaPi::new(
+        vec![joints.clone(), hand.clone()],
+        NetworkOptions {
+            row_field: 1,
+            ..NetworkOptions::default()
+        },
+    )
+    .unwrap();
+    net.train(samples).unwrap();
+    net
+}
+
 fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
 }
@@ -67,15 +81,7 @@ fn bits(v: &[f32]) -> Vec<u32> {
 fn the_sample_store_answers_as_the_trained_weights_bit_for_bit() {
     let (joints, h) = fields();
     let samples = babble(10_000, 5, &joints);
-    let mut net = SigmaPi::new(
-        vec![joints.clone(), h.clone()],
-        NetworkOptions {
-            row_field: 1,
-            ..NetworkOptions::default()
-        },
-    )
-    .unwrap();
-    net.train(&samples).unwrap();
+    let net = trained_weights(&joints, &h, &samples);
     let mut store = SampleNet::new(vec![joints.clone(), h.clone()]).unwrap();
     // Learned in two batches: the same as one.
     store.train(&samples[..4000]).unwrap();
@@ -209,15 +215,7 @@ fn on_the_icub_grid_the_sample_store_answers_as_the_kinematics_network() {
         0.01,
     )
     .unwrap();
-    let mut net = SigmaPi::new(
-        vec![joints.clone(), hand.clone()],
-        NetworkOptions {
-            row_field: 1,
-            ..NetworkOptions::default()
-        },
-    )
-    .unwrap();
-    net.train(&samples).unwrap();
+    let net = trained_weights(&joints, &hand, &samples);
     let mut store = SampleNet::new(vec![joints, hand.clone()]).unwrap();
     store.train(&samples).unwrap();
     for (k, s) in samples.iter().enumerate().step_by(499) {

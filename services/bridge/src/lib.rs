@@ -552,8 +552,12 @@ pub(crate) fn check_values(decl: &TopicDecl, bytes: &[u8]) -> Result<(), String>
         let h: ResponseHeader = read(bytes);
         one("priority", h.priority)?;
         one("task_error", h.task_error)?;
-        for (r, row) in h.jacobian.iter().enumerate() {
-            all(&format!("jacobian[{r}]"), row)?;
+        let bad = h.jacobian.iter().enumerate().find_map(|(r, row)| {
+            let c = row.iter().position(|x| !x.is_finite())?;
+            Some(format!("jacobian[{r}][{c}] is {}", row[c]))
+        });
+        if let Some(bad) = bad {
+            return Err(bad);
         }
         all("error", &h.error)?;
         units::<ResponseHeader>(bytes)

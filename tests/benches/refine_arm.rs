@@ -1,10 +1,10 @@
 //! The refinement alone on any arm, offline: the reach skill of a robot file trained on its
-//! babbling grid, and the targets and DNF-selected starts of a `reach` results CSV (its
-//! `target_*` and `selected_*` columns), refined in a closed loop where the harness plays the
+//! babbling grid (as `launch` babbles and trains it), and the targets and DNF-selected starts
+//! of a `reach` results CSV, refined in a closed loop where the harness plays the
 //! simulator (true forward kinematics, clamped to the learned ranges). It separates what the
 //! local models and the step do from the processes' timing.
 //!
-//! `cargo bench -p skillfield-skill --bench refine_arm -- ROBOT SPEC RESULTS.csv [STEPS]`
+//! `cargo bench -p skillfield-tests --bench refine_arm -- ROBOT SPEC RESULTS.csv [STEPS]`
 //! prints, per target, the error at the start and after `STEPS` steps (default 400), and a
 //! summary. With `REFINE_FROM_DNF=1` each start is the settled selection of the sparse DNF
 //! computed here instead of the logged one. With `REFINE_RESELECT=K` a reach that ends more
@@ -14,10 +14,13 @@
 #![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
 #![allow(clippy::too_many_lines)] // a harness reads as one scenario
 
+use skillfield_client::{quantile, read_csv};
 use skillfield_dnf::{DnfParams, Plateau, SparseDnf, superpose};
 use skillfield_kinematics::Robot;
+use skillfield_launch::{babble_dataset, no_progress};
 use skillfield_skill::refine::{RefineOptions, step};
-use skillfield_skill::{Dataset, SkillSpec, train};
+use skillfield_skill::{SkillSpec, train};
+use std::path::Path;
 
 fn main() {
     let args: Vec<String> = std::env::args()
@@ -38,22 +41,11 @@ fn main() {
     let ranges = robot.ranges();
     let (skill, hand) = train_reach(&robot, &args[1]);
 
-    let mut rdr = csv::Reader::from_path(&args[2]).unwrap();
-    let head = rdr.headers().unwrap().clone();
-    let col = |name: &str| head.iter().position(|h| h == name).unwrap();
-    let t_cols = [col("target_x"), col("target_y"), col("target_z")];
-    let names = robot.joint_names();
-    let s_cols: Vec<usize> = names
-        .iter()
-        .map(|j| col(&format!("selected_{j}")))
-        .collect();
-    let status = col("status");
     let opts = RefineOptions::default();
     let mut finals = Vec::new();
-    for rec in rdr.records() {
-        let rec = rec.unwrap();
-        let target: Vec<f64> = t_cols.iter().map(|&c| rec[c].parse().unwrap()).collect();
-        let logged: Vec<f64> = s_cols.iter().map(|&c| rec[c].parse().unwrap()).collect();
+    for row in read_csv(Path::new(&args[2])).unwrap() {
+        let target = row.target;
+        let logged = row.selected.clone();
         let mut q = if from_dnf {
             let Some(q) = dnf_select(&skill, &target, &[], 0.0) else {
                 println!("no peak");
@@ -116,7 +108,7 @@ fn main() {
         }
         println!(
             "{:>8} start {:7.1} mm  end {:7.2} mm  1mm at {:>5}  reselections {tries}  q {:?}",
-            &rec[status],
+            row.status.as_str(),
             start * 1e3,
             last * 1e3,
             at.map_or("-".into(), |k| k.to_string()),
@@ -126,13 +118,12 @@ fn main() {
         );
         finals.push(last);
     }
-    finals.sort_by(f64::total_cmp);
     let within = finals.iter().filter(|e| **e <= 5e-3).count();
     println!(
         "{} targets: median {:.2} mm, p95 {:.1} mm, within 5 mm {:.1} %",
         finals.len(),
-        finals[finals.len() / 2] * 1e3,
-        finals[(finals.len() * 95 / 100).min(finals.len() - 1)] * 1e3,
+        quantile(&finals, 0.5) * 1e3,
+        quantile(&finals, 0.95) * 1e3,
         100.0 * within as f64 / finals.len() as f64
     );
 }
@@ -193,30 +184,11 @@ fn dnf_select(
 }
 
 /// The reach skill of `spec` trained on `robot`'s babbling grid (10 values per joint over the
-/// learned ranges), with its transposed copy, and the index of its hand field.
+/// learned ranges, as `launch` babbles it), with its transposed copy, and the index of its
+/// hand field.
 fn train_reach(robot: &Robot, spec: &str) -> (skillfield_skill::Skill, usize) {
-    let dof = robot.dof();
-    let ranges = robot.ranges();
-    let mut columns: Vec<String> = robot.joint_names().iter().map(|s| s.to_string()).collect();
-    columns.extend(["x", "y", "z", "quality"].map(String::from));
-    let mut data = Dataset::new(columns, "grid babbling");
-    let n = 10usize;
-    let mut q = vec![0.0; dof];
-    for i in 0..n.pow(dof as u32) {
-        let mut rest = i;
-        for k in (0..dof).rev() {
-            let idx = rest % n;
-            rest /= n;
-            let (lo, hi) = ranges[k];
-            q[k] = lo + (hi - lo) * idx as f64 / (n - 1) as f64;
-        }
-        let p = robot.hand_position(&q).unwrap();
-        let mut row = q.clone();
-        row.extend_from_slice(&p);
-        row.push(robot.quality(&q).unwrap());
-        data.push_row(&row);
-    }
-    let (spec_file, text) = SkillSpec::load(std::path::Path::new(spec)).unwrap();
+    let data = babble_dataset(robot, Some(10), None, 0, "grid babbling", &no_progress).unwrap();
+    let (spec_file, text) = SkillSpec::load(Path::new(spec)).unwrap();
     let (skill, _) = train(&spec_file, &text, spec, &data, &|_, _| {}).unwrap();
     let skill = skill.with_transpose().unwrap();
     let hand = skill.field("hand").unwrap().0;
