@@ -1013,6 +1013,7 @@ fn reach_row(
         error_m: 0.0,
         status: status.parse().unwrap(),
         cycles: 100,
+        reselections: 0,
         set_unix_s: 1.8e9,
         seconds,
         arrived_s,

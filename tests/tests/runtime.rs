@@ -50,7 +50,7 @@ fn reach_targets_through_the_whole_loop() {
     let text = std::fs::read_to_string(&out).unwrap();
     assert_eq!(
         text.lines().next().unwrap(),
-        "target_x,target_y,target_z,shoulder_pitch,shoulder_roll,shoulder_yaw,elbow,hand_x,hand_y,hand_z,error_m,cycles,set_unix_s,seconds,arrived_s,first_command_s,selected_shoulder_pitch,selected_shoulder_roll,selected_shoulder_yaw,selected_elbow,start_shoulder_pitch,start_shoulder_roll,start_shoulder_yaw,start_elbow,status"
+        "target_x,target_y,target_z,shoulder_pitch,shoulder_roll,shoulder_yaw,elbow,hand_x,hand_y,hand_z,error_m,cycles,reselections,set_unix_s,seconds,arrived_s,first_command_s,selected_shoulder_pitch,selected_shoulder_roll,selected_shoulder_yaw,selected_elbow,start_shoulder_pitch,start_shoulder_roll,start_shoulder_yaw,start_elbow,status"
     );
     let rows = skillfield_client::read_csv(&out).unwrap();
     let mut previous_end: Option<Vec<f64>> = None;

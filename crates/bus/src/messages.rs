@@ -80,6 +80,7 @@ impl ResponseFlags {
     const TASK: u32 = 1;
     const MODEL: u32 = 4;
     const PENDING: u32 = 8;
+    const CLIMB: u32 = 16;
 
     /// `task`: the skill has a task target and the response is its solution manifold;
     /// `model`: `jacobian` and `error` hold the skill's local model (for the prioritised
@@ -103,6 +104,15 @@ impl ResponseFlags {
     /// A local model will come but is not ready yet.
     pub fn model_pending(self) -> bool {
         self.0 & Self::PENDING != 0
+    }
+    /// The same flags, saying that the model's error is a climb toward the top of the task
+    /// field, not a target to meet: the arbiter's stall test does not wait for it to vanish.
+    pub fn with_climb(self) -> Self {
+        Self(self.0 | Self::CLIMB)
+    }
+    /// The model's error is a climb (see [`ResponseFlags::with_climb`]).
+    pub fn climbs(self) -> bool {
+        self.0 & Self::CLIMB != 0
     }
 }
 
@@ -481,7 +491,7 @@ pub struct SkillStatus {
 
 /// The arbiter's status, published a few times a second (history 1).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::Status/3")]
+#[type_name("skillfield::Status/4")]
 #[repr(C)]
 pub struct Status {
     /// Counter, from 1.
@@ -505,6 +515,13 @@ pub struct Status {
     pub dof: u32,
     /// Whether the current priorities are in the weighted regime (else strict, Eq. 19).
     pub weighted: Flag,
+    /// Re-selections since the superposition last changed: how often the refinement stalled
+    /// short of the highest task's target and the field was asked for another solution.
+    pub reselections: u32,
+    /// Whether the arbiter still pursues the highest task's target: its error is above the
+    /// stall threshold and a re-selection would follow a stall (or one is forming). A client
+    /// that waits for the arm to settle waits for this to end.
+    pub searching: Flag,
     /// The newest simulator state.
     pub state: State,
     /// The last command issued.

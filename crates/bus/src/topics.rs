@@ -391,7 +391,7 @@ message_topic! {
     /// The arbiter's status, every 10 ms.
     STATUS: Status, stamp sent_ns = TopicDecl {
         pattern: "status",
-        type_name: "skillfield::Status/3",
+        type_name: "skillfield::Status/4",
         shape: Shape::Message,
         qos: Qos { max_publishers: 2, max_subscribers: 2 * OBSERVERS, history: 1, buffer: 4, observer_buffer: 32 },
         wakes: None,

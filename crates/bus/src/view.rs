@@ -101,6 +101,11 @@ pub struct ArbiterView {
     pub commands: u64,
     /// `strict` or `weighted` (Eq. 19).
     pub regime: &'static str,
+    /// Re-selections since the superposition last changed (the refinement stalled short of
+    /// the highest task's target).
+    pub reselections: u32,
+    /// Whether it still pursues the highest task's target (see [`Status::searching`]).
+    pub searching: bool,
 }
 
 /// The simulator's state.
@@ -173,6 +178,8 @@ impl StatusView {
                 } else {
                     "strict"
                 },
+                reselections: st.reselections,
+                searching: st.searching.get(),
             },
             simulator: (st.state_age_ms >= 0.0).then(|| SimulatorView {
                 seq: st.state.seq,

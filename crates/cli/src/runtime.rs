@@ -359,7 +359,7 @@ pub fn status(args: &StatusArgs, out: &mut dyn Write) -> Result<()> {
     let a = &v.arbiter;
     writeln!(
         out,
-        "arbiter: {:.0} ticks/s, motor field hash {}, {} ({} commands so far), priorities {}",
+        "arbiter: {:.0} ticks/s, motor field hash {}, {} ({} commands so far), priorities {}{}",
         a.rate_hz,
         a.field_hash,
         if a.solution {
@@ -368,7 +368,13 @@ pub fn status(args: &StatusArgs, out: &mut dyn Write) -> Result<()> {
             "no solution: no command"
         },
         a.commands,
-        a.regime
+        a.regime,
+        match (a.reselections, a.searching) {
+            (0, false) => String::new(),
+            (0, true) => ", pursuing the target".into(),
+            (n, true) => format!(", pursuing the target ({n} re-selections)"),
+            (n, false) => format!(", {n} re-selections"),
+        }
     )?;
     match &v.simulator {
         Some(s) => writeln!(

@@ -231,6 +231,9 @@ impl<'a> Reacher<'a> {
             error_m: distance(&hand, &target),
             status: f.status,
             cycles: f.cycles.total,
+            // The last status is of this target's superposition (the arbiter clears the count
+            // when it changes).
+            reselections: u64::from(f.last.reselections),
             set_unix_s: set_ns as f64 * 1e-9,
             seconds: start.elapsed().as_secs_f64(),
             arrived_s: arrival(&std::mem::take(&mut f.path), &hand, ARRIVED_M),
@@ -303,7 +306,14 @@ impl<'a> Reacher<'a> {
             if !s.has_solution.get() && now.duration_since(last_solution).as_secs_f64() > 1.0 {
                 break (ReachStatus::NoSolution, s);
             }
-            if still && elapsed > window * 1.5 && s.has_solution.get() && !s.state.moving.get() {
+            // While the arbiter still pursues the target (a stalled refinement selects
+            // another solution), a still hand has not settled either.
+            if still
+                && elapsed > window * 1.5
+                && s.has_solution.get()
+                && !s.state.moving.get()
+                && !s.searching.get()
+            {
                 let err = distance(&s.state.hand, &target);
                 break (ReachStatus::settled(err, o.tolerance), s);
             }

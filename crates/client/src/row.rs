@@ -11,6 +11,7 @@
 //! | `hand_x`, `hand_y`, `hand_z` | the hand where it ended, as the simulator reports it (m) |
 //! | `error_m` | the hand's distance to the target (m) |
 //! | `cycles` | the commands the arbiter issued while the target was pursued (summed over an arbiter's restarts) |
+//! | `reselections` | how often the refinement stalled short of the target and the field selected another solution (read as 0 from files written before it) |
 //! | `set_unix_s` | when the target was set: wall clock, seconds since the UNIX epoch (the time base of recordings' log times) |
 //! | `seconds` | from setting the target until it ended (s; a settled target includes the settle test's window) |
 //! | `arrived_s` | when the hand came within 1 mm of where it ended, without that window (s) |
@@ -111,6 +112,8 @@ pub struct ReachRow {
     pub status: ReachStatus,
     /// Commands issued while it was pursued.
     pub cycles: u64,
+    /// Re-selections on a stalled refinement while it was pursued.
+    pub reselections: u64,
     /// When it was set (wall clock, seconds since the UNIX epoch).
     pub set_unix_s: f64,
     /// From setting the target until it ended (s).
@@ -158,6 +161,8 @@ const FIXED: [&str; 12] = [
     "first_command_s",
 ];
 const STATUS: &str = "status";
+/// Optional when read (files written before it have none).
+const RESELECTIONS: &str = "reselections";
 const TASK: &str = "task_";
 const SELECTED: &str = "selected_";
 const START: &str = "start_";
@@ -211,6 +216,7 @@ impl ReachRow {
             error_m: f64::NAN,
             status: ReachStatus::Timeout,
             cycles: 0,
+            reselections: 0,
             set_unix_s: f64::NAN,
             seconds: f64::NAN,
             arrived_s: f64::NAN,
@@ -244,6 +250,7 @@ impl ReachRow {
             n("hand_z", self.hand[2]),
             n("error_m", self.error_m),
             ("cycles".into(), Cell::Count(self.cycles)),
+            (RESELECTIONS.into(), Cell::Count(self.reselections)),
             n("set_unix_s", self.set_unix_s),
             n("seconds", self.seconds),
             n("arrived_s", self.arrived_s),
@@ -303,7 +310,7 @@ impl ReachRow {
         Self::assemble(cells.iter().map(|(c, v)| {
             let cell = match *c {
                 STATUS => v.trim().parse().map(Cell::Status),
-                "cycles" => v
+                "cycles" | RESELECTIONS => v
                     .trim()
                     .parse()
                     .map(Cell::Count)
@@ -322,7 +329,7 @@ impl ReachRow {
     ) -> Result<Self, String> {
         let mut fixed = [f64::NAN; FIXED.len()];
         let mut seen = [false; FIXED.len()];
-        let (mut cycles, mut status) = (None, None);
+        let (mut cycles, mut status, mut reselections) = (None, None, None);
         let (mut tasks, mut joints) = (Vec::new(), Vec::new());
         let (mut selected, mut start) = (Vec::new(), Vec::new());
         let mut all: Vec<String> = Vec::new();
@@ -348,6 +355,12 @@ impl ReachRow {
                     fixed[k] = value(&cell)?;
                 }
                 seen[k] = true;
+            } else if name == RESELECTIONS {
+                reselections = Some(match cell {
+                    Cell::Count(v) => v,
+                    Cell::Num(v) if v >= 0.0 && v.fract() == 0.0 => v as u64,
+                    _ => return Err(format!("column `{RESELECTIONS}`: {cell:?} is not a count")),
+                });
             } else if name == STATUS {
                 status = Some(match cell {
                     Cell::Status(s) => s,
@@ -390,6 +403,7 @@ impl ReachRow {
             error_m: f("error_m"),
             status,
             cycles: cycles.unwrap_or(0),
+            reselections: reselections.unwrap_or(0),
             set_unix_s: f("set_unix_s"),
             seconds: f("seconds"),
             arrived_s: f("arrived_s"),

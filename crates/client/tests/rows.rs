@@ -15,6 +15,7 @@ fn row(status: ReachStatus, x: f64) -> ReachRow {
         error_m: 1e-4,
         status,
         cycles: 1234,
+        reselections: 2,
         set_unix_s: 1.8e9 + 0.25,
         seconds: 1.5,
         arrived_s: 1.1,
@@ -96,6 +97,7 @@ fn csv_and_json_read_back_what_was_written() {
     let json = serde_json::to_value(&rows[0]).unwrap();
     assert_eq!(json["status"], "converged");
     assert_eq!(json["cycles"], 1234);
+    assert_eq!(json["reselections"], 2);
     assert_eq!(json["task_shoulder_roll"], 1.2);
     assert!(json["first_command_s"].is_null(), "NaN is null in JSON");
     // Read in document order (the joints' order is their columns' order).
@@ -108,6 +110,33 @@ fn csv_and_json_read_back_what_was_written() {
     );
     assert!(again.first_command_s.is_nan() && again.selected.iter().all(|v| v.is_nan()));
     assert!((again.hand[2] - rows[0].hand[2]).abs() < 1e-15, "{again:?}");
+}
+
+#[test]
+fn a_file_from_before_the_reselections_column_reads_with_none() {
+    let r = row(ReachStatus::Converged, 0.3);
+    let p = temp("old.csv");
+    write_csv(&p, std::slice::from_ref(&r)).unwrap();
+    let text = std::fs::read_to_string(&p).unwrap();
+    let lines: Vec<Vec<&str>> = text.lines().map(|l| l.split(',').collect()).collect();
+    let k = lines[0].iter().position(|c| *c == "reselections").unwrap();
+    let old: String = lines
+        .iter()
+        .map(|l| {
+            let mut l = l.clone();
+            l.remove(k);
+            l.join(",") + "\n"
+        })
+        .collect();
+    std::fs::write(&p, old).unwrap();
+    let back = read_csv(&p).unwrap();
+    assert_eq!(back[0].reselections, 0);
+    assert_eq!(back[0].cycles, r.cycles);
+    // A value that is not a count is refused, naming the column.
+    let bad = text.replacen(",2,", ",2.5,", 1);
+    std::fs::write(&p, bad).unwrap();
+    let e = read_csv(&p).unwrap_err().to_string();
+    assert!(e.contains("column `reselections`"), "{e}");
 }
 
 #[test]

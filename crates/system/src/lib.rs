@@ -30,6 +30,8 @@
 //! # lower_gate = 0.02     # optional: they step only while the highest task's error is below
 //! # top_halves_alone = true  # optional: the highest task halves only when the lower ones rest
 //! # lead_damping = 0.4    # optional: damping per grid step the command leads the arm
+//! # reselect_tries = 3    # optional: other solutions tried when the refinement stalls
+//! # stall_error = 0.02    # optional: the highest task's error (grid steps) that counts
 //! [[skill]]
 //! name = "reach"
 //! spec = "../skills/icub_kinematics.toml"
@@ -267,6 +269,16 @@ pub struct ArbiterSection {
     /// to the composition's own damping as the arm arrives (default 0: off).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub lead_damping: f64,
+    /// Re-selections when the refinement stalls short of the highest task's target (its
+    /// error above `stall_error` with the command and the arm still): the field is asked for
+    /// another of its solutions, its input cleared around the ones tried; after the last the
+    /// best one tried is commanded again. Default 3; 0: off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reselect_tries: Option<u32>,
+    /// The highest task's error (its task grid steps, Euclidean) above which a still
+    /// refinement counts as stalled (default 0.02).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stall_error: Option<f64>,
     /// What the launcher does when the arbiter ends.
     #[serde(default)]
     pub restart: Restart,
@@ -288,6 +300,8 @@ impl Default for ArbiterSection {
             lower_gate: None,
             top_halves_alone: false,
             lead_damping: 0.0,
+            reselect_tries: None,
+            stall_error: None,
             restart: Restart::default(),
         }
     }
@@ -749,6 +763,11 @@ fn check_numbers(raw: &Raw, bad: &dyn Fn(String) -> SystemError) -> Result<(), S
     if !(d.is_finite() && d >= 0.0) {
         return Err(bad(format!("arbiter.lead_damping {d} must be >= 0")));
     }
+    if let Some(e) = raw.arbiter.stall_error
+        && !(e.is_finite() && e > 0.0)
+    {
+        return Err(bad(format!("arbiter.stall_error {e} must be > 0")));
+    }
     Ok(())
 }
 
@@ -881,6 +900,8 @@ mod tests {
             ),
             ("lower_step = 0.0", "arbiter.lower_step 0 must be > 0"),
             ("lower_gate = -1.0", "arbiter.lower_gate -1 must be >= 0"),
+            ("stall_error = 0.0", "arbiter.stall_error 0 must be > 0"),
+            ("reselect_tries = -1", "reselect_tries"),
         ] {
             let bad = text.replace("lead_damping = 0.4", option);
             let e = System::from_toml_str(&bad, &origin, &systems)

@@ -6,11 +6,12 @@ use crate::compose::ComposeOptions;
 use crate::rate::RateMeter;
 use crate::refiner::{RefineSettings, Refiner};
 use crate::skills::{JoinRefusal, Skills};
+use crate::stall::{Stall, StallSettings, Verdict};
 use crate::tasks::{TaskBook, TaskRefusal};
 use anyhow::Result;
 use skillfield_bus::{
-    Command, DnfInputHeader, MAX_DOF, ResponseHeader, SelectionHeader, State, Status, Task,
-    TaskTable, Unit, name_str, now_ns,
+    Command, DnfInputHeader, MAX_DOF, MAX_TASK_DIMS, ResponseHeader, SelectionHeader, State,
+    Status, Task, TaskTable, Unit, name_str, now_ns,
 };
 use skillfield_dnf::{DnfParams, Plateau, Regime, SparseDnf, superpose_units};
 use skillfield_population::FieldSpec;
@@ -82,6 +83,8 @@ pub struct Config {
     pub settle: f64,
     /// How the refinement moves the command (`[arbiter]` of the system file).
     pub refine: RefineSettings,
+    /// How a stalled refinement re-selects (`[arbiter]` of the system file).
+    pub stall: StallSettings,
 }
 
 impl Config {
@@ -108,6 +111,17 @@ impl Config {
                 top_halves_alone: sys.arbiter.top_halves_alone,
                 lead_damping: sys.arbiter.lead_damping,
             },
+            stall: StallSettings {
+                tries: sys
+                    .arbiter
+                    .reselect_tries
+                    .unwrap_or(StallSettings::default().tries),
+                error: sys
+                    .arbiter
+                    .stall_error
+                    .unwrap_or(StallSettings::default().error),
+                ..StallSettings::default()
+            },
         }
     }
 }
@@ -131,12 +145,16 @@ pub struct Arbiter {
     units: usize,
     dof: usize,
     spacing: Vec<f64>,
+    /// The motor field's row-major strides.
+    strides: Vec<usize>,
     /// The field (Eq. 12-14) on the units of the superposition above the support floor.
     dnf: SparseDnf,
     input: Vec<(u32, f32)>,
     skills: Skills,
     tasks: TaskBook,
     refiner: Refiner,
+    /// What a stalled refinement has tried for the current superposition.
+    stall: Stall,
     /// This arbiter's incarnation: its commands, selections, task tables and status name it.
     origin: u64,
     /// When the current selection was first commanded (wall clock, ns) and the oldest task
@@ -153,7 +171,8 @@ pub struct Arbiter {
     signature: Vec<(u64, u64)>,
     /// The active skills' (id, [`Slot::version`](crate::skills::Slot)) of the last
     /// superposition: while it and the field are unchanged, the tick skips both.
-    input_key: Vec<(u64, u64)>,
+    /// `None`: superpose at the next tick whatever the responses (the input's mask changed).
+    input_key: Option<Vec<(u64, u64)>>,
     /// The field's readout (Eq. 17) after its last step, `None` at rest.
     readout: Option<Vec<f64>>,
     /// Ticks that skipped the superposition and the field's step (the field settled on an
@@ -192,6 +211,7 @@ impl Arbiter {
             units,
             dof,
             spacing: motor.dims().iter().map(|d| d.spacing()).collect(),
+            strides: motor.strides().to_vec(),
             dnf: SparseDnf::new(
                 &motor.shape(),
                 cfg.dnf,
@@ -201,6 +221,7 @@ impl Arbiter {
             skills: Skills::new(units, motor_hash, motor.name()),
             tasks: TaskBook::new(),
             refiner: Refiner::new(motor, cfg.compose, cfg.settle, cfg.refine),
+            stall: Stall::new(cfg.stall),
             origin: skillfield_bus::incarnation(),
             selection_at: (0, 0),
             forming: Forming::default(),
@@ -208,7 +229,7 @@ impl Arbiter {
             command: None,
             selected: None,
             signature: Vec::new(),
-            input_key: Vec::new(),
+            input_key: None,
             readout: None,
             settled_ticks: 0,
             regime: Regime::Strict,
@@ -330,8 +351,33 @@ impl Arbiter {
             self.command = None;
             self.selected = None;
             self.forming = Forming::default();
+            // What was tried is forgotten, and the input no longer cleared around it.
+            self.stall.clear();
+            self.refiner.set_calm(false);
+            self.input_key = None;
             self.signature = signature;
         }
+    }
+
+    /// A re-selection whose field forms no peak in time gives up: the input is restored and
+    /// the field forms again on all of it.
+    fn give_up_reselecting(&mut self, now: Instant) {
+        if self.stall.give_up_forming(now) {
+            tracing::info!("the re-selection formed no peak: selecting on the whole input again");
+            self.restart_selection();
+        }
+    }
+
+    /// The field back at rest and nothing commanded: the next peak is a new selection.
+    fn restart_selection(&mut self) {
+        self.dnf.reset();
+        self.readout = None;
+        self.refiner.reset();
+        self.command = None;
+        self.selected = None;
+        self.forming = Forming::default();
+        // Superpose again (the input's mask changed).
+        self.input_key = None;
     }
 
     /// Superposes the active skills' responses (Eq. 19) and steps the DNF (Eq. 12-14), unless
@@ -340,7 +386,7 @@ impl Arbiter {
     /// input, to within `SETTLED / (1 - 1 / tau)`, the sum of the steps it skips).
     fn superpose_and_step(&mut self, now: Instant) -> Result<()> {
         let key = self.active_key(now, |s, _| s.version);
-        let same_input = key == self.input_key;
+        let same_input = self.input_key.as_ref() == Some(&key);
         if same_input && self.dnf.last_change() <= SETTLED {
             self.settled_ticks += 1;
             return Ok(());
@@ -355,8 +401,9 @@ impl Arbiter {
                 self.input.clear();
             } else {
                 self.regime = superpose_units(&responses, &self.cfg.plateau, &mut self.input)?;
+                self.stall.mask(&mut self.input, &self.strides);
             }
-            self.input_key = key;
+            self.input_key = Some(key);
             self.dnf.set_input(self.input.iter().copied())?;
         }
         self.dnf.step();
@@ -380,6 +427,92 @@ impl Arbiter {
         key
     }
 
+    /// One refinement step of the command (Eq. 18, through the skills' local models), and the
+    /// stall watch on it: a refinement that stands still short of the highest task's target
+    /// re-selects ([`crate::stall`]).
+    fn refine(&mut self, now: Instant) {
+        let stale = self.cfg.stale;
+        let (Some(cmd), Some((s, _))) = (self.command.as_mut(), self.state) else {
+            return;
+        };
+        let strict = self.regime == Regime::Strict;
+        let headers = self
+            .skills
+            .active(now, stale)
+            .filter_map(|a| a.header.as_ref());
+        self.refiner.tick(cmd, &s, headers, strict);
+        let cmd = cmd.clone();
+        let grid = self.cfg.motor.value_to_grid(&cmd);
+        let error = self.top_error(now);
+        let at = self.cfg.motor.value_to_grid(&s.joints[..self.dof]);
+        let lead = at
+            .iter()
+            .zip(&grid)
+            .map(|(q, c)| (q - c).abs())
+            .fold(0.0, f64::max);
+        match self
+            .stall
+            .watch(now, (&grid, &cmd), (s.moving.get(), lead), error)
+        {
+            Verdict::Refine => {}
+            Verdict::Calm => {
+                tracing::info!(
+                    error = error.unwrap_or(f64::NAN),
+                    "the refinement oscillates short of the target: refining with the arm at the command"
+                );
+                self.refiner.set_calm(true);
+            }
+            Verdict::Reselect => {
+                tracing::info!(
+                    error = error.unwrap_or(f64::NAN),
+                    attempt = self.stall.tries() + 1,
+                    "the refinement stalled short of the target: selecting another solution"
+                );
+                let selected = self
+                    .selected
+                    .as_ref()
+                    .map(|v| self.cfg.motor.value_to_grid(v));
+                self.stall.begin(now, selected, grid);
+                self.restart_selection();
+            }
+            Verdict::TakeBest(best) => {
+                tracing::info!(
+                    ?best,
+                    "no re-selection left: commanding the best command tried"
+                );
+                self.command = Some(best);
+            }
+        }
+    }
+
+    /// The error (its task grid steps, Euclidean; the largest of several) of the highest
+    /// priority among the active skills with a local model whose error is a target to meet
+    /// (not a climb); `None` without one.
+    fn top_error(&self, now: Instant) -> Option<f64> {
+        let mut top: Option<(f32, f64)> = None;
+        for h in self
+            .skills
+            .active(now, self.cfg.stale)
+            .filter_map(|a| a.header.as_ref())
+        {
+            if !h.flags.has_model() || h.flags.climbs() || h.task_dims == 0 {
+                continue;
+            }
+            let m = (h.task_dims as usize).min(MAX_TASK_DIMS);
+            let e = h.error[..m]
+                .iter()
+                .map(|x| f64::from(*x).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            top = match top {
+                Some((p, x)) if p > h.priority => Some((p, x)),
+                Some((p, x)) if p == h.priority => Some((p, x.max(e))),
+                _ => Some((h.priority, e)),
+            };
+        }
+        top.map(|(_, e)| e)
+    }
+
     /// Ticks that skipped the superposition and the field's step (a field settled on an
     /// unchanged input: its last step moved no unit by more than 1e-6).
     pub fn settled_ticks(&self) -> u64 {
@@ -395,6 +528,7 @@ impl Arbiter {
         let stale = self.cfg.stale;
 
         self.reselect_if_changed(now);
+        self.give_up_reselecting(now);
         self.superpose_and_step(now)?;
 
         // A command needs a peak (a solution) and a live simulator (a fresh state).
@@ -420,13 +554,9 @@ impl Arbiter {
                 self.command = Some(selected.clone());
                 self.selected = Some(selected);
                 self.selection_at = (now_ns(), self.answered_tasks(now));
-            } else if let (Some(cmd), Some((s, _))) = (self.command.as_mut(), self.state) {
-                let strict = self.regime == Regime::Strict;
-                let headers = self
-                    .skills
-                    .active(now, stale)
-                    .filter_map(|a| a.header.as_ref());
-                self.refiner.tick(cmd, &s, headers, strict);
+                self.stall.formed();
+            } else {
+                self.refine(now);
             }
             if self.command.is_some() {
                 // The tables every skill has applied while this selection stands (a skill
@@ -460,6 +590,8 @@ impl Arbiter {
                 tracing::info!("a solution formed: commanding");
             } else if !state_fresh {
                 tracing::info!("no fresh simulator state: no command");
+            } else if self.stall.forming() {
+                tracing::info!("re-selecting: no command until the new peak forms");
             } else {
                 tracing::info!("no solution: no command");
             }
@@ -541,6 +673,8 @@ impl Arbiter {
                 .map_or(-1.0, |(_, t)| now.duration_since(t).as_secs_f32() * 1e3),
             dof: self.dof as u32,
             weighted: (self.regime == Regime::Weighted).into(),
+            reselections: self.stall.tries(),
+            searching: self.stall.searching().into(),
             state: self.state.map(|(s, _)| s).unwrap_or_default(),
             commands: self.command_seq,
             ..Default::default()

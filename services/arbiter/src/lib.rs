@@ -14,6 +14,7 @@ mod compose;
 mod rate;
 mod refiner;
 mod skills;
+mod stall;
 mod tasks;
 
 pub use arbiter::{Arbiter, Config, Tick};
@@ -21,6 +22,7 @@ pub use compose::{ComposeOptions, TaskModel, compose};
 pub use rate::RateMeter;
 pub use refiner::RefineSettings;
 pub use skills::{JoinRefusal, Skills, Slot};
+pub use stall::StallSettings;
 pub use tasks::{TaskBook, TaskRefusal};
 
 use anyhow::{Context, Result};

@@ -2,7 +2,7 @@
 //! no other process. Each test drives [`Arbiter`]'s handlers as the process loop would.
 #![allow(clippy::unwrap_used)] // test helpers may unwrap: a panic is a test failure
 
-use skillfield_arbiter::{Arbiter, ComposeOptions, Config, RefineSettings};
+use skillfield_arbiter::{Arbiter, ComposeOptions, Config, RefineSettings, StallSettings};
 use skillfield_bus::field::FieldEncoder;
 use skillfield_bus::{
     Command, MAX_DOF, MAX_SKILLS, ResponseFlags, ResponseHeader, SkillState, State, Status, Unit,
@@ -34,6 +34,7 @@ fn config() -> Config {
         reselect: 1.5,
         settle: 0.002,
         refine: RefineSettings::default(),
+        stall: StallSettings::default(),
     }
 }
 
@@ -67,6 +68,17 @@ impl Script {
             response: m.encode(&at).unwrap().to_dense(m.units()),
             wire: FieldEncoder::new(m.units()),
         }
+    }
+
+    /// The same skill whose response holds a second solution at `other`, weaker by `weaker`
+    /// (a factor on its encoding): two branches of a manifold.
+    fn and(mut self, other: [f64; 2], weaker: f32) -> Self {
+        let m = motor();
+        let b = m.encode(&other).unwrap().to_dense(m.units());
+        for (r, v) in self.response.iter_mut().zip(b) {
+            *r = r.max(v * weaker);
+        }
+        self
     }
 
     /// The next message of its response, as a skill with one reader sends it at `now`.
@@ -635,4 +647,87 @@ fn a_settled_field_on_an_unchanged_input_is_not_stepped_and_a_changed_input_step
     // The field's output (not the latched selection, which moves only past `reselect`).
     let after = peak(&mut rig.arb.selection().1);
     assert_ne!(before, after, "the peak follows the input");
+}
+
+/// A refinement that stands still short of its target (a local minimum of one branch: here a
+/// Jacobian of zero) asks the field for another solution; on the other branch the task is met
+/// and the arbiter stays there.
+#[test]
+fn a_stalled_refinement_selects_another_solution() {
+    let mut rig = Rig::new();
+    let at_a = [2.0 * STEP, 2.0 * STEP];
+    let at_b = [7.0 * STEP, 6.0 * STEP];
+    // A is the stronger branch (selected first), B the one that reaches.
+    let mut a = Script::new("a", at_a, 1.0)
+        .and(at_b, 0.9)
+        .with_model(&[[0.0, 0.0]], &[0.5]);
+    rig.join(&a);
+    let (_, c) = rig.until_command(&mut [&mut a], 600);
+    assert!(near(&c, at_a, STEP / 2.0), "{:?}", &c.joints[..2]);
+    rig.tick(&mut [&mut a]);
+    assert!(
+        rig.status().searching.get(),
+        "the error is above the threshold"
+    );
+    assert_eq!(rig.status().reselections, 0);
+    let mut on_b = 0;
+    for _ in 0..3000 {
+        // The error the skill observes at the arm's posture: met on B only.
+        let at_b_now =
+            (rig.joints[0] - at_b[0]).abs() < STEP && (rig.joints[1] - at_b[1]).abs() < STEP;
+        a.header.error[0] = if at_b_now { 0.0 } else { 0.5 };
+        if let Some(c) = rig.tick(&mut [&mut a])
+            && near(&c, at_b, STEP / 2.0)
+        {
+            on_b += 1;
+        }
+    }
+    assert!(on_b > 2000, "ends on B ({on_b} ticks there)");
+    let st = rig.status();
+    assert_eq!(st.reselections, 1);
+    assert!(!st.searching.get(), "the target is met");
+    // A new target forgets what was tried: A (the stronger) is selected again.
+    a.header.targets_seq += 1;
+    a.header.error[0] = 0.0;
+    let (_, c) = rig.until_command(&mut [&mut a], 600);
+    assert!(near(&c, at_a, STEP / 2.0), "{:?}", &c.joints[..2]);
+    assert_eq!(rig.status().reselections, 0);
+}
+
+/// When no try reaches the target, the best command tried is taken back and the arbiter no
+/// longer searches (a client's settle test may end); with nothing left to select, a
+/// re-selection gives up and the field selects on its whole input again.
+#[test]
+fn after_the_last_try_the_best_command_is_taken_back() {
+    let at_a = [2.0 * STEP, 2.0 * STEP];
+    let at_b = [7.0 * STEP, 6.0 * STEP];
+    for (tries, reselections) in [(1, 1), (3, 2)] {
+        let mut rig = Rig::with(Config {
+            stall: StallSettings {
+                tries,
+                ..StallSettings::default()
+            },
+            ..config()
+        });
+        let mut a = Script::new("a", at_a, 1.0)
+            .and(at_b, 0.9)
+            .with_model(&[[0.0, 0.0]], &[0.3]);
+        rig.join(&a);
+        for _ in 0..4000 {
+            // A stalls closer (0.3) than B (0.5).
+            let on_a =
+                (rig.joints[0] - at_a[0]).abs() < STEP && (rig.joints[1] - at_a[1]).abs() < STEP;
+            a.header.error[0] = if on_a { 0.3 } else { 0.5 };
+            rig.tick(&mut [&mut a]);
+        }
+        let st = rig.status();
+        assert_eq!(st.reselections, reselections, "tries {tries}");
+        assert!(!st.searching.get(), "tries {tries}: gave up");
+        assert!(st.has_solution.get());
+        assert!(
+            near(&rig.tick(&mut [&mut a]).unwrap(), at_a, STEP / 2.0),
+            "tries {tries}: back on A, the closer: {:?}",
+            rig.joints
+        );
+    }
 }

@@ -671,6 +671,9 @@ impl SkillNode {
             // The gradient contribution: the local model (Jacobian and error) from which the
             // arbiter composes the skills' refinement steps by priority.
             header.flags = ResponseFlags::new(true, true);
+            if self.climb {
+                header.flags = header.flags.with_climb();
+            }
             header.task_dims = rows as u32;
         }
         Ok(())

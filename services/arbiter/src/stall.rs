@@ -1,0 +1,449 @@
+//! Re-selection when the refinement stalls.
+//!
+//! The field holds every solution of the tasks (the manifold of Eq. 11), and the refinement
+//! (Eq. 18) walks from the selected one downhill on the highest task's error. Where that walk
+//! ends short of the target (a joint pinned at the end of its learned range, a local minimum
+//! of one branch of the manifold), the target is not out of reach: another branch may reach
+//! it. So when the command and the arm have stood still for a while with the highest task's
+//! error above a threshold, the field is reset and its input (the superposition, Eq. 19)
+//! cleared around the selections tried and where their refinements ended, and the DNF selects
+//! again among what is left. After the last try the best command seen is taken back. A new
+//! superposition (a new target, a skill joining or leaving) forgets what was tried.
+
+use std::time::{Duration, Instant};
+
+/// How the arbiter re-selects on a stall.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StallSettings {
+    /// Re-selections per superposition (0: off).
+    pub tries: u32,
+    /// The highest task's error (its task grid steps, Euclidean) above which a still
+    /// refinement counts as stalled.
+    pub error: f64,
+    /// How long the command and the arm must stand still.
+    pub window: Duration,
+    /// Or how long the error may go without a new best (by the factor `progress`): a
+    /// refinement that oscillates about a point short of the target, the arm following it.
+    pub progress_window: Duration,
+    /// A new best error is at most this fraction of the previous best.
+    pub progress: f64,
+    /// The progress window runs only while the arm is within this (motor grid steps, every
+    /// joint) of the command: an arm on its way to a new selection far off is no oscillation.
+    pub near: f64,
+    /// The command counts as still while it stays within this (motor grid steps, every joint)
+    /// of where the window started.
+    pub still: f64,
+    /// The input is cleared within this (motor grid steps, every joint) of each selection
+    /// tried and of the command its refinement ended at.
+    pub radius: f64,
+    /// A re-selection whose field forms no peak within this gives up: the input is restored.
+    pub forming: Duration,
+}
+
+impl Default for StallSettings {
+    fn default() -> Self {
+        Self {
+            tries: 3,
+            error: 0.02,
+            window: Duration::from_millis(200),
+            progress_window: Duration::from_millis(600),
+            progress: 0.9,
+            near: 1.0,
+            still: 0.05,
+            radius: 1.5,
+            forming: Duration::from_millis(500),
+        }
+    }
+}
+
+/// What the stall watch asks the arbiter to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Verdict {
+    /// Go on refining.
+    Refine,
+    /// The refinement oscillates while the arm follows it: from now on (for this
+    /// superposition) refine only with the arm at the command, then watch again.
+    Calm,
+    /// Reset the field and select again, with the input cleared around what was tried.
+    Reselect,
+    /// No try is left: command this (rad), the best command seen.
+    TakeBest(Vec<f64>),
+}
+
+/// What has been tried for the current superposition.
+#[derive(Debug)]
+pub struct Stall {
+    settings: StallSettings,
+    /// Grid coordinates (motor field) around which the input is cleared.
+    avoid: Vec<Vec<f64>>,
+    /// Re-selections so far.
+    tries: u32,
+    /// The highest task's error at each stall and the command then (rad).
+    stalls: Vec<(f64, Vec<f64>)>,
+    /// Start of the current still window: when, and the command then (grid coordinates).
+    window: Option<(Instant, Vec<f64>)>,
+    /// The best error of this selection's refinement so far, and when it was reached.
+    best: Option<(f64, Instant)>,
+    /// A [`Verdict::Calm`] was given.
+    calmed: bool,
+    /// The tries are used up (or off): the refinement goes on where it is.
+    done: bool,
+    /// A re-selection waits for its peak, since then.
+    forming_since: Option<Instant>,
+    /// The highest task's error at the last refining tick.
+    error: Option<f64>,
+}
+
+impl Stall {
+    /// Nothing tried yet.
+    pub fn new(settings: StallSettings) -> Self {
+        Self {
+            settings,
+            avoid: Vec::new(),
+            tries: 0,
+            stalls: Vec::new(),
+            window: None,
+            best: None,
+            calmed: false,
+            done: settings.tries == 0,
+            forming_since: None,
+            error: None,
+        }
+    }
+
+    /// Forgets what was tried (a new superposition).
+    pub fn clear(&mut self) {
+        *self = Self::new(self.settings);
+    }
+
+    /// Re-selections since the last [`Stall::clear`].
+    pub fn tries(&self) -> u32 {
+        self.tries
+    }
+
+    /// Whether the highest task's target is still pursued: a re-selection is forming, or the
+    /// error is above the threshold with tries left (a stall would re-select).
+    pub fn searching(&self) -> bool {
+        self.forming_since.is_some()
+            || (!self.done && self.error.is_some_and(|e| e > self.settings.error))
+    }
+
+    /// Whether a re-selection waits for its peak.
+    pub fn forming(&self) -> bool {
+        self.forming_since.is_some()
+    }
+
+    /// Whether the input is to be cleared somewhere.
+    #[cfg(test)]
+    pub fn masks(&self) -> bool {
+        !self.avoid.is_empty()
+    }
+
+    /// One refining tick: the command (grid coordinates and rad), whether the arm moves and
+    /// how far it is from the command (motor grid steps, the largest over the joints), and
+    /// the highest task's error (`None`: no task with a local model to judge by).
+    pub fn watch(
+        &mut self,
+        now: Instant,
+        (grid, command): (&[f64], &[f64]),
+        (moving, lead): (bool, f64),
+        error: Option<f64>,
+    ) -> Verdict {
+        self.error = error;
+        let Some(e) = error.filter(|e| *e > self.settings.error && !self.done) else {
+            self.window = None;
+            self.best = None;
+            return Verdict::Refine;
+        };
+        if lead > self.settings.near {
+            // On its way to a command far off: neither still nor oscillating.
+            self.window = None;
+            self.best = None;
+            return Verdict::Refine;
+        }
+        let progress_since = match self.best {
+            Some((b, _)) if e > b * self.settings.progress => None,
+            _ => {
+                self.best = Some((e, now));
+                Some(now)
+            }
+        };
+        let stuck = progress_since.is_none()
+            && self
+                .best
+                .is_some_and(|(_, t)| now.duration_since(t) >= self.settings.progress_window);
+        if stuck && moving && !self.calmed {
+            self.calmed = true;
+            self.best = None;
+            self.window = None;
+            return Verdict::Calm;
+        }
+        if stuck {
+            return self.stalled(e, command);
+        }
+        let still = !moving
+            && self.window.as_ref().is_some_and(|(_, g)| {
+                g.iter()
+                    .zip(grid)
+                    .all(|(a, b)| (a - b).abs() <= self.settings.still)
+            });
+        if !still {
+            self.window = Some((now, grid.to_vec()));
+            return Verdict::Refine;
+        }
+        let since = self.window.as_ref().map_or(now, |(t, _)| *t);
+        if now.duration_since(since) < self.settings.window {
+            return Verdict::Refine;
+        }
+        self.stalled(e, command)
+    }
+
+    /// The refinement stalled with error `e` at `command` (rad).
+    fn stalled(&mut self, e: f64, command: &[f64]) -> Verdict {
+        self.window = None;
+        self.best = None;
+        self.stalls.push((e, command.to_vec()));
+        if self.tries >= self.settings.tries {
+            self.done = true;
+            let best = self
+                .stalls
+                .iter()
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .map_or_else(|| command.to_vec(), |(_, c)| c.clone());
+            return Verdict::TakeBest(best);
+        }
+        Verdict::Reselect
+    }
+
+    /// A re-selection starts at `now`: the input is cleared around the selection `selected`
+    /// and the command `grid` its refinement ended at (grid coordinates).
+    pub fn begin(&mut self, now: Instant, selected: Option<Vec<f64>>, grid: Vec<f64>) {
+        self.tries += 1;
+        self.avoid.extend(selected);
+        self.avoid.push(grid);
+        self.forming_since = Some(now);
+        self.window = None;
+        self.best = None;
+    }
+
+    /// A selection formed and is commanded.
+    pub fn formed(&mut self) {
+        self.forming_since = None;
+    }
+
+    /// Whether a re-selection has waited longer than allowed for its peak at `now`; if so it
+    /// gives up: the input is no longer cleared and no try is left.
+    pub fn give_up_forming(&mut self, now: Instant) -> bool {
+        let late = self
+            .forming_since
+            .is_some_and(|t| now.duration_since(t) > self.settings.forming);
+        if late {
+            self.forming_since = None;
+            self.avoid.clear();
+            self.done = true;
+        }
+        late
+    }
+
+    /// Clears from `input` (flat unit index, value) the units within the radius of what was
+    /// tried; `strides` are the motor field's row-major strides.
+    pub fn mask(&self, input: &mut Vec<(u32, f32)>, strides: &[usize]) {
+        if self.avoid.is_empty() {
+            return;
+        }
+        let r = self.settings.radius;
+        input.retain(|&(index, _)| {
+            !self.avoid.iter().any(|a| {
+                let mut rest = index as usize;
+                strides.iter().zip(a).all(|(&st, &x)| {
+                    let c = rest / st;
+                    rest %= st;
+                    (x - c as f64).abs() <= r
+                })
+            })
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ms(t0: Instant, k: u64) -> Instant {
+        t0 + Duration::from_millis(k)
+    }
+
+    #[test]
+    fn a_still_command_above_the_threshold_reselects_then_takes_the_best() {
+        let t0 = Instant::now();
+        let mut s = Stall::new(StallSettings {
+            tries: 2,
+            ..StallSettings::default()
+        });
+        let g = [1.0, 2.0];
+        // Moving arm: no stall however long.
+        for k in 0..50 {
+            assert_eq!(
+                s.watch(ms(t0, 10 * k), (&g, &g), (true, 0.0), Some(0.5)),
+                Verdict::Refine
+            );
+        }
+        assert!(s.searching());
+        // Still for the window: a re-selection.
+        let mut k = 600;
+        let mut verdict = Verdict::Refine;
+        while verdict == Verdict::Refine {
+            verdict = s.watch(ms(t0, k), (&g, &[0.1, 0.2]), (false, 0.0), Some(0.5));
+            k += 10;
+            assert!(k < 1000, "no stall after the window");
+        }
+        assert_eq!(verdict, Verdict::Reselect);
+        s.begin(ms(t0, k), Some(vec![1.0, 2.0]), g.to_vec());
+        assert!(s.searching() && s.masks());
+        s.formed();
+        // The second branch stalls closer, the third farther: the second is taken back.
+        for (err, cmd) in [(0.1, [0.3, 0.4]), (0.3, [0.5, 0.6])] {
+            let mut v = Verdict::Refine;
+            let start = k;
+            while v == Verdict::Refine {
+                v = s.watch(ms(t0, k), (&[5.0, 5.0], &cmd), (false, 0.0), Some(err));
+                k += 10;
+                assert!(k < start + 400);
+            }
+            if s.tries() < 2 {
+                assert_eq!(v, Verdict::Reselect);
+                s.begin(ms(t0, k), None, vec![5.0, 5.0]);
+                s.formed();
+            } else {
+                assert_eq!(v, Verdict::TakeBest(vec![0.3, 0.4]));
+            }
+        }
+        assert_eq!(s.tries(), 2);
+        assert!(!s.searching(), "no try left: no longer searching");
+        // Done: no more verdicts until cleared.
+        for j in 0..100 {
+            assert_eq!(
+                s.watch(ms(t0, k + 10 * j), (&g, &g), (false, 0.0), Some(0.5)),
+                Verdict::Refine
+            );
+        }
+        s.clear();
+        assert_eq!(s.tries(), 0);
+        assert!(!s.masks());
+    }
+
+    #[test]
+    fn an_oscillation_without_progress_is_a_stall_and_steady_progress_is_not() {
+        let t0 = Instant::now();
+        let mut s = Stall::new(StallSettings::default());
+        // The command and the arm move all the time, the error oscillates between 0.3 and
+        // 0.8 grid steps: no new best after the first second.
+        let mut verdict = Verdict::Refine;
+        let mut k = 0u64;
+        while verdict == Verdict::Refine {
+            let g = [(k % 7) as f64 * 0.3, 0.0];
+            let e = 0.55 + 0.25 * ((k as f64) * 0.7).sin();
+            verdict = s.watch(ms(t0, 10 * k), (&g, &g), (true, 0.0), Some(e));
+            k += 1;
+            assert!(k < 300, "no verdict in 3 s");
+        }
+        // First calm, then, as it goes on, a re-selection.
+        assert_eq!(verdict, Verdict::Calm);
+        assert!(
+            k * 10 >= StallSettings::default().progress_window.as_millis() as u64,
+            "not before the progress window: {} ms",
+            k * 10
+        );
+        let calm_at = k;
+        verdict = Verdict::Refine;
+        while verdict == Verdict::Refine {
+            let g = [(k % 7) as f64 * 0.3, 0.0];
+            let e = 0.55 + 0.25 * ((k as f64) * 0.7).sin();
+            verdict = s.watch(ms(t0, 10 * k), (&g, &g), (true, 0.0), Some(e));
+            k += 1;
+            assert!(k < calm_at + 300, "no stall in 3 s");
+        }
+        assert_eq!(verdict, Verdict::Reselect);
+        assert!((k - calm_at) * 10 >= StallSettings::default().progress_window.as_millis() as u64);
+        // An arm on its way to a command far off (2 grid steps) is neither still nor
+        // oscillating, however long its error stays.
+        let mut s = Stall::new(StallSettings::default());
+        for k in 0..300u64 {
+            let g = [1.0, 0.0];
+            assert_eq!(
+                s.watch(ms(t0, 10 * k), (&g, &g), (false, 2.0), Some(0.5)),
+                Verdict::Refine
+            );
+            assert!(s.searching());
+        }
+        // An error that halves every 100 ms while the arm moves is progress: no stall.
+        let mut s = Stall::new(StallSettings::default());
+        for k in 0..60u64 {
+            let g = [k as f64 * 0.3, 0.0];
+            let e = 4.0 * 0.5f64.powf(k as f64 / 10.0);
+            assert_eq!(
+                s.watch(ms(t0, 10 * k), (&g, &g), (true, 0.0), Some(e)),
+                Verdict::Refine
+            );
+        }
+    }
+
+    #[test]
+    fn an_error_below_the_threshold_or_a_command_on_the_move_is_no_stall() {
+        let t0 = Instant::now();
+        let mut s = Stall::new(StallSettings::default());
+        for k in 0..200 {
+            let g = [0.0, 0.0];
+            assert_eq!(
+                s.watch(ms(t0, 10 * k), (&g, &g), (false, 0.0), Some(0.01)),
+                Verdict::Refine
+            );
+            assert_eq!(
+                s.watch(ms(t0, 10 * k), (&g, &g), (false, 0.0), None),
+                Verdict::Refine
+            );
+        }
+        assert!(!s.searching());
+        // A command on the move with the error steady: a stall only after the progress
+        // window (the oscillation test above).
+        for k in 0..50 {
+            let g = [0.1 * k as f64, 0.0];
+            assert_eq!(
+                s.watch(ms(t0, 10 * k), (&g, &g), (false, 0.0), Some(1.0)),
+                Verdict::Refine
+            );
+        }
+        let mut off = Stall::new(StallSettings {
+            tries: 0,
+            ..StallSettings::default()
+        });
+        for k in 0..200 {
+            let g = [0.0, 0.0];
+            assert_eq!(
+                off.watch(ms(t0, 10 * k), (&g, &g), (false, 0.0), Some(1.0)),
+                Verdict::Refine
+            );
+        }
+        assert!(!off.searching());
+    }
+
+    #[test]
+    fn the_mask_clears_units_within_the_radius_of_what_was_tried() {
+        let t0 = Instant::now();
+        let mut s = Stall::new(StallSettings::default());
+        // A 10 x 10 field, every unit with input.
+        let strides = [10, 1];
+        let mut input: Vec<(u32, f32)> = (0..100).map(|i| (i, 1.0)).collect();
+        s.begin(t0, Some(vec![2.0, 2.0]), vec![9.0, 0.4]);
+        s.mask(&mut input, &strides);
+        let gone = |r: usize, c: usize| !input.iter().any(|&(i, _)| i as usize == r * 10 + c);
+        // Within 1.5 of (2, 2): rows and columns 1..=3; of (9, 0.4): rows 8..=9, columns 0..=1.
+        assert_eq!(input.len(), 100 - 9 - 4);
+        assert!(gone(1, 1) && gone(3, 3) && gone(9, 0) && gone(8, 1));
+        assert!(!gone(0, 0) && !gone(4, 2) && !gone(9, 2) && !gone(7, 0));
+        // A re-selection that forms no peak gives up and restores the input.
+        assert!(!s.give_up_forming(t0 + Duration::from_millis(100)));
+        assert!(s.give_up_forming(t0 + Duration::from_secs(1)));
+        assert!(!s.masks() && !s.searching());
+    }
+}
