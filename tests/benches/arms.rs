@@ -6,7 +6,8 @@
 //! `cargo bench -p skillfield-tests --bench arms -- ur5e 50` for one arm and 50 targets.
 //! Targets are hand positions of random postures within the learned ranges
 //! (`babble --random N --seed 1 --targets`). Prints a table per arm and writes
-//! `target/arms-bench.csv`.
+//! `target/arms-bench.csv`. `ARMS_TIMEOUT=S` gives each target `S` seconds (`reach --timeout`;
+//! default 10, the CLI's).
 #![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
 #![allow(clippy::too_many_lines)] // a harness reads as one scenario
 
@@ -199,6 +200,8 @@ fn arm(name: &str, targets: u32, dir: &TempDir) -> Vec<(String, String)> {
             out.to_str().unwrap(),
             "--namespace",
             ns.name(),
+            "--timeout",
+            &std::env::var("ARMS_TIMEOUT").unwrap_or_else(|_| "10".into()),
         ],
         &watch,
     );
@@ -229,6 +232,20 @@ fn arm(name: &str, targets: u32, dir: &TempDir) -> Vec<(String, String)> {
         "first_command_p95_ms".into(),
         format!("{:.0}", 1e3 * quantile(&first, 0.95)),
     ));
+    let seconds = numbers(&text, "seconds");
+    rows.push((
+        "seconds_per_target_p50_p95".into(),
+        format!(
+            "{:.2} / {:.2}",
+            quantile(&seconds, 0.5),
+            quantile(&seconds, 0.95)
+        ),
+    ));
+    let reselected = numbers(&text, "reselections")
+        .iter()
+        .filter(|r| **r > 0.0)
+        .count();
+    rows.push(("targets_reselected".into(), reselected.to_string()));
     // The arbiter's and the simulator's own counts, logged at shutdown.
     let log = std::fs::read_to_string(cache.join("reach.log")).unwrap();
     let field = |line: &str, key: &str| -> Option<f64> {

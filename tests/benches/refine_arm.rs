@@ -10,7 +10,8 @@
 //! computed here instead of the logged one. With `REFINE_RESELECT=K` a reach that ends more
 //! than 5 mm off is tried again up to K times from another selection of the field, its input
 //! cleared within `REFINE_AVOID_RADIUS` grid steps (default 1.5) of the selections and ends
-//! tried (a prototype of a re-selection on a stall; the arbiter has none).
+//! tried (the offline counterpart of the arbiter's re-selection on a stall, `stall.rs` of the
+//! arbiter, which also re-selects on an oscillation without progress).
 #![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
 #![allow(clippy::too_many_lines)] // a harness reads as one scenario
 
