@@ -198,12 +198,19 @@ fn a_recording_holds_every_topic_and_replays_exactly() {
             &gaps[..gaps.len().min(5)]
         );
     }
-    assert_eq!(
-        recorded_seq(
-            "late/response",
-            &chans["/bus/skills/late/response"].messages[0].1
-        ),
-        1
+    // The late skill is taken in at its announcement: its recording starts with the response
+    // current when the recorder subscribed (the topic's history of 1) and goes on without a
+    // gap (above). Nothing makes the skill wait for the recorder, so that first response is
+    // its first only if the recorder subscribed before the second went out (10 ms later at
+    // 100 Hz); it failed as 2 in 2 of about 6 full runs on a loaded machine. The bound is
+    // the announcement's promise: within 200 ms (20 responses) of the skill's start.
+    let first_late = recorded_seq(
+        "late/response",
+        &chans["/bus/skills/late/response"].messages[0].1,
+    );
+    assert!(
+        (1..=20).contains(&first_late),
+        "the late skill's first recorded response is its {first_late}th"
     );
     // The viewer channels: the arm, the field images, the plots and the table.
     for (topic, schema) in [
