@@ -1021,11 +1021,19 @@ fn fit_units(
             return Ok((plan, sized));
         }
         if o.units.is_some() || all <= MIN_UNITS {
+            let per_joint: Vec<String> = plan.units.iter().map(u32::to_string).collect();
+            let motor: u64 = plan.units.iter().map(|&u| u64::from(u)).product();
+            let hand = sized.hand.units;
             bail!(
-                "the reach skill would need about {:.1} GB ({} non-zero weights at {BYTES_PER_WEIGHT} bytes), over \
-                 --memory-budget {:.1} GB: give fewer --units, fewer --joints, a coarser --hand-units, or a larger budget",
+                "the reach skill would need about {:.1} GB ({} non-zero weights at {BYTES_PER_WEIGHT} bytes; \
+                 motor field {} = {motor} units, hand field {} x {} x {}), over --memory-budget {:.1} GB: \
+                 give fewer --units, fewer --joints, a coarser --hand-units, or a larger budget",
                 peak as f64 / 1e9,
                 sized.weights,
+                per_joint.join(" x "),
+                hand[0],
+                hand[1],
+                hand[2],
                 o.memory_budget as f64 / 1e9
             );
         }

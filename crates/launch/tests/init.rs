@@ -202,6 +202,9 @@ fn bad_choices_are_refused_naming_the_flag_and_nothing_is_written() {
     assert!(e.contains("ur5e.urdf") && e.contains("no_such_link"), "{e}");
     let e = refuse(&|o| o.memory_budget = 1 << 20);
     assert!(e.contains("--memory-budget"), "{e}");
+    // It names the field sizes that need it (4 units per joint here).
+    assert!(e.contains("motor field 4 x 4 x"), "{e}");
+    assert!(e.contains("hand field "), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
