@@ -167,6 +167,15 @@ const TASK: &str = "task_";
 const SELECTED: &str = "selected_";
 const START: &str = "start_";
 
+/// A count column's value (a whole number >= 0, also when read as a float).
+fn count(column: &str, cell: &Cell) -> Result<u64, String> {
+    match *cell {
+        Cell::Count(v) => Ok(v),
+        Cell::Num(v) if v >= 0.0 && v.fract() == 0.0 => Ok(v as u64),
+        _ => Err(format!("column `{column}`: {cell:?} is not a count")),
+    }
+}
+
 /// What is wrong with a results file or a row.
 #[derive(Debug, thiserror::Error)]
 pub enum RowError {
@@ -346,21 +355,13 @@ impl ReachRow {
             };
             if let Some(k) = FIXED.iter().position(|f| *f == name) {
                 if name == "cycles" {
-                    cycles = Some(match cell {
-                        Cell::Count(v) => v,
-                        Cell::Num(v) if v >= 0.0 && v.fract() == 0.0 => v as u64,
-                        _ => return Err(format!("column `cycles`: {cell:?} is not a count")),
-                    });
+                    cycles = Some(count(&name, &cell)?);
                 } else {
                     fixed[k] = value(&cell)?;
                 }
                 seen[k] = true;
             } else if name == RESELECTIONS {
-                reselections = Some(match cell {
-                    Cell::Count(v) => v,
-                    Cell::Num(v) if v >= 0.0 && v.fract() == 0.0 => v as u64,
-                    _ => return Err(format!("column `{RESELECTIONS}`: {cell:?} is not a count")),
-                });
+                reselections = Some(count(&name, &cell)?);
             } else if name == STATUS {
                 status = Some(match cell {
                     Cell::Status(s) => s,

@@ -145,8 +145,6 @@ pub struct Arbiter {
     units: usize,
     dof: usize,
     spacing: Vec<f64>,
-    /// The motor field's row-major strides.
-    strides: Vec<usize>,
     /// The field (Eq. 12-14) on the units of the superposition above the support floor.
     dnf: SparseDnf,
     input: Vec<(u32, f32)>,
@@ -211,7 +209,6 @@ impl Arbiter {
             units,
             dof,
             spacing: motor.dims().iter().map(|d| d.spacing()).collect(),
-            strides: motor.strides().to_vec(),
             dnf: SparseDnf::new(
                 &motor.shape(),
                 cfg.dnf,
@@ -345,16 +342,9 @@ impl Arbiter {
                     "superposition changed: re-selecting"
                 );
             }
-            self.dnf.reset();
-            self.readout = self.dnf.readout_grid();
-            self.refiner.reset();
-            self.command = None;
-            self.selected = None;
-            self.forming = Forming::default();
             // What was tried is forgotten, and the input no longer cleared around it.
             self.stall.clear();
-            self.refiner.set_calm(false);
-            self.input_key = None;
+            self.restart_selection();
             self.signature = signature;
         }
     }
@@ -371,12 +361,12 @@ impl Arbiter {
     /// The field back at rest and nothing commanded: the next peak is a new selection.
     fn restart_selection(&mut self) {
         self.dnf.reset();
-        self.readout = None;
+        self.readout = self.dnf.readout_grid();
         self.refiner.reset();
         self.command = None;
         self.selected = None;
         self.forming = Forming::default();
-        // Superpose again (the input's mask changed).
+        // Superpose again (the input's mask may have changed).
         self.input_key = None;
     }
 
@@ -401,7 +391,7 @@ impl Arbiter {
                 self.input.clear();
             } else {
                 self.regime = superpose_units(&responses, &self.cfg.plateau, &mut self.input)?;
-                self.stall.mask(&mut self.input, &self.strides);
+                self.stall.mask(&mut self.input, self.cfg.motor.strides());
             }
             self.input_key = Some(key);
             self.dnf.set_input(self.input.iter().copied())?;
@@ -440,7 +430,8 @@ impl Arbiter {
             .skills
             .active(now, stale)
             .filter_map(|a| a.header.as_ref());
-        self.refiner.tick(cmd, &s, headers, strict);
+        self.refiner
+            .tick(cmd, &s, headers, strict, self.stall.calmed());
         let cmd = cmd.clone();
         let grid = self.cfg.motor.value_to_grid(&cmd);
         let error = self.top_error(now);
@@ -460,7 +451,6 @@ impl Arbiter {
                     error = error.unwrap_or(f64::NAN),
                     "the refinement oscillates short of the target: refining with the arm at the command"
                 );
-                self.refiner.set_calm(true);
             }
             Verdict::Reselect => {
                 tracing::info!(

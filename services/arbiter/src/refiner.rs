@@ -45,9 +45,6 @@ pub struct Refiner {
     origin: u64,
     /// How the command is refined while the arm moves (see [`RefineSettings`]).
     settings: RefineSettings,
-    /// Refine only with the arm at the command, whatever the lookahead (a refinement that
-    /// oscillated while the arm followed it: [`crate::stall`]).
-    calm: bool,
 }
 
 /// How the refinement moves the command: the system file's `[arbiter]` options.
@@ -105,7 +102,6 @@ impl Refiner {
             state_origin: 0,
             origin: skillfield_bus::incarnation(),
             settings,
-            calm: false,
         }
     }
 
@@ -176,21 +172,18 @@ impl Refiner {
         self.scales.clear();
     }
 
-    /// With `true`, refines only with the arm at the command (the lookahead is off) until
-    /// set back.
-    pub fn set_calm(&mut self, calm: bool) {
-        self.calm = calm;
-    }
-
     /// One tick: if the arm (state `s`) has reached `cmd` and every skill with a local model
     /// (among `headers`) has reported one computed since, moves `cmd` by the composed step
-    /// (`strict`: task-priority null-space composition, else weighted).
+    /// (`strict`: task-priority null-space composition, else weighted). `calm`: only with the
+    /// arm at the command, whatever the lookahead (a refinement that oscillated while the arm
+    /// followed it: [`crate::stall`]).
     pub fn tick<'a>(
         &mut self,
         cmd: &mut [f64],
         s: &State,
         headers: impl Iterator<Item = &'a ResponseHeader>,
         strict: bool,
+        calm: bool,
     ) {
         // A skill whose local model is still coming (it has just started): no step without
         // it, or the other tasks would move the command with nothing holding its task.
@@ -199,7 +192,7 @@ impl Refiner {
             return;
         }
         let headers = headers.into_iter();
-        if let Some(ahead) = self.settings.lookahead.filter(|_| !self.calm) {
+        if let Some(ahead) = self.settings.lookahead.filter(|_| !calm) {
             self.tick_ahead(cmd, s, headers, strict, ahead);
             return;
         }

@@ -128,6 +128,12 @@ impl Stall {
             || (!self.done && self.error.is_some_and(|e| e > self.settings.error))
     }
 
+    /// Whether the refinement is to step only with the arm at the command (a
+    /// [`Verdict::Calm`] was given for this superposition).
+    pub fn calmed(&self) -> bool {
+        self.calmed
+    }
+
     /// Whether a re-selection waits for its peak.
     pub fn forming(&self) -> bool {
         self.forming_since.is_some()
@@ -161,17 +167,16 @@ impl Stall {
             self.best = None;
             return Verdict::Refine;
         }
-        let progress_since = match self.best {
-            Some((b, _)) if e > b * self.settings.progress => None,
-            _ => {
-                self.best = Some((e, now));
-                Some(now)
-            }
-        };
-        let stuck = progress_since.is_none()
-            && self
-                .best
-                .is_some_and(|(_, t)| now.duration_since(t) >= self.settings.progress_window);
+        // A new best restarts the progress window.
+        if !self
+            .best
+            .is_some_and(|(b, _)| e > b * self.settings.progress)
+        {
+            self.best = Some((e, now));
+        }
+        let stuck = self
+            .best
+            .is_some_and(|(_, t)| now.duration_since(t) >= self.settings.progress_window);
         if stuck && moving && !self.calmed {
             self.calmed = true;
             self.best = None;
@@ -181,21 +186,22 @@ impl Stall {
         if stuck {
             return self.stalled(e, command);
         }
-        let still = !moving
-            && self.window.as_ref().is_some_and(|(_, g)| {
-                g.iter()
-                    .zip(grid)
-                    .all(|(a, b)| (a - b).abs() <= self.settings.still)
-            });
-        if !still {
-            self.window = Some((now, grid.to_vec()));
-            return Verdict::Refine;
+        // Still since the window's start, if the command has stayed within reach of it.
+        let still_since = self.window.as_ref().and_then(|(t, g)| {
+            let near = g
+                .iter()
+                .zip(grid)
+                .all(|(a, b)| (a - b).abs() <= self.settings.still);
+            (!moving && near).then_some(*t)
+        });
+        match still_since {
+            None => {
+                self.window = Some((now, grid.to_vec()));
+                Verdict::Refine
+            }
+            Some(t) if now.duration_since(t) < self.settings.window => Verdict::Refine,
+            Some(_) => self.stalled(e, command),
         }
-        let since = self.window.as_ref().map_or(now, |(t, _)| *t);
-        if now.duration_since(since) < self.settings.window {
-            return Verdict::Refine;
-        }
-        self.stalled(e, command)
     }
 
     /// The refinement stalled with error `e` at `command` (rad).
