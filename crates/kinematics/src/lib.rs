@@ -29,7 +29,7 @@ mod oracle;
 mod urdf;
 
 pub use error::{PostureError, RobotError};
-pub use oracle::{BestPosture, OracleOptions, best_margin};
+pub use oracle::{BestPosture, OracleOptions, best_margin, reach_from};
 pub use urdf::{LearnedJoint, UrdfArm, UrdfJoint, UrdfJointKind, urdf_chain};
 
 use nalgebra::{Matrix4, Rotation3, Unit, Vector3};

@@ -174,6 +174,49 @@ pub fn best_margin(
     }))
 }
 
+/// One damped-least-squares solve (the oracle's step 2) from `start`, inside the box
+/// `within` (one `(lo, hi)` per learned joint, e.g. [`Robot::ranges`]): the reaching posture
+/// when the hand ends within `opts.reach_tolerance` of `target`, else `None`. Multi-start
+/// damped least squares (one solution per start) is the usual numerical inverse kinematics
+/// that the evaluations set beside the learned skills' manifold.
+///
+/// # Errors
+/// Only what [`Robot::frames`] reports; [`PostureError`] for a `start` or `within` of the
+/// wrong length.
+pub fn reach_from(
+    robot: &Robot,
+    target: [f64; 3],
+    start: &[f64],
+    within: &[(f64, f64)],
+    opts: &OracleOptions,
+) -> Result<Option<Vec<f64>>, PostureError> {
+    let kin = Kinematics::new(robot);
+    if start.len() != kin.learned.len() || within.len() != kin.learned.len() {
+        return Err(PostureError::WrongLength {
+            expected: kin.learned.len(),
+            got: if start.len() == kin.learned.len() {
+                within.len()
+            } else {
+                start.len()
+            },
+        });
+    }
+    if !target.iter().all(|v| v.is_finite()) {
+        return Ok(None);
+    }
+    let (lo, hi) = within.iter().copied().unzip();
+    let bounds = Bounds { lo, hi };
+    let mut q = start.to_vec();
+    let err = kin.solve(
+        &Vector3::from(target),
+        &mut q,
+        &bounds,
+        opts.solve_tolerance,
+        2 * opts.max_iterations,
+    )?;
+    Ok((err <= opts.reach_tolerance).then_some(q))
+}
+
 /// A box of joint values.
 struct Bounds {
     lo: Vec<f64>,

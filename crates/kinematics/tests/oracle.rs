@@ -463,3 +463,43 @@ fn icub_mean_best_margin_over_100_random_targets_beats_the_generating_postures()
         "mean best margin {mean} is not clearly above the generating postures' {mean_gen}"
     );
 }
+
+/// One solve from a start: on the 7-joint Panda with a tool point, most random starts reach a
+/// random reachable target inside the learned ranges, and every posture returned does reach it
+/// and stays inside the box; a box or start of the wrong size is refused.
+#[test]
+fn reach_from_a_start_returns_only_reaching_postures_inside_the_box() {
+    let robot = Robot::load(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/arms/panda7/robot.toml"),
+    )
+    .unwrap();
+    let ranges = robot.ranges();
+    let opts = OracleOptions::default();
+    let mut rng = Rng(11);
+    let (mut tried, mut reached) = (0, 0);
+    for _ in 0..10 {
+        let target = robot.hand_position(&rng.posture(&robot)).unwrap();
+        for _ in 0..8 {
+            tried += 1;
+            let start = rng.posture(&robot);
+            if let Some(q) =
+                skillfield_kinematics::reach_from(&robot, target, &start, &ranges, &opts).unwrap()
+            {
+                reached += 1;
+                assert!(dist(robot.hand_position(&q).unwrap(), target) <= opts.reach_tolerance);
+                for (v, (lo, hi)) in q.iter().zip(&ranges) {
+                    assert!(*v >= *lo && *v <= *hi, "{v} outside [{lo}, {hi}]");
+                }
+            }
+        }
+    }
+    assert!(reached * 2 > tried, "{reached} of {tried} starts reached");
+    assert!(
+        skillfield_kinematics::reach_from(&robot, [0.3, 0.0, 0.5], &[0.0; 6], &ranges, &opts)
+            .is_err()
+    );
+    assert!(
+        skillfield_kinematics::reach_from(&robot, [0.3, 0.0, 0.5], &[0.0; 7], &ranges[..6], &opts)
+            .is_err()
+    );
+}

@@ -59,6 +59,19 @@ impl SparseActivation {
         out
     }
 
+    /// The activation of `units` (unit, activation), which must be strictly ascending by
+    /// unit; `None` where they are not.
+    pub fn from_ascending(units: impl IntoIterator<Item = (u32, f32)>) -> Option<Self> {
+        let mut out = Self::default();
+        for (i, a) in units {
+            if out.indices.last().is_some_and(|&l| l >= i) {
+                return None;
+            }
+            out.push_unchecked(i, a);
+        }
+        Some(out)
+    }
+
     /// Appends a unit; the caller keeps units ascending and unique.
     pub(crate) fn push_unchecked(&mut self, i: u32, a: f32) {
         debug_assert!(self.indices.last().is_none_or(|&l| l < i));

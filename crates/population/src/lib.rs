@@ -317,8 +317,22 @@ impl FieldSpec {
 
     /// [`FieldSpec::encode`] into an existing activation, reusing its buffers.
     pub fn encode_into(&self, x: &[f64], out: &mut SparseActivation) -> Result<(), EncodeError> {
+        self.encode_above_into(x, self.cutoff, out)
+    }
+
+    /// [`FieldSpec::encode_into`] keeping only the units at or above `floor` (or the cut-off,
+    /// whichever is higher): each kept unit's value is the one [`FieldSpec::encode`] gives it,
+    /// bit for bit. At 7 dimensions a value activates about 4^7 units above the usual cut-off
+    /// and a few dozen above 0.3: what a query that only needs the strong units saves.
+    pub fn encode_above_into(
+        &self,
+        x: &[f64],
+        floor: f64,
+        out: &mut SparseActivation,
+    ) -> Result<(), EncodeError> {
         self.check_value(x)?;
         out.clear();
+        let keep = floor.max(self.cutoff);
         let r = self.radius();
         let inv2s2 = 1.0 / (2.0 * self.sigma * self.sigma);
         // Per dimension: the units within the radius and their 1-D Gaussian factors. The field
@@ -332,7 +346,7 @@ impl FieldSpec {
             if lo <= hi {
                 for k in lo as usize..=hi as usize {
                     let g = (-(p - k as f64).powi(2) * inv2s2).exp();
-                    if g >= self.cutoff {
+                    if g >= keep {
                         axis.push((k, g));
                     }
                 }
@@ -342,7 +356,7 @@ impl FieldSpec {
             }
             axes.push(axis);
         }
-        self.push_products(&axes, out);
+        self.push_products(&axes, keep, out);
         Ok(())
     }
 
@@ -392,7 +406,7 @@ impl FieldSpec {
             })
             .collect();
         let mut out = SparseActivation::default();
-        self.push_products(&axes, &mut out);
+        self.push_products(&axes, self.cutoff, &mut out);
         Ok(out)
     }
 
@@ -400,30 +414,36 @@ impl FieldSpec {
     /// units of dimension `k` with their factor) is at or above the cut-off. An odometer over
     /// the lists, dimension 0 outermost, so flat indices come out sorted; nothing if a list is
     /// empty.
-    fn push_products(&self, axes: &[Vec<(usize, f64)>], out: &mut SparseActivation) {
+    /// Pushes every product of one factor per axis that is at least `keep`, in row-major
+    /// order. Depth first over the axes: a partial product below `keep` ends its branch (the
+    /// factors are at most 1), so at 7 dimensions only the strong units' branches are walked,
+    /// not all 4^7 combinations. The products are formed in axis order, as a plain loop would.
+    fn push_products(&self, axes: &[Vec<(usize, f64)>], keep: f64, out: &mut SparseActivation) {
         if axes.iter().any(Vec::is_empty) {
             return;
         }
-        let mut pos = vec![0usize; axes.len()];
-        'outer: loop {
-            let mut g = 1.0;
-            let mut flat = 0;
-            for (k, axis) in axes.iter().enumerate() {
-                let (unit, gk) = axis[pos[k]];
-                g *= gk;
-                flat += unit * self.strides[k];
+        self.products_from(axes, 0, 1.0, 0, keep, out);
+    }
+
+    fn products_from(
+        &self,
+        axes: &[Vec<(usize, f64)>],
+        k: usize,
+        g: f64,
+        flat: usize,
+        keep: f64,
+        out: &mut SparseActivation,
+    ) {
+        let Some(axis) = axes.get(k) else {
+            #[allow(clippy::cast_possible_truncation)] // a field's units fit u32 (checked in new)
+            out.push_unchecked(flat as u32, g as f32);
+            return;
+        };
+        for &(unit, gk) in axis {
+            let p = g * gk;
+            if p >= keep {
+                self.products_from(axes, k + 1, p, flat + unit * self.strides[k], keep, out);
             }
-            if g >= self.cutoff {
-                out.push_unchecked(flat as u32, g as f32);
-            }
-            for k in (0..axes.len()).rev() {
-                pos[k] += 1;
-                if pos[k] < axes[k].len() {
-                    continue 'outer;
-                }
-                pos[k] = 0;
-            }
-            break;
         }
     }
 

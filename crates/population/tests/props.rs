@@ -60,6 +60,28 @@ proptest! {
     }
 
     /// Activations lie in [cutoff, 1].
+    /// Encoding above a floor keeps the units of the full encoding at or above it, with the
+    /// same values bit for bit (a unit within rounding of the floor may fall either side: the
+    /// floor is compared before the cast to f32).
+    #[test]
+    fn encoding_above_a_floor_is_the_encoding_cut((f, frac) in field_and_point(), floor in 0.0f64..0.9) {
+        let x: Vec<f64> = frac.iter().zip(f.dims()).map(|(t, d)| d.lo + t * (d.hi - d.lo)).collect();
+        let full: Vec<(u32, f32)> = f.encode(&x).unwrap().iter().collect();
+        let mut above = skillfield_population::SparseActivation::default();
+        f.encode_above_into(&x, floor, &mut above).unwrap();
+        let keep = floor.max(f.cutoff());
+        let near = |v: f32| (f64::from(v) - keep).abs() < 1e-6;
+        for (i, v) in above.iter() {
+            prop_assert!(full.contains(&(i, v)), "unit {i} = {v} is not the full encoding's");
+            prop_assert!(f64::from(v) >= keep || near(v), "unit {i} = {v} below {keep}");
+        }
+        for &(i, v) in &full {
+            if f64::from(v) >= keep && !near(v) {
+                prop_assert!(above.iter().any(|u| u == (i, v)), "unit {i} = {v} missing");
+            }
+        }
+    }
+
     #[test]
     fn activations_are_in_range((f, frac) in field_and_point()) {
         let x: Vec<f64> = frac.iter().zip(f.dims()).map(|(t, d)| d.lo + t * (d.hi - d.lo)).collect();

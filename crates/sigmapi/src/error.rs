@@ -108,4 +108,7 @@ pub enum NetError {
     /// More samples than a sample store indexes (`u32::MAX`).
     #[error("more than 4294967295 samples")]
     TooManySamples,
+    /// A query floor outside `(0, 1]`.
+    #[error("a query floor must be in (0, 1], not {0}")]
+    Floor(f32),
 }

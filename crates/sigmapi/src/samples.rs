@@ -9,25 +9,35 @@
 //! ```
 //!
 //! so it can be answered from the samples whose encoding on the given field touches the given
-//! activation `g`, re-encoding them at query time: [`SampleNet`] keeps the samples (`f64`, as
-//! they were babbled) and, per field, the samples bucketed by their nearest unit. Memory is
-//! `8 x values` per sample plus 8 bytes per sample and 4 per unit of each field's index,
-//! whatever the fields' sizes: the weights of a 7-joint network (a sample's encoding touches
-//! about 4^7 joint units times 4^3 hand units) would not fit in memory at all.
+//! activation `g`, re-encoding them at query time: [`SampleNet`] keeps the samples (as `f32`)
+//! and, per field, the samples bucketed by their nearest unit. Memory is `4 x values` per
+//! sample plus 8 bytes per sample and 4 per unit of each field's index, whatever the fields'
+//! sizes: the weights of a 7-joint network (a sample's encoding touches about 4^7 joint units
+//! times 4^3 hand units) would not fit in memory at all.
 //!
 //! Because multiplying by `g_r >= 0` and rounding are monotone, the maximum over samples of
-//! the rounded products equals the rounded product of the maximum: the answers are the
-//! trained [`crate::SigmaPi`] network's bit for bit (tested).
+//! the rounded products equals the rounded product of the maximum: the answers are those of
+//! the trained [`crate::SigmaPi`] network on the stored samples, bit for bit (tested).
+//!
+//! Two queries make it fast where the weights cannot exist:
+//! - [`SampleNet::query_above`] answers only the units at or above a floor, exactly: a term
+//!   `min(e_0(p)_r, e_1(p)_c) g_r` reaches the floor only where each factor does, so only the
+//!   strong units of each sample's encodings are visited (at 7 joints a few dozen of its 4^7).
+//!   What a skill sends the arbiter needs no more: Eq. 19's plateau ignores the weak units.
+//! - [`SampleNet::local_fit`] is the network's local linear model at a value of one field:
+//!   a weighted least-squares fit of the other field over the samples near it, where the
+//!   weights' forward query would cost a scan of millions of samples' encodings.
 
 use crate::{Given, NetError};
+use nalgebra::{DMatrix, DVector};
 use skillfield_population::{FieldSpec, SparseActivation};
 
 /// A two-field max-min network stored as its samples, indexed by each field's nearest unit.
 #[derive(Debug, Clone)]
 pub struct SampleNet {
     fields: [FieldSpec; 2],
-    /// Samples, row-major: the values of field 0, then of field 1.
-    values: Vec<f64>,
+    /// Samples, row-major: the values of field 0, then of field 1, as `f32`.
+    values: Vec<f32>,
     /// Per field: sample ids bucketed by their nearest unit (`ptr` has units + 1 entries).
     index: [Bucketed; 2],
 }
@@ -36,6 +46,19 @@ pub struct SampleNet {
 struct Bucketed {
     ptr: Vec<u32>,
     ids: Vec<u32>,
+}
+
+/// The local linear model of one field as a function of the other ([`SampleNet::local_fit`]),
+/// in the fields' own units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LocalFit {
+    /// The fitted value of the predicted field at the given value.
+    pub value: Vec<f64>,
+    /// Row-major `m x n` (`m` predicted dimensions, `n` given ones): `slope[k * n + i]` is
+    /// d(predicted k) / d(given i).
+    pub slope: Vec<f64>,
+    /// Samples the fit used.
+    pub samples: usize,
 }
 
 impl SampleNet {
@@ -71,9 +94,23 @@ impl SampleNet {
         self.values.len() / self.sample_len()
     }
 
+    /// Sample `p` as stored (rounded to `f32`), field 0's values then field 1's; `None` past
+    /// the last sample.
+    pub fn sample(&self, p: usize) -> Option<Vec<f64>> {
+        let n = self.sample_len();
+        self.values
+            .get(p * n..(p + 1) * n)
+            .map(|s| s.iter().map(|&v| f64::from(v)).collect())
+    }
+
+    /// The stored values, row-major (what a skill file keeps).
+    pub fn values(&self) -> &[f32] {
+        &self.values
+    }
+
     /// Bytes of the samples and the indices.
     pub fn bytes(&self) -> usize {
-        8 * self.values.len()
+        4 * self.values.len()
             + self
                 .index
                 .iter()
@@ -82,48 +119,118 @@ impl SampleNet {
     }
 
     /// Learns `samples` (Eq. 20: the weights they imply are the max over all samples so far).
-    /// Each sample is the values of field 0 then field 1; every value is checked as training
-    /// checks it.
+    /// Each sample is the values of field 0 then field 1, stored as `f32`; every value is
+    /// checked as training checks it.
     ///
     /// # Errors
     /// [`NetError::SampleLength`] or [`NetError::Encode`], naming the sample; nothing is
     /// learned then.
     pub fn train<S: AsRef<[f64]>>(&mut self, samples: &[S]) -> Result<(), NetError> {
+        self.train_with_progress(samples, &|_, _| {})
+    }
+
+    /// [`SampleNet::train`], calling `progress(done, total)` now and then while it checks the
+    /// samples.
+    ///
+    /// # Errors
+    /// As [`SampleNet::train`].
+    pub fn train_with_progress<S: AsRef<[f64]>>(
+        &mut self,
+        samples: &[S],
+        progress: &dyn Fn(usize, usize),
+    ) -> Result<(), NetError> {
         let n = self.sample_len();
         let d0 = self.fields[0].ndim();
+        if self.samples() + samples.len() > u32::MAX as usize {
+            return Err(NetError::TooManySamples);
+        }
+        let mut rounded = vec![0.0f64; n];
+        let start = self.values.len();
+        self.values.reserve(samples.len() * n);
         for (t, s) in samples.iter().enumerate() {
             let s = s.as_ref();
             if s.len() != n {
+                self.values.truncate(start);
                 return Err(NetError::SampleLength {
                     sample: t,
                     expected: n,
                     got: s.len(),
                 });
             }
-            for (f, part) in self.fields.iter().zip([&s[..d0], &s[d0..]]) {
+            for (r, &v) in rounded.iter_mut().zip(s) {
+                #[allow(clippy::cast_possible_truncation)] // stored as f32, by design
+                let v32 = v as f32;
+                *r = f64::from(v32);
+            }
+            for (f, part) in self.fields.iter().zip([&rounded[..d0], &rounded[d0..]]) {
+                if let Err(source) = f.check_value(part) {
+                    self.values.truncate(start);
+                    return Err(NetError::Encode { sample: t, source });
+                }
+            }
+            #[allow(clippy::cast_possible_truncation)] // stored as f32, by design
+            self.values.extend(s.iter().map(|&v| v as f32));
+            if t % 65_536 == 0 {
+                progress(t, samples.len());
+            }
+        }
+        self.reindex();
+        progress(samples.len(), samples.len());
+        Ok(())
+    }
+
+    /// Rebuilds a network from stored values (row-major, as [`SampleNet::values`] gives them).
+    ///
+    /// # Errors
+    /// [`NetError::Fields`] unless two fields; [`NetError::SampleLength`] when the values are
+    /// not whole samples; [`NetError::Encode`] naming a sample that is not finite.
+    pub fn from_values(fields: Vec<FieldSpec>, values: Vec<f32>) -> Result<Self, NetError> {
+        let mut net = Self::new(fields)?;
+        let n = net.sample_len();
+        if !values.len().is_multiple_of(n) {
+            return Err(NetError::SampleLength {
+                sample: values.len() / n,
+                expected: n,
+                got: values.len() % n,
+            });
+        }
+        if values.len() / n > u32::MAX as usize {
+            return Err(NetError::TooManySamples);
+        }
+        let d0 = net.fields[0].ndim();
+        let mut x = vec![0.0f64; n];
+        for (t, s) in values.chunks_exact(n).enumerate() {
+            for (a, &v) in x.iter_mut().zip(s) {
+                *a = f64::from(v);
+            }
+            for (f, part) in net.fields.iter().zip([&x[..d0], &x[d0..]]) {
                 f.check_value(part)
                     .map_err(|source| NetError::Encode { sample: t, source })?;
             }
         }
-        if self.samples() + samples.len() > u32::MAX as usize {
-            return Err(NetError::TooManySamples);
-        }
-        for s in samples {
-            self.values.extend_from_slice(s.as_ref());
-        }
-        self.reindex();
-        Ok(())
+        net.values = values;
+        net.reindex();
+        Ok(net)
     }
 
     fn reindex(&mut self) {
         let n = self.sample_len();
         let d0 = self.fields[0].ndim();
         let count = self.samples();
+        let mut x = Vec::with_capacity(n);
         for (k, f) in self.fields.iter().enumerate() {
             let units = f.units();
             let (off, len) = if k == 0 { (0, d0) } else { (d0, n - d0) };
             let nearest: Vec<u32> = (0..count)
-                .map(|p| nearest_unit(f, &self.values[p * n + off..p * n + off + len]))
+                .map(|p| {
+                    x.clear();
+                    x.extend(
+                        self.values[p * n + off..p * n + off + len]
+                            .iter()
+                            .map(|&v| f64::from(v)),
+                    );
+                    nearest_unit(f, &x)
+                })
                 .collect();
             let mut ptr = vec![0u32; units + 1];
             for &u in &nearest {
@@ -146,15 +253,18 @@ impl SampleNet {
         }
     }
 
-    /// Eq. 11: the activation of field `want` given the activation of the other field, as
-    /// [`crate::SigmaPi::query`] answers it for the same samples.
-    ///
-    /// # Errors
-    /// [`NetError::NothingGiven`], [`NetError::NoSuchField`], [`NetError::WantGiven`], or an
-    /// activation that does not fit its field; a field given twice is
-    /// [`NetError::GivenTwice`], and both fields given [`NetError::WantGiven`] (a two-field
-    /// network has one to give).
-    pub fn query(&self, given: &[(usize, Given<'_>)], want: usize) -> Result<Vec<f32>, NetError> {
+    /// Field `k`'s part of sample `p`, as `f64`, into `out`.
+    fn part_into(&self, p: usize, k: usize, out: &mut Vec<f64>) {
+        let n = self.sample_len();
+        let d0 = self.fields[0].ndim();
+        let s = &self.values[p * n..(p + 1) * n];
+        let part = if k == 0 { &s[..d0] } else { &s[d0..] };
+        out.clear();
+        out.extend(part.iter().map(|&v| f64::from(v)));
+    }
+
+    /// The one given field of a two-field query, checked.
+    fn given_field(&self, given: &[(usize, Given<'_>)], want: usize) -> Result<usize, NetError> {
         for k in given.iter().map(|(k, _)| *k).chain([want]) {
             if k >= 2 {
                 return Err(NetError::NoSuchField {
@@ -163,9 +273,9 @@ impl SampleNet {
                 });
             }
         }
-        let (f, act) = match given {
+        let f = match given {
             [] => return Err(NetError::NothingGiven),
-            [one] => *one,
+            [one] => one.0,
             // Two given: the same field twice, or both fields, the wanted one among them.
             [(a, _), (b, _), ..] if a == b => {
                 return Err(NetError::GivenTwice {
@@ -183,33 +293,44 @@ impl SampleNet {
                 field: self.fields[want].name().to_string(),
             });
         }
-        act.check(&self.fields[f])?;
+        given[0].1.check(&self.fields[f])?;
+        Ok(f)
+    }
+
+    /// Eq. 11: the activation of field `want` given the activation of the other field, as
+    /// [`crate::SigmaPi::query`] answers it for the same samples.
+    ///
+    /// # Errors
+    /// [`NetError::NothingGiven`], [`NetError::NoSuchField`], [`NetError::WantGiven`], or an
+    /// activation that does not fit its field; a field given twice is
+    /// [`NetError::GivenTwice`], and both fields given [`NetError::WantGiven`] (a two-field
+    /// network has one to give).
+    pub fn query(&self, given: &[(usize, Given<'_>)], want: usize) -> Result<Vec<f32>, NetError> {
+        let f = self.given_field(given, want)?;
         let (gf, wf) = (&self.fields[f], &self.fields[want]);
-        let g = act.to_dense(gf.units());
+        let g = given[0].1.to_dense(gf.units());
         let mut out = vec![0.0f32; wf.units()];
-        let n = self.sample_len();
-        let d0 = self.fields[0].ndim();
-        let part = |p: usize, k: usize| -> &[f64] {
-            let s = &self.values[p * n..(p + 1) * n];
-            if k == 0 { &s[..d0] } else { &s[d0..] }
-        };
+        let strong: Vec<usize> = (0..g.len()).filter(|&i| g[i] > 0.0).collect();
         // The buckets whose samples can touch `g`: within the encoding's radius of its units.
-        let cells = touching(gf, &g);
+        let cells = touching(gf, &strong, gf.radius());
         let (mut eg, mut ew) = (SparseActivation::default(), SparseActivation::default());
+        let (mut xg, mut xw) = (Vec::new(), Vec::new());
         let idx = &self.index[f];
         for cell in cells {
             let (a, b) = (idx.ptr[cell] as usize, idx.ptr[cell + 1] as usize);
             for &p in &idx.ids[a..b] {
                 let p = p as usize;
+                self.part_into(p, f, &mut xg);
                 // Checked when trained: the encodings cannot fail.
-                if gf.encode_into(part(p, f), &mut eg).is_err() {
+                if gf.encode_into(&xg, &mut eg).is_err() {
                     continue;
                 }
                 let mut any = false;
                 for (r, er) in eg.iter() {
                     any |= g[r as usize] > 0.0 && er > 0.0;
                 }
-                if !any || wf.encode_into(part(p, want), &mut ew).is_err() {
+                self.part_into(p, want, &mut xw);
+                if !any || wf.encode_into(&xw, &mut ew).is_err() {
                     continue;
                 }
                 for (r, er) in eg.iter() {
@@ -226,6 +347,227 @@ impl SampleNet {
         }
         Ok(out)
     }
+
+    /// Eq. 11 as [`SampleNet::query`], keeping only the units of `want` whose activation is at
+    /// least `floor` (in `(0, 1]`): those units and their values are the full answer's, bit
+    /// for bit, and nothing below the floor is computed. A term `min(e_g(p)_r, e_w(p)_c) g_r`
+    /// reaches the floor only where `g_r`, `e_g(p)_r` and `e_w(p)_c` all do, so only the
+    /// given units at or above it, the samples whose encoding reaches it there, and the wanted
+    /// units each such sample activates at or above it are visited.
+    ///
+    /// # Errors
+    /// As [`SampleNet::query`]; [`NetError::Floor`] for a floor outside `(0, 1]`.
+    pub fn query_above(
+        &self,
+        given: &[(usize, Given<'_>)],
+        want: usize,
+        floor: f32,
+    ) -> Result<SparseActivation, NetError> {
+        if !(floor > 0.0 && floor <= 1.0) {
+            return Err(NetError::Floor(floor));
+        }
+        let f = self.given_field(given, want)?;
+        let (gf, wf) = (&self.fields[f], &self.fields[want]);
+        // The given units at or above the floor, ascending.
+        let mut g: Vec<(u32, f32)> = Vec::new();
+        given[0].1.for_each_nonzero(|i, v| {
+            if v >= floor {
+                #[allow(clippy::cast_possible_truncation)] // a field's units fit u32
+                g.push((i as u32, v));
+            }
+        });
+        g.sort_unstable_by_key(|&(i, _)| i);
+        // Encodings are compared with the floor before their cast to f32: a hair lower keeps
+        // every unit whose f32 value reaches it (the final test below is exact).
+        let enc_floor = f64::from(floor) * (1.0 - 1e-6);
+        let strong: Vec<usize> = g.iter().map(|&(i, _)| i as usize).collect();
+        let reach = radius_at(gf, enc_floor);
+        let cells = touching(gf, &strong, reach);
+        // The given units' grid coordinates: a sample farther than `reach` from all of them
+        // (Euclidean, in grid steps) reaches none at the floor, and is skipped before its
+        // encoding is computed.
+        let centres: Vec<Vec<f64>> = strong
+            .iter()
+            .map(|&i| gf.unit_coords(i).iter().map(|&c| c as f64).collect())
+            .collect();
+        let reach2 = reach * reach * (1.0 + 1e-9);
+        let (mut eg, mut ew) = (SparseActivation::default(), SparseActivation::default());
+        let (mut xg, mut xw) = (Vec::new(), Vec::new());
+        let mut pairs: Vec<(f32, f32)> = Vec::new();
+        let mut found: Vec<(u32, f32)> = Vec::new();
+        let idx = &self.index[f];
+        for cell in cells {
+            let (a, b) = (idx.ptr[cell] as usize, idx.ptr[cell + 1] as usize);
+            for &p in &idx.ids[a..b] {
+                let p = p as usize;
+                self.part_into(p, f, &mut xg);
+                let at = gf.value_to_grid(&xg);
+                let near = centres.iter().any(|c| {
+                    c.iter()
+                        .zip(&at)
+                        .map(|(a, b)| (a - b) * (a - b))
+                        .sum::<f64>()
+                        <= reach2
+                });
+                if !near || gf.encode_above_into(&xg, enc_floor, &mut eg).is_err() {
+                    continue;
+                }
+                // (encoding, given) of every given unit this sample reaches at the floor.
+                pairs.clear();
+                for (r, er) in eg.iter() {
+                    if er < floor {
+                        continue;
+                    }
+                    if let Ok(k) = g.binary_search_by_key(&r, |&(i, _)| i) {
+                        pairs.push((er, g[k].1));
+                    }
+                }
+                if pairs.is_empty() {
+                    continue;
+                }
+                self.part_into(p, want, &mut xw);
+                if wf.encode_above_into(&xw, enc_floor, &mut ew).is_err() {
+                    continue;
+                }
+                for (c, ec) in ew.iter() {
+                    let v = pairs
+                        .iter()
+                        .fold(0.0f32, |m, &(er, gr)| m.max(er.min(ec) * gr));
+                    if v >= floor {
+                        found.push((c, v));
+                    }
+                }
+            }
+        }
+        // The max over samples per unit, ascending.
+        found.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(b.1.total_cmp(&a.1)));
+        found.dedup_by_key(|u| u.0);
+        Ok(SparseActivation::from_ascending(found).expect("sorted and deduplicated"))
+    }
+
+    /// The local linear model of field `1 - field` at value `x` of field `field`: a
+    /// least-squares fit `y(x') ~ value + slope (x' - x)` over the samples whose value on
+    /// `field` lies within 1.5 grid steps of `x` in every dimension, each weighted by the
+    /// field's encoding Gaussian (Eq. 1-2, its `sigma`) of its distance to `x`. It is the
+    /// secant of the learned mapping over about a grid step, which is what the refinement
+    /// (Eq. 18's local gradient) needs of the forward prediction; it uses only the samples.
+    /// `None` where fewer samples than `dims + 1` are near `x` (no association there).
+    ///
+    /// # Errors
+    /// [`NetError::NoSuchField`] for a field other than 0 or 1, or an `x` that does not fit
+    /// the field ([`NetError::Encode`] with sample 0).
+    pub fn local_fit(&self, field: usize, x: &[f64]) -> Result<Option<LocalFit>, NetError> {
+        if field >= 2 {
+            return Err(NetError::NoSuchField {
+                index: field,
+                fields: 2,
+            });
+        }
+        let (gf, other) = (&self.fields[field], 1 - field);
+        gf.check_value(x)
+            .map_err(|source| NetError::Encode { sample: 0, source })?;
+        let at = gf.value_to_grid(x);
+        let dims: Vec<usize> = gf.dims().iter().map(|d| d.units).collect();
+        // The units within 1.5 grid steps of `x` in every dimension (3 per dimension).
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let (lo, hi): (Vec<usize>, Vec<usize>) = at
+            .iter()
+            .zip(&dims)
+            .map(|(&a, &n)| {
+                let top = (n - 1) as f64;
+                (
+                    (a - 1.5).ceil().clamp(0.0, top) as usize,
+                    (a + 1.5).floor().clamp(0.0, top) as usize,
+                )
+            })
+            .unzip();
+        let n = gf.ndim();
+        let m = self.fields[other].ndim();
+        let inv2s2 = 1.0 / (2.0 * gf.sigma() * gf.sigma());
+        let (mut xg, mut xw) = (Vec::new(), Vec::new());
+        let mut rows: Vec<(f64, Vec<f64>, Vec<f64>)> = Vec::new(); // weight, dx (grid), y
+        let idx = &self.index[field];
+        let mut c = lo.clone();
+        'walk: loop {
+            let cell = gf.flat_index(&c).expect("inside the grid");
+            let (a, b) = (idx.ptr[cell] as usize, idx.ptr[cell + 1] as usize);
+            for &p in &idx.ids[a..b] {
+                self.part_into(p as usize, field, &mut xg);
+                let dx: Vec<f64> = gf
+                    .value_to_grid(&xg)
+                    .iter()
+                    .zip(&at)
+                    .map(|(p, a)| p - a)
+                    .collect();
+                if dx.iter().any(|d| d.abs() > 1.5) {
+                    continue;
+                }
+                let w = (-dx.iter().map(|d| d * d).sum::<f64>() * inv2s2).exp();
+                self.part_into(p as usize, other, &mut xw);
+                rows.push((w, dx, xw.clone()));
+            }
+            let mut d = c.len();
+            loop {
+                if d == 0 {
+                    break 'walk;
+                }
+                d -= 1;
+                if c[d] < hi[d] {
+                    c[d] += 1;
+                    break;
+                }
+                c[d] = lo[d];
+            }
+        }
+        if rows.len() < n + 1 {
+            return Ok(None);
+        }
+        // Weighted normal equations over [1, dx]: (X^T W X) beta = X^T W Y.
+        let mut xtx = DMatrix::<f64>::zeros(n + 1, n + 1);
+        let mut xty = DMatrix::<f64>::zeros(n + 1, m);
+        let mut row = DVector::<f64>::zeros(n + 1);
+        for (w, dx, y) in &rows {
+            row[0] = 1.0;
+            for (i, d) in dx.iter().enumerate() {
+                row[i + 1] = *d;
+            }
+            xtx.ger(*w, &row, &row, 1.0);
+            for (k, yk) in y.iter().enumerate() {
+                for i in 0..=n {
+                    xty[(i, k)] += w * row[i] * yk;
+                }
+            }
+        }
+        // A little ridge on the slopes keeps a direction without spread (a field's border)
+        // solvable: its slope is then 0.
+        let ridge = 1e-9 * (1.0 + xtx.trace());
+        for i in 1..=n {
+            xtx[(i, i)] += ridge;
+        }
+        let Some(chol) = xtx.cholesky() else {
+            return Ok(None);
+        };
+        let beta = chol.solve(&xty);
+        let spacing: Vec<f64> = gf.dims().iter().map(|d| d.spacing()).collect();
+        let value = (0..m).map(|k| beta[(0, k)]).collect();
+        let mut slope = vec![0.0; m * n];
+        for k in 0..m {
+            for i in 0..n {
+                // Per grid step of the given field, to its own units.
+                slope[k * n + i] = beta[(i + 1, k)] / spacing[i];
+            }
+        }
+        Ok(Some(LocalFit {
+            value,
+            slope,
+            samples: rows.len(),
+        }))
+    }
+}
+
+/// The radius (grid steps) within which a field's encoding is at least `floor`.
+fn radius_at(f: &FieldSpec, floor: f64) -> f64 {
+    f.sigma() * (2.0 * (1.0 / floor.max(f.cutoff())).ln()).sqrt()
 }
 
 /// The unit nearest to `x` (each coordinate rounded to the grid and clamped into it).
@@ -246,17 +588,15 @@ fn nearest_unit(f: &FieldSpec, x: &[f64]) -> u32 {
     flat
 }
 
-/// The units of `f` within the encoding's radius (rounded up, per dimension) of a unit where
-/// `g > 0`, ascending: a sample whose nearest unit is elsewhere activates no unit of `g`.
-fn touching(f: &FieldSpec, g: &[f32]) -> Vec<usize> {
+/// The units of `f` whose samples can lie within `radius` grid steps (per dimension) of one of
+/// `units`: a sample at most `radius` from a unit has its nearest unit at most
+/// `floor(radius + 1/2)` from it. Ascending.
+fn touching(f: &FieldSpec, units: &[usize], radius: f64) -> Vec<usize> {
     #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-    let r = f.radius().ceil() as usize;
+    let r = (radius + 0.5).floor() as usize;
     let dims: Vec<usize> = f.dims().iter().map(|d| d.units).collect();
     let mut mark = std::collections::BTreeSet::new();
-    for (i, &v) in g.iter().enumerate() {
-        if v <= 0.0 {
-            continue;
-        }
+    for &i in units {
         let at = f.unit_coords(i);
         let lo: Vec<usize> = at.iter().map(|&a| a.saturating_sub(r)).collect();
         let hi: Vec<usize> = at

@@ -73,6 +73,13 @@ fn trained_weights(joints: &FieldSpec, hand: &FieldSpec, samples: &[Vec<f64>]) -
     net
 }
 
+/// The store's samples as it keeps them (rounded to f32).
+fn stored(store: &SampleNet) -> Vec<Vec<f64>> {
+    (0..store.samples())
+        .map(|p| store.sample(p).unwrap())
+        .collect()
+}
+
 fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
 }
@@ -81,12 +88,13 @@ fn bits(v: &[f32]) -> Vec<u32> {
 fn the_sample_store_answers_as_the_trained_weights_bit_for_bit() {
     let (joints, h) = fields();
     let samples = babble(10_000, 5, &joints);
-    let net = trained_weights(&joints, &h, &samples);
     let mut store = SampleNet::new(vec![joints.clone(), h.clone()]).unwrap();
     // Learned in two batches: the same as one.
     store.train(&samples[..4000]).unwrap();
     store.train(&samples[4000..]).unwrap();
     assert_eq!(store.samples(), 10_000);
+    // The weights of the samples as stored (f32).
+    let net = trained_weights(&joints, &h, &stored(&store));
     let mut rng = rand::rngs::StdRng::seed_from_u64(9);
     let mut nonzero = 0;
     for k in 0..40 {
@@ -215,9 +223,9 @@ fn on_the_icub_grid_the_sample_store_answers_as_the_kinematics_network() {
         0.01,
     )
     .unwrap();
-    let net = trained_weights(&joints, &hand, &samples);
     let mut store = SampleNet::new(vec![joints, hand.clone()]).unwrap();
     store.train(&samples).unwrap();
+    let net = trained_weights(&store.fields()[0].clone(), &hand, &stored(&store));
     for (k, s) in samples.iter().enumerate().step_by(499) {
         let g = hand.encode(&s[4..]).unwrap();
         let want = net.query(&[(1, Given::from(&g))], 0).unwrap();
@@ -225,4 +233,141 @@ fn on_the_icub_grid_the_sample_store_answers_as_the_kinematics_network() {
         assert!(want.iter().any(|v| *v > 0.1), "target {k} has an answer");
         assert_eq!(bits(&got), bits(&want), "target {k}");
     }
+}
+
+/// Above a floor the answer is the full answer's units at or above it, bit for bit, for
+/// inverse and forward queries; nothing below it.
+#[test]
+fn the_answer_above_a_floor_is_the_full_answer_cut_there() {
+    let (joints, h) = fields();
+    let mut store = SampleNet::new(vec![joints.clone(), h.clone()]).unwrap();
+    store.train(&babble(10_000, 5, &joints)).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(21);
+    let mut kept = 0;
+    for k in 0..20 {
+        let q: Vec<f64> = joints
+            .dims()
+            .iter()
+            .map(|d| rng.random_range(d.lo..d.hi))
+            .collect();
+        let gh = h.encode(&hand(&q)).unwrap();
+        let gj = joints.encode(&q).unwrap();
+        for (given, want) in [((1, &gh), 0), ((0, &gj), 1)] {
+            let full = store
+                .query(&[(given.0, Given::from(given.1))], want)
+                .unwrap();
+            for floor in [0.05f32, 0.3, 0.6] {
+                let above = store
+                    .query_above(&[(given.0, Given::from(given.1))], want, floor)
+                    .unwrap();
+                let cut: Vec<(u32, u32)> = full
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, v)| **v >= floor)
+                    .map(|(i, v)| (i as u32, v.to_bits()))
+                    .collect();
+                let got: Vec<(u32, u32)> = above.iter().map(|(i, v)| (i, v.to_bits())).collect();
+                assert_eq!(got, cut, "query {k}, field {want} given, floor {floor}");
+                kept += got.len();
+            }
+        }
+    }
+    assert!(kept > 1000, "the cut answers hold units ({kept})");
+    let g = h.encode(&[0.0, 0.0, 0.1]).unwrap();
+    for bad in [0.0f32, -0.1, 1.5, f32::NAN] {
+        assert!(matches!(
+            store.query_above(&[(1, Given::from(&g))], 0, bad),
+            Err(NetError::Floor(_))
+        ));
+    }
+}
+
+/// The local fit recovers a linear mapping exactly, also at a border and between units, and
+/// has nothing to say where no samples are.
+#[test]
+fn the_local_fit_is_the_slope_of_the_samples() {
+    let x = FieldSpec::new(
+        "x",
+        vec![Dim::new("a", -1.0, 1.0, 9), Dim::new("b", 0.0, 4.0, 9)],
+        0.65,
+        0.01,
+    )
+    .unwrap();
+    let y = FieldSpec::new(
+        "y",
+        vec![
+            Dim::new("u", -10.0, 10.0, 11),
+            Dim::new("v", -10.0, 10.0, 11),
+            Dim::new("w", -10.0, 10.0, 11),
+        ],
+        0.65,
+        0.01,
+    )
+    .unwrap();
+    let map = |p: &[f64]| [2.0 * p[0] - 0.5 * p[1] + 1.0, 0.25 * p[1], -3.0 * p[0]];
+    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    let samples: Vec<Vec<f64>> = (0..4000)
+        .map(|_| {
+            let p = [rng.random_range(-1.0..1.0), rng.random_range(0.0..4.0)];
+            let mut s = p.to_vec();
+            s.extend(map(&p));
+            s
+        })
+        .collect();
+    let mut store = SampleNet::new(vec![x.clone(), y]).unwrap();
+    store.train(&samples).unwrap();
+    for at in [[0.1, 1.3], [-1.0, 0.0], [0.99, 3.9], [0.0, 2.0]] {
+        let fit = store.local_fit(0, &at).unwrap().expect("samples near");
+        let want = map(&at);
+        for (g, w) in fit.value.iter().zip(want) {
+            assert!((g - w).abs() < 1e-4, "{at:?}: {:?}", fit.value);
+        }
+        let slope = [2.0, -0.5, 0.0, 0.25, -3.0, 0.0];
+        for (g, w) in fit.slope.iter().zip(slope) {
+            assert!((g - w).abs() < 1e-4, "{at:?}: slope {:?}", fit.slope);
+        }
+        assert!(fit.samples > 100);
+    }
+    // Field 1 -> field 0 works as well (the map is not invertible: any fit is fine), and an
+    // empty store has no fit.
+    assert!(store.local_fit(1, &[1.0, 0.5, 0.0]).unwrap().is_some());
+    let empty = SampleNet::new(vec![x, store.fields()[1].clone()]).unwrap();
+    assert_eq!(empty.local_fit(0, &[0.0, 1.0]).unwrap(), None);
+    assert!(matches!(
+        empty.local_fit(2, &[0.0]),
+        Err(NetError::NoSuchField { .. })
+    ));
+    assert!(matches!(
+        empty.local_fit(0, &[f64::NAN, 1.0]),
+        Err(NetError::Encode { .. })
+    ));
+}
+
+/// A store rebuilt from its values answers as the original; values that are not whole
+/// samples, or not finite, are refused naming the sample.
+#[test]
+fn a_store_rebuilt_from_its_values_is_the_same() {
+    let (joints, h) = fields();
+    let mut store = SampleNet::new(vec![joints.clone(), h.clone()]).unwrap();
+    store.train(&babble(2000, 8, &joints)).unwrap();
+    let back =
+        SampleNet::from_values(vec![joints.clone(), h.clone()], store.values().to_vec()).unwrap();
+    let g = h.encode(&hand(&[-0.5, 1.0, 0.5, 1.0])).unwrap();
+    assert_eq!(
+        bits(&back.query(&[(1, Given::from(&g))], 0).unwrap()),
+        bits(&store.query(&[(1, Given::from(&g))], 0).unwrap())
+    );
+    assert_eq!(back.bytes(), store.bytes());
+    let mut v = store.values().to_vec();
+    v.pop();
+    assert!(matches!(
+        SampleNet::from_values(vec![joints.clone(), h.clone()], v),
+        Err(NetError::SampleLength { .. })
+    ));
+    let mut v = store.values().to_vec();
+    v[7 * 5 + 2] = f32::NAN;
+    assert!(matches!(
+        SampleNet::from_values(vec![joints, h], v),
+        Err(NetError::Encode { sample: 5, .. })
+    ));
 }
