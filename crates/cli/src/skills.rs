@@ -62,7 +62,6 @@ pub fn train(args: &TrainArgs, out: &mut dyn Write) -> Result<()> {
     drop(bar);
     let took = start.elapsed();
     let bytes = file::save(&skill, &args.out)?;
-    let s = skill.net.stats();
     writeln!(
         out,
         "skill `{}` trained from {}",
@@ -70,18 +69,27 @@ pub fn train(args: &TrainArgs, out: &mut dyn Write) -> Result<()> {
         data.source()
     )?;
     writeln!(out, "  samples            {}", report.samples)?;
-    writeln!(out, "  non-zero weights   {}", s.nnz)?;
+    if let Some(net) = skill.net.weights() {
+        let s = net.stats();
+        writeln!(out, "  non-zero weights   {}", s.nnz)?;
+        writeln!(
+            out,
+            "  of all possible    {:.4} % of {}",
+            100.0 * s.fraction,
+            s.possible
+        )?;
+    } else {
+        writeln!(
+            out,
+            "  kept as            its samples (storage = \"samples\")"
+        )?;
+    }
+    let bytes_kept = skill.net.bytes();
     writeln!(
         out,
-        "  of all possible    {:.4} % of {}",
-        100.0 * s.fraction,
-        s.possible
-    )?;
-    writeln!(
-        out,
-        "  weight memory      {} bytes ({:.1} MB)",
-        s.total_bytes(),
-        s.total_bytes() as f64 / 1e6
+        "  network memory     {} bytes ({:.1} MB)",
+        bytes_kept,
+        bytes_kept as f64 / 1e6
     )?;
     writeln!(out, "  training time      {:.3} s", took.as_secs_f64())?;
     writeln!(
@@ -120,7 +128,6 @@ pub fn inspect(args: &InspectArgs, out: &mut dyn Write) -> Result<()> {
         .with_context(|| format!("{}: cannot stat", args.file.display()))?
         .len();
     let m = &skill.meta;
-    let s = skill.net.stats();
     writeln!(out, "skill `{}`: {}", m.name, m.description)?;
     writeln!(
         out,
@@ -134,17 +141,29 @@ pub fn inspect(args: &InspectArgs, out: &mut dyn Write) -> Result<()> {
     for f in skill.net.fields() {
         writeln!(out, "    {}", describe_field(f, f.name() == m.motor))?;
     }
-    let row = &skill.net.fields()[skill.net.options().row_field];
-    writeln!(
-        out,
-        "  weights      {} non-zero = {:.4} % of {} possible; {} bytes ({:.1} MB); rows = units of `{}`",
-        s.nnz,
-        100.0 * s.fraction,
-        s.possible,
-        s.total_bytes(),
-        s.total_bytes() as f64 / 1e6,
-        row.name()
-    )?;
+    match skill.net.weights() {
+        Some(net) => {
+            let s = net.stats();
+            let row = &net.fields()[net.options().row_field];
+            writeln!(
+                out,
+                "  weights      {} non-zero = {:.4} % of {} possible; {} bytes ({:.1} MB); rows = units of `{}`",
+                s.nnz,
+                100.0 * s.fraction,
+                s.possible,
+                s.total_bytes(),
+                s.total_bytes() as f64 / 1e6,
+                row.name()
+            )?;
+        }
+        None => writeln!(
+            out,
+            "  samples      {} kept (storage = \"samples\"), {} bytes ({:.1} MB) with their indices",
+            skill.net.sample_store().map_or(0, |n| n.samples()),
+            skill.net.bytes(),
+            skill.net.bytes() as f64 / 1e6
+        )?,
+    }
     writeln!(
         out,
         "  trained on   {} ({} samples, data hash {:016x}, {:.3} s)",

@@ -184,16 +184,27 @@ fn skill_file(
         .with_context(|| format!("{}: cannot create", cache_dir().display()))?;
     let (skill, report) =
         skillfield_launch::train_to_file(&spec, spec_text, spec_path, data, &path, progress)?;
-    let s = skill.net.stats();
-    writeln!(
-        log,
-        "skill `{}`: trained on {} samples, {} non-zero weights ({:.3} % of all possible), {:.1} MB",
-        spec.name,
-        report.samples,
-        s.nnz,
-        100.0 * s.fraction,
-        s.total_bytes() as f64 / 1e6
-    )?;
+    match skill.net.weights() {
+        Some(net) => {
+            let s = net.stats();
+            writeln!(
+                log,
+                "skill `{}`: trained on {} samples, {} non-zero weights ({:.3} % of all possible), {:.1} MB",
+                spec.name,
+                report.samples,
+                s.nnz,
+                100.0 * s.fraction,
+                s.total_bytes() as f64 / 1e6
+            )?;
+        }
+        None => writeln!(
+            log,
+            "skill `{}`: kept as its {} samples, {:.1} MB",
+            spec.name,
+            report.samples,
+            skill.net.bytes() as f64 / 1e6
+        )?,
+    }
     Ok(path)
 }
 

@@ -19,6 +19,11 @@
 //! them with bincode's variable-length integers one by one: 145 ms of a skill start's 210 ms
 //! for the 46 MB iCub reach skill).
 //!
+//! Version 3 holds a skill kept as its samples (`storage = "samples"`): the lengths `head` and
+//! `values` (2 x u64), `head` bytes of the same description, then the samples as `values` x
+//! f32, row-major (a sample's values of field 0, then of field 1). A skill kept as weights is
+//! still written as version 2.
+//!
 //! Files are written atomically (temporary file, then rename). Reading checks, in order: the
 //! magic, the version (a newer one is refused, naming both), the length (truncation), the
 //! checksum (corruption), the decoding, and the consistency of the decoded skill (field-spec
@@ -26,17 +31,18 @@
 
 use crate::atomic::write_atomic;
 use crate::error::FileError;
-use crate::{Skill, SkillMeta};
+use crate::{Network, Skill, SkillMeta};
 use serde::{Deserialize, Serialize};
 use skillfield_population::FieldSpec;
-use skillfield_sigmapi::{Layout, NetworkOptions, SigmaPi, Weights};
+use skillfield_sigmapi::{Layout, NetworkOptions, SampleNet, SigmaPi, Weights};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 /// The magic number at the start of every skill file.
 pub const MAGIC: [u8; 8] = *b"SKILLFLD";
-/// The format version this build writes and the newest it reads.
-pub const FORMAT_VERSION: u32 = 2;
+/// The newest format version this build reads (and writes, for a skill kept as its samples;
+/// one kept as weights is written as version 2).
+pub const FORMAT_VERSION: u32 = 3;
 const HEADER: usize = 8 + 4 + 8 + 4;
 
 /// What a version-1 skill file holds.
@@ -84,7 +90,10 @@ impl<'a> HeadRef<'a> {
                 .iter()
                 .map(FieldSpec::stable_hash)
                 .collect(),
-            row_field: skill.net.options().row_field as u64,
+            row_field: skill
+                .net
+                .weights()
+                .map_or(0, |n| n.options().row_field as u64),
         }
     }
 }
@@ -126,8 +135,12 @@ fn config() -> bincode::config::Configuration {
 /// checksum, then the real length and checksum over the placeholders.
 fn write_to<W: Write + Seek>(skill: &Skill, w: &mut W) -> std::io::Result<u64> {
     let start = w.stream_position()?;
+    let version: u32 = match skill.net {
+        Network::Weights(_) => 2,
+        Network::Samples(_) => 3,
+    };
     w.write_all(&MAGIC)?;
-    w.write_all(&FORMAT_VERSION.to_le_bytes())?;
+    w.write_all(&version.to_le_bytes())?;
     w.write_all(&[0u8; 12])?;
     let mut body = Checksummed {
         inner: &mut *w,
@@ -136,24 +149,38 @@ fn write_to<W: Write + Seek>(skill: &Skill, w: &mut W) -> std::io::Result<u64> {
     };
     let head = bincode::serde::encode_to_vec(HeadRef::of(skill), config())
         .map_err(std::io::Error::other)?;
-    let weights = skill.net.weights();
-    let (rows, cols) = weights.shape();
-    let indptr: Vec<u64> = weights
-        .indptr()
-        .raw_storage()
-        .iter()
-        .map(|&p| p as u64)
-        .collect();
-    let (indices, data) = (weights.indices(), weights.data());
-    for n in [head.len(), rows, cols, data.len()] {
-        body.write_all(&(n as u64).to_le_bytes())?;
+    match &skill.net {
+        Network::Weights(net) => {
+            let weights = net.weights();
+            let (rows, cols) = weights.shape();
+            let indptr: Vec<u64> = weights
+                .indptr()
+                .raw_storage()
+                .iter()
+                .map(|&p| p as u64)
+                .collect();
+            let (indices, data) = (weights.indices(), weights.data());
+            for n in [head.len(), rows, cols, data.len()] {
+                body.write_all(&(n as u64).to_le_bytes())?;
+            }
+            body.write_all(&head)?;
+            body.write_all(&le_bytes(&indptr, u64::swap_bytes))?;
+            body.write_all(&le_bytes(indices, u32::swap_bytes))?;
+            body.write_all(&le_bytes(data, |x: f32| {
+                f32::from_bits(x.to_bits().swap_bytes())
+            }))?;
+        }
+        Network::Samples(net) => {
+            let values = net.values();
+            for n in [head.len(), values.len()] {
+                body.write_all(&(n as u64).to_le_bytes())?;
+            }
+            body.write_all(&head)?;
+            body.write_all(&le_bytes(values, |x: f32| {
+                f32::from_bits(x.to_bits().swap_bytes())
+            }))?;
+        }
     }
-    body.write_all(&head)?;
-    body.write_all(&le_bytes(&indptr, u64::swap_bytes))?;
-    body.write_all(&le_bytes(indices, u32::swap_bytes))?;
-    body.write_all(&le_bytes(data, |x: f32| {
-        f32::from_bits(x.to_bits().swap_bytes())
-    }))?;
     let (len, crc) = (body.len, body.crc.finalize());
     w.seek(SeekFrom::Start(start + 12))?;
     w.write_all(&len.to_le_bytes())?;
@@ -255,7 +282,87 @@ fn decode<R: Read>(r: &mut R, size: u64, file: &str) -> Result<Skill, FileError>
         fill(r, &mut body, file, len)?;
         return decode_v1(&body, stored, file);
     }
+    if version == 3 {
+        return decode_v3(r, len, stored, file);
+    }
     decode_v2(r, len, stored, file)
+}
+
+/// A version-3 payload of `len` bytes: a skill kept as its samples.
+fn decode_v3<R: Read>(r: &mut R, len: u64, stored: u32, file: &str) -> Result<Skill, FileError> {
+    let invalid = |message: String| FileError::Invalid {
+        file: file.to_string(),
+        message,
+    };
+    let mut crc = crc32fast::Hasher::new();
+    let mut sizes = [0u8; 16];
+    if len < 16 {
+        return Err(invalid(format!("a payload of {len} bytes has no sizes")));
+    }
+    fill(r, &mut sizes, file, len)?;
+    crc.update(&sizes);
+    let head_len = u64::from_le_bytes(sizes[..8].try_into().expect("8 bytes"));
+    let count = u64::from_le_bytes(sizes[8..].try_into().expect("8 bytes"));
+    let total = count
+        .checked_mul(4)
+        .and_then(|v| v.checked_add(16))
+        .and_then(|v| v.checked_add(head_len));
+    if total != Some(len) {
+        let mut body = Vec::new();
+        r.read_to_end(&mut body).map_err(|source| FileError::Read {
+            file: file.to_string(),
+            source,
+        })?;
+        crc.update(&body);
+        check_crc(file, stored, crc.finalize())?;
+        return Err(invalid(format!(
+            "the sizes (head {head_len}, {count} sample values) do not add up to the payload's {len} bytes"
+        )));
+    }
+    let mut head = vec![0u8; head_len as usize];
+    let mut values = vec![0f32; count as usize];
+    for buf in [head.as_mut_slice(), bytemuck::cast_slice_mut(&mut values)] {
+        fill(r, buf, file, len)?;
+        crc.update(buf);
+    }
+    check_crc(file, stored, crc.finalize())?;
+    if cfg!(target_endian = "big") {
+        values
+            .iter_mut()
+            .for_each(|x| *x = f32::from_bits(u32::from_le(x.to_bits())));
+    }
+    let h: Head = decode_all(&head, "the description").map_err(invalid)?;
+    check_fields(&h.fields, &h.field_hashes, file)?;
+    let net = SampleNet::from_values(h.fields, values).map_err(|e| invalid(e.to_string()))?;
+    let net = Network::Samples(net);
+    if net.field_index(&h.meta.motor).is_none() {
+        return Err(invalid(format!(
+            "motor field `{}` is not a field",
+            h.meta.motor
+        )));
+    }
+    Ok(Skill { meta: h.meta, net })
+}
+
+/// The fields against the hashes the file gives them.
+fn check_fields(fields: &[FieldSpec], field_hashes: &[u64], file: &str) -> Result<(), FileError> {
+    let invalid = |message: String| FileError::Invalid {
+        file: file.to_string(),
+        message,
+    };
+    if field_hashes.len() != fields.len() {
+        return Err(invalid("one field hash per field expected".into()));
+    }
+    for (f, &h) in fields.iter().zip(field_hashes) {
+        if f.stable_hash() != h {
+            return Err(invalid(format!(
+                "field `{}` hashes to {:016x}, the file says {h:016x}",
+                f.name(),
+                f.stable_hash()
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// A version-2 payload of `len` bytes.
@@ -389,18 +496,7 @@ fn assemble(
         file: file.to_string(),
         message,
     };
-    if field_hashes.len() != fields.len() {
-        return Err(invalid("one field hash per field expected".into()));
-    }
-    for (f, &h) in fields.iter().zip(field_hashes) {
-        if f.stable_hash() != h {
-            return Err(invalid(format!(
-                "field `{}` hashes to {:016x}, the file says {h:016x}",
-                f.name(),
-                f.stable_hash()
-            )));
-        }
-    }
+    check_fields(&fields, field_hashes, file)?;
     let indptr: Vec<usize> = indptr.iter().map(|&x| x as usize).collect();
     let weights = Weights::try_new((rows as usize, cols as usize), indptr, indices, data)
         .map_err(|(_, _, _, e)| invalid(format!("weight matrix: {e}")))?;
@@ -417,5 +513,8 @@ fn assemble(
             meta.motor
         )));
     }
-    Ok(Skill { meta, net })
+    Ok(Skill {
+        meta,
+        net: Network::Weights(net),
+    })
 }

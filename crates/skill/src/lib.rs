@@ -21,14 +21,16 @@ pub mod target;
 
 pub use dataset::Dataset;
 pub use error::{DataError, FileError, SkillError, SpecError};
-pub use spec::{FieldDecl, SkillSpec};
+pub use spec::{FieldDecl, SkillSpec, Storage};
 pub use target::{Relation, Target};
 
 use serde::{Deserialize, Serialize};
 use skillfield_population::FieldSpec;
 /// FNV-1a, re-exported for cache keys and ids (defined with the field-spec hash).
 pub use skillfield_population::{FNV_OFFSET, fnv1a};
-use skillfield_sigmapi::{Given, Layout, NetworkOptions, SigmaPi, TrainReport};
+use skillfield_sigmapi::{
+    Given, Layout, NetError, NetworkOptions, SampleNet, SigmaPi, TrainReport,
+};
 use std::time::Instant;
 
 /// Where a skill came from.
@@ -60,7 +62,74 @@ pub struct Skill {
     /// Provenance.
     pub meta: SkillMeta,
     /// The network.
-    pub net: SigmaPi,
+    pub net: Network,
+}
+
+/// A skill's network as it is kept ([`Storage`]).
+#[derive(Debug, Clone)]
+pub enum Network {
+    /// The trained weights.
+    Weights(SigmaPi),
+    /// The babbled samples (a two-field network).
+    Samples(SampleNet),
+}
+
+impl Network {
+    /// The fields, in order.
+    pub fn fields(&self) -> &[FieldSpec] {
+        match self {
+            Self::Weights(n) => n.fields(),
+            Self::Samples(n) => n.fields(),
+        }
+    }
+
+    /// Index of field `name`.
+    pub fn field_index(&self, name: &str) -> Option<usize> {
+        self.fields().iter().position(|f| f.name() == name)
+    }
+
+    /// How it is kept.
+    pub fn storage(&self) -> Storage {
+        match self {
+            Self::Weights(_) => Storage::Weights,
+            Self::Samples(_) => Storage::Samples,
+        }
+    }
+
+    /// The trained weights, where it keeps them.
+    pub fn weights(&self) -> Option<&SigmaPi> {
+        match self {
+            Self::Weights(n) => Some(n),
+            Self::Samples(_) => None,
+        }
+    }
+
+    /// The samples, where it keeps them.
+    pub fn sample_store(&self) -> Option<&SampleNet> {
+        match self {
+            Self::Weights(_) => None,
+            Self::Samples(n) => Some(n),
+        }
+    }
+
+    /// Bytes of what it keeps (weights with their indices, or samples with theirs).
+    pub fn bytes(&self) -> usize {
+        match self {
+            Self::Weights(n) => n.stats().total_bytes(),
+            Self::Samples(n) => n.bytes(),
+        }
+    }
+
+    /// Eq. 11: the activation of field `want` given others (every unit, dense).
+    ///
+    /// # Errors
+    /// As [`SigmaPi::query`] and [`SampleNet::query`].
+    pub fn query(&self, given: &[(usize, Given<'_>)], want: usize) -> Result<Vec<f32>, NetError> {
+        match self {
+            Self::Weights(n) => n.query(given, want),
+            Self::Samples(n) => n.query(given, want),
+        }
+    }
 }
 
 /// Trains a skill from `spec` (whose text is `spec_text`, read from `spec_file`) on `data`.
@@ -81,16 +150,10 @@ pub fn train(
             cols.push(data.require_column(c)?);
         }
     }
-    let options = NetworkOptions {
-        row_field: spec.row_field(),
-        layout: Layout::RowsOnly,
-        threads: 0,
-    };
     let net_err = |source| SkillError::Net {
         skill: spec.name.clone(),
         source,
     };
-    let mut net = SigmaPi::new(fields, options).map_err(net_err)?;
     let start = Instant::now();
     let total = data.rows();
     let samples: Vec<Vec<f64>> = (0..total)
@@ -99,9 +162,33 @@ pub fn train(
             cols.iter().map(|&c| row[c]).collect()
         })
         .collect();
-    let report = net
-        .train_with_progress(&samples, progress)
-        .map_err(net_err)?;
+    let (net, report) = match spec.storage {
+        Storage::Weights => {
+            let options = NetworkOptions {
+                row_field: spec.row_field(),
+                layout: Layout::RowsOnly,
+                threads: 0,
+            };
+            let mut net = SigmaPi::new(fields, options).map_err(net_err)?;
+            let report = net
+                .train_with_progress(&samples, progress)
+                .map_err(net_err)?;
+            (Network::Weights(net), report)
+        }
+        Storage::Samples => {
+            let mut net = SampleNet::new(fields).map_err(net_err)?;
+            net.train_with_progress(&samples, progress)
+                .map_err(net_err)?;
+            // No weights: every sample is kept.
+            let report = TrainReport {
+                samples: total,
+                nnz_before: 0,
+                nnz_after: 0,
+                updated: total,
+            };
+            (Network::Samples(net), report)
+        }
+    };
     let meta = SkillMeta {
         name: spec.name.clone(),
         description: spec.description.clone(),

@@ -54,10 +54,10 @@
 //! copy with [`Skill::with_transpose`] (about 60 us per query at paper scale instead of a
 //! 40 ms scan of all weights).
 
-use crate::{Skill, SkillError};
+use crate::{Network, Skill, SkillError};
 use nalgebra::{DMatrix, DVector};
 use skillfield_population::{EncodeError, FieldSpec, SparseActivation};
-use skillfield_sigmapi::{Given, Layout, NetworkOptions, SigmaPi};
+use skillfield_sigmapi::{Given, Layout, NetworkOptions, SampleNet, SigmaPi};
 
 /// How [`step`] turns the task error into a joint step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -144,14 +144,16 @@ impl Skill {
     /// [`step`] with [`Method::Jacobian`] needs to be fast. Twice the weight memory. Only for
     /// two-field skills; a skill that already has it is returned as is.
     pub fn with_transpose(self) -> Result<Skill, SkillError> {
-        if self.net.options().layout == Layout::Both {
-            return Ok(self);
-        }
+        let Skill { meta, net } = self;
+        let net = match net {
+            Network::Weights(net) if net.options().layout != Layout::Both => net,
+            // Kept as samples: the local models are fitted to them, nothing to transpose.
+            other => return Ok(Skill { meta, net: other }),
+        };
         let options = NetworkOptions {
             layout: Layout::Both,
-            ..self.net.options().clone()
+            ..net.options().clone()
         };
-        let Skill { meta, net } = self;
         let fields = net.fields().to_vec();
         // Taken, not cloned: a 10^5-unit skill's weights are a gigabyte.
         let weights = net.into_weights();
@@ -160,7 +162,10 @@ impl Skill {
                 skill: meta.name.clone(),
                 source,
             })?;
-        Ok(Skill { meta, net })
+        Ok(Skill {
+            meta,
+            net: Network::Weights(net),
+        })
     }
 }
 
@@ -365,20 +370,28 @@ impl<'a> Ctx<'a> {
         out: &mut [f32],
     ) -> Result<Option<Vec<f64>>, SkillError> {
         let value = self.motor.grid_to_value(g);
+        let net = match &self.skill.net {
+            Network::Weights(net) => net,
+            Network::Samples(net) => {
+                // The local fit's value at the posture (module docs of `SampleNet`).
+                let fit = net
+                    .local_fit(self.motor_index, &value)
+                    .map_err(|e| self.net_err(e))?;
+                return Ok(fit.map(|f| self.task.value_to_grid(&f.value)));
+            }
+        };
         self.motor
             .encode_into(&value, enc)
             .map_err(|e| self.encode_err(e))?;
         if enc.is_empty() {
             return Ok(None);
         }
-        self.skill
-            .net
-            .query_into(
-                &[(self.motor_index, Given::from(&*enc))],
-                self.task_index,
-                out,
-            )
-            .map_err(|e| self.net_err(e))?;
+        net.query_into(
+            &[(self.motor_index, Given::from(&*enc))],
+            self.task_index,
+            out,
+        )
+        .map_err(|e| self.net_err(e))?;
         let Some(v) = self.task.readout(out) else {
             return Ok(None);
         };
@@ -400,6 +413,9 @@ impl<'a> Ctx<'a> {
     fn jacobian(&self, g0: &[f64], opts: &RefineOptions) -> Result<Vec<Vec<f64>>, SkillError> {
         let n = self.motor.ndim();
         let m = self.task.ndim();
+        if let Network::Samples(net) = &self.skill.net {
+            return self.fitted_jacobian(net, g0);
+        }
         let hi = self.grid_hi();
         let mut enc = SparseActivation::default();
         let mut out = vec![0f32; self.task.units()];
@@ -427,6 +443,29 @@ impl<'a> Ctx<'a> {
             };
             for k in 0..m {
                 jac[i][k] = (pu[k] - pl[k]) / (up - lo);
+            }
+        }
+        Ok(jac)
+    }
+
+    /// The Jacobian of a skill kept as its samples: the slope of the local fit at `g0`
+    /// ([`SampleNet::local_fit`], a secant over about a grid step as the probes of the
+    /// weights' Jacobian are), in task grid steps per motor grid step; zero where no samples
+    /// are near.
+    fn fitted_jacobian(&self, net: &SampleNet, g0: &[f64]) -> Result<Vec<Vec<f64>>, SkillError> {
+        let (n, m) = (self.motor.ndim(), self.task.ndim());
+        let mut jac = vec![vec![0.0; m]; n];
+        let fit = net
+            .local_fit(self.motor_index, &self.motor.grid_to_value(g0))
+            .map_err(|e| self.net_err(e))?;
+        let Some(fit) = fit else {
+            return Ok(jac);
+        };
+        for (i, (col, dm)) in jac.iter_mut().zip(self.motor.dims()).enumerate() {
+            for (k, (v, dt)) in col.iter_mut().zip(self.task.dims()).enumerate() {
+                // The fit is in the fields' units; its field order is the network's, and the
+                // task field is the other one of two.
+                *v = fit.slope[k * n + i] * dm.spacing() / dt.spacing();
             }
         }
         Ok(jac)
@@ -498,9 +537,14 @@ impl<'a> Ctx<'a> {
             .to_dense(self.motor.units());
         let t = self.task.encode(target).map_err(|e| self.encode_err(e))?;
         let o = self.task.encode(observed).map_err(|e| self.encode_err(e))?;
-        let du = self
-            .skill
-            .net
+        let Network::Weights(net) = &self.skill.net else {
+            return Err(SkillError::RefineOptions {
+                what: "Eq. 18's gradient query needs the trained weights; this skill keeps its \
+                       samples (use the Jacobian method)"
+                    .into(),
+            });
+        };
+        let du = net
             .gradient(
                 self.task_index,
                 Given::from(&t),

@@ -6,6 +6,8 @@
 //! motor = "joints"          # the field the skill's response lives on
 //! index = "hand"            # optional: the field whose units are the weight rows (the field
 //!                           # the hot query constrains); default: the first non-motor field
+//! storage = "weights"       # optional: "samples" keeps the babbled samples instead (2 fields;
+//!                           # for arms whose weights would not fit, 6 and 7 joints)
 //! [[field]]
 //! name = "joints"
 //! columns = ["shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow"]
@@ -45,6 +47,20 @@ pub struct FieldDecl {
     pub range: Option<Vec<[f64; 2]>>,
 }
 
+/// How a skill keeps its network (the spec's `storage`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Storage {
+    /// The trained weights (Eq. 20): every query in every direction, memory growing with
+    /// the fields' sizes (about 550 weights per motor unit on a 5-joint arm).
+    #[default]
+    Weights,
+    /// The babbled samples (`SampleNet`): memory growing with the samples (4 bytes per value),
+    /// the responses answered above a floor and the local models fitted to the samples. For
+    /// two-field skills whose weights would not fit (6 and 7 joints learned).
+    Samples,
+}
+
 /// A skill spec.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -58,6 +74,9 @@ pub struct SkillSpec {
     pub motor: String,
     /// The row field of the weight matrix; default: the first field that is not the motor.
     pub index: Option<String>,
+    /// How the trained network is kept (default [`Storage::Weights`]).
+    #[serde(default)]
+    pub storage: Storage,
     /// The fields, in order.
     #[serde(rename = "field")]
     pub fields: Vec<FieldDecl>,
@@ -126,6 +145,12 @@ impl SkillSpec {
                     r.len()
                 ));
             }
+        }
+        if self.storage == Storage::Samples && self.fields.len() != 2 {
+            return bad(format!(
+                "`storage = \"samples\"` needs exactly 2 fields; {} given",
+                self.fields.len()
+            ));
         }
         if self.field_index(&self.motor).is_none() {
             return bad(format!(

@@ -46,11 +46,16 @@ fn trained() -> skillfield_skill::Skill {
         .0
 }
 
+/// The weights of a skill kept as weights.
+fn w(skill: &skillfield_skill::Skill) -> &skillfield_sigmapi::Weights {
+    skill.net.weights().unwrap().weights()
+}
+
 #[test]
 fn a_skill_file_round_trips_exactly() {
     let skill = trained();
     assert_eq!(
-        skill.net.options().row_field,
+        skill.net.weights().unwrap().options().row_field,
         1,
         "default index: the first non-motor field"
     );
@@ -58,7 +63,7 @@ fn a_skill_file_round_trips_exactly() {
     let back = file::from_bytes(&bytes, "mem.skill").unwrap();
     assert_eq!(back.meta, skill.meta);
     assert_eq!(back.net.fields(), skill.net.fields());
-    assert_eq!(back.net.weights(), skill.net.weights());
+    assert_eq!(w(&back), w(&skill));
     assert_eq!(back.meta.samples, 1600);
     assert_eq!(back.meta.data_hash, data().content_hash());
     // Queries by name work on the loaded skill.
@@ -214,9 +219,9 @@ fn a_version_1_file_still_reads_to_the_same_network() {
     let old = file::load(&path).unwrap();
     let new = trained();
     assert_eq!(old.net.fields(), new.net.fields());
-    assert_eq!(old.net.weights(), new.net.weights());
+    assert_eq!(w(&old), w(&new));
     let again = file::from_bytes(&file::to_bytes(&old), "v2.skill").unwrap();
-    assert_eq!(again.net.weights(), new.net.weights());
+    assert_eq!(w(&again), w(&new));
     assert_eq!(again.meta, old.meta);
 }
 
@@ -225,10 +230,64 @@ fn a_version_1_file_still_reads_to_the_same_network() {
 #[test]
 fn a_damaged_size_is_refused_without_allocating() {
     let good = file::to_bytes(&trained());
-    assert_eq!(&good[8..12], &file::FORMAT_VERSION.to_le_bytes());
+    assert_eq!(
+        &good[8..12],
+        &2u32.to_le_bytes(),
+        "weights are written as version 2"
+    );
     // The `nnz` size (the fourth u64 of the payload) made huge.
     let mut bad = good.clone();
     bad[24 + 24..24 + 32].copy_from_slice(&u64::MAX.to_le_bytes());
     let e = bad_file(&bad);
     assert!(matches!(e, FileError::Checksum { .. }), "{e}");
+}
+
+/// A skill kept as its samples (`storage = "samples"`): trained, written as version 3, read
+/// back to the same samples and the same answers; its payload damaged or cut is refused naming
+/// the file.
+#[test]
+fn a_skill_kept_as_samples_round_trips_and_answers_as_the_weights() {
+    let text = SPEC.replace(
+        "motor = \"joints\"",
+        "motor = \"joints\"\nstorage = \"samples\"",
+    );
+    let spec = SkillSpec::from_toml_str(&text, "planar_samples.toml").unwrap();
+    assert_eq!(spec.storage, skillfield_skill::Storage::Samples);
+    let (skill, report) = train(&spec, &text, "planar_samples.toml", &data(), &|_, _| {}).unwrap();
+    assert_eq!(report.samples, 1600);
+    let store = skill.net.sample_store().unwrap();
+    assert_eq!(store.samples(), 1600);
+    let bytes = file::to_bytes(&skill);
+    assert_eq!(&bytes[8..12], &3u32.to_le_bytes(), "written as version 3");
+    let back = file::from_bytes(&bytes, "mem.skill").unwrap();
+    assert_eq!(back.meta, skill.meta);
+    assert_eq!(back.net.fields(), skill.net.fields());
+    assert_eq!(back.net.sample_store().unwrap().values(), store.values());
+    // Nearly the answers of the weights trained on the f64 data (the store keeps f32; bit for
+    // bit equality with weights trained on the stored samples is sigmapi's test).
+    let weights = trained();
+    for target in [[1.0, 0.9], [0.2, 1.5], [-0.5, 1.1]] {
+        let a = back.query(&[("hand", &target)], "joints").unwrap();
+        let b = weights.query(&[("hand", &target)], "joints").unwrap();
+        assert!(a.iter().any(|&v| v > 0.5), "{target:?} answered");
+        let differ = a
+            .iter()
+            .zip(&b)
+            .filter(|(x, y)| (*x - *y).abs() > 1e-6)
+            .count();
+        assert!(differ * 100 <= a.len(), "{target:?}: {differ} units differ");
+    }
+    // Cut short, or a size changed: refused, naming the file.
+    let e = file::from_bytes(&bytes[..bytes.len() - 4], "cut.skill").unwrap_err();
+    assert!(matches!(e, FileError::Truncated { .. }), "{e}");
+    let mut bad = bytes.clone();
+    bad[24 + 8] ^= 1; // the count of sample values
+    let e = file::from_bytes(&bad, "sizes.skill").unwrap_err();
+    assert!(e.to_string().contains("sizes.skill"), "{e}");
+    // Samples need exactly two fields.
+    let three = format!(
+        "{text}\n[[field]]\nname = \"u\"\ncolumns = [\"unused\"]\nunits = [3]\nsigma = 0.65\ncutoff = 0.01\n"
+    );
+    let e = SkillSpec::from_toml_str(&three, "three.toml").unwrap_err();
+    assert!(e.to_string().contains("exactly 2 fields"), "{e}");
 }

@@ -28,6 +28,25 @@ fn jacobian_loop_reaches_random_targets_to_a_millimetre() {
     assert!(s.steps_max.unwrap() <= 40, "{s:?}");
 }
 
+/// The same skill kept as its samples: the local models are fitted to the samples near the
+/// posture (`SampleNet::local_fit`) instead of read from forward queries of the weights, and
+/// the loop still reaches (the bounds are the weights' own, but for the median).
+#[test]
+fn a_skill_kept_as_samples_refines_to_a_millimetre() {
+    let w = samples_world();
+    assert!(w.skill.net.sample_store().is_some());
+    let reaches: Vec<Reach> = targets(24, 7)
+        .iter()
+        .filter_map(|t| reach_in(w, t, 60, TOL, &RefineOptions::default()))
+        .collect();
+    let s = summarize(&reaches);
+    eprintln!("samples: {s:?}");
+    assert_eq!(reaches.len(), 24, "a peak for every target");
+    assert!(s.p95 <= 1e-3, "{s:?}");
+    assert!(s.max <= 3e-3, "{s:?}");
+    assert!(s.converged >= 0.95, "{s:?}");
+}
+
 /// The paper's gradient query (Eq. 18) improves on the readout but does not reach the
 /// millimetre: it is limited by the coarse joint grid (measured with 200 targets: median
 /// 2.3 mm, p95 12 mm).

@@ -26,7 +26,17 @@ pub struct World {
 /// included), with the transposed copy for fast forward queries. Trained once per binary.
 pub fn world() -> &'static World {
     static W: OnceLock<World> = OnceLock::new();
-    W.get_or_init(|| {
+    W.get_or_init(|| build_world(false))
+}
+
+/// The same skill kept as its samples (`storage = "samples"`): local models fitted to them.
+pub fn samples_world() -> &'static World {
+    static W: OnceLock<World> = OnceLock::new();
+    W.get_or_init(|| build_world(true))
+}
+
+fn build_world(samples: bool) -> World {
+    {
         let robot = Robot::load(root().join("config/robots/icub_right_arm.toml")).unwrap();
         let mut data = Dataset::new(
             [
@@ -56,12 +66,19 @@ pub fn world() -> &'static World {
             data.push_row(&[q[0], q[1], q[2], q[3], p[0], p[1], p[2], quality]);
         }
         let file = root().join("config/skills/icub_kinematics.toml");
-        let (spec, text) = SkillSpec::load(&file).unwrap();
+        let (_, mut text) = SkillSpec::load(&file).unwrap();
+        if samples {
+            text = text.replace(
+                "motor = \"joints\"",
+                "motor = \"joints\"\nstorage = \"samples\"",
+            );
+        }
+        let spec = SkillSpec::from_toml_str(&text, "icub_kinematics.toml").unwrap();
         let (skill, _) = train(&spec, &text, "icub_kinematics.toml", &data, &|_, _| {}).unwrap();
         let skill = skill.with_transpose().unwrap();
         let hand = skill.field("hand").unwrap().0;
         World { robot, skill, hand }
-    })
+    }
 }
 
 /// Seeded reachable targets: hand positions of random postures inside the limits.
@@ -84,7 +101,11 @@ pub fn targets(n: usize, seed: u64) -> Vec<[f64; 3]> {
 /// The DNF-selected posture for a hand target: inverse query (Eq. 11), plateau (Eq. 19,
 /// priority 1), selective DNF (Eq. 12-14), readout (Eq. 17). `None` if no peak forms.
 pub fn dnf_start(target: &[f64; 3]) -> Option<Vec<f64>> {
-    let w = world();
+    dnf_start_in(world(), target)
+}
+
+/// [`dnf_start`] with the skill of `w`.
+pub fn dnf_start_in(w: &World, target: &[f64; 3]) -> Option<Vec<f64>> {
     let joints = w.skill.motor();
     let resp = w.skill.query(&[("hand", &target[..])], "joints").unwrap();
     let mut input = vec![0.0; resp.len()];
@@ -114,8 +135,18 @@ pub struct Reach {
 
 /// Plays the simulator: observe the true hand, step, clamp into the limits; `steps` times.
 pub fn reach(target: &[f64; 3], steps: usize, tol: f64, opts: &RefineOptions) -> Option<Reach> {
-    let w = world();
-    let mut q = dnf_start(target)?;
+    reach_in(world(), target, steps, tol, opts)
+}
+
+/// [`reach`] with the skill of `w`.
+pub fn reach_in(
+    w: &World,
+    target: &[f64; 3],
+    steps: usize,
+    tol: f64,
+    opts: &RefineOptions,
+) -> Option<Reach> {
+    let mut q = dnf_start_in(w, target)?;
     let start = dist(&w.robot.hand_position(&q).unwrap(), target);
     let mut converged_at = (start <= tol).then_some(0);
     let mut last = start;
