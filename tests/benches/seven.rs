@@ -221,38 +221,11 @@ fn main() {
 
 /// Whether some unit of `active` is within one grid step of posture `q` in every joint.
 fn within_one_step(motor: &FieldSpec, q: &[f64], active: &HashSet<u32>) -> bool {
-    let g = motor.value_to_grid(q);
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-    let axes: Vec<Vec<usize>> = g
+    #[allow(clippy::cast_possible_truncation)] // a field's units fit u32
+    motor
+        .units_near(q, 1.0)
         .iter()
-        .zip(motor.dims())
-        .map(|(&p, d)| {
-            let top = (d.units - 1) as f64;
-            let (a, b) = ((p - 1.0).ceil().max(0.0), (p + 1.0).floor().min(top));
-            (a as usize..=b as usize).collect()
-        })
-        .collect();
-    let mut pos = vec![0usize; axes.len()];
-    loop {
-        let coords: Vec<usize> = pos.iter().zip(&axes).map(|(&k, a)| a[k]).collect();
-        #[allow(clippy::cast_possible_truncation)]
-        let flat = motor.flat_index(&coords).unwrap() as u32;
-        if active.contains(&flat) {
-            return true;
-        }
-        let mut d = axes.len();
-        loop {
-            if d == 0 {
-                return false;
-            }
-            d -= 1;
-            pos[d] += 1;
-            if pos[d] < axes[d].len() {
-                break;
-            }
-            pos[d] = 0;
-        }
-    }
+        .any(|&u| active.contains(&(u as u32)))
 }
 
 /// The true hand Jacobian (central differences), row-major 3 x dof (an evaluation).

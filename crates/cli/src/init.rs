@@ -7,6 +7,7 @@ use skillfield_launch::init::{
     InitOptions, parse_assignments, parse_bytes, parse_hand_units, parse_joint_units, parse_ranges,
     parse_xyz,
 };
+use skillfield_skill::Storage;
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -56,6 +57,10 @@ pub struct InitArgs {
     /// Memory of the largest process, training included (e.g. 4GiB, 1500M).
     #[arg(long, default_value = "4GiB")]
     pub memory_budget: String,
+    /// How the skills keep their networks: `weights`, or `samples` (the babbled samples; for
+    /// arms whose weights would not fit). Default: samples from 6 learned joints on.
+    #[arg(long, value_name = "weights|samples")]
+    pub storage: Option<String>,
     /// Replace --out if it exists.
     #[arg(long)]
     pub force: bool,
@@ -99,6 +104,12 @@ impl InitArgs {
                 .unwrap_or_default(),
             name: self.name.clone(),
             memory_budget: parse_bytes("memory-budget", &self.memory_budget)?,
+            storage: match self.storage.as_deref() {
+                None => None,
+                Some("weights") => Some(Storage::Weights),
+                Some("samples") => Some(Storage::Samples),
+                Some(other) => anyhow::bail!("--storage `{other}`: `weights` or `samples`"),
+            },
             force: self.force,
         })
     }
@@ -125,14 +136,30 @@ pub fn init(args: &InitArgs, out: &mut dyn Write) -> Result<()> {
             r.spacing[d] * 1e3
         )?;
     }
-    writeln!(
-        out,
-        "  a reachable point is at most {:.1} mm from a babbled sample (p99); about {:.2e} \
-         non-zero weights, {:.2} GB at the largest process's peak",
-        r.nearest_p99 * 1e3,
-        r.weights as f64,
-        r.peak_bytes as f64 / 1e9
-    )?;
+    match r.storage {
+        Storage::Weights => writeln!(
+            out,
+            "  a reachable point is at most {:.1} mm from a babbled sample (p99); about {:.2e} \
+             non-zero weights, {:.2} GB at the largest process's peak",
+            r.nearest_p99 * 1e3,
+            r.weights as f64,
+            r.peak_bytes as f64 / 1e9
+        )?,
+        Storage::Samples => {
+            writeln!(
+                out,
+                "  the skills keep their babbled samples (storage = \"samples\"), {:.2} GB at the training's peak",
+                r.peak_bytes as f64 / 1e9
+            )?;
+            if let Some(h) = r.manifold_held.filter(|h| h.is_finite()) {
+                writeln!(
+                    out,
+                    "  the hand spacing holds {:.1} % of the oracle's solutions of 16 targets within a grid step",
+                    100.0 * h
+                )?;
+            }
+        }
+    }
     for f in &r.files {
         writeln!(out, "wrote {}", f.display())?;
     }

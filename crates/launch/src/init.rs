@@ -30,7 +30,8 @@ use anyhow::{Context, Result, bail};
 use rand::{Rng, SeedableRng, rngs::StdRng};
 use skillfield_kinematics::{LearnedJoint, Robot, UrdfArm, UrdfJoint, UrdfJointKind, urdf_chain};
 use skillfield_population::{Dim, FieldSpec};
-use skillfield_skill::Dataset;
+use skillfield_sigmapi::{Given, SampleNet};
+use skillfield_skill::{Dataset, Storage};
 use std::collections::{BTreeMap, HashSet};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -48,6 +49,18 @@ pub const DEFAULT_UNITS: u32 = 10;
 const MAX_POSTURES: f64 = 2e6;
 /// Fewest units per joint `init` chooses on its own.
 const MIN_UNITS: u32 = 4;
+/// Learned joints from which `init` keeps the skills as their samples by default.
+pub const SAMPLES_FROM_DOF: usize = 6;
+/// Most babbled grid postures of a skill kept as its samples.
+const MAX_SAMPLES: u64 = 20_000_000;
+/// The floor a sample-kept skill answers above (the DNF input's full plateau, Eq. 19).
+pub const RESPONSE_FLOOR: f32 = 0.3;
+/// The hand spacings (mm) tried for a sample-kept reach skill, finest first.
+const SAMPLE_SPACINGS_MM: [f64; 10] = [
+    60.0, 70.0, 80.0, 90.0, 100.0, 115.0, 130.0, 150.0, 175.0, 200.0,
+];
+/// The share of the oracle's solutions the chosen spacing must hold.
+const HELD_GOAL: f64 = 0.96;
 
 /// Units per learned joint: one number for all, or per joint (the others get the default).
 #[derive(Debug, Clone, PartialEq)]
@@ -96,6 +109,9 @@ pub struct InitOptions {
     pub name: Option<String>,
     /// The largest process's memory, training included (bytes).
     pub memory_budget: u64,
+    /// How the skills keep their networks (default: [`Storage::Samples`] from 6 learned
+    /// joints on, whose weights would not fit; else [`Storage::Weights`]).
+    pub storage: Option<Storage>,
     /// Replace `out` if it exists.
     pub force: bool,
 }
@@ -115,7 +131,12 @@ pub struct InitReport {
     pub spacing: [f64; 3],
     /// The p99 distance (m) of a reachable point to the nearest babbled sample.
     pub nearest_p99: f64,
-    /// Estimated non-zero weights of the reach skill.
+    /// How the skills keep their networks.
+    pub storage: Storage,
+    /// A sample-kept reach skill's hand field: of the oracle's solutions for 16 targets,
+    /// the share within one grid step of its answer at the chosen spacing.
+    pub manifold_held: Option<f64>,
+    /// Estimated non-zero weights of the reach skill (0 when it keeps its samples).
     pub weights: u64,
     /// Estimated peak of its largest process (bytes).
     pub peak_bytes: u64,
@@ -609,6 +630,12 @@ struct HandField {
 /// grid's box misses reaches between its postures), widened by 3 % per side; and the p99
 /// distance of 1000 of those points to the nearest grid sample.
 fn hand_box(robot: &Robot, grid: &Dataset) -> Result<([(f64, f64); 3], f64)> {
+    workspace_box(robot, grid, true)
+}
+
+/// [`hand_box`]; without `nearest` the p99 distance is not computed (NaN): at 10^7 grid
+/// postures it would cost 10^10 distances.
+fn workspace_box(robot: &Robot, grid: &Dataset, nearest: bool) -> Result<([(f64, f64); 3], f64)> {
     let cols = [
         grid.require_column("x")?,
         grid.require_column("y")?,
@@ -641,6 +668,9 @@ fn hand_box(robot: &Robot, grid: &Dataset) -> Result<([(f64, f64); 3], f64)> {
         let pad = 0.03 * (hi - lo).max(1e-6);
         (lo - pad, hi + pad)
     });
+    if !nearest {
+        return Ok((b, f64::NAN));
+    }
     let mut nearest: Vec<f64> = reachable[..1000]
         .iter()
         .map(|t| {
@@ -774,7 +804,61 @@ fn reach_spec(plan: &Plan, hand: &HandField, est: (u64, u64)) -> String {
     t
 }
 
-fn limits_spec(plan: &Plan) -> String {
+fn reach_samples_spec(plan: &Plan, hand: &HandField, held: f64) -> String {
+    let mut t = String::new();
+    let n: u64 = plan.units.iter().map(|&u| u64::from(u)).product();
+    let hand_units: u64 = hand.units.iter().map(|&u| u64::from(u)).product();
+    let (_, store) = sample_bytes(n, plan.units.len() as u64, n, hand_units);
+    let _ = writeln!(
+        t,
+        "# {}'s kinematics: the learned joints <-> the hand position (written by `skillfield init`).",
+        plan.name
+    );
+    let _ = writeln!(
+        t,
+        "# Kept as its {n} babbled grid samples ({:.0} MB with their indices): the weights over {n}",
+        store as f64 / 1e6
+    );
+    let _ = writeln!(
+        t,
+        "# motor units would not fit. Its local models are fitted to the samples near the posture."
+    );
+    let _ = writeln!(t, "name = {}", toml_str(&format!("{}_reach", plan.name)));
+    let _ = writeln!(
+        t,
+        "description = {}",
+        toml_str(&format!("forward and inverse kinematics of {}", plan.name))
+    );
+    let _ = writeln!(t, "motor = \"joints\"\nstorage = \"samples\"\n");
+    let cols: Vec<String> = plan.choice.learned.iter().map(|j| j.name.clone()).collect();
+    field_block(&mut t, "joints", &cols, &plan.units, &plan.ranges);
+    let _ = writeln!(t);
+    if held.is_nan() {
+        let _ = writeln!(
+            t,
+            "# The workspace (the babbled hand positions' box, widened 3 %); the spacing as given."
+        );
+    } else {
+        let _ = writeln!(
+            t,
+            "# The workspace (the babbled hand positions' box, widened 3 %); spacing {:.1} / {:.1} / {:.1} mm: the",
+            hand.spacing[0] * 1e3,
+            hand.spacing[1] * 1e3,
+            hand.spacing[2] * 1e3
+        );
+        let _ = writeln!(
+            t,
+            "# finest tried at which the answer held {:.1} % of the oracle's solutions of 16 targets (goal {:.0} %).",
+            100.0 * held,
+            100.0 * HELD_GOAL
+        );
+    }
+    let xyz = ["x", "y", "z"].map(String::from);
+    field_block(&mut t, "hand", &xyz, &hand.units, &hand.range);
+    t
+}
+
+fn limits_spec(plan: &Plan, storage: Storage) -> String {
     let mut t = String::new();
     let _ = writeln!(
         t,
@@ -798,7 +882,16 @@ fn limits_spec(plan: &Plan) -> String {
         t,
         "description = \"prefers postures away from the joint limits (posture-quality sensor)\""
     );
-    let _ = writeln!(t, "motor = \"joints\"\n");
+    if storage == Storage::Samples {
+        let _ = writeln!(
+            t,
+            "# Kept as its babbled samples: the weights over {} motor units would not fit.",
+            plan.units.iter().map(|&u| u64::from(u)).product::<u64>()
+        );
+        let _ = writeln!(t, "motor = \"joints\"\nstorage = \"samples\"\n");
+    } else {
+        let _ = writeln!(t, "motor = \"joints\"\n");
+    }
     let cols: Vec<String> = plan.choice.learned.iter().map(|j| j.name.clone()).collect();
     field_block(&mut t, "joints", &cols, &plan.units, &plan.ranges);
     let _ = writeln!(t);
@@ -1041,6 +1134,184 @@ fn fit_units(
     }
 }
 
+/// What a sample-kept skill costs: the training's peak (the babbled dataset, the samples
+/// gathered from it, the store) and the running skill's store, in bytes, for `n` samples of
+/// `dof` joints and 3 hand values.
+fn sample_bytes(n: u64, dof: u64, motor_units: u64, hand_units: u64) -> (u64, u64) {
+    let store = n * (4 * (dof + 3) + 8) + 4 * (motor_units + hand_units + 2);
+    let dataset = n * 8 * (dof + 4);
+    let gathered = n * (8 * (dof + 3) + 16);
+    (dataset + gathered + store, store)
+}
+
+/// The hand field of a sample-kept reach skill: the finest spacing of
+/// [`SAMPLE_SPACINGS_MM`] at which the answer (Eq. 11 above [`RESPONSE_FLOOR`]) holds
+/// [`HELD_GOAL`] of the solutions of 8 random reachable targets, each solved from 12 random
+/// starts by the oracle (damped least squares on the true kinematics, as `babble` uses them:
+/// sizing, not control); a solution is held when an answered unit is within one grid step of
+/// it. Returns the field and the share held (the best one tried if none reaches the goal).
+fn sample_hand_field(
+    robot: &Robot,
+    motor: &FieldSpec,
+    data: &Dataset,
+    range: [(f64, f64); 3],
+    progress: Progress<'_>,
+) -> Result<(HandField, f64)> {
+    let dof = motor.ndim();
+    let cols: Vec<usize> = motor
+        .dims()
+        .iter()
+        .map(|d| d.name.as_str())
+        .chain(["x", "y", "z"])
+        .map(|c| data.require_column(c))
+        .collect::<Result<_, _>>()?;
+    let mut flat = Vec::with_capacity(data.rows() * (dof + 3));
+    for i in 0..data.rows() {
+        let r = data.row(i);
+        flat.extend(cols.iter().map(|&c| r[c]));
+    }
+    let rows: Vec<&[f64]> = flat.chunks_exact(dof + 3).collect();
+    let ranges = robot.ranges();
+    let mut rng = StdRng::seed_from_u64(5);
+    let oracle = skillfield_kinematics::OracleOptions::default();
+    let mut cases = Vec::new();
+    while cases.len() < 16 {
+        let q: Vec<f64> = ranges
+            .iter()
+            .map(|(a, b)| rng.random_range(*a..=*b))
+            .collect();
+        let target = robot.hand_position(&q)?;
+        let mut sols = Vec::new();
+        for _ in 0..16 {
+            let start: Vec<f64> = ranges
+                .iter()
+                .map(|(a, b)| rng.random_range(*a..=*b))
+                .collect();
+            if let Some(s) =
+                skillfield_kinematics::reach_from(robot, target, &start, &ranges, &oracle)?
+            {
+                sols.push(s);
+            }
+        }
+        if !sols.is_empty() {
+            cases.push((target, sols));
+        }
+    }
+    let extent = range.map(|(a, b)| (b - a).max(1e-6));
+    let mut best: Option<(HandField, f64)> = None;
+    for (k, mm) in SAMPLE_SPACINGS_MM.iter().enumerate() {
+        progress(
+            "sizing the hand field",
+            k as u64,
+            SAMPLE_SPACINGS_MM.len() as u64,
+        );
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let units = extent.map(|e| ((e / (mm / 1e3)).ceil() as u32 + 1).max(2));
+        let spacing = [0, 1, 2].map(|d| extent[d] / f64::from(units[d] - 1));
+        let field = HandField {
+            units,
+            range,
+            spacing,
+            nearest_p99: f64::NAN,
+        };
+        let hand = hand_spec(&field)?;
+        let mut net = SampleNet::new(vec![motor.clone(), hand.clone()])?;
+        net.train(&rows)?;
+        let (mut held, mut all) = (0usize, 0usize);
+        for (target, sols) in &cases {
+            let g = hand.encode(target)?;
+            let answer = net.query_above(&[(1, Given::from(&g))], 0, RESPONSE_FLOOR)?;
+            for sol in sols {
+                all += 1;
+                #[allow(clippy::cast_possible_truncation)] // a field's units fit u32
+                let near = motor
+                    .units_near(sol, 1.0)
+                    .iter()
+                    .any(|&u| answer.indices().binary_search(&(u as u32)).is_ok());
+                held += usize::from(near);
+            }
+        }
+        #[allow(clippy::cast_precision_loss)]
+        let share = held as f64 / all.max(1) as f64;
+        if best.as_ref().is_none_or(|b| share > b.1) {
+            best = Some((field, share));
+        }
+        if share >= HELD_GOAL {
+            break;
+        }
+    }
+    Ok(best.expect("at least one spacing tried"))
+}
+
+/// The plan and sizes of skills kept as their samples: every learned joint at its units
+/// (default 10), the babbled grid as the samples, the hand field sized by what the answer
+/// holds ([`sample_hand_field`]) unless `--hand-units` gives it; refused over the budget.
+fn fit_samples(
+    o: &InitOptions,
+    name: String,
+    choice: &Choice,
+    ranges: &[(f64, f64)],
+    progress: Progress<'_>,
+) -> Result<(Plan, Sized, f64)> {
+    let units = units_for(o, &choice.learned, DEFAULT_UNITS)?;
+    let plan = Plan {
+        name,
+        choice: Choice {
+            learned: choice.learned.clone(),
+            held: choice.held.clone(),
+        },
+        ranges: ranges.to_vec(),
+        units,
+    };
+    let n: u64 = plan.units.iter().map(|&u| u64::from(u)).product();
+    let per_joint: Vec<String> = plan.units.iter().map(u32::to_string).collect();
+    if n > MAX_SAMPLES {
+        bail!(
+            "a babbling grid of {} = {n} postures is more than the {MAX_SAMPLES} a skill kept as its \
+             samples holds: give fewer --units",
+            per_joint.join(" x ")
+        );
+    }
+    let dof = plan.units.len() as u64;
+    // The budget with the largest hand field tried, before babbling anything.
+    let (peak, _) = sample_bytes(n, dof, n, 64_000);
+    if peak > o.memory_budget {
+        bail!(
+            "the reach skill kept as its samples would need about {:.1} GB to train ({n} babbled \
+             postures, motor field {} = {n} units, {} bytes per sample), over --memory-budget {:.1} GB: \
+             give fewer --units, fewer --joints, or a larger budget",
+            peak as f64 / 1e9,
+            per_joint.join(" x "),
+            peak / n.max(1),
+            o.memory_budget as f64 / 1e9
+        );
+    }
+    let urdf_abs = std::path::absolute(&o.urdf)?;
+    let text = robot_toml(o, &plan, &urdf_abs);
+    let robot = Robot::from_toml_str(
+        &text,
+        &o.out.join("robot.toml").display().to_string(),
+        Path::new("."),
+    )?;
+    let grid = plan.units.iter().copied().max().unwrap_or(DEFAULT_UNITS);
+    let data = babble_dataset(&robot, Some(grid), None, 0, "init", progress)?;
+    let (range, _) = workspace_box(&robot, &data, false)?;
+    let (hand, held) = match o.hand {
+        None => sample_hand_field(&robot, &motor_spec(&plan)?, &data, range, progress)?,
+        Some(_) => (hand_field(o, &robot, &data)?, f64::NAN),
+    };
+    Ok((
+        plan,
+        Sized {
+            robot,
+            hand,
+            grid,
+            weights: 0,
+        },
+        held,
+    ))
+}
+
 /// Reads the URDF's chain, decides the learned joints, ranges and field sizes (module docs),
 /// and writes `robot.toml`, `skills/reach.toml`, `skills/joint_limits.toml` and
 /// `system.toml` into `o.out`.
@@ -1072,16 +1343,40 @@ pub fn init(o: &InitOptions, progress: Progress<'_>) -> Result<InitReport> {
     {
         bail!("--name `{name}`: letters, digits, `_` or `-`");
     }
-    let (plan, sized) = fit_units(o, name.clone(), &choice, &ranges, progress)?;
-    let peak = sized.weights * BYTES_PER_WEIGHT;
+    let storage = o
+        .storage
+        .unwrap_or(if choice.learned.len() >= SAMPLES_FROM_DOF {
+            Storage::Samples
+        } else {
+            Storage::Weights
+        });
+    let (plan, sized, held) = match storage {
+        Storage::Weights => {
+            let (plan, sized) = fit_units(o, name.clone(), &choice, &ranges, progress)?;
+            (plan, sized, None)
+        }
+        Storage::Samples => {
+            let (plan, sized, held) = fit_samples(o, name.clone(), &choice, &ranges, progress)?;
+            (plan, sized, Some(held))
+        }
+    };
+    let peak = match storage {
+        Storage::Weights => sized.weights * BYTES_PER_WEIGHT,
+        Storage::Samples => {
+            let n: u64 = plan.units.iter().map(|&u| u64::from(u)).product();
+            let hand: u64 = sized.hand.units.iter().map(|&u| u64::from(u)).product();
+            sample_bytes(n, plan.units.len() as u64, n, hand).0
+        }
+    };
     let urdf_rel = relative(&o.out, &o.urdf)?;
+    let reach = match storage {
+        Storage::Weights => reach_spec(&plan, &sized.hand, (sized.weights, peak)),
+        Storage::Samples => reach_samples_spec(&plan, &sized.hand, held.unwrap_or(f64::NAN)),
+    };
     let files = [
         ("robot.toml", robot_toml(o, &plan, &urdf_rel)),
-        (
-            "skills/reach.toml",
-            reach_spec(&plan, &sized.hand, (sized.weights, peak)),
-        ),
-        ("skills/joint_limits.toml", limits_spec(&plan)),
+        ("skills/reach.toml", reach),
+        ("skills/joint_limits.toml", limits_spec(&plan, storage)),
         ("system.toml", system_toml(&plan, sized.grid)),
     ];
     let written = write_all(&o.out, &files)?;
@@ -1102,6 +1397,8 @@ pub fn init(o: &InitOptions, progress: Progress<'_>) -> Result<InitReport> {
             .collect(),
         spacing: sized.hand.spacing,
         nearest_p99: sized.hand.nearest_p99,
+        storage,
+        manifold_held: held,
         weights: sized.weights,
         peak_bytes: peak,
         files: written,

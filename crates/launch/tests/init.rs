@@ -38,6 +38,7 @@ fn ur5e(out: PathBuf) -> InitOptions {
         ranges: Vec::new(),
         name: None,
         memory_budget: 4 << 30,
+        storage: None,
         force: false,
     }
 }
@@ -262,4 +263,42 @@ fn sizes_parse_with_their_units_and_bad_ones_name_the_flag() {
     ] {
         assert!(f.unwrap_err().to_string().starts_with(e));
     }
+}
+
+/// Six learned joints (the UR5e with a tool point off wrist 3's axis, 4 units per joint to keep
+/// the test quick): the skills keep their samples, the hand field is sized by what the answer
+/// holds of the oracle's solutions, and the written specs load and train.
+#[test]
+fn six_joints_keep_their_samples_and_the_hand_field_is_sized_by_the_manifold() {
+    let dir = scratch("ur5e6");
+    let out = dir.join("ur5e6");
+    let o = InitOptions {
+        tip_offset: Some([0.05, 0.0, 0.1]),
+        units: Some(JointUnits::All(5)),
+        hand: None,
+        name: Some("ur5e6".into()),
+        ..ur5e(out.clone())
+    };
+    let r = init(&o, &no_progress).unwrap();
+    assert_eq!(r.learned.len(), 6, "wrist 3 moves the tool point");
+    assert_eq!(r.storage, skillfield_skill::Storage::Samples);
+    assert_eq!(r.weights, 0);
+    let held = r.manifold_held.unwrap();
+    assert!((0.0..=1.0).contains(&held), "{held}");
+    for spec in ["skills/reach.toml", "skills/joint_limits.toml"] {
+        let (s, _) = SkillSpec::load(&out.join(spec)).unwrap();
+        assert_eq!(s.storage, skillfield_skill::Storage::Samples, "{spec}");
+    }
+    System::load(&out.join("system.toml")).unwrap();
+    // --storage weights on the same arm is the weights path (here: refused over a tiny budget,
+    // naming the sizes).
+    let o = InitOptions {
+        storage: Some(skillfield_skill::Storage::Weights),
+        memory_budget: 1 << 20,
+        force: true,
+        ..o
+    };
+    let e = init(&o, &no_progress).unwrap_err().to_string();
+    assert!(e.contains("non-zero weights"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -220,6 +220,43 @@ impl FieldSpec {
         self.sigma * (2.0 * (1.0 / self.cutoff).ln()).sqrt()
     }
 
+    /// The units within `steps` grid steps of value `x` in every dimension (a box in grid
+    /// coordinates, clipped to the grid), ascending: e.g. whether a posture lies within one
+    /// grid step of an active unit.
+    pub fn units_near(&self, x: &[f64], steps: f64) -> Vec<usize> {
+        let g = self.value_to_grid(x);
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let axes: Vec<(usize, usize)> = g
+            .iter()
+            .zip(&self.dims)
+            .map(|(&p, d)| {
+                let top = (d.units - 1) as f64;
+                let (a, b) = ((p - steps).ceil().max(0.0), (p + steps).floor().min(top));
+                (a as usize, b as usize)
+            })
+            .collect();
+        let mut out = Vec::new();
+        if axes.iter().any(|(a, b)| a > b) {
+            return out;
+        }
+        let mut c: Vec<usize> = axes.iter().map(|a| a.0).collect();
+        loop {
+            out.push(c.iter().zip(&self.strides).map(|(k, s)| k * s).sum());
+            let mut d = c.len();
+            loop {
+                if d == 0 {
+                    return out;
+                }
+                d -= 1;
+                if c[d] < axes[d].1 {
+                    c[d] += 1;
+                    break;
+                }
+                c[d] = axes[d].0;
+            }
+        }
+    }
+
     /// Grid coordinates (unit indices) of flat unit `flat`.
     pub fn unit_coords(&self, flat: usize) -> Vec<usize> {
         let mut rest = flat;
@@ -724,6 +761,21 @@ mod tests {
         assert_eq!(f.regions(&act, 0.5), vec![vec![0, 1], vec![6]]);
         assert_eq!(f.regions(&act, 0.1).len(), 3);
         assert!(f.regions(&[0.0; 16], 0.5).is_empty());
+    }
+
+    #[test]
+    fn the_units_near_a_value_are_a_clipped_box() {
+        let f = FieldSpec::new(
+            "f",
+            vec![Dim::new("a", 0.0, 9.0, 10), Dim::new("b", 0.0, 4.0, 5)],
+            0.65,
+            0.01,
+        )
+        .unwrap();
+        // (2.5, 0.2): a in 1.5..=3.5 -> 2, 3; b in -0.8..=1.2 -> 0, 1.
+        assert_eq!(f.units_near(&[2.5, 0.2], 1.0), vec![10, 11, 15, 16]);
+        assert_eq!(f.units_near(&[9.0, 4.0], 0.0), vec![49]);
+        assert!(f.units_near(&[20.0, 2.0], 1.0).is_empty());
     }
 
     #[test]

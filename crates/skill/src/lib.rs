@@ -156,12 +156,14 @@ pub fn train(
     };
     let start = Instant::now();
     let total = data.rows();
-    let samples: Vec<Vec<f64>> = (0..total)
-        .map(|i| {
-            let row = data.row(i);
-            cols.iter().map(|&c| row[c]).collect()
-        })
-        .collect();
+    // One flat buffer and a slice per sample: at 10^7 samples a Vec each would add 24 bytes
+    // and an allocation per sample.
+    let mut flat = Vec::with_capacity(total * cols.len());
+    for i in 0..total {
+        let row = data.row(i);
+        flat.extend(cols.iter().map(|&c| row[c]));
+    }
+    let samples: Vec<&[f64]> = flat.chunks_exact(cols.len().max(1)).collect();
     let (net, report) = match spec.storage {
         Storage::Weights => {
             let options = NetworkOptions {
