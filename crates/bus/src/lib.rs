@@ -826,6 +826,36 @@ pub(crate) mod tests {
         assert!(got.flags.has_task() && !got.flags.has_model());
     }
 
+    /// A field larger than a publisher's first segment: a content of more units than it
+    /// has room for (here 3 x 10^5 of a 10^6-unit field) grows the segment and arrives whole.
+    #[test]
+    fn a_content_larger_than_the_first_segment_arrives_whole() {
+        let ns = format!("busgrow{}", std::process::id());
+        let _cleanup = Cleanup(ns.clone());
+        let bus = Bus::open(&ns, "probe").unwrap();
+        let units = 1_000_000;
+        let mut out = bus
+            .slice_publisher_of::<ResponseHeader>("big", units)
+            .unwrap();
+        let inbox = bus.slice_subscriber_of::<ResponseHeader>("big").unwrap();
+        let mut copy = field::FieldCopy::new();
+        for (seq, n) in [(1u64, 1000usize), (2, 300_000), (3, 600_000)] {
+            let mut h = ResponseHeader {
+                seq,
+                ..ResponseHeader::default()
+            };
+            #[allow(clippy::cast_possible_truncation, clippy::cast_precision_loss)]
+            let content = (0..n).map(|i| Unit {
+                index: i as u32,
+                value: 0.5 + (i % 7) as f32 * 0.01,
+            });
+            assert!(out.publish_units(&mut h, content).unwrap());
+            let (got, update) = inbox.latest_into(&mut copy).unwrap().unwrap();
+            assert_eq!((got.seq, update), (seq, Ok(field::Update::Changed)));
+            assert_eq!(copy.units().unwrap().len(), n, "content {seq}");
+        }
+    }
+
     #[test]
     fn typed_codes_round_trip_and_unknown_codes_are_none() {
         for s in [

@@ -149,6 +149,11 @@ impl<T: Message> Inbox<T> {
     }
 }
 
+/// Units a field's sample has room for before its publisher's segment grows: 2^18 (2 MB), what
+/// a 7-joint reach response (about 3 x 10^4 units at p95, docs/seven.md) and a joint-limit
+/// answer fit with room to spare.
+pub const INITIAL_UNITS: usize = 1 << 18;
+
 /// A publisher of a field with a header `H` (responses, the selection, the DNF input): each
 /// sample carries the field's non-zero [`Unit`]s when its content changed or a reader needs
 /// it, else the header alone ([`crate::field`]). It notifies the topic's wake-up event after
@@ -172,9 +177,15 @@ impl<H: SliceHeader> SliceOutbox<H> {
         wake: Option<Wakeup>,
         announce: Option<Wakeup>,
     ) -> Result<Self, BusError> {
+        // A sample's payload is the field's non-zero units: room for all of them would be
+        // 80 MB per sample at 10^7 units (seven joints), times every buffered sample of every
+        // reader. The segment starts at `INITIAL_UNITS` and doubles when a larger content is
+        // sent (a content lost to a publisher that exits right after growing is sent again
+        // within a second, as to any reader that missed it).
         let publisher = svc
             .publisher_builder()
-            .initial_max_slice_len(units.max(1))
+            .initial_max_slice_len(units.clamp(1, INITIAL_UNITS))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()
             .map_err(ipc_at("publishing on", H::TOPIC.pattern))?;
         Ok(Self {
