@@ -31,7 +31,7 @@ use rand::{Rng, SeedableRng, rngs::StdRng};
 use skillfield_kinematics::{LearnedJoint, Robot, UrdfArm, UrdfJoint, UrdfJointKind, urdf_chain};
 use skillfield_population::{Dim, FieldSpec};
 use skillfield_sigmapi::{Given, SampleNet};
-use skillfield_skill::{Dataset, Storage};
+use skillfield_skill::{Dataset, RESPONSE_FLOOR, Storage};
 use std::collections::{BTreeMap, HashSet};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -53,8 +53,6 @@ const MIN_UNITS: u32 = 4;
 pub const SAMPLES_FROM_DOF: usize = 6;
 /// Most babbled grid postures of a skill kept as its samples.
 const MAX_SAMPLES: u64 = 20_000_000;
-/// The floor a sample-kept skill answers above (the DNF input's full plateau, Eq. 19).
-pub const RESPONSE_FLOOR: f32 = 0.3;
 /// The hand spacings (mm) tried for a sample-kept reach skill, finest first.
 const SAMPLE_SPACINGS_MM: [f64; 10] = [
     60.0, 70.0, 80.0, 90.0, 100.0, 115.0, 130.0, 150.0, 175.0, 200.0,

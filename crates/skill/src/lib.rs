@@ -25,9 +25,9 @@ pub use spec::{FieldDecl, SkillSpec, Storage};
 pub use target::{Relation, Target};
 
 use serde::{Deserialize, Serialize};
-use skillfield_population::FieldSpec;
 /// FNV-1a, re-exported for cache keys and ids (defined with the field-spec hash).
 pub use skillfield_population::{FNV_OFFSET, fnv1a};
+use skillfield_population::{FieldSpec, SparseActivation};
 use skillfield_sigmapi::{
     Given, Layout, NetError, NetworkOptions, SampleNet, SigmaPi, TrainReport,
 };
@@ -55,6 +55,11 @@ pub struct SkillMeta {
     /// Training time in seconds.
     pub train_seconds: f64,
 }
+
+/// The floor above which a skill kept as its samples answers ([`Skill::respond`]): the DNF
+/// input's full plateau (Eq. 19's default ramp reaches 1 at 0.3), so every unit it leaves out
+/// would have added less than a full plateau.
+pub const RESPONSE_FLOOR: f32 = 0.3;
 
 /// A trained skill.
 #[derive(Debug, Clone)]
@@ -243,13 +248,38 @@ impl Skill {
         self.query_targets(&given, want)
     }
 
-    /// [`Skill::query`] with a [`Relation`] per given field: an [`Relation::AtLeast`] target
-    /// is encoded as the union of every value at or above it.
-    pub fn query_targets(
+    /// The response of the skill to its targets on field `want` (Eq. 11) as its non-zero
+    /// units: every unit for a skill kept as weights, the units at or above
+    /// [`RESPONSE_FLOOR`] for one kept as its samples (whose motor field may hold 10^7 units;
+    /// the answer is exact there, `SampleNet::query_above`).
+    pub fn respond(
         &self,
         given: &[(&str, &[f64], Relation)],
         want: &str,
-    ) -> Result<Vec<f32>, SkillError> {
+    ) -> Result<SparseActivation, SkillError> {
+        match &self.net {
+            Network::Weights(_) => Ok(SparseActivation::from_dense(
+                &self.query_targets(given, want)?,
+                0.0,
+            )),
+            Network::Samples(net) => {
+                let acts = self.encode_targets(given)?;
+                let (w, _) = self.field(want)?;
+                let g: Vec<(usize, Given<'_>)> =
+                    acts.iter().map(|(k, a)| (*k, Given::from(a))).collect();
+                net.query_above(&g, w, RESPONSE_FLOOR)
+                    .map_err(|source| SkillError::Net {
+                        skill: self.meta.name.clone(),
+                        source,
+                    })
+            }
+        }
+    }
+
+    fn encode_targets(
+        &self,
+        given: &[(&str, &[f64], Relation)],
+    ) -> Result<Vec<(usize, SparseActivation)>, SkillError> {
         let mut acts = Vec::with_capacity(given.len());
         for (name, value, relation) in given {
             let (k, f) = self.field(name)?;
@@ -263,6 +293,17 @@ impl Skill {
             })?;
             acts.push((k, a));
         }
+        Ok(acts)
+    }
+
+    /// [`Skill::query`] with a [`Relation`] per given field: an [`Relation::AtLeast`] target
+    /// is encoded as the union of every value at or above it.
+    pub fn query_targets(
+        &self,
+        given: &[(&str, &[f64], Relation)],
+        want: &str,
+    ) -> Result<Vec<f32>, SkillError> {
+        let acts = self.encode_targets(given)?;
         let (w, _) = self.field(want)?;
         let g: Vec<(usize, Given<'_>)> = acts.iter().map(|(k, a)| (*k, Given::from(a))).collect();
         self.net.query(&g, w).map_err(|source| SkillError::Net {

@@ -12,9 +12,10 @@
 use anyhow::{Context, Result, bail};
 use skillfield_bus::{
     Bus, MAX_DOF, MAX_FIELDS, MAX_SKILLS, MAX_TASK_DIMS, ResponseFlags, ResponseHeader,
-    SelectionHeader, SkillInfo, State, TaskTable, Wake, check_skill_name, drain, name, now_ns,
-    stop_requested, topics, wait_once,
+    SelectionHeader, SkillInfo, State, TaskTable, Unit, Wake, check_skill_name, drain, name,
+    now_ns, stop_requested, topics, wait_once,
 };
+use skillfield_population::SparseActivation;
 use skillfield_skill::refine::{self, RefineOptions};
 use skillfield_skill::{Relation, Skill, Target};
 pub use skillfield_system::ClimbSlope;
@@ -265,7 +266,7 @@ fn update_targets(
     table: &TaskTable,
     targets: &mut [Option<(Vec<f64>, Relation)>],
     header: &mut ResponseHeader,
-    response: &mut Vec<f32>,
+    response: &mut SparseActivation,
 ) {
     let new: Vec<Option<(Vec<f64>, Relation)>> = task_fields
         .iter()
@@ -290,13 +291,13 @@ fn update_targets(
             .filter_map(|(t, v)| v.as_ref().map(|(v, r)| (t.name.as_str(), v.as_slice(), *r)))
             .collect();
         if given.is_empty() {
-            response.fill(0.0);
+            response.clear();
         } else {
-            match skill.query_targets(&given, skill.meta.motor.as_str()) {
+            match skill.respond(&given, skill.meta.motor.as_str()) {
                 Ok(r) => *response = r,
                 Err(e) => {
                     tracing::warn!(error = %format!("{:#}", anyhow::Error::from(e)), "task refused");
-                    response.fill(0.0);
+                    response.clear();
                     targets.iter_mut().for_each(|t| *t = None);
                 }
             }
@@ -328,7 +329,8 @@ pub struct SkillNode {
     /// local models are computed there.
     command: Option<(Vec<f64>, u64, u64)>,
     targets: Vec<Option<(Vec<f64>, Relation)>>,
-    response: Vec<f32>,
+    /// The response's non-zero units (Eq. 11; [`Skill::respond`]).
+    response: SparseActivation,
     header: ResponseHeader,
 }
 
@@ -420,7 +422,7 @@ impl SkillNode {
         Ok(Self {
             name: name_s.to_string(),
             targets: vec![None; task_fields.len()],
-            response: vec![0f32; motor.units()],
+            response: SparseActivation::default(),
             task_fields,
             no_refine,
             models_ready: true,
@@ -477,7 +479,7 @@ impl SkillNode {
 
     /// Units of its motor field.
     pub fn units(&self) -> usize {
-        self.response.len()
+        self.skill.motor().units()
     }
 
     /// Its description: task fields and their domains, motor field hash, pid.
@@ -584,7 +586,7 @@ impl SkillNode {
     /// One response: the targets from the newest table (else the defaults; the solution
     /// manifold, Eq. 11, is recomputed only when they change), and with a state the task
     /// error and the local model at the observed posture (the gradient contribution).
-    pub fn on_tick(&mut self) -> Result<(&ResponseHeader, &[f32])> {
+    pub fn on_tick(&mut self) -> Result<(&ResponseHeader, &SparseActivation)> {
         // Targets are looked at only when a new table came: a refused target is not retried
         // every tick.
         if std::mem::take(&mut self.table_new) {
@@ -957,7 +959,10 @@ pub fn run(args: &Args) -> Result<()> {
         // The response travels when it changed (a new target, a new model of it) or a
         // reader needs it; else the header alone (crate skillfield_bus::field).
         let mut header = *header;
-        outbox.publish(&mut header, response)?;
+        outbox.publish_units(
+            &mut header,
+            response.iter().map(|(index, value)| Unit { index, value }),
+        )?;
         responses += 1;
     }
     tracing::info!(skill = %name_s, responses, "stopped");

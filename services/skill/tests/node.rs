@@ -75,13 +75,9 @@ fn state(a: f64, b: f64) -> State {
 }
 
 /// The value of joint b where the response is largest (unit centres 0, 1/9, ...).
-fn peak_b(response: &[f32]) -> f64 {
-    let (k, _) = response
-        .iter()
-        .enumerate()
-        .max_by(|x, y| x.1.total_cmp(y.1))
-        .unwrap();
-    (k % 10) as f64 / 9.0
+fn peak_b(response: &skillfield_population::SparseActivation) -> f64 {
+    let (k, _) = response.iter().max_by(|x, y| x.1.total_cmp(&y.1)).unwrap();
+    f64::from(k % 10) / 9.0
 }
 
 #[test]
@@ -90,7 +86,7 @@ fn without_a_target_the_response_is_empty_and_carries_no_task() {
     let (h, r) = n.on_tick().unwrap();
     assert!(!h.flags.has_task() && !h.flags.has_model());
     assert_eq!((h.seq, h.targets_seq), (1, 0));
-    assert!(r.iter().all(|&v| v == 0.0));
+    assert!(r.is_empty());
     let info = n.info().unwrap();
     assert_eq!(info.field_count, 1);
     assert_eq!(skillfield_bus::name_str(&info.fields[0].name), "b_only");
@@ -268,7 +264,7 @@ fn until_its_models_are_ready_a_skill_says_one_is_pending() {
     n.on_state(state(0.5, 0.2));
     let (h, r) = n.on_tick().unwrap();
     assert!(h.flags.has_task() && !h.flags.has_model() && h.flags.model_pending());
-    assert!(r.iter().any(|&v| v > 0.0), "the response goes out");
+    assert!(r.iter().any(|(_, v)| v > 0.0), "the response goes out");
     n.models_ready(skill());
     let (h, _) = n.on_tick().unwrap();
     assert!(h.flags.has_model() && !h.flags.model_pending());
