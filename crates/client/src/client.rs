@@ -22,6 +22,10 @@ pub struct Client {
     bus: Bus,
     status: Inbox<Status>,
     tasks: Inbox<TaskTable>,
+    /// The newest task table taken from `tasks`: the arbiter publishes it only when it
+    /// changes, so a table this client consumed (waiting for an acknowledgement) is still the
+    /// current one until another is pending.
+    table: std::cell::Cell<Option<TaskTable>>,
     task_out: Outbox<Task>,
 }
 
@@ -46,6 +50,7 @@ impl Client {
             namespace: namespace.to_string(),
             status: bus.subscriber::<Status>()?,
             tasks: bus.subscriber::<TaskTable>()?,
+            table: std::cell::Cell::new(None),
             task_out: bus.publisher::<Task>()?,
             bus,
         })
@@ -129,6 +134,10 @@ impl Client {
         let deadline = Instant::now() + Duration::from_millis(500);
         loop {
             if let Some(t) = self.tasks.latest()? {
+                self.table.set(Some(t));
+                return Ok(t);
+            }
+            if let Some(t) = self.table.get() {
                 return Ok(t);
             }
             if Instant::now() >= deadline {
@@ -186,6 +195,7 @@ impl Client {
                 last_sent = Some(Instant::now());
             }
             while let Some(tab) = self.tasks.next()? {
+                self.table.set(Some(tab));
                 if tab.last_request == t.request {
                     return Ok(tab);
                 }
