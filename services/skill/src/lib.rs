@@ -407,16 +407,7 @@ impl SkillNode {
                 bail!("--task {t}: the skill has no task field `{}`", t.field);
             }
         }
-        let header = ResponseHeader {
-            name: name(name_s).context("name fits")?,
-            host: skillfield_bus::host_name(),
-            skill_id: motor.stable_hash()
-                ^ skillfield_skill::fnv1a(name_s.as_bytes(), skillfield_skill::FNV_OFFSET),
-            field_hash: motor.stable_hash(),
-            priority,
-            origin: skillfield_bus::incarnation(),
-            ..ResponseHeader::default()
-        };
+        let header = response_header(name_s, &motor, priority)?;
         Ok(Self {
             name: name_s.to_string(),
             targets: vec![None; task_fields.len()],
@@ -857,32 +848,158 @@ fn models_when_ready(node: &mut SkillNode, transposing: &mut Option<Transposing>
     Ok(())
 }
 
-/// Runs the skill until SIGINT, SIGTERM or a stop request.
+/// One skill as the process loop ([`serve`]) drives it: a trained skill file
+/// ([`SkillNode`], through [`run`]), or a skill written elsewhere (the Python package's
+/// `skillfield.Skill`). The loop reads the bus and hands each input over as it arrives; the
+/// responder says what to publish. Whatever drives it, the arbiter sees the same messages:
+/// the announce, the skill's info, its responses with their header (name, motor field hash,
+/// priority, sequence numbers) and the stop request on its control service.
+pub trait Responder {
+    /// Its name on the bus.
+    fn name(&self) -> &str;
+    /// Units of its motor field.
+    fn units(&self) -> usize;
+    /// Its description (task fields and their domains, motor field hash, pid).
+    fn info(&self) -> Result<SkillInfo>;
+    /// A new task table.
+    fn on_tasks(&mut self, table: TaskTable);
+    /// A new simulator state.
+    fn on_state(&mut self, s: State);
+    /// The arbiter's command (rad), its `seq` and the arbiter's origin, or `None`.
+    fn on_command(&mut self, command: Option<(&[f64], u64, u64)>);
+    /// One tick: computes the response and hands its header and dense values to `publish`
+    /// (once; not at all publishes nothing this tick). An error stops the process.
+    fn respond(
+        &mut self,
+        publish: &mut dyn FnMut(&mut ResponseHeader, &[f32]) -> Result<()>,
+    ) -> Result<()>;
+}
+
+/// A trained skill file on the bus: its [`SkillNode`] and the thread building the transposed
+/// weights its local models need.
+struct FileSkill {
+    node: SkillNode,
+    transposing: Option<Transposing>,
+}
+
+impl Responder for FileSkill {
+    fn name(&self) -> &str {
+        self.node.name()
+    }
+    fn units(&self) -> usize {
+        self.node.units()
+    }
+    fn info(&self) -> Result<SkillInfo> {
+        self.node.info()
+    }
+    fn on_tasks(&mut self, table: TaskTable) {
+        self.node.on_tasks(table);
+    }
+    fn on_state(&mut self, s: State) {
+        self.node.on_state(s);
+    }
+    fn on_command(&mut self, command: Option<(&[f64], u64, u64)>) {
+        self.node.on_command(command);
+    }
+    fn respond(
+        &mut self,
+        publish: &mut dyn FnMut(&mut ResponseHeader, &[f32]) -> Result<()>,
+    ) -> Result<()> {
+        models_when_ready(&mut self.node, &mut self.transposing)?;
+        let (header, response) = self.node.on_tick()?;
+        let mut header = *header;
+        publish(&mut header, response)
+    }
+}
+
+/// Where and how fast [`serve`] runs a skill.
+#[derive(Debug, Clone)]
+pub struct Serve {
+    /// Namespace of the run.
+    pub namespace: String,
+    /// Responses per second.
+    pub rate: f64,
+    /// The launcher of the system: the skill stops when it is gone.
+    pub launcher: Option<skillfield_bus::process::ProcessId>,
+    /// What the skill was made from (a file name), for the log.
+    pub origin: String,
+}
+
+/// The header of a skill's responses: its name, host, id, motor field hash, priority and
+/// this process's incarnation; the sequence numbers start at 0.
+pub fn response_header(
+    skill: &str,
+    motor: &skillfield_population::FieldSpec,
+    priority: f32,
+) -> Result<ResponseHeader> {
+    check_skill_name(skill)?;
+    if !(priority.is_finite() && priority >= 0.0) {
+        bail!("--priority {priority} must be finite and >= 0");
+    }
+    Ok(ResponseHeader {
+        name: name(skill).context("name fits")?,
+        host: skillfield_bus::host_name(),
+        skill_id: motor.stable_hash()
+            ^ skillfield_skill::fnv1a(skill.as_bytes(), skillfield_skill::FNV_OFFSET),
+        field_hash: motor.stable_hash(),
+        priority,
+        origin: skillfield_bus::incarnation(),
+        ..ResponseHeader::default()
+    })
+}
+
+/// Runs the skill of a file until SIGINT, SIGTERM or a stop request.
 pub fn run(args: &Args) -> Result<()> {
-    let (mut node, name_s, mut transposing) = start_node(args)?;
-    let origin = args.file.display().to_string();
-    let bus = Bus::open(&args.namespace, &format!("skill-{name_s}"))?;
+    let (node, _, transposing) = start_node(args)?;
+    let mut skill = FileSkill { node, transposing };
+    serve(
+        &Serve {
+            namespace: args.namespace.clone(),
+            rate: args.rate,
+            launcher: args.launcher,
+            origin: args.file.display().to_string(),
+        },
+        &mut skill,
+    )?;
+    Ok(())
+}
+
+/// Runs `skill` on the bus of `opts.namespace` at `opts.rate` until SIGINT, SIGTERM, a stop
+/// request over the bus or the launcher's end; returns the responses it published. The loop
+/// reads the bus, hands the inputs to the responder and publishes what it answers: a response
+/// travels when it changed or a reader needs it, else its header alone (crate
+/// `skillfield_bus::field`).
+pub fn serve(opts: &Serve, skill: &mut dyn Responder) -> Result<u64> {
+    if !(opts.rate.is_finite() && opts.rate > 0.0) {
+        bail!("--rate must be > 0");
+    }
+    let name_s = skill.name().to_string();
+    let bus = Bus::open(&opts.namespace, &format!("skill-{name_s}"))?;
+    // The wait set first: from here on SIGINT and SIGTERM are only recorded (the first wait
+    // returns `Wake::Stop`), so a signal while the ports open, after the skill is already
+    // listed, still stops it cleanly.
+    let ws = bus.wait_set()?;
     let running = bus.list_skills()?;
     if running.len() >= MAX_SKILLS && !running.contains(&name_s) {
         bail!(
             "namespace `{}` already runs {} skills, the most it can hold (MAX_SKILLS = {MAX_SKILLS}); stop one first",
-            args.namespace,
+            opts.namespace,
             running.len()
         );
     }
     let mut outbox = bus
-        .slice_publisher_of::<ResponseHeader>(&name_s, node.units())
+        .slice_publisher_of::<ResponseHeader>(&name_s, skill.units())
         .with_context(|| {
             format!("starting skill `{name_s}` (is a skill of that name already running?)")
         })?;
     let info_out = bus.publisher_of::<SkillInfo>(&name_s)?;
-    info_out.send(node.info()?)?;
+    info_out.send(skill.info()?)?;
     let tasks_in = bus.subscriber::<TaskTable>()?;
     let state_in = bus.subscriber::<State>().map_err(|e| {
         if e.is_full() {
             anyhow::anyhow!(
                 "namespace `{}` has no room for another reader of `state` (it is sized for MAX_SKILLS = {MAX_SKILLS} skills, the arbiter and {} observers)",
-                args.namespace,
+                opts.namespace,
                 topics::OBSERVERS
             )
         } else {
@@ -893,8 +1010,7 @@ pub fn run(args: &Args) -> Result<()> {
     let selection_in = bus.slice_subscriber::<SelectionHeader>()?;
     let control = bus.listener_of(&topics::CONTROL, &name_s)?;
     let task_wake = bus.waker::<TaskTable>()?;
-    let ws = bus.wait_set()?;
-    let period = Duration::from_secs_f64(1.0 / args.rate);
+    let period = Duration::from_secs_f64(1.0 / opts.rate);
     // The guard keeps the tick attached for the life of the loop.
     let _tick = ws.attach_interval(period).context("attaching the tick")?;
     let on_control = ws
@@ -905,13 +1021,12 @@ pub fn run(args: &Args) -> Result<()> {
         .context("attaching tasks")?;
     tracing::info!(
         skill = %name_s,
-        file = %origin,
-        priority = args.priority,
-        units = node.units(),
+        file = %opts.origin,
+        units = skill.units(),
         "running"
     );
     let mut responses = 0u64;
-    let mut watch = skillfield_bus::process::LauncherWatch::new(args.launcher);
+    let mut watch = skillfield_bus::process::LauncherWatch::new(opts.launcher);
     loop {
         let mut stop = false;
         let wake = wait_once(&ws, period * 4, |id| {
@@ -940,28 +1055,26 @@ pub fn run(args: &Args) -> Result<()> {
         }
         info_out.update_connections()?;
         if let Some(t) = tasks_in.latest()? {
-            node.on_tasks(t);
+            skill.on_tasks(t);
         }
         if let Some(s) = state_in.latest()? {
-            node.on_state(s);
+            skill.on_state(s);
         }
         if let Some(h) = selection_in.each_with(|h, _| *h)? {
             let dof = (h.dof as usize).min(MAX_DOF);
-            node.on_command(
+            skill.on_command(
                 (h.has_peak.get() && h.command_seq > 0)
                     .then(|| (&h.command[..dof], h.command_seq, h.origin)),
             );
         }
-        models_when_ready(&mut node, &mut transposing)?;
-        let (header, response) = node.on_tick()?;
-        // The response travels when it changed (a new target, a new model of it) or a
-        // reader needs it; else the header alone (crate skillfield_bus::field).
-        let mut header = *header;
-        outbox.publish(&mut header, response)?;
-        responses += 1;
+        skill.respond(&mut |header, response| {
+            outbox.publish(header, response)?;
+            responses += 1;
+            Ok(())
+        })?;
     }
     tracing::info!(skill = %name_s, responses, "stopped");
-    Ok(())
+    Ok(responses)
 }
 
 #[cfg(test)]
