@@ -335,6 +335,7 @@ pub fn run(args: &Args) -> Result<()> {
         "arbiter",
     );
     let mut skills = Inboxes::default();
+    let mut receipts = Receipts::default();
     let began = Instant::now();
     let mut schedule = Schedule::new(rate, began);
     let mut last_sweep = Instant::now() - Duration::from_secs(1);
@@ -381,7 +382,10 @@ pub fn run(args: &Args) -> Result<()> {
         }
         for (skill, inbox) in &skills.inboxes {
             // Every pending sample: one may carry the content the newest only names.
-            inbox.each_with(|h, v| arb.on_response(skill, h, v, now))?;
+            inbox.each_with(|h, v| {
+                receipts.record(skill, h.sent_ns);
+                arb.on_response(skill, h, v, now);
+            })?;
         }
         if !is_tick {
             continue;
@@ -392,7 +396,57 @@ pub fn run(args: &Args) -> Result<()> {
     drop(rescan_tx);
     let _ = housekeeper.join();
     log_stopped(&arb, began);
+    receipts.log();
     Ok(())
+}
+
+/// Per skill, the time from each response's `sent_ns` (stamped by the skill as it publishes)
+/// to its receipt here, when the loop takes it from the skill's inbox: logged as the arbiter
+/// stops (the Python skill harness, `python/bench/skill_latency.py`, reads it).
+#[derive(Debug, Default)]
+struct Receipts {
+    by_skill: BTreeMap<String, Vec<f32>>,
+}
+
+impl Receipts {
+    /// At most this many per skill (4 MB; 2.9 hours at 100 Hz).
+    const CAP: usize = 1 << 20;
+
+    fn record(&mut self, skill: &str, sent_ns: u64) {
+        let now = skillfield_bus::now_ns();
+        if sent_ns == 0 || now < sent_ns {
+            return;
+        }
+        #[allow(clippy::cast_precision_loss)]
+        let us = (now - sent_ns) as f32 * 1e-3;
+        match self.by_skill.get_mut(skill) {
+            Some(v) if v.len() < Self::CAP => v.push(us),
+            Some(_) => {}
+            None => {
+                self.by_skill.insert(skill.to_string(), vec![us]);
+            }
+        }
+    }
+
+    fn log(&mut self) {
+        for (skill, v) in &mut self.by_skill {
+            v.sort_by(f32::total_cmp);
+            #[allow(
+                clippy::cast_possible_truncation,
+                clippy::cast_sign_loss,
+                clippy::cast_precision_loss
+            )]
+            let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+            tracing::info!(
+                skill = %skill,
+                responses = v.len(),
+                p50_us = q(0.5),
+                p99_us = q(0.99),
+                max_us = q(1.0),
+                "response latency, sent to received"
+            );
+        }
+    }
 }
 
 /// The arbiter's counts since `began`, logged as it stops (the harnesses read them).
