@@ -1,4 +1,4 @@
-//! A Python skill on the skill service's loop: [`run_skill`] hands a [`PySkill`] to
+//! A Python skill on the skill service's loop: [`run_skill`] hands a `PySkill` to
 //! `skillfield_skill_service::serve`, the loop every Rust skill runs, so the arbiter sees the
 //! same announce, info, header (name, motor field hash, priority, sequence numbers), stale
 //! limit and stop request. Each tick calls the Python object back with the GIL; its array is
@@ -128,6 +128,11 @@ pub fn motor_field(system: Option<PathBuf>, namespace: Option<&str>) -> PyResult
     Ok(MotorField { spec: sys.motor })
 }
 
+/// A local model from Python: the jacobian (task units per radian) and the error.
+type Model<'py> = (PyReadonlyArray2<'py, f64>, PyReadonlyArray1<'py, f64>);
+/// What `_sf_tick` answers with a response: the array and the local model, if any.
+type Answer<'py> = (PyReadonlyArrayDyn<'py, f32>, Option<Model<'py>>);
+
 /// A Python skill as the loop drives it.
 struct PySkill {
     /// The Python `skillfield.Skill` (its `_sf_tick` is called each tick).
@@ -214,10 +219,7 @@ impl PySkill {
             h.sent_ns = now_ns();
             return Ok(publish(h, &self.zeros));
         }
-        let (response, model): (
-            PyReadonlyArrayDyn<'_, f32>,
-            Option<(PyReadonlyArray2<'_, f64>, PyReadonlyArray1<'_, f64>)>,
-        ) = answer.extract()?;
+        let (response, model): Answer<'_> = answer.extract()?;
         let values = response
             .as_slice()
             .map_err(|e| errors::invalid(format!("respond(): {e}")))?;

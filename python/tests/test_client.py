@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import skillfield
+from conftest import REPO as ROOT
 from conftest import TARGET, namespace_files, sf, unique_namespace
 
 
@@ -100,3 +101,23 @@ def test_launch_refuses_a_bad_system_file_with_its_error(tmp_path):
     with pytest.raises(skillfield.FailedError, match=r"bad\.toml"):
         skillfield.launch(bad, namespace=ns, timeout=60, log=tmp_path / "launch.log")
     assert namespace_files(ns) == []
+
+
+def test_a_skill_trained_from_numpy_starts_through_the_launcher_and_stops(icub, tmp_path):
+    grid = tmp_path / "grid.csv"
+    sf("babble", "--robot", ROOT / "config" / "robots" / "icub_right_arm.toml", "--grid", 10, "--out", grid)
+    data = np.genfromtxt(grid, delimiter=",", names=True)
+    net = skillfield.train(ROOT / "config" / "skills" / "icub_shoulder_roll.toml", data)
+    path = tmp_path / "roll.skill"
+    net.save(path)
+    with icub.client() as c:
+        started = c.start_skill(path, name="roll", priority=2.0, tasks={"shoulder_roll": [1.2]})
+        assert started["name"] == "roll"
+        assert started["supervisor"] == {"launcher": c.status()["launcher"]["pid"]}
+        assert started["state"] == "active"
+        with pytest.raises(skillfield.InvalidInputError, match="already running"):
+            c.start_skill(path, name="roll")
+        listed = {k["name"]: k for k in c.skills()}
+        assert listed["roll"]["priority"] == pytest.approx(2.0)
+        c.stop_skill("roll")
+        assert "roll" not in c.skill_names()

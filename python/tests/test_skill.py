@@ -75,6 +75,8 @@ def test_a_python_skill_joins_moves_the_final_posture_toward_its_preference_and_
         assert with_pref["status"] == "converged", with_pref
         assert with_pref["error_m"] < 1e-3
         d_alone, d_with = grid_distance(motor, a, far), grid_distance(motor, b, far)
+        print(f"\nposture skill: {d_alone:.2f} -> {d_with:.2f} grid steps from the preferred posture; "
+              f"hand error {alone['error_m'] * 1e3:.3f} -> {with_pref['error_m'] * 1e3:.3f} mm")
         assert d_with < d_alone - 1.0, f"final posture {b} vs alone {a}, preferred {far}: {d_with} vs {d_alone} grid steps"
         c.clear_task("hand")
         c.stop_skill("posture")

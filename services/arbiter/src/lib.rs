@@ -382,10 +382,7 @@ pub fn run(args: &Args) -> Result<()> {
         }
         for (skill, inbox) in &skills.inboxes {
             // Every pending sample: one may carry the content the newest only names.
-            inbox.each_with(|h, v| {
-                receipts.record(skill, h.sent_ns);
-                arb.on_response(skill, h, v, now);
-            })?;
+            inbox.each_with(|h, v| receipts.take(&mut arb, skill, h, v, now))?;
         }
         if !is_tick {
             continue;
@@ -395,8 +392,7 @@ pub fn run(args: &Args) -> Result<()> {
     }
     drop(rescan_tx);
     let _ = housekeeper.join();
-    log_stopped(&arb, began);
-    receipts.log();
+    log_stopped(&arb, began, &mut receipts);
     Ok(())
 }
 
@@ -411,6 +407,19 @@ struct Receipts {
 impl Receipts {
     /// At most this many per skill (4 MB; 2.9 hours at 100 Hz).
     const CAP: usize = 1 << 20;
+
+    /// Records the receipt of a response of `skill` and hands it to the arbiter.
+    fn take(
+        &mut self,
+        arb: &mut Arbiter,
+        skill: &str,
+        h: &skillfield_bus::ResponseHeader,
+        payload: &[skillfield_bus::Unit],
+        now: Instant,
+    ) {
+        self.record(skill, h.sent_ns);
+        arb.on_response(skill, h, payload, now);
+    }
 
     fn record(&mut self, skill: &str, sent_ns: u64) {
         let now = skillfield_bus::now_ns();
@@ -450,7 +459,7 @@ impl Receipts {
 }
 
 /// The arbiter's counts since `began`, logged as it stops (the harnesses read them).
-fn log_stopped(arb: &Arbiter, began: Instant) {
+fn log_stopped(arb: &Arbiter, began: Instant, receipts: &mut Receipts) {
     let seconds = began.elapsed().as_secs_f64();
     #[allow(clippy::cast_precision_loss)]
     let rate_hz = arb.ticks() as f64 / seconds.max(1e-9);
@@ -461,6 +470,7 @@ fn log_stopped(arb: &Arbiter, began: Instant) {
         rate_hz,
         "arbiter stopped"
     );
+    receipts.log();
 }
 
 #[cfg(test)]
