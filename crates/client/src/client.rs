@@ -26,8 +26,18 @@ pub struct Client {
     /// changes, so a table this client consumed (waiting for an acknowledgement) is still the
     /// current one until another is pending.
     table: std::cell::Cell<Option<TaskTable>>,
+    /// The newest status taken from `status` and when: [`Client::status`] answers with it
+    /// while no newer one is pending and it is younger than [`FRESH`].
+    seen: std::cell::Cell<Option<(Status, Instant)>>,
+    /// The launcher's report (history 1, sent when it changes), and the newest one taken.
+    system: Inbox<SystemInfo>,
+    system_seen: std::cell::Cell<Option<SystemInfo>>,
     task_out: Outbox<Task>,
 }
+
+/// A status this young is still the newest when no newer one is pending (the arbiter sends
+/// one every 10 ms).
+const FRESH: Duration = Duration::from_millis(50);
 
 impl std::fmt::Debug for Client {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -51,6 +61,9 @@ impl Client {
             status: bus.subscriber::<Status>()?,
             tasks: bus.subscriber::<TaskTable>()?,
             table: std::cell::Cell::new(None),
+            seen: std::cell::Cell::new(None),
+            system: bus.subscriber::<SystemInfo>()?,
+            system_seen: std::cell::Cell::new(None),
             task_out: bus.publisher::<Task>()?,
             bus,
         })
@@ -68,7 +81,11 @@ impl Client {
 
     /// The newest status, `None` if none is there yet.
     pub fn latest_status(&self) -> Result<Option<Status>> {
-        Ok(self.status.latest()?)
+        let s = self.status.latest()?;
+        if let Some(s) = s {
+            self.seen.set(Some((s, Instant::now())));
+        }
+        Ok(s)
     }
 
     /// Waits up to `timeout` for a status that satisfies `ok`.
@@ -79,7 +96,7 @@ impl Client {
     ) -> Result<Option<Status>> {
         let deadline = Instant::now() + timeout;
         loop {
-            if let Some(s) = self.status.latest()?
+            if let Some(s) = self.latest_status()?
                 && ok(&s)
             {
                 return Ok(Some(s));
@@ -92,7 +109,17 @@ impl Client {
     }
 
     /// The arbiter's status; [`Error::NotRunning`] if no arbiter reports within 2 s.
+    /// A client that asks again within 50 ms, with no newer status pending, gets the same one
+    /// (it is still the newest) without waiting for the next.
     pub fn status(&self) -> Result<Status> {
+        if let Some(s) = self.latest_status()? {
+            return Ok(s);
+        }
+        if let Some((s, at)) = self.seen.get()
+            && at.elapsed() < FRESH
+        {
+            return Ok(s);
+        }
         self.wait_status(QUERY_WAIT, |_| true)?
             .ok_or_else(|| self.not_running())
     }
@@ -106,8 +133,30 @@ impl Client {
     }
 
     /// The report of the namespace's launcher, if one runs.
+    /// The client keeps its reader of the report, so only a first call waits (up to 300 ms)
+    /// for the launcher to deliver it.
     pub fn launcher(&self) -> Result<Option<SystemInfo>> {
-        Ok(skillfield_launch::launcher_info(&self.bus)?)
+        let deadline = Instant::now() + Duration::from_millis(300);
+        let info = loop {
+            if let Some(i) = self.system.latest()? {
+                self.system_seen.set(Some(i));
+                break Some(i);
+            }
+            if let Some(i) = self.system_seen.get() {
+                break Some(i);
+            }
+            if Instant::now() >= deadline {
+                break None;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        };
+        Ok(info.filter(|i| {
+            skillfield_bus::process::ProcessId {
+                pid: i.launcher_pid,
+                start: i.launcher_start,
+            }
+            .alive()
+        }))
     }
 
     /// The whole picture as `status --json` prints it: arbiter, simulator, command, skills,
