@@ -192,3 +192,63 @@ def test_a_skill_with_a_task_field_sees_its_target_and_the_cli_checks_against_it
         c.clear_task("posture_hint")
         c.stop_skill("echo")
     assert p.wait(10) == 0, p.text()
+
+
+@pytest.mark.parametrize("with_model", [True, False], ids=["local-model", "no-model"])
+def test_a_local_model_from_python_refines_the_command_to_its_target(icub, procs, tmp_path, with_model):
+    """A skill alone on a 1-D task (the elbow at a value between two unit centres) whose
+    response is the slab of postures at the unit below it: the field selects there, half a
+    grid step (0.1 rad) off. With its local model (d elbow / d joints, the error) the
+    refinement takes the elbow the rest of the way; without one the arm stays off."""
+    motor = skillfield.motor_field(system=ICUB_REACH)
+    lo, hi = motor.ranges[3]
+    step = (hi - lo) / (motor.shape[3] - 1)
+    goal = lo + 4.5 * step  # midway between units 4 and 5
+    model = (
+        "    def local_model(self, state):\n"
+        "        return [[0.0, 0.0, 0.0, 1.0]], [self.goal - state.joints[3]]\n"
+    ) if with_model else ""
+    script = tmp_path / "elbow_skill.py"
+    script.write_text(
+        "import numpy as np, skillfield\n"
+        "class Elbow(skillfield.Skill):\n"
+        f"    task_fields = {{'elbow_goal': [({lo!r}, {hi!r})]}}\n"
+        "    def respond(self, state, tasks):\n"
+        "        t = tasks.get('elbow_goal')\n"
+        "        if t is None:\n"
+        "            return None\n"
+        "        self.goal = t.values[0]\n"
+        "        lo, hi = self.motor.ranges[3]\n"
+        "        k = int(np.floor((self.goal - lo) / (hi - lo) * (self.motor.shape[3] - 1)))\n"
+        "        r = np.zeros(self.motor.shape, np.float32)\n"
+        "        r[..., k] = 1.0\n"
+        "        return r\n"
+        + model
+        + f"skillfield.run_skill(Elbow(), namespace={icub.namespace!r}, name='elbow', priority=1.0)\n"
+    )
+    p = procs(python_script(script), tmp_path / "elbow.log")
+    with icub.client() as c:
+        wait_for("elbow joins", lambda: "elbow" in [k["name"] for k in c.skills()], 30)
+        c.set_task("elbow_goal", [goal])
+
+        def settled():
+            st = c.status()
+            sim = st["simulator"]
+            if not (st["arbiter"]["solution"] and sim and not sim["moving"]):
+                return None
+            if with_model and abs(sim["joints"][3] - goal) >= 1e-3:
+                return None
+            return st
+
+        time.sleep(1.0)  # the selection forms and the arm starts moving
+        st = wait_for("the arm settles", settled, 30)
+        elbow = {k["name"]: k for k in st["skills"]}["elbow"]
+        assert elbow["state"] == "active"
+        off = abs(st["simulator"]["joints"][3] - goal)
+        if with_model:
+            assert off < 1e-3 and elbow["task_error"] < 1e-3, (off, elbow)
+        else:
+            assert off > 0.25 * step, f"without a local model the elbow ended {off} rad from the goal"
+        c.clear_task("elbow_goal")
+        c.stop_skill("elbow")
+    assert p.wait(10) == 0, p.text()
