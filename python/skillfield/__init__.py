@@ -386,8 +386,9 @@ class Skill:
     - optionally ``local_model(self, state)``: ``(jacobian, error)`` with the jacobian of the
       skill's task value by the joints (shape ``(m, joints)``, task units per radian) and
       the error toward its target (length ``m``, task units), or ``None``; the arbiter's
-      refinement composes it by priority. Without it the refinement ignores the skill (as
-      with ``--no-refine``).
+      refinement composes it by priority. It is called right after a ``respond`` that
+      returned an array (keep the target ``respond`` saw on ``self``). Without it the
+      refinement ignores the skill (as with ``--no-refine``).
     - optionally ``start(self)``: called once before the first response, with ``self.motor``
       set (to precompute a response).
 

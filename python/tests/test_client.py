@@ -45,6 +45,7 @@ def test_set_and_clear_a_task_and_reach_a_target(icub):
             assert col in row, col
         hand = np.array([row["hand_x"], row["hand_y"], row["hand_z"]])
         assert np.linalg.norm(hand - TARGET) == pytest.approx(row["error_m"], abs=1e-12)
+        c.clear_task("hand")
 
 
 def test_bad_input_raises_a_clear_exception_and_leaves_the_system_as_it_was(icub):

@@ -16,6 +16,7 @@ from conftest import (
     namespace_files,
     processes_of,
     python_script,
+    sf,
     unique_namespace,
     wait_for,
 )
@@ -141,6 +142,7 @@ def test_a_bad_response_stops_the_skill_with_a_clear_exception_and_the_system_ru
         wait_for("the arbiter drops it", lambda: [k["name"] for k in c.skills()] == before, 10)
         row = c.reach(TARGET, timeout=20)
         assert row["status"] == "converged"
+        c.clear_task("hand")
 
 
 def test_bad_skill_options_are_refused_before_anything_runs(icub):
@@ -190,7 +192,8 @@ def test_a_skill_with_a_task_field_sees_its_target_and_the_cli_checks_against_it
         st = {k["name"]: k for k in c.skills()}["echo"]["state"]
         assert st == "idle", st  # it returned None: no contribution
         c.clear_task("posture_hint")
-        c.stop_skill("echo")
+        # Stopped from the CLI, as a Rust skill.
+        assert "skill `echo` stopped" in sf("skill", "stop", "echo", "--namespace", icub.namespace).stdout
     assert p.wait(10) == 0, p.text()
 
 
@@ -228,6 +231,7 @@ def test_a_local_model_from_python_refines_the_command_to_its_target(icub, procs
     )
     p = procs(python_script(script), tmp_path / "elbow.log")
     with icub.client() as c:
+        assert c.task_fields() == [], "another test left a task set"
         wait_for("elbow joins", lambda: "elbow" in [k["name"] for k in c.skills()], 30)
         c.set_task("elbow_goal", [goal])
 
@@ -241,7 +245,10 @@ def test_a_local_model_from_python_refines_the_command_to_its_target(icub, procs
             return st
 
         time.sleep(1.0)  # the selection forms and the arm starts moving
-        st = wait_for("the arm settles", settled, 30)
+        try:
+            st = wait_for("the arm settles", settled, 30)
+        except AssertionError:
+            raise AssertionError(f"the arm did not settle at the goal {goal}: {c.status()}") from None
         elbow = {k["name"]: k for k in st["skills"]}["elbow"]
         assert elbow["state"] == "active"
         off = abs(st["simulator"]["joints"][3] - goal)
