@@ -22,9 +22,8 @@ use rand::{Rng, SeedableRng};
 use skillfield_client::quantile;
 use skillfield_kinematics::{OracleOptions, Robot, reach_from};
 use skillfield_launch::grid_posture;
-use skillfield_population::{Dim, FieldSpec};
+use skillfield_population::{Activation, Dim, FieldSpec, SparseActivation};
 use skillfield_sigmapi::{Given, SampleNet};
-use std::collections::HashSet;
 use std::io::Write;
 use std::time::Instant;
 
@@ -122,7 +121,6 @@ fn main() {
         if answer.is_empty() {
             empty += 1;
         }
-        let active: HashSet<u32> = answer.indices().iter().copied().collect();
         // The oracle's solutions from 32 random starts.
         let (mut found, mut near) = (0usize, 0usize);
         for _ in 0..32 {
@@ -134,7 +132,7 @@ fn main() {
                 continue;
             };
             found += 1;
-            if within_one_step(&motor, &sol, &active) {
+            if within_one_step(&motor, &sol, &answer) {
                 near += 1;
             }
             // The local fit at the solution against the true Jacobian.
@@ -219,13 +217,12 @@ fn main() {
     .unwrap();
 }
 
-/// Whether some unit of `active` is within one grid step of posture `q` in every joint.
-fn within_one_step(motor: &FieldSpec, q: &[f64], active: &HashSet<u32>) -> bool {
-    #[allow(clippy::cast_possible_truncation)] // a field's units fit u32
+/// Whether some unit of `answer` is within one grid step of posture `q` in every joint.
+fn within_one_step(motor: &FieldSpec, q: &[f64], answer: &SparseActivation) -> bool {
     motor
         .units_near(q, 1.0)
         .iter()
-        .any(|&u| active.contains(&(u as u32)))
+        .any(|&u| answer.get(u) > 0.0)
 }
 
 /// The true hand Jacobian (central differences), row-major 3 x dof (an evaluation).

@@ -29,7 +29,7 @@ use crate::cache::{Progress, babble_dataset};
 use anyhow::{Context, Result, bail};
 use rand::{Rng, SeedableRng, rngs::StdRng};
 use skillfield_kinematics::{LearnedJoint, Robot, UrdfArm, UrdfJoint, UrdfJointKind, urdf_chain};
-use skillfield_population::{Dim, FieldSpec};
+use skillfield_population::{Activation, Dim, FieldSpec};
 use skillfield_sigmapi::{Given, SampleNet};
 use skillfield_skill::{Dataset, RESPONSE_FLOOR, Storage};
 use std::collections::{BTreeMap, HashSet};
@@ -57,6 +57,9 @@ const MAX_SAMPLES: u64 = 20_000_000;
 const SAMPLE_SPACINGS_MM: [f64; 10] = [
     60.0, 70.0, 80.0, 90.0, 100.0, 115.0, 130.0, 150.0, 175.0, 200.0,
 ];
+/// Targets, and the oracle's random starts for each, that size a sample-kept hand field.
+const SIZING_TARGETS: usize = 16;
+const SIZING_STARTS: usize = 16;
 /// The share of the oracle's solutions the chosen spacing must hold.
 const HELD_GOAL: f64 = 0.96;
 
@@ -757,98 +760,80 @@ fn estimate_weights(motor: &FieldSpec, hand: &FieldSpec, data: &Dataset) -> Resu
     Ok(sampled_nnz * total_rows / sampled_rows.max(1))
 }
 
-fn reach_spec(plan: &Plan, hand: &HandField, est: (u64, u64)) -> String {
+fn reach_spec(plan: &Plan, sized: &Sized) -> String {
+    let hand = &sized.hand;
     let mut t = String::new();
     let _ = writeln!(
         t,
         "# {}'s kinematics: the learned joints <-> the hand position (written by `skillfield init`).",
         plan.name
     );
-    let _ = writeln!(
-        t,
-        "# Trained on the babbling grid; the inverse query (hand -> joints) is the hot one, so the hand"
-    );
-    let _ = writeln!(
-        t,
-        "# field indexes the weights. Estimated {} non-zero weights, {:.2} GB at peak (a skill",
-        est.0,
-        est.1 as f64 / 1e9
-    );
-    let _ = writeln!(t, "# process building its transposed copy).");
+    let (keep, workspace) = match sized.held {
+        None => {
+            let _ = writeln!(
+                t,
+                "# Trained on the babbling grid; the inverse query (hand -> joints) is the hot one, so the hand"
+            );
+            let _ = writeln!(
+                t,
+                "# field indexes the weights. Estimated {} non-zero weights, {:.2} GB at peak (a skill",
+                sized.weights,
+                sized.peak as f64 / 1e9
+            );
+            let _ = writeln!(t, "# process building its transposed copy).");
+            (
+                "index = \"hand\"",
+                format!(
+                    ", from the\n# samples' density: a reachable point is at most {:.1} mm from a grid sample (p99), {NEAREST_P99_STEPS} steps.",
+                    hand.nearest_p99 * 1e3
+                ),
+            )
+        }
+        Some(held) => {
+            let n: u64 = plan.units.iter().map(|&u| u64::from(u)).product();
+            let _ = writeln!(
+                t,
+                "# Kept as its {n} babbled grid samples ({:.0} MB with their indices): the weights over {n}",
+                sized.store as f64 / 1e6
+            );
+            let _ = writeln!(
+                t,
+                "# motor units would not fit. Its local models are fitted to the samples near the posture."
+            );
+            let workspace = if held.is_nan() {
+                "as given.".to_string()
+            } else {
+                format!(
+                    ": the\n# finest tried at which the answer held {:.1} % of the oracle's solutions of {SIZING_TARGETS} targets (goal {:.0} %).",
+                    100.0 * held,
+                    100.0 * HELD_GOAL
+                )
+            };
+            ("storage = \"samples\"", workspace)
+        }
+    };
     let _ = writeln!(t, "name = {}", toml_str(&format!("{}_reach", plan.name)));
     let _ = writeln!(
         t,
         "description = {}",
         toml_str(&format!("forward and inverse kinematics of {}", plan.name))
     );
-    let _ = writeln!(t, "motor = \"joints\"\nindex = \"hand\"\n");
+    let _ = writeln!(t, "motor = \"joints\"\n{keep}\n");
     let cols: Vec<String> = plan.choice.learned.iter().map(|j| j.name.clone()).collect();
     field_block(&mut t, "joints", &cols, &plan.units, &plan.ranges);
     let _ = writeln!(t);
-    let _ = writeln!(
-        t,
-        "# The workspace (the babbled hand positions' box, widened 3 %); spacing {:.1} / {:.1} / {:.1} mm, from the",
-        hand.spacing[0] * 1e3,
-        hand.spacing[1] * 1e3,
-        hand.spacing[2] * 1e3
-    );
-    let _ = writeln!(
-        t,
-        "# samples' density: a reachable point is at most {:.1} mm from a grid sample (p99), {NEAREST_P99_STEPS} steps.",
-        hand.nearest_p99 * 1e3
-    );
-    let xyz = ["x", "y", "z"].map(String::from);
-    field_block(&mut t, "hand", &xyz, &hand.units, &hand.range);
-    t
-}
-
-fn reach_samples_spec(plan: &Plan, hand: &HandField, held: f64) -> String {
-    let mut t = String::new();
-    let n: u64 = plan.units.iter().map(|&u| u64::from(u)).product();
-    let hand_units: u64 = hand.units.iter().map(|&u| u64::from(u)).product();
-    let (_, store) = sample_bytes(n, plan.units.len() as u64, n, hand_units);
-    let _ = writeln!(
-        t,
-        "# {}'s kinematics: the learned joints <-> the hand position (written by `skillfield init`).",
-        plan.name
-    );
-    let _ = writeln!(
-        t,
-        "# Kept as its {n} babbled grid samples ({:.0} MB with their indices): the weights over {n}",
-        store as f64 / 1e6
-    );
-    let _ = writeln!(
-        t,
-        "# motor units would not fit. Its local models are fitted to the samples near the posture."
-    );
-    let _ = writeln!(t, "name = {}", toml_str(&format!("{}_reach", plan.name)));
-    let _ = writeln!(
-        t,
-        "description = {}",
-        toml_str(&format!("forward and inverse kinematics of {}", plan.name))
-    );
-    let _ = writeln!(t, "motor = \"joints\"\nstorage = \"samples\"\n");
-    let cols: Vec<String> = plan.choice.learned.iter().map(|j| j.name.clone()).collect();
-    field_block(&mut t, "joints", &cols, &plan.units, &plan.ranges);
-    let _ = writeln!(t);
-    if held.is_nan() {
+    if sized.held.is_some_and(f64::is_nan) {
         let _ = writeln!(
             t,
-            "# The workspace (the babbled hand positions' box, widened 3 %); the spacing as given."
+            "# The workspace (the babbled hand positions' box, widened 3 %); the spacing {workspace}"
         );
     } else {
         let _ = writeln!(
             t,
-            "# The workspace (the babbled hand positions' box, widened 3 %); spacing {:.1} / {:.1} / {:.1} mm: the",
+            "# The workspace (the babbled hand positions' box, widened 3 %); spacing {:.1} / {:.1} / {:.1} mm{workspace}",
             hand.spacing[0] * 1e3,
             hand.spacing[1] * 1e3,
             hand.spacing[2] * 1e3
-        );
-        let _ = writeln!(
-            t,
-            "# finest tried at which the answer held {:.1} % of the oracle's solutions of 16 targets (goal {:.0} %).",
-            100.0 * held,
-            100.0 * HELD_GOAL
         );
     }
     let xyz = ["x", "y", "z"].map(String::from);
@@ -999,7 +984,15 @@ struct Sized {
     robot: Robot,
     hand: HandField,
     grid: u32,
+    /// Estimated non-zero weights (0 for skills kept as samples).
     weights: u64,
+    /// The largest process's peak (bytes): the weights' or the samples' training.
+    peak: u64,
+    /// Bytes of a samples skill's store (0 for weights).
+    store: u64,
+    /// Skills kept as samples: the share of the oracle's solutions the reach answer holds
+    /// (NaN where `--hand-units` gave the field); `None` for weights.
+    held: Option<f64>,
 }
 
 fn size(o: &InitOptions, plan: &Plan, urdf_abs: &Path, progress: Progress<'_>) -> Result<Sized> {
@@ -1018,6 +1011,9 @@ fn size(o: &InitOptions, plan: &Plan, urdf_abs: &Path, progress: Progress<'_>) -
         hand,
         grid,
         weights,
+        peak: weights * BYTES_PER_WEIGHT,
+        store: 0,
+        held: None,
     })
 }
 
@@ -1107,7 +1103,7 @@ fn fit_units(
             units,
         };
         let sized = size(o, &plan, &urdf_abs, progress)?;
-        let peak = sized.weights * BYTES_PER_WEIGHT;
+        let peak = sized.peak;
         if peak <= o.memory_budget {
             return Ok((plan, sized));
         }
@@ -1173,14 +1169,14 @@ fn sample_hand_field(
     let mut rng = StdRng::seed_from_u64(5);
     let oracle = skillfield_kinematics::OracleOptions::default();
     let mut cases = Vec::new();
-    while cases.len() < 16 {
+    while cases.len() < SIZING_TARGETS {
         let q: Vec<f64> = ranges
             .iter()
             .map(|(a, b)| rng.random_range(*a..=*b))
             .collect();
         let target = robot.hand_position(&q)?;
         let mut sols = Vec::new();
-        for _ in 0..16 {
+        for _ in 0..SIZING_STARTS {
             let start: Vec<f64> = ranges
                 .iter()
                 .map(|(a, b)| rng.random_range(*a..=*b))
@@ -1221,11 +1217,10 @@ fn sample_hand_field(
             let answer = net.query_above(&[(1, Given::from(&g))], 0, RESPONSE_FLOOR)?;
             for sol in sols {
                 all += 1;
-                #[allow(clippy::cast_possible_truncation)] // a field's units fit u32
                 let near = motor
                     .units_near(sol, 1.0)
                     .iter()
-                    .any(|&u| answer.indices().binary_search(&(u as u32)).is_ok());
+                    .any(|&u| answer.get(u) > 0.0);
                 held += usize::from(near);
             }
         }
@@ -1250,7 +1245,7 @@ fn fit_samples(
     choice: &Choice,
     ranges: &[(f64, f64)],
     progress: Progress<'_>,
-) -> Result<(Plan, Sized, f64)> {
+) -> Result<(Plan, Sized)> {
     let units = units_for(o, &choice.learned, DEFAULT_UNITS)?;
     let plan = Plan {
         name,
@@ -1298,6 +1293,8 @@ fn fit_samples(
         None => sample_hand_field(&robot, &motor_spec(&plan)?, &data, range, progress)?,
         Some(_) => (hand_field(o, &robot, &data)?, f64::NAN),
     };
+    let hand_units: u64 = hand.units.iter().map(|&u| u64::from(u)).product();
+    let (peak, store) = sample_bytes(n, dof, n, hand_units);
     Ok((
         plan,
         Sized {
@@ -1305,8 +1302,10 @@ fn fit_samples(
             hand,
             grid,
             weights: 0,
+            peak,
+            store,
+            held: Some(held),
         },
-        held,
     ))
 }
 
@@ -1348,29 +1347,13 @@ pub fn init(o: &InitOptions, progress: Progress<'_>) -> Result<InitReport> {
         } else {
             Storage::Weights
         });
-    let (plan, sized, held) = match storage {
-        Storage::Weights => {
-            let (plan, sized) = fit_units(o, name.clone(), &choice, &ranges, progress)?;
-            (plan, sized, None)
-        }
-        Storage::Samples => {
-            let (plan, sized, held) = fit_samples(o, name.clone(), &choice, &ranges, progress)?;
-            (plan, sized, Some(held))
-        }
+    let (plan, sized) = match storage {
+        Storage::Weights => fit_units(o, name.clone(), &choice, &ranges, progress)?,
+        Storage::Samples => fit_samples(o, name.clone(), &choice, &ranges, progress)?,
     };
-    let peak = match storage {
-        Storage::Weights => sized.weights * BYTES_PER_WEIGHT,
-        Storage::Samples => {
-            let n: u64 = plan.units.iter().map(|&u| u64::from(u)).product();
-            let hand: u64 = sized.hand.units.iter().map(|&u| u64::from(u)).product();
-            sample_bytes(n, plan.units.len() as u64, n, hand).0
-        }
-    };
+    let peak = sized.peak;
     let urdf_rel = relative(&o.out, &o.urdf)?;
-    let reach = match storage {
-        Storage::Weights => reach_spec(&plan, &sized.hand, (sized.weights, peak)),
-        Storage::Samples => reach_samples_spec(&plan, &sized.hand, held.unwrap_or(f64::NAN)),
-    };
+    let reach = reach_spec(&plan, &sized);
     let files = [
         ("robot.toml", robot_toml(o, &plan, &urdf_rel)),
         ("skills/reach.toml", reach),
@@ -1396,7 +1379,7 @@ pub fn init(o: &InitOptions, progress: Progress<'_>) -> Result<InitReport> {
         spacing: sized.hand.spacing,
         nearest_p99: sized.hand.nearest_p99,
         storage,
-        manifold_held: held,
+        manifold_held: sized.held,
         weights: sized.weights,
         peak_bytes: peak,
         files: written,

@@ -217,14 +217,25 @@ impl FieldSpec {
 
     /// Radius, in grid steps, beyond which the Gaussian falls below the cut-off.
     pub fn radius(&self) -> f64 {
-        self.sigma * (2.0 * (1.0 / self.cutoff).ln()).sqrt()
+        self.radius_above(self.cutoff)
+    }
+
+    /// The distance (grid steps) within which an encoding is at least `floor` (or the
+    /// cut-off, whichever is higher).
+    pub fn radius_above(&self, floor: f64) -> f64 {
+        self.sigma * (2.0 * (1.0 / floor.max(self.cutoff)).ln()).sqrt()
     }
 
     /// The units within `steps` grid steps of value `x` in every dimension (a box in grid
     /// coordinates, clipped to the grid), ascending: e.g. whether a posture lies within one
     /// grid step of an active unit.
     pub fn units_near(&self, x: &[f64], steps: f64) -> Vec<usize> {
-        let g = self.value_to_grid(x);
+        self.units_near_grid(&self.value_to_grid(x), steps)
+    }
+
+    /// [`FieldSpec::units_near`] of a point given in grid coordinates (unit indices as
+    /// `f64`: a unit's own coordinates give the box around it exactly).
+    pub fn units_near_grid(&self, g: &[f64], steps: f64) -> Vec<usize> {
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let axes: Vec<(usize, usize)> = g
             .iter()

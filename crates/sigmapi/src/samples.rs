@@ -381,7 +381,7 @@ impl SampleNet {
         // every unit whose f32 value reaches it (the final test below is exact).
         let enc_floor = f64::from(floor) * (1.0 - 1e-6);
         let strong: Vec<usize> = g.iter().map(|&(i, _)| i as usize).collect();
-        let reach = radius_at(gf, enc_floor);
+        let reach = gf.radius_above(enc_floor);
         let cells = touching(gf, &strong, reach);
         // The given units' grid coordinates: a sample farther than `reach` from all of them
         // (Euclidean, in grid steps) reaches none at the floor, and is skipped before its
@@ -467,29 +467,14 @@ impl SampleNet {
         gf.check_value(x)
             .map_err(|source| NetError::Encode { sample: 0, source })?;
         let at = gf.value_to_grid(x);
-        let dims: Vec<usize> = gf.dims().iter().map(|d| d.units).collect();
-        // The units within 1.5 grid steps of `x` in every dimension (3 per dimension).
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-        let (lo, hi): (Vec<usize>, Vec<usize>) = at
-            .iter()
-            .zip(&dims)
-            .map(|(&a, &n)| {
-                let top = (n - 1) as f64;
-                (
-                    (a - 1.5).ceil().clamp(0.0, top) as usize,
-                    (a + 1.5).floor().clamp(0.0, top) as usize,
-                )
-            })
-            .unzip();
         let n = gf.ndim();
         let m = self.fields[other].ndim();
         let inv2s2 = 1.0 / (2.0 * gf.sigma() * gf.sigma());
         let (mut xg, mut xw) = (Vec::new(), Vec::new());
         let mut rows: Vec<(f64, Vec<f64>, Vec<f64>)> = Vec::new(); // weight, dx (grid), y
         let idx = &self.index[field];
-        let mut c = lo.clone();
-        'walk: loop {
-            let cell = gf.flat_index(&c).expect("inside the grid");
+        // The buckets within 1.5 grid steps of `x` in every dimension (3 per dimension).
+        for cell in gf.units_near_grid(&at, 1.5) {
             let (a, b) = (idx.ptr[cell] as usize, idx.ptr[cell + 1] as usize);
             for &p in &idx.ids[a..b] {
                 self.part_into(p as usize, field, &mut xg);
@@ -505,18 +490,6 @@ impl SampleNet {
                 let w = (-dx.iter().map(|d| d * d).sum::<f64>() * inv2s2).exp();
                 self.part_into(p as usize, other, &mut xw);
                 rows.push((w, dx, xw.clone()));
-            }
-            let mut d = c.len();
-            loop {
-                if d == 0 {
-                    break 'walk;
-                }
-                d -= 1;
-                if c[d] < hi[d] {
-                    c[d] += 1;
-                    break;
-                }
-                c[d] = lo[d];
             }
         }
         if rows.len() < n + 1 {
@@ -565,11 +538,6 @@ impl SampleNet {
     }
 }
 
-/// The radius (grid steps) within which a field's encoding is at least `floor`.
-fn radius_at(f: &FieldSpec, floor: f64) -> f64 {
-    f.sigma() * (2.0 * (1.0 / floor.max(f.cutoff())).ln()).sqrt()
-}
-
 /// The unit nearest to `x` (each coordinate rounded to the grid and clamped into it).
 fn nearest_unit(f: &FieldSpec, x: &[f64]) -> u32 {
     let coords: Vec<usize> = f
@@ -592,35 +560,11 @@ fn nearest_unit(f: &FieldSpec, x: &[f64]) -> u32 {
 /// `units`: a sample at most `radius` from a unit has its nearest unit at most
 /// `floor(radius + 1/2)` from it. Ascending.
 fn touching(f: &FieldSpec, units: &[usize], radius: f64) -> Vec<usize> {
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-    let r = (radius + 0.5).floor() as usize;
-    let dims: Vec<usize> = f.dims().iter().map(|d| d.units).collect();
+    let r = (radius + 0.5).floor();
     let mut mark = std::collections::BTreeSet::new();
     for &i in units {
-        let at = f.unit_coords(i);
-        let lo: Vec<usize> = at.iter().map(|&a| a.saturating_sub(r)).collect();
-        let hi: Vec<usize> = at
-            .iter()
-            .zip(&dims)
-            .map(|(&a, &n)| (a + r).min(n - 1))
-            .collect();
-        // An odometer over the box lo..=hi.
-        let mut c = lo.clone();
-        'walk: loop {
-            mark.insert(f.flat_index(&c).expect("inside the grid"));
-            let mut d = c.len();
-            loop {
-                if d == 0 {
-                    break 'walk;
-                }
-                d -= 1;
-                if c[d] < hi[d] {
-                    c[d] += 1;
-                    break;
-                }
-                c[d] = lo[d];
-            }
-        }
+        let at: Vec<f64> = f.unit_coords(i).iter().map(|&c| c as f64).collect();
+        mark.extend(f.units_near_grid(&at, r));
     }
     mark.into_iter().collect()
 }

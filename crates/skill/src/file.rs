@@ -288,6 +288,81 @@ fn decode<R: Read>(r: &mut R, size: u64, file: &str) -> Result<Skill, FileError>
     decode_v2(r, len, stored, file)
 }
 
+/// The `N` sizes (`u64`) that begin a payload of `len` bytes, added to `crc`.
+fn read_sizes<R: Read, const N: usize>(
+    r: &mut R,
+    len: u64,
+    file: &str,
+    crc: &mut crc32fast::Hasher,
+) -> Result<[u64; N], FileError> {
+    let mut bytes = vec![0u8; 8 * N];
+    if len < bytes.len() as u64 {
+        return Err(FileError::Invalid {
+            file: file.to_string(),
+            message: format!("a payload of {len} bytes has no sizes"),
+        });
+    }
+    fill(r, &mut bytes, file, len)?;
+    crc.update(&bytes);
+    let mut n = [0u64; N];
+    for (v, c) in n.iter_mut().zip(bytes.chunks_exact(8)) {
+        *v = u64::from_le_bytes(c.try_into().expect("8 bytes"));
+    }
+    Ok(n)
+}
+
+/// Sizes (`what`) that do not add up to the payload's `len` bytes, refused before anything is
+/// allocated from them. Such sizes are damage the checksum would name: the rest is read and
+/// the checksum checked first.
+fn sizes_do_not_add_up<R: Read>(
+    r: &mut R,
+    mut crc: crc32fast::Hasher,
+    stored: u32,
+    file: &str,
+    len: u64,
+    what: &str,
+) -> FileError {
+    let mut body = Vec::new();
+    if let Err(source) = r.read_to_end(&mut body) {
+        return FileError::Read {
+            file: file.to_string(),
+            source,
+        };
+    }
+    crc.update(&body);
+    if let Err(e) = check_crc(file, stored, crc.finalize()) {
+        return e;
+    }
+    FileError::Invalid {
+        file: file.to_string(),
+        message: format!("the sizes ({what}) do not add up to the payload's {len} bytes"),
+    }
+}
+
+/// Reads `bufs` in order into `crc`, then checks the checksum.
+fn read_arrays<R: Read>(
+    r: &mut R,
+    bufs: &mut [&mut [u8]],
+    len: u64,
+    mut crc: crc32fast::Hasher,
+    stored: u32,
+    file: &str,
+) -> Result<(), FileError> {
+    for buf in bufs {
+        fill(r, buf, file, len)?;
+        crc.update(buf);
+    }
+    check_crc(file, stored, crc.finalize())
+}
+
+/// `f32`s read as little-endian bytes, in this machine's order.
+fn f32_from_le(v: &mut [f32]) {
+    if cfg!(target_endian = "big") {
+        v.iter_mut()
+            .for_each(|x| *x = f32::from_bits(u32::from_le(x.to_bits())));
+    }
+}
+
 /// A version-3 payload of `len` bytes: a skill kept as its samples.
 fn decode_v3<R: Read>(r: &mut R, len: u64, stored: u32, file: &str) -> Result<Skill, FileError> {
     let invalid = |message: String| FileError::Invalid {
@@ -295,53 +370,41 @@ fn decode_v3<R: Read>(r: &mut R, len: u64, stored: u32, file: &str) -> Result<Sk
         message,
     };
     let mut crc = crc32fast::Hasher::new();
-    let mut sizes = [0u8; 16];
-    if len < 16 {
-        return Err(invalid(format!("a payload of {len} bytes has no sizes")));
-    }
-    fill(r, &mut sizes, file, len)?;
-    crc.update(&sizes);
-    let head_len = u64::from_le_bytes(sizes[..8].try_into().expect("8 bytes"));
-    let count = u64::from_le_bytes(sizes[8..].try_into().expect("8 bytes"));
+    let [head_len, count] = read_sizes(r, len, file, &mut crc)?;
     let total = count
         .checked_mul(4)
         .and_then(|v| v.checked_add(16))
         .and_then(|v| v.checked_add(head_len));
     if total != Some(len) {
-        let mut body = Vec::new();
-        r.read_to_end(&mut body).map_err(|source| FileError::Read {
-            file: file.to_string(),
-            source,
-        })?;
-        crc.update(&body);
-        check_crc(file, stored, crc.finalize())?;
-        return Err(invalid(format!(
-            "the sizes (head {head_len}, {count} sample values) do not add up to the payload's {len} bytes"
-        )));
+        let what = format!("head {head_len}, {count} sample values");
+        return Err(sizes_do_not_add_up(r, crc, stored, file, len, &what));
     }
     let mut head = vec![0u8; head_len as usize];
     let mut values = vec![0f32; count as usize];
-    for buf in [head.as_mut_slice(), bytemuck::cast_slice_mut(&mut values)] {
-        fill(r, buf, file, len)?;
-        crc.update(buf);
-    }
-    check_crc(file, stored, crc.finalize())?;
-    if cfg!(target_endian = "big") {
-        values
-            .iter_mut()
-            .for_each(|x| *x = f32::from_bits(u32::from_le(x.to_bits())));
-    }
+    read_arrays(
+        r,
+        &mut [head.as_mut_slice(), bytemuck::cast_slice_mut(&mut values)],
+        len,
+        crc,
+        stored,
+        file,
+    )?;
+    f32_from_le(&mut values);
     let h: Head = decode_all(&head, "the description").map_err(invalid)?;
     check_fields(&h.fields, &h.field_hashes, file)?;
     let net = SampleNet::from_values(h.fields, values).map_err(|e| invalid(e.to_string()))?;
-    let net = Network::Samples(net);
-    if net.field_index(&h.meta.motor).is_none() {
-        return Err(invalid(format!(
-            "motor field `{}` is not a field",
-            h.meta.motor
-        )));
+    checked_motor(h.meta, Network::Samples(net), file)
+}
+
+/// The skill, if its motor field is one of its network's fields.
+fn checked_motor(meta: SkillMeta, net: Network, file: &str) -> Result<Skill, FileError> {
+    if net.field_index(&meta.motor).is_none() {
+        return Err(FileError::Invalid {
+            file: file.to_string(),
+            message: format!("motor field `{}` is not a field", meta.motor),
+        });
     }
-    Ok(Skill { meta: h.meta, net })
+    Ok(Skill { meta, net })
 }
 
 /// The fields against the hashes the file gives them.
@@ -367,22 +430,8 @@ fn check_fields(fields: &[FieldSpec], field_hashes: &[u64], file: &str) -> Resul
 
 /// A version-2 payload of `len` bytes.
 fn decode_v2<R: Read>(r: &mut R, len: u64, stored: u32, file: &str) -> Result<Skill, FileError> {
-    let invalid = |message: String| FileError::Invalid {
-        file: file.to_string(),
-        message,
-    };
     let mut crc = crc32fast::Hasher::new();
-    let mut sizes = [0u8; 32];
-    if len < 32 {
-        return Err(invalid(format!("a payload of {len} bytes has no sizes")));
-    }
-    fill(r, &mut sizes, file, len)?;
-    crc.update(&sizes);
-    let n: Vec<u64> = sizes
-        .chunks_exact(8)
-        .map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes")))
-        .collect();
-    let (head_len, rows, cols, nnz) = (n[0], n[1], n[2], n[3]);
+    let [head_len, rows, cols, nnz] = read_sizes(r, len, file, &mut crc)?;
     // The sizes must add up to the payload before anything is allocated from them.
     let total = [
         Some(32u64),
@@ -393,39 +442,35 @@ fn decode_v2<R: Read>(r: &mut R, len: u64, stored: u32, file: &str) -> Result<Sk
     .into_iter()
     .try_fold(0u64, |a, b| b.and_then(|b| a.checked_add(b)));
     if total != Some(len) {
-        // Sizes that do not add up are damage the checksum would name: read on to check it.
-        let mut body = Vec::new();
-        r.read_to_end(&mut body).map_err(|source| FileError::Read {
-            file: file.to_string(),
-            source,
-        })?;
-        crc.update(&body);
-        check_crc(file, stored, crc.finalize())?;
-        return Err(invalid(format!(
-            "the sizes (head {head_len}, {rows} rows, {nnz} weights) do not add up to the payload's {len} bytes"
-        )));
+        let what = format!("head {head_len}, {rows} rows, {nnz} weights");
+        return Err(sizes_do_not_add_up(r, crc, stored, file, len, &what));
     }
     let mut head = vec![0u8; head_len as usize];
     let mut indptr = vec![0u64; rows as usize + 1];
     let mut indices = vec![0u32; nnz as usize];
     let mut data = vec![0f32; nnz as usize];
-    for buf in [
-        head.as_mut_slice(),
-        bytemuck::cast_slice_mut(&mut indptr),
-        bytemuck::cast_slice_mut(&mut indices),
-        bytemuck::cast_slice_mut(&mut data),
-    ] {
-        fill(r, buf, file, len)?;
-        crc.update(buf);
-    }
-    check_crc(file, stored, crc.finalize())?;
+    read_arrays(
+        r,
+        &mut [
+            head.as_mut_slice(),
+            bytemuck::cast_slice_mut(&mut indptr),
+            bytemuck::cast_slice_mut(&mut indices),
+            bytemuck::cast_slice_mut(&mut data),
+        ],
+        len,
+        crc,
+        stored,
+        file,
+    )?;
     if cfg!(target_endian = "big") {
         indptr.iter_mut().for_each(|x| *x = u64::from_le(*x));
         indices.iter_mut().for_each(|x| *x = u32::from_le(*x));
-        data.iter_mut()
-            .for_each(|x| *x = f32::from_bits(u32::from_le(x.to_bits())));
     }
-    let h: Head = decode_all(&head, "the description").map_err(invalid)?;
+    f32_from_le(&mut data);
+    let h: Head = decode_all(&head, "the description").map_err(|message| FileError::Invalid {
+        file: file.to_string(),
+        message,
+    })?;
     assemble(
         h.meta,
         h.fields,
@@ -507,14 +552,5 @@ fn assemble(
     };
     let net =
         SigmaPi::from_weights(fields, options, weights).map_err(|e| invalid(e.to_string()))?;
-    if net.field_index(&meta.motor).is_none() {
-        return Err(invalid(format!(
-            "motor field `{}` is not a field",
-            meta.motor
-        )));
-    }
-    Ok(Skill {
-        meta,
-        net: Network::Weights(net),
-    })
+    checked_motor(meta, Network::Weights(net), file)
 }
