@@ -14,12 +14,20 @@
 //! - the local fit at each solution: its slope against the true Jacobian (central
 //!   differences), as the relative error of the matrix, and its time.
 //!
+//! - the selection: the answer alone superposed (Eq. 19, the default plateau) into the
+//!   arbiter's field ([`SparseDnf`], the tuned preset, floor at the input threshold) from
+//!   rest, stepped as the arbiter steps it: the steps to the first peak and to the arbiter's
+//!   "formed" rule (the readout still within 0.01 grid steps for 20 steps, or 500 steps
+//!   with a peak), the time per step, the units active then, and the hand error of the
+//!   formed selection (the true kinematics at its readout).
+//!
 //! Appends one row to `target/seven-bench.csv`.
 #![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
 #![allow(clippy::too_many_lines)] // a harness reads as one scenario
 
 use rand::{Rng, SeedableRng};
 use skillfield_client::quantile;
+use skillfield_dnf::{DnfParams, Plateau, SparseDnf, superpose_units};
 use skillfield_kinematics::{OracleOptions, Robot, reach_from};
 use skillfield_launch::grid_posture;
 use skillfield_population::{Activation, Dim, FieldSpec, SparseActivation};
@@ -107,6 +115,8 @@ fn main() {
     let (mut q_ms, mut answer_units, mut cover, mut fit_err, mut fit_us) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut solutions, mut covered, mut empty) = (0usize, 0usize, 0usize);
+    let (mut peak_steps, mut formed_steps, mut step_us, mut formed_active, mut formed_err) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for t in 0..targets {
         let q: Vec<f64> = ranges
             .iter()
@@ -120,6 +130,23 @@ fn main() {
         answer_units.push(answer.len() as f64);
         if answer.is_empty() {
             empty += 1;
+        }
+        if let Some(sel) = select(&motor, &answer) {
+            peak_steps.push(sel.peak as f64);
+            formed_steps.push(sel.formed as f64);
+            step_us.push(sel.step_us);
+            formed_active.push(sel.active as f64);
+            let hand = robot.hand_position(&sel.posture).unwrap();
+            formed_err.push(dist3(&hand, &target) * 1e3);
+            println!(
+                "  target {t:>3}: selection: a peak after {} steps, formed after {} ({} units \
+                 active, {:.0} us per step), its hand {:.0} mm from the target",
+                sel.peak,
+                sel.formed,
+                sel.active,
+                sel.step_us,
+                formed_err.last().unwrap()
+            );
         }
         // The oracle's solutions from 32 random starts.
         let (mut found, mut near) = (0usize, 0usize);
@@ -188,6 +215,19 @@ fn main() {
         q(&fit_err, 0.95),
         q(&fit_us, 0.5)
     );
+    println!(
+        "selection: steps to a peak p50 / p95 {:.0} / {:.0}, to formed p50 / p95 {:.0} / {:.0} \
+         (at 1000 ticks/s: ms); per step p50 {:.0} us; active when formed p50 {:.0}; hand of \
+         the formed selection p50 / p95 {:.0} / {:.0} mm from the target",
+        q(&peak_steps, 0.5),
+        q(&peak_steps, 0.95),
+        q(&formed_steps, 0.5),
+        q(&formed_steps, 0.95),
+        q(&step_us, 0.5),
+        q(&formed_active, 0.5),
+        q(&formed_err, 0.5),
+        q(&formed_err, 0.95)
+    );
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/seven-bench.csv");
     let new = !path.exists();
     let mut f = std::fs::OpenOptions::new()
@@ -198,13 +238,13 @@ fn main() {
     if new {
         writeln!(
             f,
-            "robot,dof,units,hand_mm,floor,samples,store_mb,babble_s,store_s,targets,answer_p50,answer_p95,query_ms_p50,query_ms_p95,solutions,covered,fit_err_p50,fit_us_p50"
+            "robot,dof,units,hand_mm,floor,samples,store_mb,babble_s,store_s,targets,answer_p50,answer_p95,query_ms_p50,query_ms_p95,solutions,covered,fit_err_p50,fit_us_p50,formed_steps_p50,formed_steps_p95,step_us_p50,formed_err_mm_p50"
         )
         .unwrap();
     }
     writeln!(
         f,
-        "{},{dof},{units},{hand_mm},{floor},{total},{:.1},{babble_s:.2},{train_s:.2},{targets},{:.0},{:.0},{:.2},{:.2},{solutions},{covered},{:.4},{:.1}",
+        "{},{dof},{units},{hand_mm},{floor},{total},{:.1},{babble_s:.2},{train_s:.2},{targets},{:.0},{:.0},{:.2},{:.2},{solutions},{covered},{:.4},{:.1},{:.0},{:.0},{:.0},{:.1}",
         robot.name(),
         net.bytes() as f64 / 1e6,
         q(&answer_units, 0.5),
@@ -212,9 +252,73 @@ fn main() {
         q(&q_ms, 0.5),
         q(&q_ms, 0.95),
         q(&fit_err, 0.5),
-        q(&fit_us, 0.5)
+        q(&fit_us, 0.5),
+        q(&formed_steps, 0.5),
+        q(&formed_steps, 0.95),
+        q(&step_us, 0.5),
+        q(&formed_err, 0.5)
     )
     .unwrap();
+}
+
+/// What one selection from rest came to (see the module doc).
+struct Selection {
+    peak: usize,
+    formed: usize,
+    step_us: f64,
+    active: usize,
+    posture: Vec<f64>,
+}
+
+/// The arbiter's rule for a formed peak (services/arbiter: `Forming`).
+const STILL_STEP: f64 = 0.01;
+const STILL_STEPS: usize = 20;
+const MAX_FORMING: usize = 500;
+
+/// Selects on `answer` alone as the arbiter does from rest; `None` if no peak forms in 3000
+/// steps.
+fn select(motor: &FieldSpec, answer: &SparseActivation) -> Option<Selection> {
+    let params = DnfParams::selective();
+    let units: Vec<(u32, f32)> = answer.iter().collect();
+    let mut input = Vec::new();
+    superpose_units(&[(1.0, &units[..])], &Plateau::default(), &mut input).unwrap();
+    let mut f = SparseDnf::new(&motor.shape(), params, params.input_threshold()).unwrap();
+    f.set_input(input).unwrap();
+    let (mut peak, mut last, mut still, mut with_peak) = (None, None::<Vec<f64>>, 0, 0);
+    let t = Instant::now();
+    for n in 1..=3000 {
+        f.step();
+        let Some(r) = f.readout_grid() else {
+            (last, still, with_peak) = (None, 0, 0);
+            continue;
+        };
+        peak.get_or_insert(n);
+        with_peak += 1;
+        let put = last
+            .as_ref()
+            .is_some_and(|l| l.iter().zip(&r).all(|(a, b)| (a - b).abs() <= STILL_STEP));
+        still = if put { still + 1 } else { 0 };
+        if still >= STILL_STEPS || with_peak >= MAX_FORMING {
+            #[allow(clippy::cast_precision_loss)]
+            return Some(Selection {
+                peak: peak.unwrap(),
+                formed: n,
+                step_us: t.elapsed().as_secs_f64() * 1e6 / n as f64,
+                active: f.active_len(),
+                posture: motor.grid_to_value(&r),
+            });
+        }
+        last = Some(r);
+    }
+    None
+}
+
+fn dist3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// Whether some unit of `answer` is within one grid step of posture `q` in every joint.

@@ -297,6 +297,14 @@ impl SparseDnf {
         }
         self.refresh_output();
         self.last_change = largest_change(&self.u, &self.prev);
+        // The rows of the units now active (the next step scatters from them, and the
+        // readout's flood fill walks them): built here, the readout need not build any.
+        for k in 0..self.active.len() {
+            let j = self.active[k] as usize;
+            if self.row[j].0 == usize::MAX {
+                self.build_row(j);
+            }
+        }
     }
 
     /// Steps until the largest change of `u` in one step is below `tol`, or `max_steps`
@@ -367,15 +375,87 @@ impl SparseDnf {
 
     /// Population readout (Eq. 17, normalised) in grid coordinates, as
     /// [`crate::Dnf::readout_grid`]; `None` at rest.
+    ///
+    /// The peak is found along the neighbour graph (every tracked unit within the kernel's
+    /// radius is a unit's neighbour, and a unit above the threshold is tracked and active),
+    /// so its cost follows the peak's units and their neighbours, not the square of the
+    /// active units: at 6 joints a forming field has thousands of active units, and the
+    /// generic search over them took three quarters of the arbiter's tick. The result is the
+    /// generic readout's, bit for bit (the same first-of-equals start, the same members, and
+    /// the same sums in ascending order); a unit above the threshold whose row is not built
+    /// yet (right after [`Self::set_input`] or [`Self::reset`], before a step) falls back to
+    /// the generic search.
     #[must_use]
     pub fn readout_grid(&self) -> Option<Vec<f64>> {
-        readout(
-            self.output_units().map(|(i, f)| (i as usize, f)),
-            &self.shape,
-            &self.strides,
-            self.params.rest_threshold,
-            self.params.kernel_radius(),
-        )
+        match self.peak_members() {
+            Some(members) => self.mean_grid(&members?),
+            None => readout(
+                self.output_units().map(|(i, f)| (i as usize, f)),
+                &self.shape,
+                &self.strides,
+                self.params.rest_threshold,
+                self.params.kernel_radius(),
+            ),
+        }
+    }
+
+    /// The positions (ascending) of the peak's units: those above the rest threshold linked
+    /// to the largest (the first of equals) along the graph; `Some(None)` at rest, `None` if
+    /// a unit it reaches has no row yet.
+    fn peak_members(&self) -> Option<Option<Vec<usize>>> {
+        let t = self.params.rest_threshold;
+        let mut best: Option<(usize, f32)> = None;
+        for &k in &self.active {
+            let f = self.out[k as usize];
+            if f > t && best.is_none_or(|(_, b)| f > b) {
+                best = Some((k as usize, f));
+            }
+        }
+        let Some((best, _)) = best else {
+            return Some(None);
+        };
+        let mut member = vec![false; self.units.len()];
+        member[best] = true;
+        let mut members = vec![best];
+        let mut queue = vec![best];
+        while let Some(k) = queue.pop() {
+            let (a, b) = self.row[k];
+            if a == usize::MAX {
+                return None;
+            }
+            for &i in &self.nbr[a..b] {
+                let i = i as usize;
+                if !member[i] && self.out[i] > t {
+                    member[i] = true;
+                    members.push(i);
+                    queue.push(i);
+                }
+            }
+        }
+        members.sort_unstable();
+        Some(Some(members))
+    }
+
+    /// The output-weighted mean grid position of the tracked units at `members` (ascending),
+    /// summed as the generic readout sums them.
+    fn mean_grid(&self, members: &[usize]) -> Option<Vec<f64>> {
+        let nd = self.shape.len();
+        let mut acc = vec![0.0f64; nd];
+        let mut total = 0.0f64;
+        for &k in members {
+            let w = f64::from(self.out[k]);
+            let i = self.units[k] as usize;
+            total += w;
+            for ((a, &s), &n) in acc.iter_mut().zip(&self.strides).zip(&self.shape) {
+                #[allow(clippy::cast_precision_loss)]
+                let x = ((i / s) % n) as f64;
+                *a += w * x;
+            }
+        }
+        for a in &mut acc {
+            *a /= total;
+        }
+        Some(acc)
     }
 
     fn refresh_output(&mut self) {
@@ -438,5 +518,80 @@ impl SparseDnf {
                 self.search(a, b, d + 1, start, wc, at);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)] // tests: a panic is the failure report
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Flat-topped humps of random place and nearly equal height on a 5-D grid (units above
+    /// zero, ascending): several peaks form and compete, and while they do many units are
+    /// active at once.
+    fn humps(shape: &[usize], n: usize, seed: u64) -> Vec<(u32, f32)> {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let centres: Vec<(Vec<f32>, f32)> = (0..n)
+            .map(|_| {
+                let c = shape
+                    .iter()
+                    .map(|&m| rng.random_range(0.0..m as f32))
+                    .collect();
+                (c, rng.random_range(0.9..1.0))
+            })
+            .collect();
+        let len: usize = shape.iter().product();
+        let mut out = Vec::new();
+        for i in 0..len {
+            let mut rem = i;
+            let mut c = vec![0f32; shape.len()];
+            for d in (0..shape.len()).rev() {
+                c[d] = (rem % shape[d]) as f32;
+                rem /= shape[d];
+            }
+            let v = centres
+                .iter()
+                .map(|(m, h)| {
+                    let d2: f32 = m.iter().zip(&c).map(|(a, b)| (a - b) * (a - b)).sum();
+                    h * (2.0 * (-d2 / 6.0).exp()).min(1.0)
+                })
+                .fold(0.0, f32::max);
+            if v > 0.01 {
+                out.push((u32::try_from(i).unwrap(), v));
+            }
+        }
+        out
+    }
+
+    /// The graph's flood fill gives the generic readout bit for bit, at every step of
+    /// forming peaks (many active units, several humps apart), after a change of input
+    /// (rows dropped: the generic fallback) and at rest.
+    #[test]
+    fn graph_readout_is_the_generic_readout() {
+        let shape = [8, 7, 6, 8, 7];
+        let mut checked = 0;
+        for seed in 0..6 {
+            let mut f = SparseDnf::new(&shape, DnfParams::selective(), 0.05).unwrap();
+            assert!(f.readout_grid().is_none());
+            for phase in 0..2 {
+                f.set_input(humps(&shape, 3 + phase, seed * 10 + phase as u64))
+                    .unwrap();
+                for _ in 0..120 {
+                    let generic = readout(
+                        f.output_units().map(|(i, o)| (i as usize, o)),
+                        &f.shape,
+                        &f.strides,
+                        f.params.rest_threshold,
+                        f.params.kernel_radius(),
+                    );
+                    assert_eq!(f.readout_grid(), generic, "seed {seed} phase {phase}");
+                    checked += usize::from(generic.is_some() && f.active_len() > 50);
+                    f.step();
+                }
+            }
+        }
+        // The comparison covered fields with many active units, not only single peaks.
+        assert!(checked > 100, "{checked}");
     }
 }
