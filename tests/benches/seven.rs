@@ -131,7 +131,11 @@ fn main() {
         if answer.is_empty() {
             empty += 1;
         }
-        if let Some(sel) = select(&motor, &answer) {
+        let arm_at: Vec<f64> = ranges
+            .iter()
+            .map(|&(lo, hi)| rng.random_range(lo..=hi))
+            .collect();
+        if let Some(sel) = select(&motor, &answer, &arm_at) {
             peak_steps.push(sel.peak as f64);
             formed_steps.push(sel.formed as f64);
             step_us.push(sel.step_us);
@@ -277,12 +281,36 @@ const MAX_FORMING: usize = 500;
 
 /// Selects on `answer` alone as the arbiter does from rest; `None` if no peak forms in 3000
 /// steps.
-fn select(motor: &FieldSpec, answer: &SparseActivation) -> Option<Selection> {
+fn select(motor: &FieldSpec, answer: &SparseActivation, start: &[f64]) -> Option<Selection> {
     let params = DnfParams::selective();
     let units: Vec<(u32, f32)> = answer.iter().collect();
     let mut input = Vec::new();
     superpose_units(&[(1.0, &units[..])], &Plateau::default(), &mut input).unwrap();
-    let mut f = SparseDnf::new(&motor.shape(), params, params.input_threshold()).unwrap();
+    let tilt: f32 = std::env::var("SEVEN_TILT").map_or(0.0, |v| v.parse().unwrap());
+    if tilt > 0.0 {
+        let shape = motor.shape();
+        let start = motor.value_to_grid(start);
+        let dmax = shape
+            .iter()
+            .map(|&n| ((n - 1) * (n - 1)) as f64)
+            .sum::<f64>()
+            .sqrt();
+        for (i, v) in &mut input {
+            let mut rem = *i as usize;
+            let mut d2 = 0.0;
+            for (d, &n) in shape.iter().enumerate().rev() {
+                let c = (rem % n) as f64;
+                rem /= n;
+                d2 += (c - start[d]) * (c - start[d]);
+            }
+            *v += tilt * (1.0 - (d2.sqrt() / dmax) as f32);
+        }
+    }
+    let edge_floor: f32 = std::env::var("SEVEN_EDGE_FLOOR").map_or(0.0, |v| v.parse().unwrap());
+    let mut f = SparseDnf::new(&motor.shape(), params, params.input_threshold())
+        .unwrap()
+        .with_edge_floor(edge_floor)
+        .unwrap();
     f.set_input(input).unwrap();
     let (mut peak, mut last, mut still, mut with_peak) = (None, None::<Vec<f64>>, 0, 0);
     let t = Instant::now();

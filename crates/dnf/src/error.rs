@@ -59,6 +59,11 @@ pub enum DnfError {
     /// The support floor of a [`crate::SparseDnf`] is negative or not finite.
     #[error("the support floor {0} must be finite and >= 0")]
     Floor(f32),
+    /// The edge floor of a [`crate::SparseDnf`] is not in `[0, 1)`.
+    #[error(
+        "the edge floor {0} must be finite, >= 0 and < 1 (a share of the kernel's centre weight)"
+    )]
+    EdgeFloor(f32),
     /// A sparse input unit is outside the grid, out of ascending order, negative or not
     /// finite.
     #[error(

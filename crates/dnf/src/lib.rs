@@ -91,4 +91,6 @@ pub use error::DnfError;
 pub use field::Dnf;
 pub use params::DnfParams;
 pub use sparse::SparseDnf;
-pub use superpose::{Plateau, Regime, normalized_priorities, regime, superpose, superpose_units};
+pub use superpose::{
+    Plateau, Regime, normalized_priorities, regime, superpose, superpose_units, tilt_toward,
+};

@@ -36,6 +36,8 @@ pub struct SparseDnf {
     kernel: Vec<f32>,
     radius: usize,
     floor: f32,
+    /// Neighbours whose weight is below this are left out of the graph (0: none).
+    min_weight: f32,
     /// Tracked units: ascending flat indices.
     units: Vec<u32>,
     /// Their input, activation `u` (Eq. 12) and output `f(u)` (Eq. 13).
@@ -89,6 +91,7 @@ impl SparseDnf {
             kernel,
             radius,
             floor,
+            min_weight: 0.0,
             units: Vec::new(),
             input: Vec::new(),
             u: Vec::new(),
@@ -106,6 +109,26 @@ impl SparseDnf {
             next_input: Vec::new(),
             coord: vec![0; nd],
         })
+    }
+
+    /// Leaves out of the lateral excitation (Eq. 14) every pair of units whose kernel weight
+    /// is below `relative` times the centre weight (0, the default: none, the dense field's
+    /// box kernel exactly). The box of radius `r` holds `(2r + 1)^d` neighbours, most of them
+    /// in its corners where the product of the taps is tiny: with the tuned preset (radius
+    /// 2) at 1e-3 a unit keeps 485 of 15625 neighbours at 6 joints and 953 of 78125 at 7,
+    /// and the weight left out is a few per cent of the kernel's sum. This changes the
+    /// dynamics (slightly less excitation, more so in more dimensions), so it is a choice
+    /// of the system, not a default; it applies from the next change of the tracked set.
+    ///
+    /// # Errors
+    /// [`DnfError::EdgeFloor`] for a negative, non-finite or at least 1 `relative`.
+    pub fn with_edge_floor(mut self, relative: f32) -> Result<Self, DnfError> {
+        if !(relative.is_finite() && (0.0..1.0).contains(&relative)) {
+            return Err(DnfError::EdgeFloor(relative));
+        }
+        let centre = self.kernel[0].powi(i32::try_from(self.shape.len()).unwrap_or(i32::MAX));
+        self.min_weight = relative * centre;
+        Ok(self)
     }
 
     /// The grid shape.
@@ -510,6 +533,15 @@ impl SparseDnf {
                 continue;
             }
             let wc = w * self.kernel[c.abs_diff(at[d])];
+            // The remaining dimensions can only shrink the weight (the centre tap is the
+            // largest): a sub-box already below the edge floor holds no neighbour.
+            let rest = self.shape.len() - d - 1;
+            if self.min_weight > 0.0
+                && wc * self.kernel[0].powi(i32::try_from(rest).unwrap_or(i32::MAX))
+                    < self.min_weight
+            {
+                continue;
+            }
             if d + 1 == self.shape.len() {
                 #[allow(clippy::cast_possible_truncation)] // positions fit u32
                 self.nbr.push(a as u32);

@@ -236,3 +236,73 @@ where
     }
     Ok(classify(responses.len(), |i| responses[i].0))
 }
+
+/// Tilts the input units `input` (`(flat index, value)`, values above zero) of a field of
+/// `shape` toward the grid point `centre`: each value gains `share` times the largest value,
+/// times `1 - d / D`, with `d` the unit's distance to `centre` in grid steps and `D` the
+/// field's diagonal. Units with no input get none (the support is unchanged). Not one of the
+/// paper's equations: the weakest preference of an arbiter, below every skill, that of
+/// equally good solutions the nearest to the observed posture is selected (see
+/// `skillfield_system::ArbiterSection::prefer_near`). `share` 0 leaves the input as it is.
+pub fn tilt_toward(input: &mut [(u32, f32)], shape: &[usize], centre: &[f64], share: f32) {
+    if share <= 0.0 || shape.len() != centre.len() {
+        return;
+    }
+    let top = input.iter().fold(0.0f32, |m, &(_, v)| m.max(v));
+    #[allow(clippy::cast_precision_loss)]
+    let diagonal = shape
+        .iter()
+        .map(|&n| ((n - 1) * (n - 1)) as f64)
+        .sum::<f64>()
+        .sqrt()
+        .max(1.0);
+    for (i, v) in input.iter_mut() {
+        let mut rem = *i as usize;
+        let mut d2 = 0.0f64;
+        for (&n, &c) in shape.iter().zip(centre).rev() {
+            #[allow(clippy::cast_precision_loss)]
+            let x = (rem % n) as f64;
+            rem /= n;
+            d2 += (x - c) * (x - c);
+        }
+        #[allow(clippy::cast_possible_truncation)]
+        let near = (1.0 - d2.sqrt() / diagonal).max(0.0) as f32;
+        *v += share * top * near;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A flat plateau over a 3-D grid tilted toward one of its corners: the units keep their
+    /// set, the unit at the centre gains the whole share of the top, the farthest the least,
+    /// and the order follows the distance; share 0 changes nothing.
+    #[test]
+    fn tilt_toward_favours_the_nearest_unit_of_a_plateau() {
+        let shape = [4usize, 5, 6];
+        let flat: Vec<(u32, f32)> = (0..120u32)
+            .filter(|i| i % 3 != 0)
+            .map(|i| (i, 0.7))
+            .collect();
+        let mut same = flat.clone();
+        tilt_toward(&mut same, &shape, &[1.0, 2.0, 3.0], 0.0);
+        assert_eq!(same, flat);
+        let mut t = flat.clone();
+        // The centre is unit (1, 2, 4) = 1 * 30 + 2 * 6 + 4 = 46.
+        tilt_toward(&mut t, &shape, &[1.0, 2.0, 4.0], 0.1);
+        assert_eq!(
+            t.iter().map(|u| u.0).collect::<Vec<_>>(),
+            flat.iter().map(|u| u.0).collect::<Vec<_>>()
+        );
+        let at = |i: u32| t.iter().find(|u| u.0 == i).unwrap().1;
+        assert!((at(46) - (0.7 + 0.07)).abs() < 1e-6);
+        let best = t
+            .iter()
+            .fold((0, 0.0f32), |b, &(i, v)| if v > b.1 { (i, v) } else { b });
+        assert_eq!(best.0, 46);
+        // Farther along one axis, lower.
+        assert!(at(46) > at(47) && at(47) > at(43 + 6));
+        assert!(t.iter().all(|&(_, v)| (0.7..=0.77 + 1e-6).contains(&v)));
+    }
+}

@@ -921,13 +921,30 @@ fn system_toml(plan: &Plan, grid: u32) -> String {
         t,
         "\n# The tuned DNF preset (the paper's literal values do not select; see crates/dnf)."
     );
-    let _ = writeln!(t, "[dnf]\npreset = \"selective\"\n");
-    let _ = writeln!(t, "[simulator]\nmax_velocity = 1.5   # rad/s\n");
+    // A solution manifold of 3 or more dimensions (6-7 learned joints) is a flat plateau of
+    // 10^4 units or more in the field's input: without a tilt its peak forms slowly and
+    // broad, and the box kernel's corners are most of the lateral work (docs/seven.md).
+    let wide = plan.units.len() >= 6;
+    let _ = writeln!(t, "[dnf]\npreset = \"selective\"");
+    if wide {
+        let _ = writeln!(
+            t,
+            "edge_floor = 0.001   # lateral pairs below 1e-3 of the kernel's centre left out"
+        );
+    }
+    let _ = writeln!(t, "\n[simulator]\nmax_velocity = 1.5   # rad/s\n");
     let _ = writeln!(
         t,
         "# Damping of the refinement grows with how far the command leads the arm (as the iCub's Exp. 2)."
     );
-    let _ = writeln!(t, "[arbiter]\nlead_damping = 0.4\n");
+    let _ = writeln!(t, "[arbiter]\nlead_damping = 0.4");
+    if wide {
+        let _ = writeln!(
+            t,
+            "prefer_near = 0.1   # of equally good solutions, the one nearest the arm is selected"
+        );
+    }
+    let _ = writeln!(t);
     let _ = writeln!(
         t,
         "# Reaching has the higher priority (strict: 0.7 > 0.3): the joint-limit skill is pursued in its"

@@ -19,6 +19,8 @@
 //! preset = "selective"    # or "paper"; any DnfParams field may be overridden here
 //! # support_floor = 0.3   # optional: the field tracks the units whose input exceeds this
 //! #                       # (default -h / input_gain; 0: every unit with input)
+//! # edge_floor = 0.001    # optional: lateral pairs weaker than this share of the kernel's
+//! #                       # centre are left out (default 0: the whole box; 6-7 joints)
 //! [simulator]
 //! max_velocity = 1.5      # rad/s
 //! restart = "on-failure"  # or "never" (also under [arbiter] and per [[skill]])
@@ -32,6 +34,8 @@
 //! # lead_damping = 0.4    # optional: damping per grid step the command leads the arm
 //! # reselect_tries = 3    # optional: other solutions tried when the refinement stalls
 //! # stall_error = 0.02    # optional: the highest task's error (grid steps) that counts
+//! # prefer_near = 0.1     # optional: the field's input tilted toward the observed posture
+//! #                       # (a share of its top; default 0: off; 6-7 joints)
 //! [[skill]]
 //! name = "reach"
 //! spec = "../skills/icub_kinematics.toml"
@@ -120,6 +124,11 @@ pub struct DnfSection {
     /// `-h / input_gain`; 0 tracks every unit with input.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub support_floor: Option<f32>,
+    /// Pairs of units whose lateral weight (Eq. 14) is below this share of the kernel's
+    /// centre weight are left out of the field's neighbour graph
+    /// (`skillfield_dnf::SparseDnf::with_edge_floor`); default 0: the whole box.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub edge_floor: Option<f32>,
 }
 
 /// What the launcher does when a process of the system ends.
@@ -279,6 +288,15 @@ pub struct ArbiterSection {
     /// refinement counts as stalled (default 0.02).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stall_error: Option<f64>,
+    /// The weakest preference, below every skill: at each new selection the field's input
+    /// (Eq. 19's superposition, on its units above zero) is tilted toward the posture
+    /// observed then, by up to this share of the input's top (falling linearly with the
+    /// distance in grid steps to 0 across the field's diagonal), so that of equally good
+    /// solutions the nearest is selected (default 0: off). On a solution manifold of 3-4
+    /// dimensions (6-7 learned joints) the untilted field is a flat plateau of 10^4 units
+    /// or more whose peak forms slowly and broad; the tilt makes it form in tens of steps.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub prefer_near: f64,
     /// What the launcher does when the arbiter ends.
     #[serde(default)]
     pub restart: Restart,
@@ -302,6 +320,7 @@ impl Default for ArbiterSection {
             lead_damping: 0.0,
             reselect_tries: None,
             stall_error: None,
+            prefer_near: 0.0,
             restart: Restart::default(),
         }
     }
@@ -561,6 +580,8 @@ pub struct System {
     pub plateau: Plateau,
     /// The DNF's support floor (`[dnf] support_floor`; `None`: the input threshold).
     pub support_floor: Option<f32>,
+    /// The DNF's edge floor (`[dnf] edge_floor`; 0: the whole kernel box).
+    pub edge_floor: f32,
     /// Simulator settings.
     pub simulator: SimulatorSection,
     /// Arbiter settings.
@@ -654,6 +675,7 @@ impl System {
             dnf,
             plateau,
             support_floor: raw.dnf.support_floor,
+            edge_floor: raw.dnf.edge_floor.unwrap_or(0.0),
             simulator: raw.simulator,
             arbiter: raw.arbiter,
             realtime: raw.realtime,
@@ -763,6 +785,12 @@ fn check_numbers(raw: &Raw, bad: &dyn Fn(String) -> SystemError) -> Result<(), S
     if !(d.is_finite() && d >= 0.0) {
         return Err(bad(format!("arbiter.lead_damping {d} must be >= 0")));
     }
+    let p = raw.arbiter.prefer_near;
+    if !(p.is_finite() && (0.0..1.0).contains(&p)) {
+        return Err(bad(format!(
+            "arbiter.prefer_near {p} must be >= 0 and < 1 (a share of the input's top)"
+        )));
+    }
     if let Some(e) = raw.arbiter.stall_error
         && !(e.is_finite() && e > 0.0)
     {
@@ -811,6 +839,13 @@ fn dnf_of(
     {
         return Err(bad(format!(
             "[dnf] support_floor {f} must be finite and >= 0"
+        )));
+    }
+    if let Some(f) = d.edge_floor
+        && !(f.is_finite() && (0.0..1.0).contains(&f))
+    {
+        return Err(bad(format!(
+            "[dnf] edge_floor {f} must be >= 0 and < 1 (a share of the kernel's centre weight)"
         )));
     }
     Ok((dnf, plateau))
@@ -893,6 +928,13 @@ mod tests {
         let origin = PathBuf::from("bad/exp2.toml");
         let ok = System::from_toml_str(&text, &origin, &systems).unwrap();
         assert_eq!(ok.arbiter.lead_damping, 0.4);
+        assert_eq!((ok.arbiter.prefer_near, ok.edge_floor), (0.0, 0.0));
+        let near = text.replace(
+            "lead_damping = 0.4",
+            "lead_damping = 0.4\nprefer_near = 0.1",
+        );
+        let near = System::from_toml_str(&near, &origin, &systems).unwrap();
+        assert_eq!(near.arbiter.prefer_near, 0.1);
         for (option, says) in [
             (
                 "lead_damping = -0.4",
@@ -902,6 +944,10 @@ mod tests {
             ("lower_gate = -1.0", "arbiter.lower_gate -1 must be >= 0"),
             ("stall_error = 0.0", "arbiter.stall_error 0 must be > 0"),
             ("reselect_tries = -1", "reselect_tries"),
+            (
+                "prefer_near = 1.5",
+                "arbiter.prefer_near 1.5 must be >= 0 and < 1",
+            ),
         ] {
             let bad = text.replace("lead_damping = 0.4", option);
             let e = System::from_toml_str(&bad, &origin, &systems)
@@ -909,6 +955,14 @@ mod tests {
                 .to_string();
             assert!(e.contains(says) && e.contains("exp2.toml"), "{option}: {e}");
         }
+        let bad = text.replacen("[dnf]", "[dnf]\nedge_floor = -0.1", 1);
+        let e = System::from_toml_str(&bad, &origin, &systems)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("[dnf] edge_floor -0.1 must be >= 0 and < 1"),
+            "{e}"
+        );
     }
 
     #[test]

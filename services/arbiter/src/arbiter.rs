@@ -13,7 +13,7 @@ use skillfield_bus::{
     Command, DnfInputHeader, MAX_DOF, MAX_TASK_DIMS, ResponseHeader, SelectionHeader, State,
     Status, Task, TaskTable, Unit, name_str, now_ns,
 };
-use skillfield_dnf::{DnfParams, Plateau, Regime, SparseDnf, superpose_units};
+use skillfield_dnf::{DnfParams, Plateau, Regime, SparseDnf, superpose_units, tilt_toward};
 use skillfield_population::FieldSpec;
 use std::time::{Duration, Instant};
 
@@ -85,6 +85,11 @@ pub struct Config {
     pub refine: RefineSettings,
     /// How a stalled refinement re-selects (`[arbiter]` of the system file).
     pub stall: StallSettings,
+    /// The input's tilt toward the posture observed at each new selection, a share of its
+    /// top (`[arbiter] prefer_near`; 0: off).
+    pub prefer_near: f32,
+    /// The field's edge floor (`[dnf] edge_floor`, [`SparseDnf::with_edge_floor`]).
+    pub edge_floor: f32,
 }
 
 impl Config {
@@ -122,6 +127,9 @@ impl Config {
                     .unwrap_or(StallSettings::default().error),
                 ..StallSettings::default()
             },
+            #[allow(clippy::cast_possible_truncation)] // checked < 1 by the system file
+            prefer_near: sys.arbiter.prefer_near as f32,
+            edge_floor: sys.edge_floor,
         }
     }
 }
@@ -171,6 +179,9 @@ pub struct Arbiter {
     /// superposition: while it and the field are unchanged, the tick skips both.
     /// `None`: superpose at the next tick whatever the responses (the input's mask changed).
     input_key: Option<Vec<(u64, u64)>>,
+    /// The posture observed at the last new selection, in grid coordinates: the centre of
+    /// the input's tilt ([`Config::prefer_near`]); `None` before the first state.
+    near: Option<Vec<f64>>,
     /// The field's readout (Eq. 17) after its last step, `None` at rest.
     readout: Option<Vec<f64>>,
     /// Ticks that skipped the superposition and the field's step (the field settled on an
@@ -213,7 +224,9 @@ impl Arbiter {
                 &motor.shape(),
                 cfg.dnf,
                 cfg.support_floor.unwrap_or(cfg.dnf.input_threshold()),
-            )?,
+            )?
+            .with_edge_floor(cfg.edge_floor)?,
+            near: None,
             input: Vec::new(),
             skills: Skills::new(units, motor_hash, motor.name()),
             tasks: TaskBook::new(),
@@ -366,8 +379,17 @@ impl Arbiter {
         self.command = None;
         self.selected = None;
         self.forming = Forming::default();
-        // Superpose again (the input's mask may have changed).
+        // Superpose again (the input's mask may have changed), tilted toward the posture
+        // observed now.
         self.input_key = None;
+        self.near = self.observed_grid();
+    }
+
+    /// The observed posture in motor grid coordinates, if a state came.
+    fn observed_grid(&self) -> Option<Vec<f64>> {
+        self.state
+            .as_ref()
+            .map(|(s, _)| self.cfg.motor.value_to_grid(&s.joints[..self.dof]))
     }
 
     /// Superposes the active skills' responses (Eq. 19) and steps the DNF (Eq. 12-14), unless
@@ -392,6 +414,15 @@ impl Arbiter {
             } else {
                 self.regime = superpose_units(&responses, &self.cfg.plateau, &mut self.input)?;
                 self.stall.mask(&mut self.input, self.cfg.motor.strides());
+                if self.cfg.prefer_near > 0.0 {
+                    if self.near.is_none() {
+                        self.near = self.observed_grid();
+                    }
+                    if let Some(c) = &self.near {
+                        let shape = self.dnf.shape();
+                        tilt_toward(&mut self.input, shape, c, self.cfg.prefer_near);
+                    }
+                }
             }
             self.input_key = Some(key);
             self.dnf.set_input(self.input.iter().copied())?;

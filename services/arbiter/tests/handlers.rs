@@ -28,6 +28,8 @@ fn config() -> Config {
         motor: motor(),
         dnf: DnfParams::selective(),
         support_floor: None,
+        prefer_near: 0.0,
+        edge_floor: 0.0,
         plateau: Plateau::default(),
         stale: Duration::from_millis(200),
         compose: ComposeOptions::default(),
