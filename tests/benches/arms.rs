@@ -3,11 +3,16 @@
 //! precision, time to the first command, the arbiter's rate and memory.
 //!
 //! `cargo bench -p skillfield-tests --bench arms` (both arms, 200 targets each);
-//! `cargo bench -p skillfield-tests --bench arms -- ur5e 50` for one arm and 50 targets.
+//! `cargo bench -p skillfield-tests --bench arms -- ur5e 50` for one arm and 50 targets; a
+//! name that is not an arm of `config/arms/` names a system of `config/systems/` (e.g.
+//! `panda7_reach`).
 //! Targets are hand positions of random postures within the learned ranges
 //! (`babble --random N --seed 1 --targets`). Prints a table per arm and writes
 //! `target/arms-bench.csv`. `ARMS_TIMEOUT=S` gives each target `S` seconds (`reach --timeout`;
-//! default 10, the CLI's).
+//! default 10, the CLI's). A system whose skills are kept as their samples (6-7 learned
+//! joints: `config/arms/ur5e6`, `panda7`) is trained in this process as the launcher does on
+//! first use. Beside the system's numbers, the repository's oracle (multi-start damped least
+//! squares, one solution per target) on the same targets: success and compute time.
 #![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
 #![allow(clippy::too_many_lines)] // a harness reads as one scenario
 
@@ -102,16 +107,45 @@ fn run_watched(
 fn arm(name: &str, targets: u32, dir: &TempDir) -> Vec<(String, String)> {
     let cache = dir.join(&format!("{name}-cache"));
     std::fs::create_dir_all(&cache).unwrap();
-    let system = repo(&format!("config/arms/{name}/system.toml"));
-    let robot = repo(&format!("config/arms/{name}/robot.toml"));
+    // An arm of config/arms/ (its init-made system), or a system of config/systems/.
+    let system = match repo(&format!("config/arms/{name}/system.toml")) {
+        p if p.exists() => p,
+        _ => repo(&format!("config/systems/{name}.toml")),
+    };
+    let sys = skillfield_system::System::load(&system).unwrap();
+    let robot = std::path::absolute(&sys.robot).unwrap();
     let (system, robot) = (system.to_str().unwrap(), robot.to_str().unwrap());
     let mut rows: Vec<(String, String)> = vec![("arm".into(), name.into())];
 
     // Babble and train each skill as `launch` would on first use (timed, peak memory).
-    let sys = skillfield_system::System::load(std::path::Path::new(system)).unwrap();
     let mut train_s = 0.0;
     let mut train_peak = 0u64;
-    for s in &sys.skills {
+    let samples = sys.skills.iter().any(|s| {
+        s.spec.as_ref().is_some_and(|p| {
+            skillfield_skill::SkillSpec::load(p).unwrap().0.storage
+                == skillfield_skill::Storage::Samples
+        })
+    });
+    if samples {
+        // A skill kept as its samples (6-7 learned joints) is babbled in memory and stored
+        // as the launcher does on first use (a grid of 10^7 postures as a CSV would be
+        // gigabytes): here in this process, into the cache the reach run below uses; the
+        // peak is this process's high-water mark.
+        let t = Instant::now();
+        for s in &sys.skills {
+            skillfield_launch::ensure_skill_in(
+                &cache,
+                &sys,
+                s,
+                &mut std::io::sink(),
+                &skillfield_launch::no_progress,
+            )
+            .unwrap();
+        }
+        train_s = t.elapsed().as_secs_f64();
+        train_peak = proc_usage(std::process::id()).map_or(0, |(_, _, hwm)| hwm);
+    }
+    for s in sys.skills.iter().filter(|_| !samples) {
         let grid = s
             .babble
             .as_ref()
@@ -275,12 +309,66 @@ fn arm(name: &str, targets: u32, dir: &TempDir) -> Vec<(String, String)> {
         ));
     }
     rows.push(("reach_wall_s".into(), format!("{secs:.0}")));
+    oracle_side_by_side(robot, &t_csv, &mut rows);
     for (k, v) in &peaks {
         if k != "log" && k != "command" {
             rows.push((format!("{k}_mb"), format!("{:.0}", *v as f64 / 1024.0)));
         }
     }
     rows
+}
+
+/// The repository's oracle on the same targets: multi-start damped least squares inside the
+/// learned ranges ([`reach_from`]) from seeded random starts until one reaches (at most 32),
+/// one solution per target: its success and compute time per target, beside the system's.
+fn oracle_side_by_side(robot: &str, targets: &std::path::Path, rows: &mut Vec<(String, String)>) {
+    use rand::{Rng, SeedableRng};
+    let robot = skillfield_kinematics::Robot::load(robot).unwrap();
+    let ranges = robot.ranges();
+    let opts = skillfield_kinematics::OracleOptions::default();
+    let text = std::fs::read_to_string(targets).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(2);
+    let (mut solved, mut total, mut ms, mut starts) = (0usize, 0usize, Vec::new(), Vec::new());
+    for line in text.lines().skip(1) {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        let target = [v[0], v[1], v[2]];
+        total += 1;
+        let t = Instant::now();
+        for k in 1..=32 {
+            let start: Vec<f64> = ranges
+                .iter()
+                .map(|&(lo, hi)| rng.random_range(lo..=hi))
+                .collect();
+            if skillfield_kinematics::reach_from(&robot, target, &start, &ranges, &opts)
+                .unwrap()
+                .is_some()
+            {
+                solved += 1;
+                #[allow(clippy::cast_precision_loss)]
+                starts.push(k as f64);
+                break;
+            }
+        }
+        ms.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    ms.sort_by(f64::total_cmp);
+    starts.sort_by(f64::total_cmp);
+    rows.push((
+        "oracle_solved_pct".into(),
+        format!("{:.1}", 100.0 * solved as f64 / total.max(1) as f64),
+    ));
+    rows.push((
+        "oracle_ms_per_target_p50_p95".into(),
+        format!("{:.2} / {:.2}", quantile(&ms, 0.5), quantile(&ms, 0.95)),
+    ));
+    rows.push((
+        "oracle_starts_p50_p95".into(),
+        format!(
+            "{:.0} / {:.0}",
+            quantile(&starts, 0.5),
+            quantile(&starts, 0.95)
+        ),
+    ));
 }
 
 fn main() {

@@ -138,6 +138,21 @@ pub fn ensure_skill(
     log: &mut dyn Write,
     progress: Progress<'_>,
 ) -> Result<PathBuf> {
+    ensure_skill_in(&cache_dir(), sys, entry, log, progress)
+}
+
+/// [`ensure_skill`] with the cache in `cache` instead of [`cache_dir`] (a harness that
+/// trains into the cache of the processes it starts).
+///
+/// # Errors
+/// As [`ensure_skill`].
+pub fn ensure_skill_in(
+    cache: &Path,
+    sys: &System,
+    entry: &SkillEntry,
+    log: &mut dyn Write,
+    progress: Progress<'_>,
+) -> Result<PathBuf> {
     if let Some(f) = &entry.file
         && f.exists()
     {
@@ -165,7 +180,7 @@ pub fn ensure_skill(
         Some(f) => f.clone(),
         None => {
             let key = cache_key(&text, &robot_text, babble);
-            cache_dir().join(format!("{}-{key:016x}.skill", spec.name))
+            cache.join(format!("{}-{key:016x}.skill", spec.name))
         }
     };
     if path.exists() {

@@ -23,8 +23,8 @@ mod supervisor;
 mod terminate;
 
 pub use cache::{
-    Progress, babble_dataset, ensure_skill, grid_posture, no_progress, resolve_skills,
-    train_to_file,
+    Progress, babble_dataset, ensure_skill, ensure_skill_in, grid_posture, no_progress,
+    resolve_skills, train_to_file,
 };
 pub use exe::skillfield_exe;
 pub use policy::{Backoff, Decision, RestartPolicy};

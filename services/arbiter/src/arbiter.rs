@@ -495,6 +495,17 @@ impl Arbiter {
                     .map(|v| self.cfg.motor.value_to_grid(v));
                 self.stall.begin(now, selected, grid);
                 self.restart_selection();
+                // The stalled posture is where the refinement could not go on (mostly a
+                // joint at an end of its learned range): another solution is sought nearest
+                // the middle of the ranges, not nearest the arm.
+                #[allow(clippy::cast_precision_loss)]
+                let middle = self
+                    .dnf
+                    .shape()
+                    .iter()
+                    .map(|&n| (n as f64 - 1.0) / 2.0)
+                    .collect();
+                self.near = Some(middle);
             }
             Verdict::TakeBest(best) => {
                 tracing::info!(

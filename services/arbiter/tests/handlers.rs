@@ -733,3 +733,35 @@ fn after_the_last_try_the_best_command_is_taken_back() {
         );
     }
 }
+
+/// With `prefer_near`, of two equally good solutions the one nearest the arm is selected,
+/// whichever side the arm is on (without it the tie is the field's to break: here the same
+/// solution from both sides).
+#[test]
+fn prefer_near_selects_the_solution_nearest_the_arm() {
+    let at_a = [2.0 * STEP, 2.0 * STEP];
+    let at_b = [7.0 * STEP, 7.0 * STEP];
+    let select = |prefer_near: f32, arm: [f64; 2]| {
+        let mut rig = Rig::with(Config {
+            prefer_near,
+            ..config()
+        });
+        rig.joints = arm;
+        let mut s = Script::new("reach", at_a, 1.0).and(at_b, 1.0);
+        rig.join(&s);
+        let (_, c) = rig.until_command(&mut [&mut s], 2000);
+        [c.joints[0], c.joints[1]]
+    };
+    for (arm, want) in [([0.1, 0.1], at_a), ([0.9, 0.9], at_b)] {
+        let c = select(0.1, arm);
+        assert!(
+            (c[0] - want[0]).abs() <= STEP / 2.0 && (c[1] - want[1]).abs() <= STEP / 2.0,
+            "arm at {arm:?}: selected {c:?}, want {want:?}"
+        );
+    }
+    let (a, b) = (select(0.0, [0.1, 0.1]), select(0.0, [0.9, 0.9]));
+    assert!(
+        (a[0] - b[0]).abs() < STEP / 2.0,
+        "untilted: {a:?} and {b:?}"
+    );
+}
