@@ -58,7 +58,7 @@ const SAMPLE_SPACINGS_MM: [f64; 10] = [
     60.0, 70.0, 80.0, 90.0, 100.0, 115.0, 130.0, 150.0, 175.0, 200.0,
 ];
 /// Targets, and the oracle's random starts for each, that size a sample-kept hand field.
-const SIZING_TARGETS: usize = 16;
+const SIZING_TARGETS: usize = 48;
 const SIZING_STARTS: usize = 16;
 /// The share of the oracle's solutions the chosen spacing must hold.
 const HELD_GOAL: f64 = 0.96;
@@ -134,7 +134,7 @@ pub struct InitReport {
     pub nearest_p99: f64,
     /// How the skills keep their networks.
     pub storage: Storage,
-    /// A sample-kept reach skill's hand field: of the oracle's solutions for 16 targets,
+    /// A sample-kept reach skill's hand field: of the oracle's solutions for `SIZING_TARGETS` (48) targets,
     /// the share within one grid step of its answer at the chosen spacing.
     pub manifold_held: Option<f64>,
     /// Estimated non-zero weights of the reach skill (0 when it keeps its samples).
