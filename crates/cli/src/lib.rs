@@ -74,6 +74,10 @@ pub enum Command {
     /// Mirror the namespace's topics to and from other hosts over zenoh (a skill on another
     /// machine joins like a local one).
     Bridge(skillfield_bridge::Args),
+    /// The running system as a ROS 2 node over zenoh (rmw_zenoh's format, Jazzy):
+    /// `/joint_states` and `/skillfield/status` out, `/skillfield/target` and
+    /// `/skillfield/task` in.
+    Ros2(skillfield_ros2::Args),
     /// Run one process of the system in the foreground (used by launch and skill start).
     #[command(subcommand, hide = true)]
     Service(runtime::Service),
@@ -141,7 +145,8 @@ pub fn main() -> ExitCode {
             return ExitCode::from(e.exit_code() as u8);
         }
     };
-    if !matches!(cli.command, Command::Service(_)) {
+    // A service and the ROS 2 adapter log at info (their own role-tagged subscriber).
+    if !matches!(cli.command, Command::Service(_) | Command::Ros2(_)) {
         init_logging();
     }
     match run(cli) {
@@ -167,6 +172,7 @@ fn namespace_of(c: &Command) -> Option<&str> {
         Command::View(a) => &a.tap.namespace,
         Command::Replay(a) => &a.namespace,
         Command::Bridge(a) => &a.namespace,
+        Command::Ros2(a) => &a.namespace,
         Command::Demo(a) => &a.ns.namespace,
         _ => return None,
     })
@@ -212,6 +218,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             );
             Ok(())
         }
+        Command::Ros2(a) => {
+            skillfield_system::init_logging("ros2");
+            ros2(&a)
+        }
         Command::Reach(args) => {
             reach::reach(&args, &mut std::io::stdout().lock(), &mut std::io::stderr())
         }
@@ -220,11 +230,22 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 runtime::Service::Simulator(_) => "simulator",
                 runtime::Service::Arbiter(_) => "arbiter",
                 runtime::Service::Skill(_) => "skill",
+                runtime::Service::Ros2(_) => "ros2",
             };
             skillfield_system::init_logging(role);
             runtime::service(&s)
         }
     }
+}
+
+/// `ros2` (and `service ros2`): runs the adapter, then says what it did.
+pub(crate) fn ros2(a: &skillfield_ros2::Args) -> anyhow::Result<()> {
+    let c = skillfield_ros2::run(a)?;
+    eprintln!(
+        "ros2 stopped: {} joint states and {} status messages sent, {} targets and tasks taken, {} dropped",
+        c.joint_states, c.status, c.taken, c.dropped
+    );
+    Ok(())
 }
 
 fn init_logging() {

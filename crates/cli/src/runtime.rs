@@ -32,6 +32,8 @@ pub enum Service {
     Arbiter(skillfield_arbiter::Args),
     /// One skill.
     Skill(skillfield_skill_service::Args),
+    /// The ROS 2 adapter (as `skillfield ros2`).
+    Ros2(Box<skillfield_ros2::Args>),
 }
 
 /// Runs a service in this process.
@@ -40,6 +42,7 @@ pub fn service(s: &Service) -> Result<()> {
         Service::Simulator(a) => skillfield_simulator::run(a),
         Service::Arbiter(a) => skillfield_arbiter::run(a),
         Service::Skill(a) => skillfield_skill_service::run(a),
+        Service::Ros2(a) => crate::ros2(a),
     }
 }
 

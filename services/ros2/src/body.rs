@@ -1,0 +1,399 @@
+//! A ROS 2 robot as the body: the adapter takes the simulator's place.
+//!
+//! It reads the robot's `/joint_states` and publishes the state on the bus as the simulator
+//! does (the learned joints by name, the hand and the posture quality from the robot file's
+//! kinematics, the moving flag), and sends the arbiter's commands to the robot's forward
+//! position controller (`/<controller>/commands`, `std_msgs/msg/Float64MultiArray`, in the
+//! controller's joint order, with configured values for the joints the system does not learn).
+//!
+//! Safety, in this order: no command before the first state; every command is clamped into
+//! the joint limits and, from the newest state, to the velocity limit (one state period's
+//! worth, at most [`MAX_STEP_PERIOD`]); when the robot's states stop (no state for the stale
+//! limit) or name other joints, the adapter stops commanding and says so, and goes on once
+//! good states come again; `--dry-run` logs the commands instead of sending them.
+
+use crate::msgs::{Float64MultiArray, JointState, Message};
+use skillfield_bus::{Command, MAX_DOF, State, now_ns};
+use skillfield_kinematics::Robot;
+use std::time::{Duration, Instant};
+
+/// The longest state period a command step is sized for: after a gap the robot gets no
+/// bigger step than this much motion at the velocity limit.
+pub const MAX_STEP_PERIOD: Duration = Duration::from_millis(20);
+
+/// How the robot is driven.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyConfig {
+    /// The controller's joints, in its order.
+    pub controller_joints: Vec<String>,
+    /// Values for the controller's joints that the system does not learn.
+    pub hold: Vec<(String, f64)>,
+    /// Joint speed limit (rad/s).
+    pub max_velocity: f64,
+    /// States older than this stop the commands.
+    pub stale: Duration,
+    /// Log the commands instead of sending them.
+    pub dry_run: bool,
+}
+
+/// Why a robot state was not taken.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StateError {
+    /// A learned joint is not named.
+    #[error("names {got:?}, without the learned joint `{missing}`")]
+    OtherJoints {
+        /// The joint that is missing.
+        missing: String,
+        /// The names it has.
+        got: Vec<String>,
+    },
+    /// Not as many positions as names.
+    #[error("{names} names and {positions} positions")]
+    Lengths {
+        /// Names.
+        names: usize,
+        /// Positions.
+        positions: usize,
+    },
+    /// A position that is NaN or infinite.
+    #[error("position of `{joint}` is {value}")]
+    NotFinite {
+        /// The joint.
+        joint: String,
+        /// Its value.
+        value: f64,
+    },
+}
+
+/// The body: the robot's kinematics, the mapping of names, what was seen and sent.
+pub struct Body {
+    robot: Robot,
+    cfg: BodyConfig,
+    /// For each learned joint, its index among the controller's joints.
+    learned_in_controller: Vec<usize>,
+    /// The controller's vector with the held values in place.
+    template: Vec<f64>,
+    limits: Vec<(f64, f64)>,
+    origin: u64,
+    start: Instant,
+    seq: u64,
+    /// The newest good state: joints and when it came.
+    last: Option<(Vec<f64>, Instant)>,
+    /// The state period, as measured between the last two states.
+    period: Duration,
+    /// The newest command: (origin, seq, state_sent_ns, joints).
+    target: Option<(u64, u64, u64, Vec<f64>)>,
+    /// Whether commanding is held back (stale or foreign states), and why (said once).
+    halted: Option<String>,
+    /// Commands sent (or logged in a dry run).
+    pub commands: u64,
+    last_dry_log: Option<Instant>,
+}
+
+impl Body {
+    /// A body for `robot`, driven as `cfg` says; refuses a controller that lacks a learned
+    /// joint or holds a joint with no value.
+    pub fn new(robot: Robot, cfg: BodyConfig) -> Result<Self, String> {
+        let names: Vec<String> = robot.joint_names().iter().map(|s| s.to_string()).collect();
+        if names.len() > MAX_DOF {
+            return Err(format!(
+                "{} learned joints; the bus carries at most {MAX_DOF}",
+                names.len()
+            ));
+        }
+        let mut learned_in_controller = Vec::new();
+        for n in &names {
+            let k = cfg
+                .controller_joints
+                .iter()
+                .position(|c| c == n)
+                .ok_or_else(|| format!("--controller-joints lacks the learned joint `{n}`"))?;
+            learned_in_controller.push(k);
+        }
+        let mut template = vec![f64::NAN; cfg.controller_joints.len()];
+        for (k, c) in cfg.controller_joints.iter().enumerate() {
+            if names.contains(c) {
+                continue;
+            }
+            let v = cfg
+                .hold
+                .iter()
+                .find(|(n, _)| n == c)
+                .map(|(_, v)| *v)
+                .ok_or_else(|| {
+                    format!("controller joint `{c}` is not learned: give its value with --hold {c}=VALUE")
+                })?;
+            if !v.is_finite() {
+                return Err(format!("--hold {c}={v}: not finite"));
+            }
+            template[k] = v;
+        }
+        if let Some((n, _)) = cfg
+            .hold
+            .iter()
+            .find(|(n, _)| !cfg.controller_joints.contains(n))
+        {
+            return Err(format!("--hold {n}: not a controller joint"));
+        }
+        if !(cfg.max_velocity.is_finite() && cfg.max_velocity > 0.0) {
+            return Err(format!("max velocity {}: must be > 0", cfg.max_velocity));
+        }
+        Ok(Self {
+            limits: robot.limits(),
+            robot,
+            cfg,
+            learned_in_controller,
+            template,
+            origin: skillfield_bus::incarnation(),
+            start: Instant::now(),
+            seq: 0,
+            last: None,
+            period: Duration::from_millis(2),
+            target: None,
+            halted: None,
+            commands: 0,
+            last_dry_log: None,
+        })
+    }
+
+    /// The learned joints' positions of a robot state, in the robot file's order.
+    pub fn positions(&self, js: &JointState) -> Result<Vec<f64>, StateError> {
+        if js.name.len() != js.position.len() {
+            return Err(StateError::Lengths {
+                names: js.name.len(),
+                positions: js.position.len(),
+            });
+        }
+        let mut q = Vec::with_capacity(self.robot.dof());
+        for n in self.robot.joint_names() {
+            let Some(k) = js.name.iter().position(|m| m == n) else {
+                return Err(StateError::OtherJoints {
+                    missing: n.to_string(),
+                    got: js.name.clone(),
+                });
+            };
+            let v = js.position[k];
+            if !v.is_finite() {
+                return Err(StateError::NotFinite {
+                    joint: n.to_string(),
+                    value: v,
+                });
+            }
+            q.push(v);
+        }
+        Ok(q)
+    }
+
+    /// Halts commanding (said once, naming why).
+    fn halt(&mut self, why: String) {
+        if self.halted.is_none() {
+            tracing::warn!("not commanding the robot: {why}");
+        }
+        self.halted = Some(why);
+    }
+
+    /// Takes a robot state that failed its checks: commanding stops until good ones come.
+    pub fn refuse(&mut self, e: &StateError) {
+        self.halt(format!("its joint states {e}"));
+    }
+
+    /// Takes a good robot state (`q` from [`Body::positions`]); returns the bus state.
+    pub fn take(&mut self, q: Vec<f64>) -> Result<State, String> {
+        let now = Instant::now();
+        if let Some((_, at)) = &self.last {
+            self.period = now.duration_since(*at);
+        }
+        let moving = self
+            .last
+            .as_ref()
+            .is_some_and(|(p, _)| p.iter().zip(&q).any(|(a, b)| (a - b).abs() > 1e-9));
+        if let Some(why) = self.halted.take() {
+            tracing::info!("the robot's joint states are good again ({why} no more): commanding");
+        }
+        self.seq += 1;
+        let dof = q.len();
+        let (command_origin, command_seq, command_state_sent_ns) =
+            self.target.as_ref().map_or((0, 0, 0), |t| (t.0, t.1, t.2));
+        let mut s = State {
+            seq: self.seq,
+            origin: self.origin,
+            time_ns: self.start.elapsed().as_nanos() as u64,
+            sent_ns: 0,
+            dof: dof as u32,
+            moving: moving.into(),
+            joints: [0.0; MAX_DOF],
+            hand: self.robot.hand_position(&q).map_err(|e| e.to_string())?,
+            quality: self.robot.quality(&q).map_err(|e| e.to_string())?,
+            command_seq,
+            command_origin,
+            command_state_sent_ns,
+        };
+        s.joints[..dof].copy_from_slice(&q);
+        s.sent_ns = now_ns();
+        self.last = Some((q, now));
+        Ok(s)
+    }
+
+    /// Takes an arbiter command (a malformed one is logged and ignored).
+    pub fn command(&mut self, c: &Command) {
+        let dof = self.robot.dof();
+        if c.dof as usize != dof || !c.joints[..dof].iter().all(|v| v.is_finite()) {
+            tracing::warn!(seq = c.seq, dof = c.dof, "ignoring a malformed command");
+            return;
+        }
+        self.target = Some((c.origin, c.seq, c.state_sent_ns, c.joints[..dof].to_vec()));
+    }
+
+    /// Whether the newest state is too old (and says so once).
+    pub fn check_stale(&mut self) {
+        if let Some((_, at)) = &self.last
+            && at.elapsed() > self.cfg.stale
+        {
+            let ms = self.cfg.stale.as_millis();
+            self.halt(format!("its joint states stopped (none for {ms} ms)"));
+        }
+    }
+
+    /// The controller command for the newest state, if one may be sent: the target clamped
+    /// into the limits and to one state period's motion at the velocity limit.
+    pub fn next_command(&mut self) -> Option<Float64MultiArray> {
+        if self.halted.is_some() {
+            return None;
+        }
+        let (q, _) = self.last.as_ref()?;
+        let (_, _, _, target) = self.target.as_ref()?;
+        let dt = self.period.min(MAX_STEP_PERIOD).as_secs_f64();
+        let step = self.cfg.max_velocity * dt;
+        let mut data = self.template.clone();
+        for (i, ((t, q), (lo, hi))) in target.iter().zip(q).zip(&self.limits).enumerate() {
+            let t = t.clamp(*lo, *hi);
+            data[self.learned_in_controller[i]] = (q + (t - q).clamp(-step, step)).clamp(*lo, *hi);
+        }
+        self.commands += 1;
+        Some(Float64MultiArray {
+            dims: Vec::new(),
+            data_offset: 0,
+            data,
+        })
+    }
+
+    /// A dry run's log line for a command (at most 10 a second).
+    pub fn log_dry(&mut self, m: &Float64MultiArray, topic: &str) {
+        if self
+            .last_dry_log
+            .is_none_or(|t| t.elapsed() >= Duration::from_millis(100))
+        {
+            self.last_dry_log = Some(Instant::now());
+            tracing::info!(topic, commands = self.commands, data = ?m.data, "dry run: not sent");
+        }
+    }
+
+    /// Whether commands are logged rather than sent.
+    pub fn dry_run(&self) -> bool {
+        self.cfg.dry_run
+    }
+
+    /// The CDR of a command.
+    pub fn encode(m: &Float64MultiArray) -> Vec<u8> {
+        m.encode()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn planar() -> Robot {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/robots");
+        Robot::load(dir.join("planar_2link.toml")).unwrap()
+    }
+
+    fn cfg(joints: &[&str]) -> BodyConfig {
+        BodyConfig {
+            controller_joints: joints.iter().map(|s| s.to_string()).collect(),
+            hold: vec![],
+            max_velocity: 1.0,
+            stale: Duration::from_millis(50),
+            dry_run: false,
+        }
+    }
+
+    fn js(names: &[&str], q: &[f64]) -> JointState {
+        JointState {
+            name: names.iter().map(|s| s.to_string()).collect(),
+            position: q.to_vec(),
+            ..Default::default()
+        }
+    }
+
+    fn command(q: &[f64]) -> Command {
+        let mut c = Command {
+            seq: 1,
+            origin: 9,
+            dof: q.len() as u32,
+            ..Default::default()
+        };
+        c.joints[..q.len()].copy_from_slice(q);
+        c
+    }
+
+    #[test]
+    fn no_command_before_a_state_then_clamped_to_the_velocity_and_the_limits() {
+        let r = planar();
+        let names: Vec<String> = r.joint_names().iter().map(|s| s.to_string()).collect();
+        let n: Vec<&str> = names.iter().map(String::as_str).collect();
+        let (lo, hi) = r.limits()[0];
+        let e = Body::new(r, cfg(&["extra", n[1], n[0]])).err().unwrap();
+        assert!(e.contains("--hold extra=VALUE"), "{e}");
+        let mut c = cfg(&["extra", n[1], n[0]]);
+        c.hold = vec![("extra".into(), 0.25)];
+        let mut body = Body::new(planar(), c).unwrap();
+        body.command(&command(&[hi + 5.0, 0.0]));
+        assert!(
+            body.next_command().is_none(),
+            "a command before the first state"
+        );
+        // Names in another order, and one more: taken by name.
+        let q = body
+            .positions(&js(&[n[1], "other", n[0]], &[0.1, 7.0, 0.2]))
+            .unwrap();
+        assert_eq!(q, vec![0.2, 0.1]);
+        body.take(q).unwrap();
+        let m = body.next_command().unwrap();
+        // [extra, joint 1, joint 0]: held value, joint 1 toward 0, joint 0 toward the limit
+        // by at most one period's step (the first period is 2 ms at 1 rad/s).
+        assert_eq!(m.data[0], 0.25);
+        assert!((m.data[2] - (0.2 + 0.002)).abs() < 1e-12, "{:?}", m.data);
+        assert!((m.data[1] - (0.1 - 0.002)).abs() < 1e-12, "{:?}", m.data);
+        assert!(m.data[2] <= hi && m.data[2] >= lo);
+    }
+
+    #[test]
+    fn foreign_joints_nan_and_staleness_stop_the_commands_until_good_states_come() {
+        let r = planar();
+        let names: Vec<String> = r.joint_names().iter().map(|s| s.to_string()).collect();
+        let n: Vec<&str> = names.iter().map(String::as_str).collect();
+        let mut body = Body::new(r, cfg(&n)).unwrap();
+        let good = js(&n, &[0.0, 0.0]);
+        body.take(body.positions(&good).unwrap()).unwrap();
+        body.command(&command(&[0.5, 0.5]));
+        assert!(body.next_command().is_some());
+        let e = body.positions(&js(&["a", "b"], &[0.0, 0.0])).unwrap_err();
+        assert!(matches!(e, StateError::OtherJoints { .. }), "{e}");
+        body.refuse(&e);
+        assert!(body.next_command().is_none());
+        let e = body.positions(&js(&n, &[0.0, f64::NAN])).unwrap_err();
+        assert!(e.to_string().contains("is NaN"), "{e}");
+        assert!(matches!(
+            body.positions(&js(&n, &[0.0])),
+            Err(StateError::Lengths { .. })
+        ));
+        body.take(body.positions(&good).unwrap()).unwrap();
+        assert!(body.next_command().is_some());
+        std::thread::sleep(Duration::from_millis(60));
+        body.check_stale();
+        assert!(body.next_command().is_none(), "stale states");
+        body.take(body.positions(&good).unwrap()).unwrap();
+        assert!(body.next_command().is_some());
+    }
+}
