@@ -575,8 +575,9 @@ pub struct SkillInfo {
     pub fields: [FieldInfo; MAX_FIELDS],
 }
 
-/// Most processes a launcher reports: the simulator, the arbiter and [`MAX_SKILLS`] skills.
-pub const MAX_PROCESSES: usize = MAX_SKILLS + 3;
+/// Most processes a launcher reports: the simulator, the arbiter, the bridge, the ROS 2
+/// adapter and [`MAX_SKILLS`] skills.
+pub const MAX_PROCESSES: usize = MAX_SKILLS + 4;
 
 /// Which process of a system.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -589,6 +590,8 @@ pub enum ProcessKind {
     Skill,
     /// The bridge to other hosts.
     Bridge,
+    /// The ROS 2 adapter.
+    Ros2,
 }
 
 /// How a process of a system stands.
@@ -630,7 +633,7 @@ macro_rules! wire_code {
     };
 }
 
-wire_code!(ProcessKindCode, ProcessKind { Simulator = 0, Arbiter = 1, Skill = 2, Bridge = 3 });
+wire_code!(ProcessKindCode, ProcessKind { Simulator = 0, Arbiter = 1, Skill = 2, Bridge = 3, Ros2 = 4 });
 wire_code!(ProcessStateCode, ProcessState { Running = 0, Restarting = 1, Ended = 2 });
 
 /// One process in the launcher's report.
@@ -655,7 +658,7 @@ pub const PATH_LEN: usize = 256;
 
 /// The launcher's report of its system, published a few times a second (history 1).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::SystemInfo/3")]
+#[type_name("skillfield::SystemInfo/4")]
 #[repr(C)]
 pub struct SystemInfo {
     /// Counter, from 1.

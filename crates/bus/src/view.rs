@@ -64,6 +64,7 @@ impl LauncherView {
                             Some(ProcessKind::Simulator) => "simulator".into(),
                             Some(ProcessKind::Arbiter) => "arbiter".into(),
                             Some(ProcessKind::Bridge) => "bridge".into(),
+                            Some(ProcessKind::Ros2) => "ros2".into(),
                             _ => name_str(&p.name),
                         },
                         kind: match kind {
@@ -71,6 +72,7 @@ impl LauncherView {
                             Some(ProcessKind::Arbiter) => "arbiter",
                             Some(ProcessKind::Skill) => "skill",
                             Some(ProcessKind::Bridge) => "bridge",
+                            Some(ProcessKind::Ros2) => "ros2",
                             None => "unknown",
                         },
                         state: match p.state.get() {

@@ -4,7 +4,7 @@ use crate::exe::skillfield_exe;
 use anyhow::Result;
 use skillfield_bus::ProcessKind;
 use skillfield_bus::process::ProcessId;
-use skillfield_system::BridgeSection;
+use skillfield_system::{BridgeSection, Ros2Section};
 use std::ffi::OsString;
 use std::process::{Command, Stdio};
 
@@ -19,6 +19,13 @@ pub enum ProcessSpec {
     Skill(skillfield_skill_service::Config),
     /// The bridge to other hosts (`skillfield bridge`).
     Bridge(BridgeSection),
+    /// The ROS 2 adapter (`skillfield ros2`) of a system file.
+    Ros2 {
+        /// Its section.
+        section: Ros2Section,
+        /// The system file (the adapter reads the robot from it).
+        system: std::path::PathBuf,
+    },
 }
 
 impl ProcessSpec {
@@ -29,6 +36,7 @@ impl ProcessSpec {
             ProcessSpec::Arbiter(_) => ProcessKind::Arbiter,
             ProcessSpec::Skill(_) => ProcessKind::Skill,
             ProcessSpec::Bridge(_) => ProcessKind::Bridge,
+            ProcessSpec::Ros2 { .. } => ProcessKind::Ros2,
         }
     }
 
@@ -36,6 +44,7 @@ impl ProcessSpec {
     pub fn args(&self, namespace: &str) -> Vec<OsString> {
         let mut a: Vec<OsString> = match self {
             ProcessSpec::Bridge(_) => vec!["bridge".into()],
+            ProcessSpec::Ros2 { .. } => vec!["ros2".into()],
             ProcessSpec::Simulator(_) => vec!["service".into(), "simulator".into()],
             ProcessSpec::Arbiter(_) => vec!["service".into(), "arbiter".into()],
             ProcessSpec::Skill(_) => vec!["service".into(), "skill".into()],
@@ -46,6 +55,10 @@ impl ProcessSpec {
             ProcessSpec::Arbiter(p) => a.extend(p.to_args()),
             ProcessSpec::Skill(cfg) => a.extend(cfg.to_args()),
             ProcessSpec::Bridge(b) => a.extend(b.to_args()),
+            ProcessSpec::Ros2 { section, system } => {
+                a.extend(["--system".into(), system.clone().into()]);
+                a.extend(section.to_args());
+            }
         }
         a
     }

@@ -302,22 +302,31 @@ impl Launcher {
             .with_context(|| format!("{}: cannot create", logs.display()))?;
         let proc =
             |name: &str, spec, restart| Proc::new(name, spec, restart, log_path(namespace, name));
-        let mut procs = vec![
-            proc(
+        let mut procs = Vec::new();
+        // A ROS 2 robot as the body takes the simulator's place.
+        if !sys.ros2.as_ref().is_some_and(|r| r.body) {
+            procs.push(proc(
                 "simulator",
                 ProcessSpec::Simulator(skillfield_simulator::Config::from_system(sys)),
                 sys.simulator.restart,
-            ),
-            proc(
-                "arbiter",
-                ProcessSpec::Arbiter(skillfield_arbiter::Process {
-                    system: sys.file.clone(),
-                }),
-                sys.arbiter.restart,
-            ),
-        ];
+            ));
+        }
+        procs.extend([proc(
+            "arbiter",
+            ProcessSpec::Arbiter(skillfield_arbiter::Process {
+                system: sys.file.clone(),
+            }),
+            sys.arbiter.restart,
+        )]);
         if let Some(b) = &sys.bridge {
             procs.push(proc("bridge", ProcessSpec::Bridge(b.clone()), b.restart));
+        }
+        if let Some(r) = &sys.ros2 {
+            let spec = ProcessSpec::Ros2 {
+                section: r.clone(),
+                system: std::path::absolute(&sys.file).unwrap_or_else(|_| sys.file.clone()),
+            };
+            procs.push(proc("ros2", spec, r.restart));
         }
         for entry in &sys.skills {
             let file = skill_file(sys, entry)?;
@@ -576,7 +585,8 @@ impl Launcher {
         std::fs::File::create(&p.log)
             .with_context(|| format!("{}: cannot create", p.log.display()))?;
         // Ended skills leave the table (a system skill of that name is replaced), so that it
-        // holds at most the simulator, the arbiter, the bridge and MAX_SKILLS skills.
+        // holds at most the simulator, the arbiter, the bridge, the ROS 2 adapter and
+        // MAX_SKILLS skills.
         self.procs
             .retain(|q| !(q.kind() == ProcessKind::Skill && q.state() == ProcessState::Ended));
         self.procs.push(p);

@@ -208,6 +208,109 @@ impl BridgeSection {
     }
 }
 
+/// The ROS 2 adapter (`skillfield ros2`), started and supervised by `launch`.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Ros2Section {
+    /// zenoh endpoints to accept ROS 2 peers on (`tcp/127.0.0.1:7447`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub listen: Vec<String>,
+    /// zenoh endpoints to connect to (a `rmw_zenohd` router: `tcp/127.0.0.1:7447`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub connect: Vec<String>,
+    /// The ROS domain (default: `$ROS_DOMAIN_ID`, else 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub domain_id: Option<u32>,
+    /// The ROS node's name (default `skillfield`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub node_name: Option<String>,
+    /// The ROS node's namespace (default `/`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ros_namespace: Option<String>,
+    /// `/joint_states` at most this often (Hz; default: every state).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate: Option<f64>,
+    /// The robot's base frame's name (default: the URDF root link, else `base_link`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_frame: Option<String>,
+    /// A ROS 2 robot is the body: the launcher starts no simulator; the adapter reads the
+    /// robot's `/joint_states` and commands its forward position controller.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub body: bool,
+    /// Body: the controller's name (default `forward_position_controller`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<String>,
+    /// Body: the controller's joints in its order (default: the learned joints).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller_joints: Option<Vec<String>>,
+    /// Body: values (rad) of the controller's joints the system does not learn.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub hold: BTreeMap<String, f64>,
+    /// Body: no robot state for this long stops the commands (ms; default 100).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stale_ms: Option<u64>,
+    /// Body: the commands' joint speed limit (rad/s; default: `[simulator] max_velocity`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_velocity: Option<f64>,
+    /// Body: log the commands instead of sending them.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub dry_run: bool,
+    /// What the launcher does when the adapter ends.
+    #[serde(default)]
+    pub restart: Restart,
+}
+
+impl Ros2Section {
+    /// The arguments of the adapter (after `--namespace NS`) that run this section.
+    pub fn to_args(&self) -> Vec<std::ffi::OsString> {
+        let mut a: Vec<std::ffi::OsString> = Vec::new();
+        // `--flag=value`: a value that starts with `-` is not taken for a flag.
+        let mut opt = |flag: &str, v: &str| a.push(format!("{flag}={v}").into());
+        for e in &self.listen {
+            opt("--listen", e);
+        }
+        for e in &self.connect {
+            opt("--connect", e);
+        }
+        if let Some(d) = self.domain_id {
+            opt("--domain-id", &d.to_string());
+        }
+        if let Some(n) = &self.node_name {
+            opt("--node-name", n);
+        }
+        if let Some(n) = &self.ros_namespace {
+            opt("--ros-namespace", n);
+        }
+        if let Some(r) = self.rate {
+            opt("--rate", &r.to_string());
+        }
+        if let Some(f) = &self.base_frame {
+            opt("--base-frame", f);
+        }
+        if let Some(c) = &self.controller {
+            opt("--controller", c);
+        }
+        if let Some(j) = &self.controller_joints {
+            opt("--controller-joints", &j.join(","));
+        }
+        for (n, v) in &self.hold {
+            opt("--hold", &format!("{n}={v}"));
+        }
+        if let Some(ms) = self.stale_ms {
+            opt("--stale-ms", &ms.to_string());
+        }
+        if let Some(v) = self.max_velocity {
+            opt("--max-velocity", &v.to_string());
+        }
+        for (on, flag) in [(self.body, "--body"), (self.dry_run, "--dry-run")] {
+            if on {
+                a.push(flag.into());
+            }
+        }
+        a
+    }
+}
+
 /// Simulator settings.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -527,6 +630,8 @@ struct Raw {
     realtime: Option<RealtimeSection>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     bridge: Option<BridgeSection>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    ros2: Option<Ros2Section>,
     #[serde(default, rename = "skill")]
     skills: Vec<SkillEntry>,
 }
@@ -569,6 +674,8 @@ pub struct System {
     pub realtime: Option<RealtimeSection>,
     /// A bridge to other hosts, started with the system (`None`: none).
     pub bridge: Option<BridgeSection>,
+    /// The ROS 2 adapter, started with the system (`None`: none).
+    pub ros2: Option<Ros2Section>,
     /// Skills (paths resolved).
     pub skills: Vec<SkillEntry>,
     /// The motor field and DNF sections as written (for [`System::to_toml`]).
@@ -658,6 +765,7 @@ impl System {
             arbiter: raw.arbiter,
             realtime: raw.realtime,
             bridge: raw.bridge,
+            ros2: raw.ros2,
             skills,
             motor_decl: raw.motor,
             dnf_section: raw.dnf,
@@ -687,6 +795,7 @@ impl System {
             arbiter: self.arbiter.clone(),
             realtime: self.realtime,
             bridge: self.bridge.clone(),
+            ros2: self.ros2.clone(),
             skills,
         };
         toml::to_string(&raw)
@@ -843,6 +952,12 @@ mod tests {
             restart: Restart::Never,
             ..Default::default()
         });
+        sys.ros2 = Some(Ros2Section {
+            listen: vec!["tcp/127.0.0.1:7447".into()],
+            domain_id: Some(3),
+            rate: Some(250.0),
+            ..Default::default()
+        });
         let dir = std::env::temp_dir().join(format!("skillfield-save-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("copy.toml");
@@ -855,6 +970,7 @@ mod tests {
         assert!(back.robot.exists(), "{}", back.robot.display());
         assert_eq!((back.rate_hz, back.skills[0].priority), (500.0, 0.65));
         assert_eq!(back.bridge, sys.bridge);
+        assert_eq!(back.ros2, sys.ros2);
         assert_eq!(back.arbiter.lead_damping, sys.arbiter.lead_damping);
         assert_eq!(back.motor, sys.motor);
         assert_eq!(back.dnf, sys.dnf);
