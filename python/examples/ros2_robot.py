@@ -10,7 +10,7 @@ value per joint in `--joints` order) at most at `--max-velocity`. `skillfield ro
         --joints shoulder_pitch,shoulder_roll,shoulder_yaw,elbow --initial=-0.5,0.8,0.3,1.2
 
 The SDK gets rosbags' Jazzy typestore, so it needs no network. On exit it prints one JSON
-line: states published, commands taken and refused.
+line: states published, commands taken and refused, seconds and the rate achieved.
 """
 
 import argparse
@@ -78,7 +78,8 @@ def main():
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     period = 1.0 / a.rate
     step = a.max_velocity * period
-    end = time.monotonic() + a.duration
+    began = time.monotonic()
+    end = began + a.duration
     next_t = time.monotonic()
     import numpy as np
 
@@ -104,9 +105,12 @@ def main():
             time.sleep(delay)
         elif delay < -10 * period:
             next_t = time.monotonic()
+    seconds = time.monotonic() - began
     sub.close()
     pub.close()
     session.close()
+    counts["seconds"] = round(seconds, 2)
+    counts["rate_hz"] = round(counts["states"] / seconds, 1) if seconds > 0 else 0.0
     print(json.dumps(counts), flush=True)
 
 

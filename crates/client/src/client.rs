@@ -33,6 +33,9 @@ pub struct Client {
     system: Inbox<SystemInfo>,
     system_seen: std::cell::Cell<Option<SystemInfo>>,
     task_out: Outbox<Task>,
+    /// The task table's wake-up event, opened by the first [`Client::send_task`] (`None` if
+    /// it could not be: then it polls).
+    tasks_wake: std::cell::OnceCell<Option<skillfield_bus::EventListener>>,
 }
 
 /// A status this young is still the newest when no newer one is pending (the arbiter sends
@@ -65,6 +68,7 @@ impl Client {
             system: bus.subscriber::<SystemInfo>()?,
             system_seen: std::cell::Cell::new(None),
             task_out: bus.publisher::<Task>()?,
+            tasks_wake: std::cell::OnceCell::new(),
             bus,
         })
     }
@@ -249,7 +253,16 @@ impl Client {
                     return Ok(tab);
                 }
             }
-            std::thread::sleep(Duration::from_millis(5));
+            // Woken as soon as the arbiter publishes a table (at most 5 ms, for the resend).
+            match self
+                .tasks_wake
+                .get_or_init(|| self.bus.waker::<TaskTable>().ok())
+            {
+                Some(l) => {
+                    skillfield_bus::wait_event(l, Duration::from_millis(5));
+                }
+                None => std::thread::sleep(Duration::from_millis(5)),
+            }
         }
         Err(Error::NotRunning(format!(
             "no arbiter acknowledged the task on `{field}` (is the system running in namespace `{}`?)",

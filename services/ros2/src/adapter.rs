@@ -199,6 +199,8 @@ pub struct Origin {
     pub nodes: String,
     /// The source timestamp (ns since the epoch), if the attachment gave one.
     pub sent_ns: Option<i64>,
+    /// When the adapter took it from the network (ns since the epoch).
+    pub received_ns: i64,
 }
 
 /// Counts and logs a message that is dropped.
@@ -234,6 +236,32 @@ enum Request {
     Clear(String, Origin),
 }
 
+/// The running skills' fields, shared by the task worker and the thread that reads them
+/// again every second (reading them takes tens of milliseconds: not on a target's path).
+type Infos = std::sync::Arc<std::sync::Mutex<Vec<skillfield_bus::SkillInfo>>>;
+
+/// Reads the running skills' fields into `infos` every second until `stop` is dropped.
+fn refresh_infos(namespace: String, infos: Infos, stop: mpsc::Receiver<()>) {
+    let client = match Client::open_as(&namespace, "ros2-skills") {
+        Ok(c) => c,
+        Err(e) => {
+            tracing::error!("cannot read the running skills' fields: {e}");
+            return;
+        }
+    };
+    loop {
+        if let Ok(v) = client.skill_infos()
+            && let Ok(mut g) = infos.lock()
+        {
+            *g = v;
+        }
+        match stop.recv_timeout(Duration::from_secs(1)) {
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            _ => return,
+        }
+    }
+}
+
 /// The worker that sets and clears tasks (each waits for the arbiter's acknowledgement, so it
 /// runs beside the loop that publishes the states). It refuses what the running skills do not
 /// serve (an unknown field, a value outside its field) with a log line.
@@ -247,26 +275,30 @@ fn task_worker(namespace: String, rx: mpsc::Receiver<Request>) {
     };
     // Connect to the arbiter's task table now, not at the first target.
     let _ = client.tasks();
-    // The running skills' fields, read again after a second or when a target does not fit
-    // them (a skill may have joined): reading them takes milliseconds.
-    let mut infos: Option<(Vec<skillfield_bus::SkillInfo>, Instant)> = None;
-    let mut check = |t: &Target| -> skillfield_client::Result<()> {
-        for fresh in [false, true] {
-            if fresh
-                || infos
-                    .as_ref()
-                    .is_none_or(|(_, at)| at.elapsed() >= Duration::from_secs(1))
-            {
-                infos = Some((client.skill_infos()?, Instant::now()));
-            }
-            let have = infos.as_ref().map_or(&[][..], |(v, _)| v.as_slice());
-            match skillfield_client::check_task(have, &t.field, &t.values) {
-                Ok(()) => return Ok(()),
-                Err(e) if fresh => return Err(e),
-                Err(_) => {}
-            }
+    let infos: Infos = Default::default();
+    if let (Ok(v), Ok(mut g)) = (client.skill_infos(), infos.lock()) {
+        *g = v;
+    }
+    let (stop, stopped) = mpsc::channel::<()>();
+    let refresher = {
+        let (ns, infos) = (namespace.clone(), infos.clone());
+        std::thread::Builder::new()
+            .name("ros2-skills".into())
+            .spawn(move || refresh_infos(ns, infos, stopped))
+    };
+    // A target that does not fit the fields as last read is checked again against the
+    // fields read now (a skill may have joined since).
+    let check = |t: &Target| -> skillfield_client::Result<()> {
+        let cached = infos.lock().map(|g| g.clone()).unwrap_or_default();
+        if skillfield_client::check_task(&cached, &t.field, &t.values).is_ok() {
+            return Ok(());
         }
-        Ok(())
+        let now = client.skill_infos()?;
+        let r = skillfield_client::check_task(&now, &t.field, &t.values);
+        if let Ok(mut g) = infos.lock() {
+            *g = now;
+        }
+        r
     };
     while let Ok(r) = rx.recv() {
         let (what, o, res) = match r {
@@ -279,14 +311,20 @@ fn task_worker(namespace: String, rx: mpsc::Receiver<Request>) {
         };
         match res {
             Ok(table) => {
+                // From the publisher's source timestamp (the network's share, then the
+                // adapter's and the arbiter's) to the table that holds the task.
                 let ack_ns = now_ns() as i64;
                 let latency_ms = o.sent_ns.map(|s| (ack_ns - s) as f64 / 1e6);
+                let network_ms = o.sent_ns.map(|s| (o.received_ns - s) as f64 / 1e6);
+                let adapter_ms = (ack_ns - o.received_ns) as f64 / 1e6;
                 tracing::info!(
                     topic = o.topic,
                     publisher = o.publisher,
                     task = what,
                     table = table.seq,
                     latency_ms,
+                    network_ms,
+                    adapter_ms,
                     "task acknowledged"
                 );
             }
@@ -297,6 +335,10 @@ fn task_worker(namespace: String, rx: mpsc::Receiver<Request>) {
                 "dropped a message: {what}: {e}"
             ),
         }
+    }
+    drop(stop);
+    if let Ok(h) = refresher {
+        let _ = h.join();
     }
 }
 
@@ -447,6 +489,10 @@ impl Ros {
             .declare_publisher(rmw::topic_key(self.domain, &fqn, ty))
             .encoding(zenoh::bytes::Encoding::APPLICATION_CDR)
             .express(true)
+            // Reliable, as the tokens' QoS says: a subscriber that falls behind for a moment
+            // slows the adapter instead of losing messages (zenoh closes a session that
+            // blocks it for 5 s).
+            .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
             .map_err(|e| anyhow::anyhow!("declaring the publisher of {fqn}: {e}"))?;
         let entity = self.token(EntityKind::Publisher, &fqn, ty)?;
@@ -525,6 +571,7 @@ fn receive<M: Message>(ros: &Ros, input: Option<&In>, counters: &mut Counters) -
             },
             nodes: ros.publishers_of(&input.fqn),
             sent_ns: None,
+            received_ns: now_ns() as i64,
         };
         let key = s.key_expr().as_str();
         let mut parts = key.rsplitn(3, '/');
