@@ -17,7 +17,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import REPO, TARGET, wait_for
+from conftest import REPO, TARGET, sf, wait_for
 
 zenoh = pytest.importorskip("zenoh")
 sdk = pytest.importorskip("zenoh_ros2_sdk")
@@ -154,6 +154,9 @@ def test_discovered_received_and_reaching_a_target(ros2, icub):
     doc = json.loads(status.latest().data)
     assert doc["namespace"] == icub.namespace
     assert [k["name"] for k in doc["skills"]] == ["reach"]
+    # The base frame targets are in, as the status says (and `status --json` too).
+    assert doc["base_frame"] == "base_link"
+    assert json.loads(sf("status", "--json", "--namespace", icub.namespace).stdout)["base_frame"] == "base_link"
     # A target in the base frame: the arm reaches it (status and joint states both say so).
     target = s.publisher("/skillfield/target", POINT_STAMPED)
     time.sleep(0.5)

@@ -20,6 +20,10 @@ pub struct StatusView {
     pub skills: Vec<SkillView>,
     /// The launcher and its processes, if the system was launched.
     pub launcher: Option<LauncherView>,
+    /// The robot's base frame's name (the frame of the hand and of ROS 2 targets), where the
+    /// system file is known.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub base_frame: Option<String>,
 }
 
 /// The launcher's report.
@@ -208,6 +212,7 @@ impl StatusView {
                 })
                 .collect(),
             launcher: launcher.map(LauncherView::new),
+            base_frame: None,
         }
     }
 

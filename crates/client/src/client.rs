@@ -164,11 +164,16 @@ impl Client {
     }
 
     /// The whole picture as `status --json` prints it: arbiter, simulator, command, skills,
-    /// launcher.
+    /// launcher, and the robot's base frame (from the launcher's system file).
     pub fn view(&self) -> Result<StatusView> {
         let st = self.status()?;
         let info = self.launcher()?;
-        Ok(StatusView::new(&self.namespace, &st, info.as_ref()))
+        let mut v = StatusView::new(&self.namespace, &st, info.as_ref());
+        v.base_frame = info
+            .and_then(|i| i.system_file())
+            .and_then(|f| skillfield_system::System::load(&f).ok())
+            .map(|s| s.base_frame());
+        Ok(v)
     }
 
     /// The running skills' descriptions (their task fields).

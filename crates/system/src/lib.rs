@@ -801,6 +801,20 @@ impl System {
         toml::to_string(&raw)
     }
 
+    /// The name of the robot's base frame, the frame its kinematics start from and the ROS 2
+    /// adapter's targets are in: `[ros2] base_frame`, else the `root` link of a
+    /// `convention = "urdf"` robot file, else `base_link`.
+    pub fn base_frame(&self) -> String {
+        if let Some(f) = self.ros2.as_ref().and_then(|r| r.base_frame.clone()) {
+            return f;
+        }
+        std::fs::read_to_string(&self.robot)
+            .ok()
+            .and_then(|t| toml::from_str::<toml::Table>(&t).ok())
+            .and_then(|t| t.get("root").and_then(|r| r.as_str().map(String::from)))
+            .unwrap_or_else(|| "base_link".into())
+    }
+
     /// Writes [`System::to_toml`] to `path` atomically (no partial file) and makes it this
     /// system's file.
     pub fn save(&mut self, path: &Path) -> Result<(), SystemError> {
@@ -938,6 +952,20 @@ mod tests {
         let tail = tail.split_once('\n').map_or("", |(_, t)| t);
         let origin = PathBuf::from(format!("{tag}/exp2.toml"));
         System::from_toml_str(&format!("{head}{task}\n{tail}"), &origin, &systems)
+    }
+
+    #[test]
+    fn the_base_frame_is_the_sections_the_urdf_root_or_base_link() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
+        let mut sys = System::load(&dir.join("systems/icub_reach.toml")).unwrap();
+        assert_eq!(sys.base_frame(), "base_link");
+        sys.robot = dir.join("robots/icub_right_arm_urdf.toml");
+        assert_eq!(sys.base_frame(), "root_link");
+        sys.ros2 = Some(Ros2Section {
+            base_frame: Some("world".into()),
+            ..Default::default()
+        });
+        assert_eq!(sys.base_frame(), "world");
     }
 
     #[test]

@@ -158,15 +158,6 @@ pub fn zenoh_config(listen: &[String], connect: &[String]) -> Result<zenoh::Conf
     Ok(c)
 }
 
-/// The base frame's default: the `root` of a URDF robot file, else `base_link`.
-pub fn default_base_frame(robot_file: &Path) -> String {
-    std::fs::read_to_string(robot_file)
-        .ok()
-        .and_then(|t| toml::from_str::<toml::Table>(&t).ok())
-        .and_then(|t| t.get("root").and_then(|r| r.as_str().map(String::from)))
-        .unwrap_or_else(|| "base_link".into())
-}
-
 /// The system file: `--system`, else the launcher's.
 fn system_file(client: &Client, arg: Option<&Path>) -> Result<PathBuf> {
     if let Some(f) = arg {
@@ -816,10 +807,7 @@ pub fn run(args: &Args) -> Result<Counters> {
         .with_context(|| format!("{}: robot {}", file.display(), sys.robot.display()))?;
     let mut arm = Arm {
         names: robot.joint_names().iter().map(|s| s.to_string()).collect(),
-        base_frame: args
-            .base_frame
-            .clone()
-            .unwrap_or_else(|| default_base_frame(&sys.robot)),
+        base_frame: args.base_frame.clone().unwrap_or_else(|| sys.base_frame()),
         target_field: args.target_field.clone(),
         last: None,
         last_sent: None,
@@ -915,7 +903,8 @@ fn serve(
         if last_status.is_none_or(|t| t.elapsed() >= STATUS_PERIOD) {
             last_status = Some(Instant::now());
             if let Some(st) = client.latest_status()? {
-                let v = StatusView::new(&args.namespace, &st, launcher_info.as_ref());
+                let mut v = StatusView::new(&args.namespace, &st, launcher_info.as_ref());
+                v.base_frame = Some(arm.base_frame.clone());
                 let data = serde_json::to_string(&v)?;
                 if let Some(out) = &mut ros.status {
                     out.put(StringMsg { data }.encode())?;

@@ -14,6 +14,5 @@ pub mod msgs;
 pub mod rmw;
 
 pub use adapter::{
-    Args, Counters, Origin, TaskMsg, default_base_frame, domain_id, parse_task, run, topics,
-    zenoh_config,
+    Args, Counters, Origin, TaskMsg, domain_id, parse_task, run, topics, zenoh_config,
 };

@@ -7,7 +7,10 @@ code not written here.
 - The attachment: eclipse-zenoh's `zenoh.ext.z_serialize` (how rmw_zenoh's Jazzy attachment
   is serialised: i64 sequence number, i64 source timestamp, 16-byte gid).
 
-All three are pinned in python/requirements.txt. Run from the repository's root:
+All three are pinned in python/requirements.txt (rosbags and zenoh-ros2-sdk: Apache-2.0;
+eclipse-zenoh: Apache-2.0 or EPL-2.0). The message definitions behind the bytes and hashes
+are ROS 2 Jazzy's (common_interfaces, Apache-2.0) as rosbags carries them. Run from the
+repository's root:
 
     target/py-venv/bin/python services/ros2/tests/data/make_golden.py > services/ros2/tests/data/golden.json
 """
