@@ -10,6 +10,7 @@ adapter keeps running. The SDK is given `rosbags`' Jazzy typestore, so it needs 
 import json
 import math
 import os
+import signal
 import socket
 import threading
 import time
@@ -269,6 +270,17 @@ def test_a_ros2_robot_as_the_body_reaches_through_it(tmp_path, procs):
             row = c.reach(TARGET, timeout=30)
             assert row["status"] == "converged", row
             assert row["error_m"] < 1e-3
+            # The robot stops publishing (stopped, not killed): the adapter stops commanding
+            # and says so; when its states come again, it goes on.
+            os.kill(robot.p.pid, signal.SIGSTOP)
+            try:
+                wait_for("the stale states' log line",
+                         lambda: "its joint states stopped (none for 100 ms)" in skillfield_log(ns, "ros2"), 10)
+            finally:
+                os.kill(robot.p.pid, signal.SIGCONT)
+            wait_for("commanding again", lambda: "good again" in skillfield_log(ns, "ros2"), 10)
+            row = c.reach((-0.25, 0.30, 0.20), timeout=30)
+            assert row["status"] == "converged", row
     assert robot.p.poll() is None, robot.text()
     robot.stop()
     assert json.loads(robot.text().strip().splitlines()[-1])["commands"] > 0

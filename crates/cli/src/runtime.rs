@@ -90,9 +90,14 @@ pub fn launch(args: &LaunchArgs, ns: &Ns, log: &mut dyn Write) -> Result<()> {
     if up {
         writeln!(
             log,
-            "system `{}` running in namespace `{}`: simulator, arbiter, skills {}; Ctrl-C stops it",
+            "system `{}` running in namespace `{}`: {}, arbiter, skills {}; Ctrl-C stops it",
             sys.name,
             ns.namespace,
+            if sys.ros2.as_ref().is_some_and(|r| r.body) {
+                "a ROS 2 robot as the body"
+            } else {
+                "simulator"
+            },
             names.join(", ")
         )?;
     } else {

@@ -975,3 +975,75 @@ fn take_inputs(ros: &Ros, arm: &Arm, tx: &mpsc::Sender<Request>, counters: &mut 
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_domain_is_the_flag_else_the_environment_else_zero() {
+        assert_eq!(domain_id(Some(7), Some("3")).unwrap(), 7);
+        assert_eq!(domain_id(None, Some(" 3 ")).unwrap(), 3);
+        assert_eq!(domain_id(None, Some("")).unwrap(), 0);
+        assert_eq!(domain_id(None, None).unwrap(), 0);
+        let e = domain_id(None, Some("lab")).unwrap_err().to_string();
+        assert!(e.contains("$ROS_DOMAIN_ID is `lab`"), "{e}");
+    }
+
+    #[test]
+    fn task_messages_are_the_clis_syntax_or_clear() {
+        assert_eq!(
+            parse_task(" clear hand ").unwrap(),
+            TaskMsg::Clear("hand".into())
+        );
+        match parse_task("quality>=0.4").unwrap() {
+            TaskMsg::Set(t) => {
+                assert_eq!(
+                    (t.field.as_str(), t.values.as_slice()),
+                    ("quality", &[0.4][..])
+                );
+                assert_eq!(t.relation, skillfield_skill::Relation::AtLeast);
+            }
+            m => panic!("{m:?}"),
+        }
+        assert!(
+            parse_task("clear a b")
+                .unwrap_err()
+                .contains("expected `clear FIELD`")
+        );
+        assert!(
+            parse_task("hand: up")
+                .unwrap_err()
+                .contains("expected FIELD=v1,v2")
+        );
+    }
+
+    #[test]
+    fn a_target_must_be_in_the_base_frame_and_finite() {
+        let arm = Arm {
+            names: vec!["a".into()],
+            base_frame: "root_link".into(),
+            target_field: "hand".into(),
+            last: None,
+            last_sent: None,
+            min_period_ns: 0,
+        };
+        let p = |frame: &str, point: [f64; 3]| PointStamped {
+            header: Header {
+                frame_id: frame.into(),
+                ..Default::default()
+            },
+            point,
+        };
+        let t = arm.target(&p("", [0.1, 0.2, 0.3])).unwrap();
+        assert_eq!((t.field.as_str(), t.values), ("hand", vec![0.1, 0.2, 0.3]));
+        assert!(arm.target(&p("root_link", [0.1, 0.2, 0.3])).is_ok());
+        let e = arm.target(&p("world", [0.1, 0.2, 0.3])).unwrap_err();
+        assert!(
+            e.contains("frame_id `world`") && e.contains("`root_link`"),
+            "{e}"
+        );
+        let e = arm.target(&p("", [0.1, f64::INFINITY, 0.3])).unwrap_err();
+        assert_eq!(e, "point.y is inf");
+    }
+}
