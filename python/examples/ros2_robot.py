@@ -41,6 +41,8 @@ def main():
     p.add_argument("--controller", default="forward_position_controller")
     p.add_argument("--duration", type=float, default=600.0, help="stop after this many seconds")
     p.add_argument("--names", default=None, help="publish these names instead of --joints (a misconfigured robot)")
+    p.add_argument("--nan-after", type=int, default=None,
+                   help="publish NaN as the first joint's position from this state on (a broken encoder)")
     a = p.parse_args()
 
     joints = a.joints.split(",")
@@ -93,10 +95,13 @@ def main():
                 q[i] += d
                 qd[i] = d / period
         now = time.time_ns()
+        position = list(q)
+        if a.nan_after is not None and counts["states"] >= a.nan_after:
+            position[0] = math.nan
         pub.publish(
             header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=now // 10**9, nanosec=now % 10**9),
                                             frame_id=""),
-            name=names, position=np.array(q, dtype=np.float64), velocity=np.array(qd, dtype=np.float64),
+            name=names, position=np.array(position, dtype=np.float64), velocity=np.array(qd, dtype=np.float64),
             effort=np.array([], dtype=np.float64))
         counts["states"] += 1
         next_t += period

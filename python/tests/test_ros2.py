@@ -290,8 +290,9 @@ def test_a_ros2_robot_as_the_body_reaches_through_it(tmp_path, procs):
 
 
 def test_a_body_that_names_other_joints_gets_no_command(tmp_path, procs):
-    """A robot whose joint states name other joints: the adapter says so and never commands
-    it; in a dry run with the right names, it logs the commands and sends none."""
+    """A robot whose joint states name other joints, or carry NaN: the adapter says so and
+    never commands it; in a dry run with the right names, it logs the commands and sends
+    none."""
     import skillfield
     from conftest import namespace_files, processes_of, unique_namespace
 
@@ -309,6 +310,22 @@ def test_a_body_that_names_other_joints_gets_no_command(tmp_path, procs):
             assert c.status().get("simulator") is None
     robot.stop()
     assert json.loads(robot.text().strip().splitlines()[-1])["commands"] == 0
+    wait_for("the system's processes end", lambda: not processes_of(ns), 10)
+    for f in namespace_files(ns):
+        os.remove(f)
+
+    # A broken encoder: after 500 good states, NaN for the first joint. The adapter drops
+    # them naming the joint, and sends no command from then on.
+    port = free_port()
+    ns = unique_namespace("ros2nan")
+    robot = procs(robot_command(port, domain, "--nan-after", 500), tmp_path / "robot_nan.log")
+    (tmp_path / "nan").mkdir()
+    with skillfield.launch(body_system(tmp_path / "nan", port, domain), namespace=ns, timeout=900,
+                           log=tmp_path / "launch_nan.log"):
+        text = wait_for("the NaN's log line", lambda: (lambda t: t if "is NaN" in t else None)(skillfield_log(ns, "ros2")), 30)
+        assert "position of `shoulder_pitch` is NaN" in text and 'topic="/joint_states"' in text, text
+        assert "not commanding the robot" in text
+    robot.stop()
     wait_for("the system's processes end", lambda: not processes_of(ns), 10)
     for f in namespace_files(ns):
         os.remove(f)
