@@ -163,18 +163,12 @@ fn system_file(client: &Client, arg: Option<&Path>) -> Result<PathBuf> {
     if let Some(f) = arg {
         return Ok(f.to_path_buf());
     }
-    let deadline = Instant::now() + Duration::from_secs(10);
-    loop {
-        if let Some(f) = client.launcher()?.and_then(|i| i.system_file()) {
-            return Ok(f);
-        }
-        if Instant::now() >= deadline {
-            bail!(
-                "no launcher in namespace `{}` names its system file: give --system",
-                client.namespace()
-            );
-        }
-        std::thread::sleep(Duration::from_millis(100));
+    match client.launcher()?.and_then(|i| i.system_file()) {
+        Some(f) => Ok(f),
+        None => bail!(
+            "no launcher in namespace `{}` names its system file: give --system",
+            client.namespace()
+        ),
     }
 }
 
@@ -799,6 +793,14 @@ pub fn run(args: &Args) -> Result<Counters> {
         && !(r.is_finite() && r > 0.0)
     {
         bail!("--rate {r}: must be > 0");
+    }
+    if args.listen.is_empty() && args.connect.is_empty() {
+        bail!("give at least one --listen or --connect endpoint (tcp/ADDR:PORT)");
+    }
+    if !args.body && (args.dry_run || !args.hold.is_empty() || args.controller_joints.is_some()) {
+        bail!(
+            "--dry-run, --hold and --controller-joints drive a ROS 2 robot as the body: give --body"
+        );
     }
     let client = Client::open_as(&args.namespace, "ros2")?;
     let file = system_file(&client, args.system.as_deref())?;
