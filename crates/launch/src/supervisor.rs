@@ -311,13 +311,13 @@ impl Launcher {
                 sys.simulator.restart,
             ));
         }
-        procs.extend([proc(
+        procs.push(proc(
             "arbiter",
             ProcessSpec::Arbiter(skillfield_arbiter::Process {
                 system: sys.file.clone(),
             }),
             sys.arbiter.restart,
-        )]);
+        ));
         if let Some(b) = &sys.bridge {
             procs.push(proc("bridge", ProcessSpec::Bridge(b.clone()), b.restart));
         }
