@@ -20,11 +20,11 @@ import pytest
 
 from conftest import REPO, TARGET, sf, wait_for
 
-zenoh = pytest.importorskip("zenoh")
-sdk = pytest.importorskip("zenoh_ros2_sdk")
-from rosbags.typesys import Stores, get_typestore  # noqa: E402
-from zenoh_ros2_sdk.discovery import get_topic_info  # noqa: E402
-from zenoh_ros2_sdk.session import ZenohSession  # noqa: E402
+# Pinned in python/requirements.txt: missing, the module fails rather than skips.
+import zenoh_ros2_sdk as sdk
+from rosbags.typesys import Stores, get_typestore
+from zenoh_ros2_sdk.discovery import get_topic_info
+from zenoh_ros2_sdk.session import ZenohSession
 
 JAZZY = get_typestore(Stores.ROS2_JAZZY)
 JOINT_STATE = "sensor_msgs/msg/JointState"
