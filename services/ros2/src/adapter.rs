@@ -219,6 +219,61 @@ enum Request {
     Set(Target, Origin),
     /// Clear a field's task.
     Clear(String, Origin),
+    /// A message on `/skillfield/target` or `/skillfield/task`, handed over by zenoh's
+    /// callback as it arrives (not at the next turn of the adapter's loop), to be checked.
+    Sample(Input, zenoh::sample::Sample),
+}
+
+/// Which input a sample came on.
+#[derive(Debug, Clone, Copy)]
+enum Input {
+    Target,
+    Task,
+}
+
+/// What the task worker checks incoming targets and tasks with.
+struct Inputs {
+    arm: Arm,
+    target: String,
+    task: String,
+    endpoints: Endpoints,
+    own_zid: String,
+}
+
+impl Inputs {
+    /// A sample checked and turned into a request (`None`: dropped, with its log line).
+    fn request(&self, kind: Input, s: &zenoh::sample::Sample, c: &mut Counters) -> Option<Request> {
+        let (fqn, ty) = match kind {
+            Input::Target => (&self.target, &rmw::POINT_STAMPED),
+            Input::Task => (&self.task, &rmw::STRING),
+        };
+        let nodes = || publishers_of(&self.endpoints, &self.own_zid, fqn);
+        let r = match kind {
+            Input::Target => check_sample::<PointStamped>(s, fqn, ty, nodes).and_then(|(p, o)| {
+                match self.arm.target(&p) {
+                    Ok(t) => Ok(Request::Set(t, o)),
+                    Err(why) => Err((o, why)),
+                }
+            }),
+            Input::Task => check_sample::<StringMsg>(s, fqn, ty, nodes).and_then(|(m, o)| {
+                match parse_task(&m.data) {
+                    Ok(TaskMsg::Clear(f)) => Ok(Request::Clear(f, o)),
+                    Ok(TaskMsg::Set(t)) => Ok(Request::Set(t, o)),
+                    Err(why) => Err((o, why)),
+                }
+            }),
+        };
+        match r {
+            Ok(r) => {
+                c.taken += 1;
+                Some(r)
+            }
+            Err((o, why)) => {
+                dropped(c, &o, why);
+                None
+            }
+        }
+    }
 }
 
 /// The running skills' fields, shared by the task worker and the thread that reads them
@@ -250,12 +305,18 @@ fn refresh_infos(namespace: String, infos: Infos, stop: mpsc::Receiver<()>) {
 /// The worker that sets and clears tasks (each waits for the arbiter's acknowledgement, so it
 /// runs beside the loop that publishes the states). It refuses what the running skills do not
 /// serve (an unknown field, a value outside its field) with a log line.
-fn task_worker(namespace: String, rx: mpsc::Receiver<Request>) {
+fn task_worker(
+    namespace: String,
+    rx: mpsc::Receiver<Request>,
+    inputs: Inputs,
+    halt: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> Counters {
+    let mut counters = Counters::default();
     let client = match Client::open_as(&namespace, "ros2-tasks") {
         Ok(c) => c,
         Err(e) => {
             tracing::error!("the task worker cannot open the namespace: {e}");
-            return;
+            return counters;
         }
     };
     // Connect to the arbiter's task table now, not at the first target.
@@ -285,7 +346,21 @@ fn task_worker(namespace: String, rx: mpsc::Receiver<Request>) {
         }
         r
     };
-    while let Ok(r) = rx.recv() {
+    loop {
+        let r = match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(Request::Sample(kind, s)) => match inputs.request(kind, &s, &mut counters) {
+                Some(r) => r,
+                None => continue,
+            },
+            Ok(r) => r,
+            Err(mpsc::RecvTimeoutError::Timeout) => {
+                if halt.load(std::sync::atomic::Ordering::Relaxed) {
+                    break;
+                }
+                continue;
+            }
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        };
         let (what, o, res) = match r {
             Request::Set(t, o) => {
                 let res = check(&t)
@@ -293,6 +368,7 @@ fn task_worker(namespace: String, rx: mpsc::Receiver<Request>) {
                 (t.to_string(), o, res)
             }
             Request::Clear(f, o) => (format!("clear {f}"), o, client.clear_task(&f)),
+            Request::Sample(..) => continue,
         };
         match res {
             Ok(table) => {
@@ -325,6 +401,7 @@ fn task_worker(namespace: String, rx: mpsc::Receiver<Request>) {
     if let Ok(h) = refresher {
         let _ = h.join();
     }
+    counters
 }
 
 /// The ROS side: the zenoh session, the node's tokens, its publishers and subscribers.
@@ -341,12 +418,38 @@ struct Ros {
     /// `/<controller>/commands` out (body mode).
     commands: Option<Out>,
     status: Option<Out>,
-    target: Option<In>,
-    task: Option<In>,
+    /// `/skillfield/target` and `/skillfield/task`: zenoh hands each message to the task
+    /// worker as it arrives.
+    inputs: Vec<zenoh::pubsub::Subscriber<()>>,
+    /// Their fully qualified names.
+    target_fqn: String,
+    task_fqn: String,
     /// Discovery: the endpoints others declared, by token key.
     discovery: Sub,
-    endpoints: BTreeMap<String, rmw::Endpoint>,
+    endpoints: Endpoints,
     next_entity: u32,
+}
+
+/// The endpoints discovery knows, by token key (shared with the task worker).
+type Endpoints = std::sync::Arc<std::sync::Mutex<BTreeMap<String, rmw::Endpoint>>>;
+
+/// The nodes that publish on `fqn` (other than this session), as discovery knows them.
+fn publishers_of(endpoints: &Endpoints, own_zid: &str, fqn: &str) -> String {
+    let Ok(map) = endpoints.lock() else {
+        return "unknown".into();
+    };
+    let mut v: Vec<&str> = map
+        .values()
+        .filter(|e| e.kind == "MP" && e.topic == fqn && e.zid != own_zid)
+        .map(|e| e.node.as_str())
+        .collect();
+    v.sort_unstable();
+    v.dedup();
+    if v.is_empty() {
+        "none discovered".into()
+    } else {
+        v.join(",")
+    }
 }
 
 /// A zenoh subscriber read by polling.
@@ -384,7 +487,7 @@ struct In {
 }
 
 impl Ros {
-    fn open(args: &Args, domain: u32) -> Result<Self> {
+    fn open(args: &Args, domain: u32, tx: &mpsc::Sender<Request>) -> Result<Self> {
         let ns = if args.ros_namespace.is_empty() {
             "/".to_string()
         } else {
@@ -430,10 +533,11 @@ impl Ros {
             robot_states: None,
             commands: None,
             status: None,
-            target: None,
-            task: None,
+            inputs: Vec::new(),
+            target_fqn: String::new(),
+            task_fqn: String::new(),
             discovery,
-            endpoints: BTreeMap::new(),
+            endpoints: Default::default(),
             next_entity: 1,
         };
         if args.body {
@@ -444,8 +548,8 @@ impl Ros {
             ros.joint_states = Some(ros.publisher(topics::JOINT_STATES, &rmw::JOINT_STATE)?);
         }
         ros.status = Some(ros.publisher(topics::STATUS, &rmw::STRING)?);
-        ros.target = Some(ros.subscription(topics::TARGET, &rmw::POINT_STAMPED)?);
-        ros.task = Some(ros.subscription(topics::TASK, &rmw::STRING)?);
+        ros.target_fqn = ros.handed_over(topics::TARGET, &rmw::POINT_STAMPED, Input::Target, tx)?;
+        ros.task_fqn = ros.handed_over(topics::TASK, &rmw::STRING, Input::Task, tx)?;
         Ok(ros)
     }
 
@@ -505,106 +609,113 @@ impl Ros {
         })
     }
 
+    /// A subscription on `topic` with its token whose messages zenoh hands to the task
+    /// worker as they arrive; returns the topic's fully qualified name.
+    fn handed_over(
+        &mut self,
+        topic: &str,
+        ty: &'static TypeInfo,
+        kind: Input,
+        tx: &mpsc::Sender<Request>,
+    ) -> Result<String> {
+        let fqn = self.fqn(topic);
+        let key = format!("{}/{}/*/*", self.domain, fqn.trim_start_matches('/'));
+        let tx = tx.clone();
+        let subscriber = self
+            .session
+            .declare_subscriber(key)
+            .callback(move |s| {
+                let _ = tx.send(Request::Sample(kind, s));
+            })
+            .wait()
+            .map_err(|e| anyhow::anyhow!("subscribing to {fqn}: {e}"))?;
+        self.inputs.push(subscriber);
+        self.token(EntityKind::Subscription, &fqn, ty)?;
+        Ok(fqn)
+    }
+
     /// Takes in what discovery reports.
     fn discover(&mut self) {
         while let Ok(Some(s)) = self.discovery.try_recv() {
             let key = s.key_expr().as_str().to_string();
+            let Ok(mut map) = self.endpoints.lock() else {
+                return;
+            };
             match s.kind() {
                 zenoh::sample::SampleKind::Put => {
                     if let Some(e) = rmw::parse_endpoint_token(&key) {
-                        self.endpoints.insert(key, e);
+                        map.insert(key, e);
                     }
                 }
                 zenoh::sample::SampleKind::Delete => {
-                    self.endpoints.remove(&key);
+                    map.remove(&key);
                 }
             }
         }
     }
+}
 
-    /// The nodes that publish on `fqn`, as discovery knows them.
-    fn publishers_of(&self, fqn: &str) -> String {
-        let mut v: Vec<&str> = self
-            .endpoints
-            .values()
-            .filter(|e| e.kind == "MP" && e.topic == fqn && e.zid != self.node.zid)
-            .map(|e| e.node.as_str())
-            .collect();
-        v.sort_unstable();
-        v.dedup();
-        if v.is_empty() {
-            "none discovered".into()
-        } else {
-            v.join(",")
+/// One message checked up to its CDR (its key's type and hash, its attachment, its
+/// bytes): the message and who sent it, or who sent it and why it is dropped.
+fn check_sample<M: Message>(
+    s: &zenoh::sample::Sample,
+    fqn: &str,
+    ty: &TypeInfo,
+    nodes: impl FnOnce() -> String,
+) -> Result<(M, Origin), (Origin, String)> {
+    let att = s.attachment().map(|a| Attachment::decode(&a.to_bytes()));
+    let mut o = Origin {
+        topic: fqn.to_string(),
+        publisher: match &att {
+            Some(Ok(a)) => rmw::gid_hex(&a.gid),
+            _ => "unknown".into(),
+        },
+        nodes: nodes(),
+        sent_ns: None,
+        received_ns: now_ns() as i64,
+    };
+    let key = s.key_expr().as_str();
+    let mut parts = key.rsplitn(3, '/');
+    let (hash, dds) = (parts.next().unwrap_or(""), parts.next().unwrap_or(""));
+    if dds != ty.dds {
+        return Err((o, format!("type {dds}, expected {}", ty.dds)));
+    }
+    if hash != ty.hash {
+        return Err((o, format!("type hash {hash}, expected Jazzy's {}", ty.hash)));
+    }
+    match att {
+        Some(Ok(a)) => o.sent_ns = Some(a.timestamp_ns),
+        Some(Err(e)) => return Err((o, e.to_string())),
+        None => {
+            let why = "no attachment (rmw_zenoh sends one with every message)";
+            return Err((o, why.into()));
         }
+    }
+    match M::decode(&s.payload().to_bytes()) {
+        Ok(m) => Ok((m, o)),
+        Err(e) => Err((o, format!("malformed {}: {e}", ty.ros))),
     }
 }
 
-/// One message that arrived, checked up to its CDR: its bytes and who sent it.
+/// The messages that arrived on a polled subscription, checked ([`check_sample`]); the
+/// others dropped with their log lines.
 fn receive<M: Message>(ros: &Ros, input: Option<&In>, counters: &mut Counters) -> Vec<(M, Origin)> {
     let mut out = Vec::new();
     let Some(input) = input else {
         return out;
     };
     while let Ok(Some(s)) = input.subscriber.try_recv() {
-        let att = s.attachment().map(|a| Attachment::decode(&a.to_bytes()));
-        let mut o = Origin {
-            topic: input.fqn.clone(),
-            publisher: match &att {
-                Some(Ok(a)) => rmw::gid_hex(&a.gid),
-                _ => "unknown".into(),
-            },
-            nodes: ros.publishers_of(&input.fqn),
-            sent_ns: None,
-            received_ns: now_ns() as i64,
-        };
-        let key = s.key_expr().as_str();
-        let mut parts = key.rsplitn(3, '/');
-        let (hash, dds) = (parts.next().unwrap_or(""), parts.next().unwrap_or(""));
-        if dds != input.ty.dds {
-            dropped(
-                counters,
-                &o,
-                format_args!("type {dds}, expected {}", input.ty.dds),
-            );
-            continue;
-        }
-        if hash != input.ty.hash {
-            dropped(
-                counters,
-                &o,
-                format_args!("type hash {hash}, expected Jazzy's {}", input.ty.hash),
-            );
-            continue;
-        }
-        match att {
-            Some(Ok(a)) => o.sent_ns = Some(a.timestamp_ns),
-            Some(Err(e)) => {
-                dropped(counters, &o, e);
-                continue;
-            }
-            None => {
-                dropped(
-                    counters,
-                    &o,
-                    "no attachment (rmw_zenoh sends one with every message)",
-                );
-                continue;
-            }
-        }
-        match M::decode(&s.payload().to_bytes()) {
-            Ok(m) => out.push((m, o)),
-            Err(e) => dropped(
-                counters,
-                &o,
-                format_args!("malformed {}: {e}", input.ty.ros),
-            ),
+        let nodes = || publishers_of(&ros.endpoints, &ros.node.zid, &input.fqn);
+        match check_sample::<M>(&s, &input.fqn, input.ty, nodes) {
+            Ok(x) => out.push(x),
+            Err((o, why)) => dropped(counters, &o, why),
         }
     }
     out
 }
 
 /// The robot side: the joint names, the base frame and what the last state was.
+#[derive(Clone)]
 struct Arm {
     names: Vec<String>,
     base_frame: String,
@@ -821,7 +932,8 @@ pub fn run(args: &Args) -> Result<Counters> {
     } else {
         None
     };
-    let mut ros = Ros::open(args, domain)?;
+    let (tx, rx) = mpsc::channel();
+    let mut ros = Ros::open(args, domain, &tx)?;
     tracing::info!(
         namespace = args.namespace,
         domain,
@@ -835,16 +947,31 @@ pub fn run(args: &Args) -> Result<Counters> {
         connect = ?args.connect,
         "ROS 2 (Jazzy, rmw_zenoh) adapter up"
     );
-    let (tx, rx) = mpsc::channel();
     let ns = args.namespace.clone();
-    let worker = std::thread::Builder::new()
-        .name("ros2-tasks".into())
-        .spawn(move || task_worker(ns, rx))
-        .context("starting the task worker")?;
-    let served = serve(args, &client, &bus, &mut ros, &mut arm, body.as_mut(), &tx);
+    let inputs = Inputs {
+        arm: arm.clone(),
+        target: ros.target_fqn.clone(),
+        task: ros.task_fqn.clone(),
+        endpoints: ros.endpoints.clone(),
+        own_zid: ros.node.zid.clone(),
+    };
+    let halt = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let worker = {
+        let halt = halt.clone();
+        std::thread::Builder::new()
+            .name("ros2-tasks".into())
+            .spawn(move || task_worker(ns, rx, inputs, halt))
+            .context("starting the task worker")?
+    };
+    let served = serve(args, &client, &bus, &mut ros, &mut arm, body.as_mut());
+    // The inputs' callbacks hold senders: undeclare them, then let the worker finish.
+    ros.inputs.clear();
     drop(tx);
-    let _ = worker.join();
-    let counters = served?;
+    halt.store(true, std::sync::atomic::Ordering::Relaxed);
+    let taken = worker.join().unwrap_or_default();
+    let mut counters = served?;
+    counters.taken += taken.taken;
+    counters.dropped += taken.dropped;
     tracing::info!(
         joint_states = counters.joint_states,
         status = counters.status,
@@ -866,7 +993,6 @@ fn serve(
     ros: &mut Ros,
     arm: &mut Arm,
     mut body: Option<&mut BodyMode>,
-    tx: &mpsc::Sender<Request>,
 ) -> Result<Counters> {
     // The body publishes the states itself: it reads none.
     let states = match body {
@@ -915,7 +1041,6 @@ fn serve(
             }
         }
         ros.discover();
-        take_inputs(ros, arm, tx, &mut counters);
         if until.is_some_and(|u| Instant::now() >= u) {
             break;
         }
@@ -950,32 +1075,6 @@ fn publish_state(ros: &mut Ros, arm: &mut Arm, s: &State, counters: &mut Counter
     }
     arm.last = Some(*s);
     Ok(())
-}
-
-/// Targets and tasks that arrived: checked, then handed to the task worker.
-fn take_inputs(ros: &Ros, arm: &Arm, tx: &mpsc::Sender<Request>, counters: &mut Counters) {
-    for (p, o) in receive::<PointStamped>(ros, ros.target.as_ref(), counters) {
-        match arm.target(&p) {
-            Ok(t) => {
-                counters.taken += 1;
-                let _ = tx.send(Request::Set(t, o));
-            }
-            Err(why) => dropped(counters, &o, why),
-        }
-    }
-    for (m, o) in receive::<StringMsg>(ros, ros.task.as_ref(), counters) {
-        match parse_task(&m.data) {
-            Ok(TaskMsg::Clear(f)) => {
-                counters.taken += 1;
-                let _ = tx.send(Request::Clear(f, o));
-            }
-            Ok(TaskMsg::Set(t)) => {
-                counters.taken += 1;
-                let _ = tx.send(Request::Set(t, o));
-            }
-            Err(why) => dropped(counters, &o, why),
-        }
-    }
 }
 
 #[cfg(test)]
