@@ -101,6 +101,21 @@ impl Body {
                 names.len()
             ));
         }
+        for (k, c) in cfg.controller_joints.iter().enumerate() {
+            if cfg.controller_joints[..k].contains(c) {
+                return Err(format!("--controller-joints names `{c}` twice"));
+            }
+        }
+        for (k, (n, _)) in cfg.hold.iter().enumerate() {
+            if cfg.hold[..k].iter().any(|(m, _)| m == n) {
+                return Err(format!("--hold gives `{n}` twice"));
+            }
+            if names.contains(n) {
+                return Err(format!(
+                    "--hold {n}: a learned joint, commanded by the system (not held)"
+                ));
+            }
+        }
         let mut learned_in_controller = Vec::new();
         for n in &names {
             let k = cfg
@@ -266,8 +281,17 @@ impl Body {
         let step = self.cfg.max_velocity * dt;
         let mut data = self.template.clone();
         for (i, ((t, q), (lo, hi))) in target.iter().zip(q).zip(&self.limits).enumerate() {
+            // The target inside the limits, approached by at most one step: a robot that
+            // reads outside its limits (a continuous joint past pi, an offset that differs
+            // from the robot file's) is brought back at the velocity limit, never in a jump.
             let t = t.clamp(*lo, *hi);
-            data[self.learned_in_controller[i]] = (q + (t - q).clamp(-step, step)).clamp(*lo, *hi);
+            data[self.learned_in_controller[i]] = q + (t - q).clamp(-step, step);
+        }
+        // Every value is finite by construction (`Body::new` refuses a joint named twice and
+        // a held value that is not finite; states and commands are checked as they come);
+        // a command that is not is never sent.
+        if data.iter().any(|v| !v.is_finite()) {
+            return None;
         }
         self.commands += 1;
         Some(Float64MultiArray {
@@ -366,6 +390,51 @@ mod tests {
         assert!((m.data[2] - (0.2 + 0.002)).abs() < 1e-12, "{:?}", m.data);
         assert!((m.data[1] - (0.1 - 0.002)).abs() < 1e-12, "{:?}", m.data);
         assert!(m.data[2] <= hi && m.data[2] >= lo);
+    }
+
+    /// A robot that reads outside its limits is brought back at the velocity limit, not in
+    /// one jump to the limit; a target beyond the limit stops at it.
+    #[test]
+    fn a_robot_outside_its_limits_is_brought_back_at_the_velocity_limit() {
+        let r = planar();
+        let names: Vec<String> = r.joint_names().iter().map(|s| s.to_string()).collect();
+        let n: Vec<&str> = names.iter().map(String::as_str).collect();
+        let (_, hi) = r.limits()[0];
+        let mut body = Body::new(planar(), cfg(&[n[0], n[1]])).unwrap();
+        body.command(&command(&[0.0, 0.0]));
+        body.take(vec![hi + 0.3, 0.0]).unwrap();
+        let m = body.next_command().unwrap();
+        assert!(
+            (m.data[0] - (hi + 0.3 - 0.002)).abs() < 1e-12,
+            "one 2 ms step at 1 rad/s back from {}: {:?}",
+            hi + 0.3,
+            m.data
+        );
+        // Near the limit with a target beyond it: the command stops at the limit.
+        let mut body = Body::new(planar(), cfg(&[n[0], n[1]])).unwrap();
+        body.command(&command(&[hi + 5.0, 0.0]));
+        body.take(vec![hi - 0.001, 0.0]).unwrap();
+        let m = body.next_command().unwrap();
+        assert!((m.data[0] - hi).abs() < 1e-12, "{:?}", m.data);
+    }
+
+    /// A controller joint named twice, a held value given twice or for a learned joint are
+    /// refused (a repeated joint would be sent NaN).
+    #[test]
+    fn repeated_controller_joints_and_held_learned_joints_are_refused() {
+        let r = planar();
+        let names: Vec<String> = r.joint_names().iter().map(|s| s.to_string()).collect();
+        let n: Vec<&str> = names.iter().map(String::as_str).collect();
+        let e = Body::new(planar(), cfg(&[n[0], n[1], n[0]])).err().unwrap();
+        assert!(e.contains("twice"), "{e}");
+        let mut c = cfg(&["extra", n[0], n[1]]);
+        c.hold = vec![("extra".into(), 0.1), ("extra".into(), 0.2)];
+        let e = Body::new(planar(), c).err().unwrap();
+        assert!(e.contains("--hold gives `extra` twice"), "{e}");
+        let mut c = cfg(&[n[0], n[1]]);
+        c.hold = vec![(n[0].into(), 0.1)];
+        let e = Body::new(planar(), c).err().unwrap();
+        assert!(e.contains("a learned joint"), "{e}");
     }
 
     #[test]
