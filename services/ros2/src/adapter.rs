@@ -302,6 +302,22 @@ fn refresh_infos(namespace: String, infos: Infos, stop: mpsc::Receiver<()>) {
     }
 }
 
+/// Targets and tasks waiting for the task worker; more are dropped (see [`queue_full`]).
+const INPUT_QUEUE: usize = 64;
+
+/// A target or task dropped because [`INPUT_QUEUE`] requests already wait: logged at most
+/// once a second.
+fn queue_full(kind: Input) {
+    static LAST: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let now = now_ns() / 1_000_000_000;
+    if LAST.swap(now, std::sync::atomic::Ordering::Relaxed) != now {
+        tracing::warn!(
+            input = ?kind,
+            "dropped: {INPUT_QUEUE} targets and tasks already wait for the arbiter"
+        );
+    }
+}
+
 /// The worker that sets and clears tasks (each waits for the arbiter's acknowledgement, so it
 /// runs beside the loop that publishes the states). It refuses what the running skills do not
 /// serve (an unknown field, a value outside its field) with a log line.
@@ -347,6 +363,9 @@ fn task_worker(
         r
     };
     loop {
+        if halt.load(std::sync::atomic::Ordering::Relaxed) {
+            break;
+        }
         let r = match rx.recv_timeout(Duration::from_millis(100)) {
             Ok(Request::Sample(kind, s)) => match inputs.request(kind, &s, &mut counters) {
                 Some(r) => r,
@@ -487,7 +506,7 @@ struct In {
 }
 
 impl Ros {
-    fn open(args: &Args, domain: u32, tx: &mpsc::Sender<Request>) -> Result<Self> {
+    fn open(args: &Args, domain: u32, tx: &mpsc::SyncSender<Request>) -> Result<Self> {
         let ns = if args.ros_namespace.is_empty() {
             "/".to_string()
         } else {
@@ -616,7 +635,7 @@ impl Ros {
         topic: &str,
         ty: &'static TypeInfo,
         kind: Input,
-        tx: &mpsc::Sender<Request>,
+        tx: &mpsc::SyncSender<Request>,
     ) -> Result<String> {
         let fqn = self.fqn(topic);
         let key = format!("{}/{}/*/*", self.domain, fqn.trim_start_matches('/'));
@@ -625,7 +644,9 @@ impl Ros {
             .session
             .declare_subscriber(key)
             .callback(move |s| {
-                let _ = tx.send(Request::Sample(kind, s));
+                if let Err(mpsc::TrySendError::Full(_)) = tx.try_send(Request::Sample(kind, s)) {
+                    queue_full(kind);
+                }
             })
             .wait()
             .map_err(|e| anyhow::anyhow!("subscribing to {fqn}: {e}"))?;
@@ -932,7 +953,9 @@ pub fn run(args: &Args) -> Result<Counters> {
     } else {
         None
     };
-    let (tx, rx) = mpsc::channel();
+    // Bounded: a publisher faster than the arbiter's acknowledgements (or an arbiter that
+    // restarts) must not queue targets that would be applied seconds later.
+    let (tx, rx) = mpsc::sync_channel(INPUT_QUEUE);
     let mut ros = Ros::open(args, domain, &tx)?;
     tracing::info!(
         namespace = args.namespace,
