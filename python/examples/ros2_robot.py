@@ -59,11 +59,15 @@ def main():
 
     lock = threading.Lock()
     command = [None]
-    counts = {"states": 0, "commands": 0, "refused": 0}
+    counts = {"states": 0, "commands": 0, "refused": 0, "commands_after_nan": 0}
+    nan_since = [None]
 
     def on_command(msg):
         data = [float(v) for v in msg.data]
         with lock:
+            # A command that left before the first NaN state may still arrive just after it.
+            if nan_since[0] is not None and time.monotonic() - nan_since[0] > 0.1:
+                counts["commands_after_nan"] += 1
             if len(data) != len(joints) or not all(math.isfinite(v) for v in data):
                 counts["refused"] += 1
                 return
@@ -98,6 +102,9 @@ def main():
         position = list(q)
         if a.nan_after is not None and counts["states"] >= a.nan_after:
             position[0] = math.nan
+            if nan_since[0] is None:
+                with lock:
+                    nan_since[0] = time.monotonic()
         pub.publish(
             header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=now // 10**9, nanosec=now % 10**9),
                                             frame_id=""),

@@ -321,11 +321,17 @@ def test_a_body_that_names_other_joints_gets_no_command(tmp_path, procs):
     robot = procs(robot_command(port, domain, "--nan-after", 500), tmp_path / "robot_nan.log")
     (tmp_path / "nan").mkdir()
     with skillfield.launch(body_system(tmp_path / "nan", port, domain), namespace=ns, timeout=900,
-                           log=tmp_path / "launch_nan.log"):
+                           log=tmp_path / "launch_nan.log") as system:
         text = wait_for("the NaN's log line", lambda: (lambda t: t if "is NaN" in t else None)(skillfield_log(ns, "ros2")), 30)
         assert "position of `shoulder_pitch` is NaN" in text and 'topic="/joint_states"' in text, text
         assert "not commanding the robot" in text
+        # A target while the encoder gives NaN: the robot gets no command.
+        with system.client() as c:
+            c.set_task("hand", TARGET)
+            time.sleep(1.5)
     robot.stop()
+    counts = json.loads(robot.text().strip().splitlines()[-1])
+    assert counts["commands_after_nan"] == 0, counts
     wait_for("the system's processes end", lambda: not processes_of(ns), 10)
     for f in namespace_files(ns):
         os.remove(f)
