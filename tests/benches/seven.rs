@@ -19,7 +19,10 @@
 //!   rest, stepped as the arbiter steps it: the steps to the first peak and to the arbiter's
 //!   "formed" rule (the readout still within 0.01 grid steps for 20 steps, or 500 steps
 //!   with a peak), the time per step, the units active then, and the hand error of the
-//!   formed selection (the true kinematics at its readout).
+//!   formed selection (the true kinematics at its readout). `SEVEN_TILT=S` tilts the input
+//!   toward a random arm posture as the arbiter's `prefer_near = S` does, and
+//!   `SEVEN_EDGE_FLOOR=F` sets the field's `edge_floor` (both default 0: off; the systems of
+//!   6-7 joints use 0.1 and 0.001).
 //!
 //! Appends one row to `target/seven-bench.csv`.
 #![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
@@ -27,7 +30,7 @@
 
 use rand::{Rng, SeedableRng};
 use skillfield_client::quantile;
-use skillfield_dnf::{DnfParams, Plateau, SparseDnf, superpose_units};
+use skillfield_dnf::{DnfParams, Plateau, SparseDnf, superpose_units, tilt_toward};
 use skillfield_kinematics::{OracleOptions, Robot, reach_from};
 use skillfield_launch::grid_posture;
 use skillfield_population::{Activation, Dim, FieldSpec, SparseActivation};
@@ -287,25 +290,12 @@ fn select(motor: &FieldSpec, answer: &SparseActivation, start: &[f64]) -> Option
     let mut input = Vec::new();
     superpose_units(&[(1.0, &units[..])], &Plateau::default(), &mut input).unwrap();
     let tilt: f32 = std::env::var("SEVEN_TILT").map_or(0.0, |v| v.parse().unwrap());
-    if tilt > 0.0 {
-        let shape = motor.shape();
-        let start = motor.value_to_grid(start);
-        let dmax = shape
-            .iter()
-            .map(|&n| ((n - 1) * (n - 1)) as f64)
-            .sum::<f64>()
-            .sqrt();
-        for (i, v) in &mut input {
-            let mut rem = *i as usize;
-            let mut d2 = 0.0;
-            for (d, &n) in shape.iter().enumerate().rev() {
-                let c = (rem % n) as f64;
-                rem /= n;
-                d2 += (c - start[d]) * (c - start[d]);
-            }
-            *v += tilt * (1.0 - (d2.sqrt() / dmax) as f32);
-        }
-    }
+    tilt_toward(
+        &mut input,
+        &motor.shape(),
+        &motor.value_to_grid(start),
+        tilt,
+    );
     let edge_floor: f32 = std::env::var("SEVEN_EDGE_FLOOR").map_or(0.0, |v| v.parse().unwrap());
     let mut f = SparseDnf::new(&motor.shape(), params, params.input_threshold())
         .unwrap()
