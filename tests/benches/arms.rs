@@ -327,12 +327,18 @@ fn oracle_side_by_side(robot: &str, targets: &std::path::Path, rows: &mut Vec<(S
     let ranges = robot.ranges();
     let opts = skillfield_kinematics::OracleOptions::default();
     let text = std::fs::read_to_string(targets).unwrap();
+    let axis = |name: &str| -> Vec<f64> {
+        column(&text, name)
+            .iter()
+            .map(|v| v.parse().unwrap())
+            .collect()
+    };
+    let (xs, ys, zs) = (axis("x"), axis("y"), axis("z"));
     let mut rng = rand::rngs::StdRng::seed_from_u64(2);
-    let (mut solved, mut total, mut ms, mut starts) = (0usize, 0usize, Vec::new(), Vec::new());
-    for line in text.lines().skip(1) {
-        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
-        let target = [v[0], v[1], v[2]];
-        total += 1;
+    let (mut solved, mut ms, mut starts) = (0usize, Vec::new(), Vec::new());
+    let total = xs.len();
+    for ((&x, &y), &z) in xs.iter().zip(&ys).zip(&zs) {
+        let target = [x, y, z];
         let t = Instant::now();
         for k in 1..=32 {
             let start: Vec<f64> = ranges
