@@ -234,6 +234,10 @@ def test_a_task_string_sets_and_clears_the_hand_task(ros2, icub):
         c.clear_task("hand")
 
 
+# The body tests' ROS domain, apart from the adapter tests' 100-199 (ROS 2 domains go to 232).
+BODY_DOMAIN = 200 + os.getpid() % 30
+
+
 def body_system(tmp_path, port: int, domain: int, extra: str = "") -> "Path":
     """The iCub reach system with a ROS 2 robot as the body (paths made absolute)."""
     text = (REPO / "config" / "systems" / "icub_reach.toml").read_text()
@@ -258,7 +262,7 @@ def test_a_ros2_robot_as_the_body_reaches_through_it(tmp_path, procs):
     import skillfield
     from conftest import namespace_files, processes_of, unique_namespace
 
-    port, domain = free_port(), 150 + os.getpid() % 50
+    port, domain = free_port(), BODY_DOMAIN
     ns = unique_namespace("ros2body")
     robot = procs(robot_command(port, domain), tmp_path / "robot.log")
     with skillfield.launch(body_system(tmp_path, port, domain), namespace=ns, timeout=900,
@@ -272,13 +276,16 @@ def test_a_ros2_robot_as_the_body_reaches_through_it(tmp_path, procs):
             assert row["error_m"] < 1e-3
             # The robot stops publishing (stopped, not killed): the adapter stops commanding
             # and says so; when its states come again, it goes on.
+            # Only what the adapter logs from here on counts.
+            before = len(skillfield_log(ns, "ros2"))
             os.kill(robot.p.pid, signal.SIGSTOP)
             try:
                 wait_for("the stale states' log line",
-                         lambda: "its joint states stopped (none for 100 ms)" in skillfield_log(ns, "ros2"), 10)
+                         lambda: "its joint states stopped (none for 100 ms)" in skillfield_log(ns, "ros2")[before:], 10)
+                halted = len(skillfield_log(ns, "ros2"))
             finally:
                 os.kill(robot.p.pid, signal.SIGCONT)
-            wait_for("commanding again", lambda: "good again" in skillfield_log(ns, "ros2"), 10)
+            wait_for("commanding again", lambda: "good again" in skillfield_log(ns, "ros2")[halted:], 10)
             row = c.reach((-0.25, 0.30, 0.20), timeout=30)
             assert row["status"] == "converged", row
     assert robot.p.poll() is None, robot.text()
@@ -296,7 +303,7 @@ def test_a_body_that_names_other_joints_gets_no_command(tmp_path, procs):
     import skillfield
     from conftest import namespace_files, processes_of, unique_namespace
 
-    port, domain = free_port(), 150 + os.getpid() % 50
+    port, domain = free_port(), BODY_DOMAIN
     ns = unique_namespace("ros2wrong")
     robot = procs(robot_command(port, domain, "--names", "j1,j2,j3,j4"), tmp_path / "robot.log")
     log = tmp_path / "launch.log"

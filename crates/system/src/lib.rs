@@ -269,7 +269,111 @@ pub struct Ros2Section {
     pub restart: Restart,
 }
 
+/// Whether `n` is a ROS 2 node name (also one token of a topic name): letters, digits and
+/// `_`, not starting with a digit (`rmw_validate_node_name`'s rule).
+pub fn check_ros_name(n: &str) -> Result<(), String> {
+    if n.is_empty() {
+        return Err("is empty".into());
+    }
+    if n.len() > 255 {
+        return Err(format!("`{n}` is longer than 255 characters"));
+    }
+    if let Some(c) = n
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || *c == '_'))
+    {
+        return Err(format!(
+            "`{n}` has `{c}`: a ROS name has only letters, digits and `_`"
+        ));
+    }
+    if n.starts_with(|c: char| c.is_ascii_digit()) {
+        return Err(format!("`{n}` starts with a digit"));
+    }
+    Ok(())
+}
+
+/// Whether `ns` is an absolute ROS 2 namespace: `/`, or `/` followed by ROS names separated
+/// by single `/`, without a trailing one (`rmw_validate_namespace`'s rule).
+pub fn check_ros_namespace(ns: &str) -> Result<(), String> {
+    if ns == "/" {
+        return Ok(());
+    }
+    let Some(rest) = ns.strip_prefix('/') else {
+        return Err(format!("`{ns}` is not absolute (give `/` or `/arm`)"));
+    };
+    for token in rest.split('/') {
+        check_ros_name(token).map_err(|e| {
+            if token.is_empty() {
+                format!("`{ns}` has an empty part (a `//` or a trailing `/`)")
+            } else {
+                format!("`{ns}`: {e}")
+            }
+        })?;
+    }
+    Ok(())
+}
+
+/// Whether `n` is a relative ROS 2 topic name (`forward_position_controller`,
+/// `arm/controller`): ROS names separated by single `/`, none at either end.
+pub fn check_ros_relative(n: &str) -> Result<(), String> {
+    if n.starts_with('/') {
+        return Err(format!("`{n}` starts with `/` (give it relative)"));
+    }
+    check_ros_namespace(&format!("/{n}")).map_err(|e| e.replacen("`/", "`", 1))
+}
+
 impl Ros2Section {
+    /// Checks the values a section gives (the adapter checks its flags with the same
+    /// rules); the message names the key.
+    pub fn check(&self) -> Result<(), String> {
+        if self.listen.is_empty() && self.connect.is_empty() {
+            return Err(
+                "[ros2] needs `listen` or `connect` endpoints (`tcp/127.0.0.1:7447`)".into(),
+            );
+        }
+        if let Some(n) = &self.node_name {
+            check_ros_name(n).map_err(|e| format!("[ros2] node_name {e}"))?;
+        }
+        if let Some(ns) = &self.ros_namespace {
+            check_ros_namespace(ns).map_err(|e| format!("[ros2] ros_namespace {e}"))?;
+        }
+        if let Some(c) = &self.controller {
+            check_ros_relative(c).map_err(|e| format!("[ros2] controller {e}"))?;
+        }
+        if let Some(r) = self.rate
+            && !(r.is_finite() && r > 0.0)
+        {
+            return Err(format!("[ros2] rate {r} must be > 0 (Hz)"));
+        }
+        if let Some(f) = &self.base_frame
+            && f.trim().is_empty()
+        {
+            return Err("[ros2] base_frame is empty".into());
+        }
+        if let Some(j) = &self.controller_joints {
+            if j.is_empty() {
+                return Err("[ros2] controller_joints is empty".into());
+            }
+            for (k, n) in j.iter().enumerate() {
+                if j[..k].contains(n) {
+                    return Err(format!("[ros2] controller_joints names `{n}` twice"));
+                }
+            }
+        }
+        if let Some((n, v)) = self.hold.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(format!("[ros2] hold {n} = {v} is not finite"));
+        }
+        if self.stale_ms == Some(0) {
+            return Err("[ros2] stale_ms 0 must be > 0".into());
+        }
+        if let Some(v) = self.max_velocity
+            && !(v.is_finite() && v > 0.0)
+        {
+            return Err(format!("[ros2] max_velocity {v} must be > 0 (rad/s)"));
+        }
+        Ok(())
+    }
+
     /// The arguments of the adapter (after `--namespace NS`) that run this section.
     pub fn to_args(&self) -> Vec<std::ffi::OsString> {
         let mut a: Vec<std::ffi::OsString> = Vec::new();
@@ -760,6 +864,9 @@ impl System {
                 rt.priority
             )));
         }
+        if let Some(r) = &raw.ros2 {
+            r.check().map_err(&bad)?;
+        }
         let mut skills = raw.skills;
         for (k, s) in skills.iter().enumerate() {
             if skills[..k].iter().any(|o| o.name == s.name) {
@@ -1107,6 +1214,73 @@ mod tests {
             e.contains("[dnf] edge_floor -0.1 must be >= 0 and < 1"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn bad_ros2_sections_are_refused_naming_the_key() {
+        let systems = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/systems");
+        let text = std::fs::read_to_string(systems.join("icub_reach.toml")).unwrap();
+        let origin = PathBuf::from("bad/reach.toml");
+        let with = |section: &str| format!("{text}\n[ros2]\n{section}\n");
+        let ok = System::from_toml_str(
+            &with("listen = [\"tcp/127.0.0.1:7447\"]\nros_namespace = \"/lab/arm_1\"\ncontroller = \"arm/fpc\""),
+            &origin,
+            &systems,
+        )
+        .unwrap();
+        assert_eq!(
+            ok.ros2.unwrap().ros_namespace.as_deref(),
+            Some("/lab/arm_1")
+        );
+        let l = "listen = [\"tcp/127.0.0.1:7447\"]\n";
+        for (section, says) in [
+            (
+                "body = true".to_string(),
+                "[ros2] needs `listen` or `connect`",
+            ),
+            (
+                format!("{l}node_name = \"my node\""),
+                "[ros2] node_name `my node` has ` `",
+            ),
+            (format!("{l}node_name = \"2arm\""), "starts with a digit"),
+            (
+                format!("{l}ros_namespace = \"arm\""),
+                "[ros2] ros_namespace `arm` is not absolute",
+            ),
+            (format!("{l}ros_namespace = \"/arm/\""), "has an empty part"),
+            (format!("{l}ros_namespace = \"/a//b\""), "has an empty part"),
+            (format!("{l}ros_namespace = \"/a%b\""), "has `%`"),
+            (
+                format!("{l}controller = \"/fpc\""),
+                "[ros2] controller `/fpc` starts with `/`",
+            ),
+            (
+                format!("{l}controller = \"fpc/\""),
+                "[ros2] controller `fpc/` has an empty part",
+            ),
+            (format!("{l}rate = 0.0"), "[ros2] rate 0 must be > 0"),
+            (
+                format!("{l}controller_joints = [\"a\", \"b\", \"a\"]"),
+                "names `a` twice",
+            ),
+            (
+                format!("{l}hold = {{ a = nan }}"),
+                "[ros2] hold a = NaN is not finite",
+            ),
+            (format!("{l}stale_ms = 0"), "[ros2] stale_ms 0 must be > 0"),
+            (
+                format!("{l}max_velocity = -1.0"),
+                "[ros2] max_velocity -1 must be > 0",
+            ),
+        ] {
+            let e = System::from_toml_str(&with(&section), &origin, &systems)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains(says) && e.contains("reach.toml"),
+                "{section}: {e}"
+            );
+        }
     }
 
     #[test]

@@ -512,15 +512,14 @@ impl Ros {
         } else {
             args.ros_namespace.clone()
         };
-        if !ns.starts_with('/') || ns.contains("//") || ns.contains(['*', '$', '?', '#', ' ']) {
-            bail!("--ros-namespace `{ns}`: give an absolute ROS namespace (`/`, `/arm`)");
-        }
-        let plain = |n: &str| !n.is_empty() && !n.contains(['/', '*', '$', '?', '#', ' ']);
-        if !plain(&args.node_name) {
-            bail!("--node-name `{}`: give a plain ROS name", args.node_name);
-        }
-        if args.body && !plain(&args.controller) {
-            bail!("--controller `{}`: give a plain ROS name", args.controller);
+        // The system file's `[ros2]` section is checked by the same rules when it is read.
+        skillfield_system::check_ros_namespace(&ns)
+            .map_err(|e| anyhow::anyhow!("--ros-namespace {e}"))?;
+        skillfield_system::check_ros_name(&args.node_name)
+            .map_err(|e| anyhow::anyhow!("--node-name {e}"))?;
+        if args.body {
+            skillfield_system::check_ros_relative(&args.controller)
+                .map_err(|e| anyhow::anyhow!("--controller {e}"))?;
         }
         let session = zenoh::open(zenoh_config(&args.listen, &args.connect)?)
             .wait()
@@ -562,11 +561,12 @@ impl Ros {
         if args.body {
             ros.robot_states = Some(ros.subscription(topics::JOINT_STATES, &rmw::JOINT_STATE)?);
             let commands = format!("{}/commands", args.controller);
-            ros.commands = Some(ros.publisher(&commands, &rmw::FLOAT64_MULTI_ARRAY)?);
+            ros.commands = Some(ros.publisher(&commands, &rmw::FLOAT64_MULTI_ARRAY, true)?);
         } else {
-            ros.joint_states = Some(ros.publisher(topics::JOINT_STATES, &rmw::JOINT_STATE)?);
+            ros.joint_states =
+                Some(ros.publisher(topics::JOINT_STATES, &rmw::JOINT_STATE, true)?);
         }
-        ros.status = Some(ros.publisher(topics::STATUS, &rmw::STRING)?);
+        ros.status = Some(ros.publisher(topics::STATUS, &rmw::STRING, false)?);
         ros.target_fqn = ros.handed_over(topics::TARGET, &rmw::POINT_STAMPED, Input::Target, tx)?;
         ros.task_fqn = ros.handed_over(topics::TASK, &rmw::STRING, Input::Task, tx)?;
         Ok(ros)
@@ -589,18 +589,26 @@ impl Ros {
         Ok(entity)
     }
 
-    /// A publisher on `topic` with its token.
-    fn publisher(&mut self, topic: &str, ty: &TypeInfo) -> Result<Out> {
+    /// A publisher on `topic` with its token; `block`: a subscriber that falls behind slows
+    /// the adapter rather than lose messages.
+    fn publisher(&mut self, topic: &str, ty: &TypeInfo, block: bool) -> Result<Out> {
         let fqn = self.fqn(topic);
+        // Reliable, as the tokens' QoS says, for the joint states and the robot's commands:
+        // a subscriber that falls behind for a moment slows the adapter instead of losing
+        // messages (zenoh closes a session that blocks it for 5 s). The status is the newest
+        // value, sent 10 times a second: a slow status subscriber loses some rather than
+        // holding up the loop that carries the robot's states and commands.
+        let congestion = if block {
+            zenoh::qos::CongestionControl::Block
+        } else {
+            zenoh::qos::CongestionControl::Drop
+        };
         let publisher = self
             .session
             .declare_publisher(rmw::topic_key(self.domain, &fqn, ty))
             .encoding(zenoh::bytes::Encoding::APPLICATION_CDR)
             .express(true)
-            // Reliable, as the tokens' QoS says: a subscriber that falls behind for a moment
-            // slows the adapter instead of losing messages (zenoh closes a session that
-            // blocks it for 5 s).
-            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .congestion_control(congestion)
             .wait()
             .map_err(|e| anyhow::anyhow!("declaring the publisher of {fqn}: {e}"))?;
         let entity = self.token(EntityKind::Publisher, &fqn, ty)?;
@@ -854,7 +862,7 @@ impl BodyMode {
             stale: Duration::from_millis(args.stale_ms),
             dry_run: args.dry_run,
         };
-        let body = crate::body::Body::new(robot, cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let body = crate::body::Body::new(robot, cfg).context("the ROS 2 body")?;
         Ok(Self {
             body,
             state_out: bus.publisher::<State>()?,
@@ -894,7 +902,7 @@ impl BodyMode {
                     continue;
                 }
             };
-            let s = self.body.take(q).map_err(|e| anyhow::anyhow!("{e}"))?;
+            let s = self.body.take(q)?;
             self.state_out.send(s)?;
             counters.joint_states += 1;
             if let Some(m) = self.body.next_command() {

@@ -14,7 +14,7 @@
 
 use crate::msgs::{Float64MultiArray, JointState, Message};
 use skillfield_bus::{Command, MAX_DOF, State, now_ns};
-use skillfield_kinematics::Robot;
+use skillfield_kinematics::{PostureError, Robot};
 use std::time::{Duration, Instant};
 
 /// The longest state period a command step is sized for: after a gap the robot gets no
@@ -65,6 +65,71 @@ pub enum StateError {
     },
 }
 
+/// Why a body cannot be made as configured (each names the flag, as the `[ros2]` section's
+/// keys are passed to the adapter as flags).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BodyError {
+    /// More learned joints than the bus carries.
+    #[error("{0} learned joints; the bus carries at most {MAX_DOF}")]
+    TooManyJoints(usize),
+    /// A controller joint named twice.
+    #[error("--controller-joints names `{0}` twice")]
+    RepeatedJoint(String),
+    /// A held value given twice.
+    #[error("--hold gives `{0}` twice")]
+    RepeatedHold(String),
+    /// A held value for a learned joint.
+    #[error("--hold {0}: a learned joint, commanded by the system (not held)")]
+    HeldLearned(String),
+    /// A held value for a joint the controller does not have.
+    #[error("--hold {0}: not a controller joint")]
+    HeldUnknown(String),
+    /// A held value that is not finite.
+    #[error("--hold {joint}={value}: not finite")]
+    HeldNotFinite {
+        /// The joint.
+        joint: String,
+        /// Its value.
+        value: f64,
+    },
+    /// The controller lacks a learned joint.
+    #[error("--controller-joints lacks the learned joint `{0}`")]
+    MissingLearned(String),
+    /// A controller joint that is neither learned nor held.
+    #[error("controller joint `{0}` is not learned: give its value with --hold {0}=VALUE")]
+    NotHeld(String),
+    /// A speed limit that is not positive.
+    #[error("max velocity {0}: must be > 0")]
+    Velocity(f64),
+    /// A state's posture the robot file's kinematics cannot evaluate.
+    #[error("the robot's posture: {0}")]
+    Posture(#[from] PostureError),
+}
+
+/// Halting and going on again are each said at most once a second; a robot whose states
+/// flip between good and bad hundreds of times a second gets one line a second, with the
+/// count of the others.
+const SAY_EVERY: Duration = Duration::from_secs(1);
+
+/// A log line that is said at most once per [`SAY_EVERY`], counting the ones left out.
+#[derive(Debug, Default)]
+struct Sparse {
+    last: Option<Instant>,
+    left_out: u64,
+}
+
+impl Sparse {
+    /// `Some(left out since the last line)` if a line may be said now.
+    fn say(&mut self) -> Option<u64> {
+        if self.last.is_some_and(|t| t.elapsed() < SAY_EVERY) {
+            self.left_out += 1;
+            return None;
+        }
+        self.last = Some(Instant::now());
+        Some(std::mem::take(&mut self.left_out))
+    }
+}
+
 /// The body: the robot's kinematics, the mapping of names, what was seen and sent.
 pub struct Body {
     robot: Robot,
@@ -83,8 +148,11 @@ pub struct Body {
     period: Duration,
     /// The newest command: (origin, seq, state_sent_ns, joints).
     target: Option<(u64, u64, u64, Vec<f64>)>,
-    /// Whether commanding is held back (stale or foreign states), and why (said once).
+    /// Whether commanding is held back (stale or foreign states), and why.
     halted: Option<String>,
+    /// The log lines of halting and of going on again.
+    said_halt: Sparse,
+    said_resume: Sparse,
     /// Commands sent (or logged in a dry run).
     pub commands: u64,
     last_dry_log: Option<Instant>,
@@ -93,27 +161,22 @@ pub struct Body {
 impl Body {
     /// A body for `robot`, driven as `cfg` says; refuses a controller that lacks a learned
     /// joint or holds a joint with no value.
-    pub fn new(robot: Robot, cfg: BodyConfig) -> Result<Self, String> {
+    pub fn new(robot: Robot, cfg: BodyConfig) -> Result<Self, BodyError> {
         let names: Vec<String> = robot.joint_names().iter().map(|s| s.to_string()).collect();
         if names.len() > MAX_DOF {
-            return Err(format!(
-                "{} learned joints; the bus carries at most {MAX_DOF}",
-                names.len()
-            ));
+            return Err(BodyError::TooManyJoints(names.len()));
         }
         for (k, c) in cfg.controller_joints.iter().enumerate() {
             if cfg.controller_joints[..k].contains(c) {
-                return Err(format!("--controller-joints names `{c}` twice"));
+                return Err(BodyError::RepeatedJoint(c.clone()));
             }
         }
         for (k, (n, _)) in cfg.hold.iter().enumerate() {
             if cfg.hold[..k].iter().any(|(m, _)| m == n) {
-                return Err(format!("--hold gives `{n}` twice"));
+                return Err(BodyError::RepeatedHold(n.clone()));
             }
             if names.contains(n) {
-                return Err(format!(
-                    "--hold {n}: a learned joint, commanded by the system (not held)"
-                ));
+                return Err(BodyError::HeldLearned(n.clone()));
             }
         }
         let mut learned_in_controller = Vec::new();
@@ -122,7 +185,7 @@ impl Body {
                 .controller_joints
                 .iter()
                 .position(|c| c == n)
-                .ok_or_else(|| format!("--controller-joints lacks the learned joint `{n}`"))?;
+                .ok_or_else(|| BodyError::MissingLearned(n.clone()))?;
             learned_in_controller.push(k);
         }
         let mut template = vec![f64::NAN; cfg.controller_joints.len()];
@@ -135,11 +198,12 @@ impl Body {
                 .iter()
                 .find(|(n, _)| n == c)
                 .map(|(_, v)| *v)
-                .ok_or_else(|| {
-                    format!("controller joint `{c}` is not learned: give its value with --hold {c}=VALUE")
-                })?;
+                .ok_or_else(|| BodyError::NotHeld(c.clone()))?;
             if !v.is_finite() {
-                return Err(format!("--hold {c}={v}: not finite"));
+                return Err(BodyError::HeldNotFinite {
+                    joint: c.clone(),
+                    value: v,
+                });
             }
             template[k] = v;
         }
@@ -148,10 +212,10 @@ impl Body {
             .iter()
             .find(|(n, _)| !cfg.controller_joints.contains(n))
         {
-            return Err(format!("--hold {n}: not a controller joint"));
+            return Err(BodyError::HeldUnknown(n.clone()));
         }
         if !(cfg.max_velocity.is_finite() && cfg.max_velocity > 0.0) {
-            return Err(format!("max velocity {}: must be > 0", cfg.max_velocity));
+            return Err(BodyError::Velocity(cfg.max_velocity));
         }
         Ok(Self {
             limits: robot.limits(),
@@ -166,6 +230,8 @@ impl Body {
             period: Duration::from_millis(2),
             target: None,
             halted: None,
+            said_halt: Sparse::default(),
+            said_resume: Sparse::default(),
             commands: 0,
             last_dry_log: None,
         })
@@ -199,12 +265,25 @@ impl Body {
         Ok(q)
     }
 
-    /// Halts commanding (said once, naming why).
+    /// Halts commanding, naming why (at most one line a second: see [`SAY_EVERY`]).
     fn halt(&mut self, why: String) {
-        if self.halted.is_none() {
-            tracing::warn!("not commanding the robot: {why}");
+        if self.halted.is_none()
+            && let Some(left_out) = self.said_halt.say()
+        {
+            if left_out == 0 {
+                tracing::warn!("not commanding the robot: {why}");
+            } else {
+                tracing::warn!(
+                    "not commanding the robot: {why} (halted {left_out} more times in the last second or more, not logged)"
+                );
+            }
         }
         self.halted = Some(why);
+    }
+
+    /// Whether commanding is held back.
+    pub fn halted(&self) -> bool {
+        self.halted.is_some()
     }
 
     /// Takes a robot state that failed its checks: commanding stops until good ones come.
@@ -213,7 +292,7 @@ impl Body {
     }
 
     /// Takes a good robot state (`q` from [`Body::positions`]); returns the bus state.
-    pub fn take(&mut self, q: Vec<f64>) -> Result<State, String> {
+    pub fn take(&mut self, q: Vec<f64>) -> Result<State, BodyError> {
         let now = Instant::now();
         if let Some((_, at)) = &self.last {
             self.period = now.duration_since(*at);
@@ -222,8 +301,18 @@ impl Body {
             .last
             .as_ref()
             .is_some_and(|(p, _)| p.iter().zip(&q).any(|(a, b)| (a - b).abs() > 1e-9));
-        if let Some(why) = self.halted.take() {
-            tracing::info!("the robot's joint states are good again ({why} no more): commanding");
+        if let Some(why) = self.halted.take()
+            && let Some(left_out) = self.said_resume.say()
+        {
+            if left_out == 0 {
+                tracing::info!(
+                    "the robot's joint states are good again ({why} no more): commanding"
+                );
+            } else {
+                tracing::info!(
+                    "the robot's joint states are good again ({why} no more): commanding (went on {left_out} more times, not logged)"
+                );
+            }
         }
         self.seq += 1;
         let dof = q.len();
@@ -237,8 +326,8 @@ impl Body {
             dof: dof as u32,
             moving: moving.into(),
             joints: [0.0; MAX_DOF],
-            hand: self.robot.hand_position(&q).map_err(|e| e.to_string())?,
-            quality: self.robot.quality(&q).map_err(|e| e.to_string())?,
+            hand: self.robot.hand_position(&q)?,
+            quality: self.robot.quality(&q)?,
             command_seq,
             command_origin,
             command_state_sent_ns,
@@ -368,7 +457,7 @@ mod tests {
         let n: Vec<&str> = names.iter().map(String::as_str).collect();
         let (lo, hi) = r.limits()[0];
         let e = Body::new(r, cfg(&["extra", n[1], n[0]])).err().unwrap();
-        assert!(e.contains("--hold extra=VALUE"), "{e}");
+        assert!(e.to_string().contains("--hold extra=VALUE"), "{e}");
         let mut c = cfg(&["extra", n[1], n[0]]);
         c.hold = vec![("extra".into(), 0.25)];
         let mut body = Body::new(planar(), c).unwrap();
@@ -426,15 +515,15 @@ mod tests {
         let names: Vec<String> = r.joint_names().iter().map(|s| s.to_string()).collect();
         let n: Vec<&str> = names.iter().map(String::as_str).collect();
         let e = Body::new(planar(), cfg(&[n[0], n[1], n[0]])).err().unwrap();
-        assert!(e.contains("twice"), "{e}");
+        assert_eq!(e, BodyError::RepeatedJoint(n[0].into()));
         let mut c = cfg(&["extra", n[0], n[1]]);
         c.hold = vec![("extra".into(), 0.1), ("extra".into(), 0.2)];
         let e = Body::new(planar(), c).err().unwrap();
-        assert!(e.contains("--hold gives `extra` twice"), "{e}");
+        assert!(e.to_string().contains("--hold gives `extra` twice"), "{e}");
         let mut c = cfg(&[n[0], n[1]]);
         c.hold = vec![(n[0].into(), 0.1)];
         let e = Body::new(planar(), c).err().unwrap();
-        assert!(e.contains("a learned joint"), "{e}");
+        assert!(e.to_string().contains("a learned joint"), "{e}");
     }
 
     #[test]
@@ -464,5 +553,63 @@ mod tests {
         assert!(body.next_command().is_none(), "stale states");
         body.take(body.positions(&good).unwrap()).unwrap();
         assert!(body.next_command().is_some());
+    }
+
+    /// A log writer the test reads back.
+    #[derive(Clone, Default)]
+    struct Lines(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
+
+    impl std::io::Write for Lines {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            self.0.lock().unwrap().extend_from_slice(b);
+            Ok(b.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    /// States that flip between good and bad 200 times give one halting line and one
+    /// going-on line (the rest are counted), and commanding follows each flip.
+    #[test]
+    fn flapping_states_are_said_once_a_second_and_followed_each_time() {
+        let lines = Lines::default();
+        let w = lines.clone();
+        let sub = tracing_subscriber::fmt()
+            .with_writer(move || w.clone())
+            .with_ansi(false)
+            .finish();
+        let r = planar();
+        let names: Vec<String> = r.joint_names().iter().map(|s| s.to_string()).collect();
+        let n: Vec<&str> = names.iter().map(String::as_str).collect();
+        tracing::subscriber::with_default(sub, || {
+            let mut body = Body::new(r, cfg(&n)).unwrap();
+            body.command(&command(&[0.5, 0.5]));
+            let good = js(&n, &[0.0, 0.0]);
+            let bad = js(&n, &[0.0, f64::NAN]);
+            for _ in 0..200 {
+                body.take(body.positions(&good).unwrap()).unwrap();
+                assert!(body.next_command().is_some());
+                body.refuse(&body.positions(&bad).unwrap_err());
+                assert!(body.next_command().is_none());
+                assert!(body.halted());
+            }
+            // A second later, the next flip is said again, with the count left out.
+            body.said_halt.last = Instant::now().checked_sub(SAY_EVERY);
+            body.take(body.positions(&good).unwrap()).unwrap();
+            body.refuse(&body.positions(&bad).unwrap_err());
+        });
+        let text = String::from_utf8(lines.0.lock().unwrap().clone()).unwrap();
+        let halts: Vec<&str> = text
+            .lines()
+            .filter(|l| l.contains("not commanding the robot"))
+            .collect();
+        assert_eq!(halts.len(), 2, "{text}");
+        assert!(
+            halts[1].contains("halted 199 more times"),
+            "the left-out count: {}",
+            halts[1]
+        );
+        assert_eq!(text.matches("good again").count(), 1, "{text}");
     }
 }

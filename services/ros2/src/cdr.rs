@@ -35,7 +35,7 @@ pub enum CdrError {
         /// Bytes after the header.
         len: usize,
     },
-    /// A string without its terminating NUL, of length 0, or not UTF-8.
+    /// A string without its terminating NUL, with a NUL inside, of length 0, or not UTF-8.
     #[error("`{what}`: {why}")]
     BadString {
         /// The value being read.
@@ -46,6 +46,9 @@ pub enum CdrError {
     /// Bytes left after the message (more than the alignment padding).
     #[error("{0} bytes after the end of the message")]
     Trailing(usize),
+    /// The padding after the message is not zero.
+    #[error("padding after the end of the message is {0:?}, not zero")]
+    Padding(Vec<u8>),
 }
 
 /// Writes one CDR message.
@@ -196,6 +199,12 @@ impl<'a> Reader<'a> {
                 why: "no terminating NUL",
             });
         }
+        if text.contains(&0) {
+            return Err(CdrError::BadString {
+                what,
+                why: "a NUL before its end",
+            });
+        }
         String::from_utf8(text.to_vec()).map_err(|_| CdrError::BadString {
             what,
             why: "not UTF-8",
@@ -230,11 +239,15 @@ impl<'a> Reader<'a> {
         (0..n).map(|_| self.f64(what)).collect()
     }
 
-    /// Checks that nothing but alignment padding (at most 3 bytes) follows.
+    /// Checks that nothing but alignment padding (at most 3 zero bytes) follows. (Padding
+    /// inside the message is skipped unread, as CDR readers do.)
     pub fn finish(self) -> Result<(), CdrError> {
-        let left = self.body.len() - self.at;
-        if left > 3 {
-            return Err(CdrError::Trailing(left));
+        let rest = &self.body[self.at..];
+        if rest.len() > 3 {
+            return Err(CdrError::Trailing(rest.len()));
+        }
+        if rest.iter().any(|b| *b != 0) {
+            return Err(CdrError::Padding(rest.to_vec()));
         }
         Ok(())
     }

@@ -232,4 +232,23 @@ fn malformed_cdr_is_refused_naming_the_field() {
     *no_nul.last_mut().unwrap() = b'x';
     let e = StringMsg::decode(&no_nul).unwrap_err().to_string();
     assert!(e.contains("`data`") && e.contains("NUL"), "{e}");
+    // A NUL inside the text (its first byte, after the header and the length).
+    let text = StringMsg::decode(&s).unwrap().data;
+    assert!(text.len() >= 2, "the golden string {text:?}");
+    let mut inner_nul = s.clone();
+    inner_nul[8] = 0;
+    let e = StringMsg::decode(&inner_nul).unwrap_err().to_string();
+    assert!(
+        e.contains("`data`") && e.contains("a NUL before its end"),
+        "{e}"
+    );
+    // Padding after the message: zero bytes are taken, any other refused.
+    let mut padded = s.clone();
+    padded.extend_from_slice(&[0, 0]);
+    assert_eq!(StringMsg::decode(&padded).unwrap().data, text);
+    *padded.last_mut().unwrap() = 7;
+    assert_eq!(
+        StringMsg::decode(&padded).unwrap_err(),
+        CdrError::Padding(vec![0, 7])
+    );
 }
