@@ -393,6 +393,8 @@ impl SampleNet {
         let reach2 = reach * reach * (1.0 + 1e-9);
         let (mut eg, mut ew) = (SparseActivation::default(), SparseActivation::default());
         let (mut xg, mut xw) = (Vec::new(), Vec::new());
+        let spacing: Vec<(f64, f64)> = gf.dims().iter().map(|d| (d.lo, d.spacing())).collect();
+        let mut at = vec![0.0f64; gf.ndim()];
         let mut pairs: Vec<(f32, f32)> = Vec::new();
         let mut found: Vec<(u32, f32)> = Vec::new();
         let idx = &self.index[f];
@@ -401,7 +403,10 @@ impl SampleNet {
             for &p in &idx.ids[a..b] {
                 let p = p as usize;
                 self.part_into(p, f, &mut xg);
-                let at = gf.value_to_grid(&xg);
+                // `FieldSpec::value_to_grid`, into a buffer (this runs for every candidate).
+                for ((a, x), (lo, step)) in at.iter_mut().zip(&xg).zip(&spacing) {
+                    *a = (x - lo) / step;
+                }
                 let near = centres.iter().any(|c| {
                     c.iter()
                         .zip(&at)
@@ -422,11 +427,24 @@ impl SampleNet {
                         pairs.push((er, g[k].1));
                     }
                 }
-                if pairs.is_empty() {
+                // A wanted unit's term is `min(er, ec) gr <= er gr`: a sample whose best
+                // `er gr` is below the floor adds nothing (in f32 as below: exact), and one
+                // that does reaches it only at units where `ec >= floor / gr`, so its wanted
+                // encoding is walked above that (a hair lower, as `enc_floor`).
+                let Some(g_best) = pairs
+                    .iter()
+                    .filter(|&&(er, gr)| er * gr >= floor)
+                    .map(|&(_, gr)| gr)
+                    .reduce(f32::max)
+                else {
                     continue;
-                }
+                };
+                let w_floor = (f64::from(floor) / f64::from(g_best)).min(1.0) * (1.0 - 1e-6);
                 self.part_into(p, want, &mut xw);
-                if wf.encode_above_into(&xw, enc_floor, &mut ew).is_err() {
+                if wf
+                    .encode_above_into(&xw, w_floor.max(enc_floor), &mut ew)
+                    .is_err()
+                {
                     continue;
                 }
                 for (c, ec) in ew.iter() {
