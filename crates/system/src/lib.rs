@@ -180,18 +180,82 @@ pub struct BridgeSection {
     /// The network key space shared by the bridged hosts (default: the namespace's name).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub domain: Option<String>,
-    /// zenoh endpoints to accept peers on (`tcp/0.0.0.0:7447`).
+    /// zenoh endpoints to accept peers on (`tls/0.0.0.0:7447`; `tcp/` beyond loopback only
+    /// with `insecure`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub listen: Vec<String>,
     /// zenoh endpoints of peers to connect to (`tcp/robot.local:7447`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub connect: Vec<String>,
-    /// This host's name in the frames (default: `$SKILLFIELD_HOST`, else the hostname).
+    /// This host's name in the frames (default: the common name of `tls_cert`, else
+    /// `$SKILLFIELD_HOST`, else the hostname).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub host: Option<String>,
+    /// Mutual TLS: the CA a peer's certificate must be signed by (relative to the system
+    /// file's folder). With `tls_cert` and `tls_key`; every endpoint is then `tls/...`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tls_ca: Option<PathBuf>,
+    /// Mutual TLS: this host's certificate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tls_cert: Option<PathBuf>,
+    /// Mutual TLS: the key of `tls_cert`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tls_key: Option<PathBuf>,
+    /// Listen beyond loopback without TLS.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub insecure: bool,
+    /// Which hosts may publish which topics (`[[bridge.allow]]`; none: every host every
+    /// topic, plain TCP only).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub allow: Vec<BridgeAllow>,
     /// What the launcher does when the bridge ends.
     #[serde(default)]
     pub restart: Restart,
+}
+
+/// One `[[bridge.allow]]`: these hosts may publish these topics.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct BridgeAllow {
+    /// Host names (certificate common names over TLS).
+    pub hosts: Vec<String>,
+    /// Topic patterns over the bus's service names (`skills/*/response`, `tasks/request`,
+    /// `bridge/**`): `*` is one segment, `**` any number.
+    pub topics: Vec<String>,
+}
+
+impl BridgeAllow {
+    /// Checks host names and topic patterns; says which is bad.
+    fn check(&self) -> Result<(), String> {
+        if self.hosts.is_empty() || self.topics.is_empty() {
+            return Err("[[bridge.allow]] needs `hosts` and `topics`, neither empty".into());
+        }
+        for h in &self.hosts {
+            let ok = !h.is_empty()
+                && h.len() <= 63
+                && h.bytes()
+                    .all(|b| b.is_ascii_alphanumeric() || b"._-".contains(&b));
+            if !ok {
+                return Err(format!(
+                    "[[bridge.allow]] hosts: `{h}`: use letters, digits, `.`, `-` and `_`"
+                ));
+            }
+        }
+        for t in &self.topics {
+            let ok = !t.is_empty()
+                && t.split('/').all(|s| {
+                    !s.is_empty()
+                        && (s == "*" || s == "**" || !s.contains(['*', '$', '?', '#', '=', ',']))
+                });
+            if !ok {
+                return Err(format!(
+                    "[[bridge.allow]] topics: `{t}`: segments separated by `/`, each a name, \
+                     `*` or `**`"
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 impl BridgeSection {
@@ -213,7 +277,49 @@ impl BridgeSection {
         for e in &self.connect {
             opt("--connect", e);
         }
+        for (flag, p) in [
+            ("--tls-ca", &self.tls_ca),
+            ("--tls-cert", &self.tls_cert),
+            ("--tls-key", &self.tls_key),
+        ] {
+            if let Some(p) = p {
+                let mut s = std::ffi::OsString::from(format!("{flag}="));
+                s.push(p);
+                a.push(s);
+            }
+        }
+        for r in &self.allow {
+            for h in &r.hosts {
+                a.push(format!("--allow={h}={}", r.topics.join(",")).into());
+            }
+        }
+        if self.insecure {
+            a.push("--insecure".into());
+        }
         a
+    }
+
+    /// Checks the section: the TLS files all three or none, the `allow` entries well-formed,
+    /// and with TLS at least one (the hosts that may publish).
+    fn check(&self) -> Result<(), String> {
+        let n = [&self.tls_ca, &self.tls_cert, &self.tls_key]
+            .iter()
+            .filter(|p| p.is_some())
+            .count();
+        if n != 0 && n != 3 {
+            return Err("[bridge] TLS needs all of tls_ca, tls_cert and tls_key".into());
+        }
+        for r in &self.allow {
+            r.check()?;
+        }
+        if n == 3 && self.allow.is_empty() {
+            return Err(
+                "[bridge] with TLS, say which hosts may publish what: [[bridge.allow]] hosts = \
+                 [...], topics = [...]"
+                    .into(),
+            );
+        }
+        Ok(())
     }
 }
 
@@ -760,6 +866,13 @@ impl System {
                 rt.priority
             )));
         }
+        let mut bridge = raw.bridge;
+        if let Some(b) = &mut bridge {
+            b.check().map_err(bad)?;
+            for p in [&mut b.tls_ca, &mut b.tls_cert, &mut b.tls_key] {
+                *p = p.as_ref().map(|p| dir.join(p));
+            }
+        }
         let mut skills = raw.skills;
         for (k, s) in skills.iter().enumerate() {
             if skills[..k].iter().any(|o| o.name == s.name) {
@@ -786,7 +899,7 @@ impl System {
             simulator: raw.simulator,
             arbiter: raw.arbiter,
             realtime: raw.realtime,
-            bridge: raw.bridge,
+            bridge,
             ros2: raw.ros2,
             skills,
             motor_decl: raw.motor,
@@ -816,7 +929,12 @@ impl System {
             simulator: self.simulator.clone(),
             arbiter: self.arbiter.clone(),
             realtime: self.realtime,
-            bridge: self.bridge.clone(),
+            bridge: self.bridge.clone().map(|mut b| {
+                for p in [&mut b.tls_ca, &mut b.tls_cert, &mut b.tls_key] {
+                    *p = p.as_ref().map(abs);
+                }
+                b
+            }),
             ros2: self.ros2.clone(),
             skills,
         };
@@ -1001,6 +1119,57 @@ mod tests {
             ..Default::default()
         });
         assert_eq!(sys.base_frame(), "world");
+    }
+
+    #[test]
+    fn a_bridge_section_with_tls_and_permissions_is_checked_at_load() {
+        let systems = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/systems");
+        let text = std::fs::read_to_string(systems.join("icub_exp2.toml")).unwrap();
+        let load = |extra: &str| {
+            System::from_toml_str(
+                &format!("{text}\n{extra}"),
+                Path::new("lab/sys.toml"),
+                &systems,
+            )
+        };
+        let tls = "[bridge]\nlisten = [\"tls/0.0.0.0:7447\"]\ntls_ca = \"certs/ca.pem\"\n\
+                   tls_cert = \"certs/robot.pem\"\ntls_key = \"certs/robot.key\"\n";
+        let allow = "[[bridge.allow]]\nhosts = [\"ws-1\", \"ws-2\"]\n\
+                     topics = [\"skills/**\", \"tasks/request\"]\n";
+        let sys = load(&format!("{tls}{allow}")).unwrap();
+        let b = sys.bridge.unwrap();
+        // Relative to the system file's folder.
+        assert_eq!(b.tls_ca, Some(systems.join("certs/ca.pem")));
+        assert_eq!(b.allow[0].hosts, ["ws-1", "ws-2"]);
+        // Each host its own --allow.
+        let args: Vec<String> = b
+            .to_args()
+            .iter()
+            .map(|a| a.to_string_lossy().into_owned())
+            .collect();
+        assert!(
+            args.contains(&"--allow=ws-2=skills/**,tasks/request".to_string()),
+            "{args:?}"
+        );
+        let err = |extra: &str| load(extra).unwrap_err().to_string();
+        // TLS without the table, half the TLS files, a bad topic or host: named.
+        let e = err(tls);
+        assert!(
+            e.contains("lab/sys.toml") && e.contains("[[bridge.allow]]"),
+            "{e}"
+        );
+        let e = err("[bridge]\ntls_ca = \"ca.pem\"\n");
+        assert!(e.contains("tls_ca, tls_cert and tls_key"), "{e}");
+        let e = err(&format!(
+            "{tls}[[bridge.allow]]\nhosts = [\"ws\"]\ntopics = [\"sk*\"]\n"
+        ));
+        assert!(e.contains("topics: `sk*`"), "{e}");
+        let e = err(&format!(
+            "{tls}[[bridge.allow]]\nhosts = [\"a/b\"]\ntopics = [\"**\"]\n"
+        ));
+        assert!(e.contains("hosts: `a/b`"), "{e}");
+        // Without TLS and without a table: as before.
+        assert!(load("[bridge]\nlisten = [\"tcp/127.0.0.1:7447\"]\n").is_ok());
     }
 
     #[test]
