@@ -1,6 +1,7 @@
 //! The bridge's frame around a bus message on the network: a magic word, the sending host's
-//! name (as it declares itself: nothing authenticates it), the message type with its version,
-//! then the message's bytes ([`skillfield_bus::raw`]).
+//! name (as it declares itself; the bridge goes by the key's host segment instead, which over
+//! TLS is the certificate's), the message type with its version, then the message's bytes
+//! ([`skillfield_bus::raw`]).
 //!
 //! `SFB1` | host length (u8) | host | type length (u8) | type | message
 

@@ -2,7 +2,7 @@
 //! a workstation joins the system on the robot's computer like a local one.
 //!
 //! Each bridge reads every topic of its namespace (raw bytes, [`skillfield_bus::raw`]) and
-//! puts each message under the key `skillfield/<domain>/<service>`; it subscribes to
+//! puts each message under the key `skillfield/<domain>/<host>/<service>`; it subscribes to
 //! `skillfield/<domain>/**` from remote peers and publishes what arrives into its namespace
 //! through the typed ports (with their wake-up and announce events, so the arbiter discovers a
 //! remote skill as it discovers a local one). It leaves out what it published itself (every
@@ -23,7 +23,14 @@
 //! What arrives is checked before it is published: the key must name a declared topic, the
 //! frame must carry this build's type name and version for it, the size must be the type's
 //! layout, and the floats must be finite. Anything else is dropped with a log line naming the
-//! sending host (as the peer declares itself) and the topic.
+//! sending host and the topic.
+//!
+//! The sending host is the host segment of the key. Over TLS ([`trust`]) it is the common name
+//! of the certificate of the link the message came over (zenoh's access control lets a peer
+//! put only under its own certificate's host), and a skill's responses are published here with
+//! that host, so `skill list` shows the certificate's host; `--allow` says which host may
+//! publish which topics, and a message from a host that may not is dropped with a log line.
+//! Over plain TCP the host is what the peer says.
 
 use anyhow::{Context as _, Result, bail};
 use skillfield_bus::raw::{RawInbox, RawOutbox};
@@ -33,8 +40,11 @@ use std::collections::{BTreeMap, HashSet};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
+pub mod certs;
 mod frame;
+pub mod trust;
 pub use frame::{Frame, FrameError};
+use std::path::PathBuf;
 
 /// Options of `skillfield bridge`.
 #[derive(Debug, Clone, clap::Args)]
@@ -45,16 +55,36 @@ pub struct Args {
     /// The network key space shared by the bridged hosts (default: the namespace's name).
     #[arg(long)]
     pub domain: Option<String>,
-    /// Accept peers on this zenoh endpoint (`tcp/0.0.0.0:7447`); repeatable.
+    /// Accept peers on this zenoh endpoint (`tls/0.0.0.0:7447`; `tcp/` only on loopback
+    /// or with `--insecure`); repeatable.
     #[arg(long)]
     pub listen: Vec<String>,
     /// Connect to a peer at this zenoh endpoint (`tcp/robot.local:7447`); repeatable.
     #[arg(long)]
     pub connect: Vec<String>,
-    /// This host's name in the frames it sends (default: `$SKILLFIELD_HOST`, else the
-    /// hostname).
+    /// This host's name in the frames it sends (default: the common name of `--tls-cert`,
+    /// else `$SKILLFIELD_HOST`, else the hostname). With TLS it must be the certificate's.
     #[arg(long)]
     pub host: Option<String>,
+    /// Mutual TLS: the CA (PEM) a peer's certificate must be signed by; with `--tls-cert` and
+    /// `--tls-key`, every endpoint is `tls/ADDR:PORT` (see `skillfield certs`).
+    #[arg(long, value_name = "FILE")]
+    pub tls_ca: Option<PathBuf>,
+    /// Mutual TLS: this host's certificate (PEM); its common name is this host's name.
+    #[arg(long, value_name = "FILE")]
+    pub tls_cert: Option<PathBuf>,
+    /// Mutual TLS: the key of `--tls-cert` (PEM).
+    #[arg(long, value_name = "FILE")]
+    pub tls_key: Option<PathBuf>,
+    /// Host HOST may publish the topics matching the patterns (`ws-1=skills/**,tasks/request`;
+    /// `*` one segment, `**` any); repeatable. Without any, every host may publish every
+    /// topic (plain TCP only: with TLS, name the hosts).
+    #[arg(long, value_name = "HOST=TOPIC,...")]
+    pub allow: Vec<trust::Allow>,
+    /// Listen beyond loopback without TLS (anyone who reaches the port can read every topic
+    /// and publish commands).
+    #[arg(long)]
+    pub insecure: bool,
     /// A remote skill's topics lose their publisher here after this long without a message
     /// (ms).
     #[arg(long, default_value_t = 500)]
@@ -67,14 +97,14 @@ pub struct Args {
     pub launcher: Option<skillfield_bus::process::ProcessId>,
 }
 
-/// The key of `service` in `domain`.
-pub fn key(domain: &str, service: &str) -> String {
-    format!("skillfield/{domain}/{service}")
+/// The key of `service` sent by `host` in `domain`.
+pub fn key(domain: &str, host: &str, service: &str) -> String {
+    format!("skillfield/{domain}/{host}/{service}")
 }
 
-/// The key of a bridge message (`stop`, `left`) about skill `skill`.
-fn bridge_key(domain: &str, verb: &str, skill: &str) -> String {
-    format!("skillfield/{domain}/bridge/{verb}/{skill}")
+/// The key of a bridge message (`stop`, `left`) about skill `skill` sent by `host`.
+fn bridge_key(domain: &str, host: &str, verb: &str, skill: &str) -> String {
+    format!("skillfield/{domain}/{host}/bridge/{verb}/{skill}")
 }
 
 /// `map`'s entry (by service) for skill `skill`'s response (none for a name that is none).
@@ -95,8 +125,15 @@ fn mirrored(t: &TopicDecl) -> bool {
     .contains(&t.pattern)
 }
 
-/// A zenoh configuration: peer mode, no multicast scouting, the given endpoints.
-fn config(args: &Args) -> Result<zenoh::Config> {
+/// A zenoh configuration: peer mode, no multicast scouting, the given endpoints; with TLS,
+/// mutual TLS and the access control that binds each host to its certificate
+/// ([`trust::acl_json`]).
+fn config(
+    args: &Args,
+    tls: Option<&trust::Tls>,
+    domain: &str,
+    perms: &trust::Permissions,
+) -> Result<zenoh::Config> {
     if args.listen.is_empty() && args.connect.is_empty() {
         bail!("give at least one --listen or --connect endpoint (tcp/ADDR:PORT)");
     }
@@ -113,6 +150,27 @@ fn config(args: &Args) -> Result<zenoh::Config> {
     // Keep trying a peer that is not up yet or went away.
     set(&mut c, "connect/timeout_ms", "-1")?;
     set(&mut c, "connect/exit_on_failure", "false")?;
+    if let Some(t) = tls {
+        let path = |p: &std::path::Path| {
+            serde_json::to_string(&p.display().to_string()).expect("strings serialise")
+        };
+        let l = "transport/link/tls";
+        set(&mut c, &format!("{l}/root_ca_certificate"), &path(&t.ca))?;
+        set(&mut c, &format!("{l}/listen_certificate"), &path(&t.cert))?;
+        set(&mut c, &format!("{l}/listen_private_key"), &path(&t.key))?;
+        set(&mut c, &format!("{l}/connect_certificate"), &path(&t.cert))?;
+        set(&mut c, &format!("{l}/connect_private_key"), &path(&t.key))?;
+        set(&mut c, &format!("{l}/enable_mtls"), "true")?;
+        // A host is who its CA-signed certificate names, whatever address it is reached at
+        // (lab hosts often have no DNS names): names are not checked against addresses.
+        set(&mut c, &format!("{l}/verify_name_on_connect"), "false")?;
+        set(&mut c, &format!("{l}/close_link_on_expiration"), "true")?;
+        set(
+            &mut c,
+            "access_control",
+            &trust::acl_json(domain, &perms.hosts()),
+        )?;
+    }
     Ok(c)
 }
 
@@ -196,12 +254,44 @@ pub fn run(args: &Args) -> Result<Report> {
     if domain.is_empty() || domain.contains(['*', '$', '?', '#']) || domain.starts_with('/') {
         bail!("--domain `{domain}`: use a plain key segment (letters, digits, -, _)");
     }
-    let host = args
-        .host
-        .clone()
-        .unwrap_or_else(|| skillfield_bus::name_str(&skillfield_bus::host_name()));
+    let tls = trust::Tls::from_args(
+        args.tls_ca.as_deref(),
+        args.tls_cert.as_deref(),
+        args.tls_key.as_deref(),
+    )?;
+    trust::check_endpoints(&args.listen, &args.connect, tls.is_some(), args.insecure)?;
+    let host = match (&tls, &args.host) {
+        (Some(t), h) => {
+            let cn = t.host()?;
+            if let Some(h) = h
+                && *h != cn
+            {
+                bail!(
+                    "--host {h}: with TLS this host is its certificate's ({cn} in {})",
+                    t.cert.display()
+                );
+            }
+            cn
+        }
+        (None, Some(h)) => h.clone(),
+        (None, None) => skillfield_bus::name_str(&skillfield_bus::host_name()),
+    };
+    certs::check_host(&host)?;
+    let perms = trust::Permissions((!args.allow.is_empty()).then(|| args.allow.clone()));
+    if tls.is_some() && perms.0.is_none() {
+        bail!(
+            "with TLS, name the hosts that may publish and what: --allow HOST=TOPIC,... \
+             (`--allow robot=**` lets host robot publish everything)"
+        );
+    }
+    if args.insecure {
+        tracing::warn!(
+            listen = ?args.listen,
+            "--insecure: no TLS; anyone who reaches the port can read every topic and move the arm"
+        );
+    }
     let bus = Bus::open(&args.namespace, "bridge")?;
-    let session = zenoh::open(config(args)?)
+    let session = zenoh::open(config(args, tls.as_ref(), &domain, &perms)?)
         .wait()
         .map_err(|e| anyhow::anyhow!("opening the zenoh session: {e}"))?;
     let remote = session
@@ -215,6 +305,8 @@ pub fn run(args: &Args) -> Result<Report> {
         host,
         listen = ?args.listen,
         connect = ?args.connect,
+        tls = tls.is_some(),
+        allow = ?args.allow.iter().map(ToString::to_string).collect::<Vec<_>>(),
         "bridging"
     );
     let announce = bus.listener(&topics::ANNOUNCE)?;
@@ -277,7 +369,7 @@ pub fn run(args: &Args) -> Result<Report> {
                     Err(e) => return Err(e.into()),
                 };
                 let publisher = session
-                    .declare_publisher(key(&domain, &t.service))
+                    .declare_publisher(key(&domain, &host, &t.service))
                     // Sent at once, not batched with what follows.
                     .express(true)
                     .wait()
@@ -333,7 +425,7 @@ pub fn run(args: &Args) -> Result<Report> {
         let say = |verb: &str, skill: &str| {
             if let Err(err) = session
                 .put(
-                    bridge_key(&domain, verb, skill),
+                    bridge_key(&domain, &host, verb, skill),
                     Frame::encode(&host, verb, &[]),
                 )
                 .wait()
@@ -362,10 +454,15 @@ pub fn run(args: &Args) -> Result<Report> {
         while let Ok(Some(sample)) = remote.try_recv() {
             let k = sample.key_expr().as_str();
             let bytes = sample.payload().to_bytes();
-            let Some(service) = k.strip_prefix(&prefix) else {
+            // The sender: the key's host segment (over TLS, its certificate's: see `trust`).
+            let Some((peer, service)) = k.strip_prefix(&prefix).and_then(|r| r.split_once('/'))
+            else {
                 continue;
             };
-            let peer = Frame::peer_of(&bytes);
+            if !perms.may(peer, service) {
+                dropped(&mut report, peer, service, "this host may not publish it");
+                continue;
+            }
             if let Some(rest) = service.strip_prefix("bridge/") {
                 match rest.split_once('/') {
                     // Only the skill's own host acts on a stop (a bridge that mirrors the
@@ -383,21 +480,21 @@ pub fn run(args: &Args) -> Result<Report> {
                         withdraw.push(skill.to_string());
                     }
                     Some(("stop" | "left", _)) => {}
-                    _ => dropped(&mut report, &peer, k, "an unknown bridge message"),
+                    _ => dropped(&mut report, peer, k, "an unknown bridge message"),
                 }
                 continue;
             }
             let (decl, skill) = match topics::topic_of(service) {
                 Some(x) if mirrored(x.0) => x,
                 _ => {
-                    dropped(&mut report, &peer, k, "no such topic in this build");
+                    dropped(&mut report, peer, k, "no such topic in this build");
                     continue;
                 }
             };
             let frame = match Frame::decode(&bytes, decl) {
                 Ok(f) => f,
                 Err(err) => {
-                    dropped(&mut report, &peer, service, err);
+                    dropped(&mut report, peer, service, err);
                     continue;
                 }
             };
@@ -412,14 +509,14 @@ pub fn run(args: &Args) -> Result<Report> {
                         Err(err) => {
                             dropped(
                                 &mut report,
-                                &peer,
+                                peer,
                                 service,
                                 format_args!("cannot publish it here: {err}"),
                             );
                             continue;
                         }
                     };
-                    tracing::info!(peer = frame.host, topic = service, "importing");
+                    tracing::info!(peer, topic = service, "importing");
                     if decl.pattern == topics::RESPONSE.pattern
                         && let Some(skill) = skill.as_deref()
                     {
@@ -440,8 +537,9 @@ pub fn run(args: &Args) -> Result<Report> {
                 }
             };
             import.last = Instant::now();
-            if let Err(err) = import.outbox.send(frame.payload) {
-                dropped(&mut report, &peer, service, err);
+            let payload = with_host(decl, frame.payload, peer);
+            if let Err(err) = import.outbox.send(&payload) {
+                dropped(&mut report, peer, service, err);
                 continue;
             }
             if let Some(id) = import.outbox.publisher_id() {
@@ -496,6 +594,26 @@ pub fn run(args: &Args) -> Result<Report> {
     drop(remote);
     let _ = session.close().wait();
     Ok(report)
+}
+
+/// A skill's response says which host the skill runs on: here, the host it came from (over
+/// TLS, its certificate's), whatever the sender wrote. Other messages as they are; a
+/// response copied only when the two differ.
+fn with_host<'p>(decl: &TopicDecl, payload: &'p [u8], host: &str) -> std::borrow::Cow<'p, [u8]> {
+    use std::borrow::Cow;
+    const AT: usize = std::mem::offset_of!(skillfield_bus::ResponseHeader, host);
+    let Some(name) = skillfield_bus::name(host) else {
+        return Cow::Borrowed(payload);
+    };
+    if decl.pattern != topics::RESPONSE.pattern
+        || payload.len() < AT + name.len()
+        || payload[AT..AT + name.len()] == name[..]
+    {
+        return Cow::Borrowed(payload);
+    }
+    let mut p = payload.to_vec();
+    p[AT..AT + name.len()].copy_from_slice(&name);
+    Cow::Owned(p)
 }
 
 /// Checks that the floats of a message of `decl` are finite and a field's units well-formed
@@ -586,6 +704,14 @@ mod section_tests {
             host: Some("-robot".into()),
             listen: vec!["tcp/127.0.0.1:7447".into(), "tcp/[::1]:7448".into()],
             connect: vec!["tcp/10.0.0.2:7447".into()],
+            tls_ca: Some("/c/ca.pem".into()),
+            tls_cert: Some("-c/robot.pem".into()),
+            tls_key: Some("c/robot.key".into()),
+            insecure: true,
+            allow: vec![skillfield_system::BridgeAllow {
+                hosts: vec!["ws-1".into(), "ws-2".into()],
+                topics: vec!["skills/**".into(), "tasks/request".into()],
+            }],
             ..Default::default()
         };
         for b in [skillfield_system::BridgeSection::default(), full] {
@@ -596,6 +722,22 @@ mod section_tests {
             assert_eq!(a.namespace, "x");
             assert_eq!((a.domain, a.host), (b.domain, b.host));
             assert_eq!((a.listen, a.connect), (b.listen, b.connect));
+            assert_eq!(
+                (a.tls_ca, a.tls_cert, a.tls_key),
+                (b.tls_ca, b.tls_cert, b.tls_key)
+            );
+            assert_eq!(a.insecure, b.insecure);
+            let allow: Vec<String> = a.allow.iter().map(ToString::to_string).collect();
+            let want: Vec<String> = b
+                .allow
+                .iter()
+                .flat_map(|r| {
+                    r.hosts
+                        .iter()
+                        .map(|h| format!("{h}={}", r.topics.join(",")))
+                })
+                .collect();
+            assert_eq!(allow, want);
         }
     }
 }
