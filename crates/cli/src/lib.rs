@@ -4,6 +4,7 @@
 //! its own module and returns `anyhow::Result`, so every error reaches the user with its
 //! context and a non-zero exit code.
 
+mod certs;
 mod demo;
 mod init;
 mod margins;
@@ -74,6 +75,9 @@ pub enum Command {
     /// Mirror the namespace's topics to and from other hosts over zenoh (a skill on another
     /// machine joins like a local one).
     Bridge(skillfield_bridge::Args),
+    /// Certificates for the bridge's mutual TLS: a small CA (`init`) and a certificate per
+    /// host (`issue`), without openssl.
+    Certs(certs::CertsArgs),
     /// The running system as a ROS 2 node over zenoh (rmw_zenoh's format, Jazzy):
     /// `/joint_states` and `/skillfield/status` out, `/skillfield/target` and
     /// `/skillfield/task` in.
@@ -218,6 +222,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             );
             Ok(())
         }
+        Command::Certs(a) => certs::certs(&a, &mut std::io::stdout().lock()),
         Command::Ros2(a) => {
             skillfield_system::init_logging("ros2");
             ros2(&a)
