@@ -290,11 +290,23 @@ fn json_on(pid: u32, args: &[&str]) -> Option<serde_json::Value> {
 
 #[test]
 fn hosts_in_two_network_namespaces_joined_by_veth() {
+    veth(false);
+}
+
+#[test]
+fn hosts_in_two_network_namespaces_joined_by_veth_over_tls() {
+    veth(true);
+}
+
+/// Host A (system and bridge) and host B (bridge and skill) in two network namespaces joined
+/// by a veth pair, over plain TCP or mutual TLS.
+fn veth(tls: bool) {
     let _serial = serial();
     let pid = std::process::id();
-    let net = format!("10.213.{}", 20 + pid % 200);
+    let net = format!("10.213.{}", 20 + (pid + u32::from(tls)) % 200);
     let ns = Namespace::new("veth"); // the same name on both hosts: they share nothing
-    let hosts = match Hosts::create(&format!("sfA{pid}"), &format!("sfB{pid}"), &net) {
+    let tag = if tls { "t" } else { "" };
+    let hosts = match Hosts::create(&format!("sfA{pid}{tag}"), &format!("sfB{pid}{tag}"), &net) {
         Ok(h) => h,
         Err(why) => {
             skillfield_tests::skip_or_fail(&format!(
@@ -304,8 +316,11 @@ fn hosts_in_two_network_namespaces_joined_by_veth() {
         }
     };
     let dir = TempDir::new("veth");
-    let endpoint = format!("tcp/{net}.1:7447");
-    // Host A: simulator, arbiter and a bridge listening on its veth address.
+    let endpoint = format!("{}/{net}.1:7447", if tls { "tls" } else { "tcp" });
+    let ca = tls.then(|| make_certs(&dir, "ca", &["hostA", "hostB"], 30));
+    let file = |h: &str, ext: &str| ca.as_ref().map(|c| c.join(format!("{h}.{ext}")));
+    // Host A: simulator, arbiter and a bridge listening on its veth address (over TLS: host
+    // B may run skills, set tasks and say a skill stopped or should).
     let sys = system_with(&dir, |s| {
         s.skills.clear();
         s.bridge = Some(skillfield_system::BridgeSection {
@@ -313,7 +328,20 @@ fn hosts_in_two_network_namespaces_joined_by_veth() {
             listen: vec![endpoint.clone()],
             connect: Vec::new(),
             host: Some("hostA".into()),
-            restart: Default::default(),
+            tls_ca: file("ca", "pem"),
+            tls_cert: file("hostA", "pem"),
+            tls_key: file("hostA", "key"),
+            // Plain TCP beyond loopback only when asked for.
+            insecure: !tls,
+            allow: if tls {
+                vec![skillfield_system::BridgeAllow {
+                    hosts: vec!["hostB".into()],
+                    topics: WORKSTATION.split(',').map(String::from).collect(),
+                }]
+            } else {
+                Vec::new()
+            },
+            ..Default::default()
         });
     });
     let mut host_a = Group::spawn(
@@ -349,21 +377,26 @@ fn hosts_in_two_network_namespaces_joined_by_veth() {
     );
 
     // Host B: a bridge to A's address, then the skill.
+    let mut args_b: Vec<String> = [
+        "bridge",
+        "--namespace",
+        ns.name(),
+        "--domain",
+        "veth",
+        "--connect",
+        &endpoint,
+        "--host",
+        "hostB",
+    ]
+    .map(String::from)
+    .to_vec();
+    if let Some(ca) = &ca {
+        args_b.extend(tls_flags(ca, ca, "hostB"));
+        args_b.push("--allow=hostA=**".into());
+    }
+    let args_b: Vec<&str> = args_b.iter().map(String::as_str).collect();
     let host_b = Group::spawn(
-        &mut on_new_host(
-            &hosts.names[1],
-            &[
-                "bridge",
-                "--namespace",
-                ns.name(),
-                "--domain",
-                "veth",
-                "--connect",
-                &endpoint,
-                "--host",
-                "hostB",
-            ],
-        ),
+        &mut on_new_host(&hosts.names[1], &args_b),
         &dir.join("hostB.log"),
     );
     let b = host_ready(host_b.pid());
@@ -426,4 +459,312 @@ fn hosts_in_two_network_namespaces_joined_by_veth() {
     );
     drop(host_b);
     host_a.stop(Duration::from_secs(10));
+}
+
+/// `skillfield certs init` into `dir/NAME`, then a certificate per host in `hosts` (valid
+/// for `days`); the CA's folder.
+fn make_certs(dir: &TempDir, name: &str, hosts: &[&str], days: i64) -> std::path::PathBuf {
+    let ca = dir.join(name);
+    let ca_s = ca.to_str().unwrap();
+    let out = ok(&["certs", "init", "--out", ca_s]);
+    assert!(out.contains("ca.pem") && out.contains("ca.key"), "{out}");
+    for h in hosts {
+        issue(&ca, h, &ca, days);
+    }
+    ca
+}
+
+/// `skillfield certs issue --ca CA --host HOST --out OUT --days DAYS`.
+fn issue(ca: &Path, host: &str, out: &Path, days: i64) {
+    ok(&[
+        "certs",
+        "issue",
+        "--ca",
+        ca.to_str().unwrap(),
+        "--host",
+        host,
+        "--out",
+        out.to_str().unwrap(),
+        &format!("--days={days}"),
+    ]);
+}
+
+/// The TLS flags of host `host` whose files are in `certs` (its CA is `ca`'s `ca.pem`).
+fn tls_flags(ca: &Path, certs: &Path, host: &str) -> Vec<String> {
+    vec![
+        format!("--tls-ca={}", ca.join("ca.pem").display()),
+        format!("--tls-cert={}", certs.join(format!("{host}.pem")).display()),
+        format!("--tls-key={}", certs.join(format!("{host}.key")).display()),
+    ]
+}
+
+/// A bridge of namespace `ns` in `domain` with extra flags `flags`, its output in `log`.
+fn bridge_with(ns: &str, domain: &str, flags: &[String], log: &Path) -> Group {
+    let mut args = vec![
+        "bridge".to_string(),
+        "--namespace".into(),
+        ns.into(),
+        "--domain".into(),
+        domain.into(),
+    ];
+    args.extend(flags.iter().cloned());
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    Group::spawn(&mut sf(&args), log)
+}
+
+/// `log` without its ANSI colour codes (`ESC [ ... m`), so fields read `peer="hostC"`.
+fn plain(log: &str) -> String {
+    let mut out = String::with_capacity(log.len());
+    let mut esc = false;
+    for c in log.chars() {
+        match (esc, c) {
+            (false, '\u{1b}') => esc = true,
+            (true, 'm') => esc = false,
+            (true, _) => {}
+            (false, c) => out.push(c),
+        }
+    }
+    out
+}
+
+/// What a workstation may publish: its skills, tasks and the bridge's stop/left messages;
+/// not the state, the commands, the selection or the status.
+const WORKSTATION: &str = "skills/**,tasks/request,bridge/**";
+
+#[test]
+fn over_tls_only_hosts_with_the_cas_certificates_join_and_each_publishes_what_it_may() {
+    let _serial = serial();
+    let dir = TempDir::new("tls");
+    let a = Namespace::new("tlsA");
+    let domain = format!("tls{}", std::process::id());
+    let ca = make_certs(&dir, "ca", &["hostA", "hostB", "hostC"], 30);
+    // Peers that must be refused: a certificate for hostB from another CA, an expired one
+    // from the right CA.
+    let other = make_certs(&dir, "other", &["hostB"], 30);
+    let expired = dir.join("expired");
+    issue(&ca, "hostB", &expired, -2);
+
+    // Host A: simulator and arbiter, a TLS bridge; hostB and hostC are workstations, hostC
+    // may run skills only.
+    let sys = system_with(&dir, |s| s.skills.clear());
+    let mut host_a = Group::spawn(
+        &mut sf(&["launch", sys.to_str().unwrap(), "--namespace", a.name()]),
+        &dir.join("launch.log"),
+    );
+    wait_for(DEADLINE, "host A's arbiter", || {
+        status(a.name()).map(|_| ())
+    });
+    let port = free_port();
+    let endpoint = format!("tls/127.0.0.1:{port}");
+    let mut flags_a = tls_flags(&ca, &ca, "hostA");
+    flags_a.extend([
+        format!("--listen={endpoint}"),
+        format!("--allow=hostB={WORKSTATION}"),
+        "--allow=hostC=bridge/**".into(),
+    ]);
+    let log_a = dir.join("bridgeA.log");
+    let mut bridge_a = bridge_with(a.name(), &domain, &flags_a, &log_a);
+    let read = |p: &Path| std::fs::read_to_string(p).unwrap_or_default();
+    wait_for(DEADLINE, "bridge A to listen", || {
+        read(&log_a).contains("bridging").then_some(())
+    });
+    let file = babble_and_train(
+        &dir,
+        &repo("config/skills/icub_kinematics.toml"),
+        "reach",
+        10,
+    );
+    let start_on = |ns: &str, as_host: &str, timeout: &str| {
+        let mut c = sf(&[
+            "skill",
+            "start",
+            file.to_str().unwrap(),
+            "--name",
+            "reach",
+            "--namespace",
+            ns,
+            "--timeout",
+            timeout,
+        ]);
+        c.env("SKILLFIELD_HOST", as_host);
+        run(&mut c, Duration::from_secs(120))
+    };
+
+    // Refused at connect: a plain TCP peer (no TLS, no certificate), one with another CA's
+    // certificate, one with an expired certificate. Each starts a skill on its host: it never
+    // joins (it would see host A's arbiter through a working link), host A never lists it,
+    // and neither bridge takes in a message.
+    let bad: Vec<(&str, Vec<String>)> = vec![
+        (
+            "plain",
+            vec![
+                format!("--connect=tcp/127.0.0.1:{port}"),
+                "--host=hostB".into(),
+            ],
+        ),
+        ("other-ca", {
+            let mut f = tls_flags(&other, &other, "hostB");
+            f.extend([format!("--connect={endpoint}"), "--allow=hostA=**".into()]);
+            f
+        }),
+        ("expired", {
+            let mut f = tls_flags(&ca, &expired, "hostB");
+            f.extend([format!("--connect={endpoint}"), "--allow=hostA=**".into()]);
+            f
+        }),
+    ];
+    for (what, flags) in &bad {
+        let ns = Namespace::new("tlsBad");
+        let log = dir.join(&format!("bridge-{what}.log"));
+        let mut b = bridge_with(ns.name(), &domain, flags, &log);
+        let (s, out, err) = start_on(ns.name(), "hostB", "4");
+        assert!(!s.success(), "{what}: the skill joined: {out}");
+        assert!(err.contains("did not join"), "{what}: {err}");
+        assert!(
+            listed(&skills(a.name()), "reach").is_none(),
+            "{what}: host A lists the skill"
+        );
+        assert!(
+            b.running(),
+            "{what}: its bridge ended early:\n{}",
+            read(&log)
+        );
+        b.stop(Duration::from_secs(5));
+        let log_b = read(&log);
+        assert!(log_b.contains(" 0 received"), "{what}: {log_b}");
+        let log_a_now = read(&log_a);
+        assert!(
+            !log_a_now.contains("importing") && !log_a_now.contains("dropped a message"),
+            "{what}: host A's bridge took something in:\n{log_a_now}"
+        );
+    }
+
+    // With valid certificates: host B's skill joins, listed as the certificate's host (the
+    // skill says it runs on `liar`), and the arm reaches with it alone.
+    let b = Namespace::new("tlsB");
+    let mut flags_b = tls_flags(&ca, &ca, "hostB");
+    flags_b.extend([format!("--connect={endpoint}"), "--allow=hostA=**".into()]);
+    let log_b = dir.join("bridgeB.log");
+    let _bridge_b = bridge_with(b.name(), &domain, &flags_b, &log_b);
+    wait_for(DEADLINE, "host A's status on host B", || {
+        status(b.name()).map(|_| ())
+    });
+    let (s, out, err) = start_on(b.name(), "liar", "60");
+    assert!(s.success(), "{out}{err}\nbridge A:\n{}", read(&log_a));
+    let _skill = skillfield_tests::KillOnDrop(skillfield_tests::skill_pid(&out));
+    let k = wait_for(DEADLINE, "the remote skill listed on host A", || {
+        listed(&skills(a.name()), "reach").cloned()
+    });
+    assert_eq!(k["host"], "hostB", "{k}");
+    let t = targets()[0];
+    set_task_when_known(
+        sf,
+        a.name(),
+        &format!("hand={},{},{}", t[0], t[1], t[2]),
+        DEADLINE,
+    );
+    reach_target(a.name(), t);
+    assert!(dist(state(a.name()).1, t) < 1e-3);
+
+    // Host C has a valid certificate but may publish only the bridge's own messages: its
+    // own system moves its arm to another target (its arbiter commands, its simulator
+    // publishes the state), host A's bridge drops those messages with a line naming host and
+    // topic, and host A's arm stays where host B's skill put it.
+    let c = Namespace::new("tlsC");
+    let mut sys_c =
+        skillfield_system::System::load(&repo("config/systems/icub_reach.toml")).unwrap();
+    sys_c.skills[0].file = Some(file.clone());
+    sys_c.skills[0].name = "reachC".into();
+    let sys_c_path = dir.join("systemC.toml");
+    sys_c.save(&sys_c_path).unwrap();
+    let _host_c = Group::spawn(
+        &mut sf(&[
+            "launch",
+            sys_c_path.to_str().unwrap(),
+            "--namespace",
+            c.name(),
+        ]),
+        &dir.join("launchC.log"),
+    );
+    wait_for(DEADLINE, "host C's skill", || {
+        listed(&status(c.name())?, "reachC").map(|_| ())
+    });
+    let t2 = targets()[1];
+    reach_target(c.name(), t2);
+    let mut flags_c = tls_flags(&ca, &ca, "hostC");
+    flags_c.extend([format!("--connect={endpoint}"), "--allow=hostA=**".into()]);
+    let _bridge_c = bridge_with(c.name(), &domain, &flags_c, &dir.join("bridgeC.log"));
+    let dropped_line = |topic: &str| {
+        plain(&read(&log_a)).lines().any(|l| {
+            l.contains("dropped a message")
+                && l.contains("peer=\"hostC\"")
+                && l.contains(&format!("topic=\"{topic}\""))
+                && l.contains("may not publish")
+        })
+    };
+    wait_for(
+        DEADLINE,
+        "host A's bridge to drop host C's commands",
+        || (dropped_line("command") && dropped_line("state")).then_some(()),
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let log = plain(&read(&log_a));
+    assert!(
+        !log.lines()
+            .any(|l| l.contains("importing") && l.contains("hostC")),
+        "host A imported from host C:\n{log}"
+    );
+    assert!(dist(state(a.name()).1, t) < 1e-3);
+    assert!(bridge_a.running());
+    host_a.stop(Duration::from_secs(10));
+}
+
+#[test]
+fn listening_beyond_loopback_without_tls_is_refused_before_anything_binds() {
+    let _serial = serial();
+    let ns = Namespace::new("insecure");
+    let port = free_port();
+    let err = fails(&[
+        "bridge",
+        "--namespace",
+        ns.name(),
+        "--listen",
+        &format!("tcp/0.0.0.0:{port}"),
+        "--duration",
+        "5",
+    ]);
+    assert!(
+        err.contains(&format!("tcp/0.0.0.0:{port}")) && err.contains("--insecure"),
+        "{err}"
+    );
+    // Nothing bound it, and the namespace was not opened.
+    std::net::TcpListener::bind(("0.0.0.0", port)).unwrap();
+    assert!(
+        !std::fs::read_dir("/dev/shm").unwrap().flatten().any(|e| e
+            .file_name()
+            .to_string_lossy()
+            .starts_with(&format!("sf_{}_", ns.name()))),
+        "the bridge opened its namespace"
+    );
+    // A TLS bridge refuses a key that is not its certificate's, naming the file.
+    let dir = TempDir::new("badkey");
+    let ca = make_certs(&dir, "ca", &["hostA", "hostB"], 30);
+    let err = fails(&[
+        "bridge",
+        "--namespace",
+        ns.name(),
+        "--listen",
+        &format!("tls/127.0.0.1:{port}"),
+        &format!("--tls-ca={}", ca.join("ca.pem").display()),
+        &format!("--tls-cert={}", ca.join("hostA.pem").display()),
+        &format!("--tls-key={}", ca.join("hostB.key").display()),
+        "--allow=hostB=**",
+    ]);
+    assert!(
+        err.contains("hostB.key") && err.contains("does not belong"),
+        "{err}"
+    );
+    // `certs init` does not overwrite a CA.
+    let err = fails(&["certs", "init", "--out", ca.to_str().unwrap()]);
+    assert!(err.contains("already exists"), "{err}");
 }
