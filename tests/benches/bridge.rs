@@ -18,6 +18,13 @@
 //!    section); `reach --attach` on A in both runs: errors, converged, reach time per target
 //!    (`arrived_s`, and `seconds` with the settle window) and the ratio remote / local.
 //!
+//! 4. **Connect time.** Bridge B started while a fake skill publishes in A: the time from
+//!    spawning it to the first response read in B (process start, zenoh session, the
+//!    handshake, the first scan of topics), the median of 5 starts.
+//!
+//! Parts 1, 3 and 4 run twice in the same session, over plain TCP and over mutual TLS
+//! (certificates made with `skillfield certs`), and print both rows.
+//!
 //! `SKILLFIELD_BENCH_WINDOW` (s, default 20) is each latency/CPU window; `SKILLFIELD_BENCH_TARGETS`
 //! (default 30) the closed loop's target count. Prints a table and writes
 //! `target/bridge-bench.csv`.
@@ -29,8 +36,7 @@ use skillfield_client::quantile;
 use skillfield_skill::dataset::Dataset;
 use skillfield_tests::{
     Group, Namespace, TempDir, babble_and_train, free_port, ok_in, proc_usage, repo,
-    set_task_when_known, skillfield_in, spawn_bridge as bridge, start_remote_reach, wait_for,
-    wait_listed,
+    set_task_when_known, skillfield_in, spawn_bridge, start_remote_reach, wait_for, wait_listed,
 };
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -165,8 +171,67 @@ fn quantiles(v: &mut [f64]) -> (f64, f64, f64) {
 
 type Rows = Vec<(String, String)>;
 
+/// The CA folder of a TLS run (`ca.pem` and a certificate per host), or none for plain TCP.
+type Tls<'a> = Option<&'a Path>;
+
+/// "tcp" or "tls".
+fn mode(tls: Tls<'_>) -> &'static str {
+    if tls.is_some() { "tls" } else { "tcp" }
+}
+
+/// `skillfield certs` for hosts A and B into `dir/ca`.
+fn make_certs(dir: &TempDir) -> PathBuf {
+    let cache = dir.join("cache");
+    let ca = dir.join("ca");
+    let ca_s = ca.to_str().unwrap();
+    ok_in(&cache, &["certs", "init", "--out", ca_s]);
+    for h in ["hostA", "hostB"] {
+        ok_in(
+            &cache,
+            &["certs", "issue", "--ca", ca_s, "--host", h, "--out", ca_s],
+        );
+    }
+    ca
+}
+
+/// The flags of a TLS bridge of `host` (which lets the other host publish everything).
+fn tls_flags(ca: &Path, host: &str) -> Vec<String> {
+    let other = if host == "hostA" { "hostB" } else { "hostA" };
+    vec![
+        format!("--tls-ca={}", ca.join("ca.pem").display()),
+        format!("--tls-cert={}", ca.join(format!("{host}.pem")).display()),
+        format!("--tls-key={}", ca.join(format!("{host}.key")).display()),
+        format!("--allow={other}=**"),
+    ]
+}
+
+/// A bridge over plain TCP ([`spawn_bridge`]) or over TLS.
+#[allow(clippy::too_many_arguments)] // spawn_bridge's arguments and the TLS folder
+fn bridge(
+    cache: &Path,
+    ns: &str,
+    domain: &str,
+    flag: &str,
+    port: u16,
+    host: &str,
+    log: &Path,
+    tls: Tls<'_>,
+) -> Group {
+    let Some(ca) = tls else {
+        return spawn_bridge(cache, ns, domain, flag, port, host, log);
+    };
+    let mut args: Vec<String> = ["bridge", "--namespace", ns, "--domain", domain]
+        .map(String::from)
+        .to_vec();
+    args.push(format!("{flag}=tls/127.0.0.1:{port}"));
+    args.extend(tls_flags(ca, host));
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    Group::spawn(&mut skillfield_in(cache, &args), log)
+}
+
 /// Parts 1 and 2.
-fn transport(dir: &TempDir, window: Duration, rows: &mut Rows) {
+fn transport(dir: &TempDir, window: Duration, rows: &mut Rows, tls: Tls<'_>) {
+    let m = mode(tls);
     let cache = dir.join("cache");
     let (a, b) = (Namespace::new("brA"), Namespace::new("brB"));
     let domain = format!("bench{}", std::process::id());
@@ -178,7 +243,8 @@ fn transport(dir: &TempDir, window: Duration, rows: &mut Rows) {
         "--listen",
         port,
         "hostA",
-        &dir.join("bridgeA.log"),
+        &dir.join(&format!("bridgeA-{m}.log")),
+        tls,
     );
     let mut bb = bridge(
         &cache,
@@ -187,13 +253,14 @@ fn transport(dir: &TempDir, window: Duration, rows: &mut Rows) {
         "--connect",
         port,
         "hostB",
-        &dir.join("bridgeB.log"),
+        &dir.join(&format!("bridgeB-{m}.log")),
+        tls,
     );
     let pids = [ba.pid(), bb.pid()];
     std::thread::sleep(Duration::from_secs(2));
     let idle = cpu_during(&pids, || std::thread::sleep(window / 2));
     rows.push((
-        "bridge CPU idle, A / B (% of a core)".into(),
+        format!("{m}: bridge CPU idle, A / B (% of a core)"),
         format!("{:.1} / {:.1}", idle[0], idle[1]),
     ));
     for n in [1usize, 3] {
@@ -230,12 +297,14 @@ fn transport(dir: &TempDir, window: Duration, rows: &mut Rows) {
             let count = l.len();
             let (p50, p99, max) = quantiles(l);
             rows.push((
-                format!("{n} skill(s) x 248 KB at 100 Hz, {where_}: latency p50 / p99 / max (us), received of sent"),
+                format!("{m}: {n} skill(s) x 248 KB at 100 Hz, {where_}: latency p50 / p99 / max (us), received of sent"),
                 format!("{p50:.0} / {p99:.0} / {max:.0}, {count} of {sent}"),
             ));
         }
         rows.push((
-            format!("{n} skill(s): bridge CPU A / B (% of a core), per skill (A+B - idle) / {n}"),
+            format!(
+                "{m}: {n} skill(s): bridge CPU A / B (% of a core), per skill (A+B - idle) / {n}"
+            ),
             format!(
                 "{:.1} / {:.1}, {:.1}",
                 cpu[0],
@@ -248,6 +317,66 @@ fn transport(dir: &TempDir, window: Duration, rows: &mut Rows) {
     }
     ba.stop(Duration::from_secs(5));
     bb.stop(Duration::from_secs(5));
+}
+
+/// Part 4: bridge B's start to the first response read through it, median of 5 starts.
+fn connect_time(dir: &TempDir, rows: &mut Rows, tls: Tls<'_>) {
+    let m = mode(tls);
+    let cache = dir.join("cache");
+    let a = Namespace::new("ctA");
+    let domain = format!("ct{}{m}", std::process::id());
+    let port = free_port();
+    let mut ba = bridge(
+        &cache,
+        a.name(),
+        &domain,
+        "--listen",
+        port,
+        "hostA",
+        &dir.join(&format!("ct-bridgeA-{m}.log")),
+        tls,
+    );
+    let stop = Arc::new(AtomicBool::new(false));
+    let publisher = {
+        let (ns, stop) = (a.name().to_string(), stop.clone());
+        std::thread::spawn(move || publish(ns, vec!["ct".into()], 0, stop))
+    };
+    std::thread::sleep(Duration::from_secs(2));
+    let mut times = Vec::new();
+    for k in 0..5 {
+        let b = Namespace::new("ctB");
+        let t0 = Instant::now();
+        let mut bb = bridge(
+            &cache,
+            b.name(),
+            &domain,
+            "--connect",
+            port,
+            "hostB",
+            &dir.join(&format!("ct-bridgeB-{m}-{k}.log")),
+            tls,
+        );
+        let bus = Bus::open(b.name(), "benchct").unwrap();
+        let inbox = wait_for(Duration::from_secs(30), "the response topic in B", || {
+            bus.slice_subscriber_of::<ResponseHeader>("ct").ok()
+        });
+        wait_for(Duration::from_secs(30), "a response in B", || {
+            inbox.next_with(|h, _, _| h.seq).unwrap()
+        });
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+        drop(inbox);
+        drop(bus);
+        bb.stop(Duration::from_secs(5));
+        std::thread::sleep(Duration::from_secs(1));
+    }
+    stop.store(true, Ordering::Relaxed);
+    publisher.join().unwrap();
+    ba.stop(Duration::from_secs(5));
+    let (p50, _, max) = quantiles(&mut times);
+    rows.push((
+        format!("{m}: bridge B spawned to the first response read in B (ms), median / max of 5"),
+        format!("{p50:.0} / {max:.0}"),
+    ));
 }
 
 /// The targets CSV (x,y,z) of `n` random reachable postures.
@@ -294,8 +423,9 @@ fn results(path: &Path) -> Vec<(f64, f64, f64, bool)> {
         .collect()
 }
 
-/// Part 3: `reach --attach` over the same targets with the skill local, then remote.
-fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
+/// Part 3: `reach --attach` over the same targets with the skill local, then remote over
+/// plain TCP and over TLS (`ca`).
+fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows, ca: &Path) {
     let cache = dir.join("cache");
     let targets = random_targets(dir, n);
     let file = babble_and_train(
@@ -345,22 +475,39 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
         r
     };
     // Remote: the skill on host B.
-    let remote = {
+    let remote = |tls: Tls<'_>, rows: &mut Rows| {
+        let m = mode(tls);
         let (a, b) = (Namespace::new("loopA"), Namespace::new("loopB"));
         let port = free_port();
-        let domain = format!("loop{}", std::process::id());
+        let domain = format!("loop{}{m}", std::process::id());
         let mut sys_a = sys.clone();
         sys_a.skills.clear();
+        let cert = |h: &str, ext: &str| tls.map(|c| c.join(format!("{h}.{ext}")));
         sys_a.bridge = Some(skillfield_system::BridgeSection {
             domain: Some(domain.clone()),
-            listen: vec![format!("tcp/127.0.0.1:{port}")],
+            listen: vec![format!("{m}/127.0.0.1:{port}")],
             connect: Vec::new(),
             host: Some("hostA".into()),
-            restart: Default::default(),
+            tls_ca: cert("ca", "pem"),
+            tls_cert: cert("hostA", "pem"),
+            tls_key: cert("hostA", "key"),
+            allow: if tls.is_some() {
+                vec![skillfield_system::BridgeAllow {
+                    hosts: vec!["hostB".into()],
+                    topics: vec!["**".into()],
+                }]
+            } else {
+                Vec::new()
+            },
+            ..Default::default()
         });
-        let sys_a_path = dir.join("hostA.toml");
+        let sys_a_path = dir.join(&format!("hostA-{m}.toml"));
         sys_a.save(&sys_a_path).unwrap();
-        let mut ga = launch(&sys_a_path, a.name(), &dir.join("remote-launch.log"));
+        let mut ga = launch(
+            &sys_a_path,
+            a.name(),
+            &dir.join(&format!("remote-launch-{m}.log")),
+        );
         let mut gb = bridge(
             &cache,
             b.name(),
@@ -368,7 +515,8 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
             "--connect",
             port,
             "hostB",
-            &dir.join("loop-bridgeB.log"),
+            &dir.join(&format!("loop-bridgeB-{m}.log")),
+            tls,
         );
         let (_, _skill) = start_remote_reach(|args| skillfield_in(&cache, args), &file, b.name());
         wait_listed(&cache, a.name(), &["reach"]);
@@ -384,10 +532,10 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
                 .unwrap();
         let mut r = Vec::new();
         let cpu = cpu_during(&[bridge_a, gb.pid()], || {
-            r = reach(&sys_a_path, a.name(), &dir.join("remote.csv"));
+            r = reach(&sys_a_path, a.name(), &dir.join(&format!("remote-{m}.csv")));
         });
         rows.push((
-            "closed loop, reach skill remote (10^4-unit responses at 100 Hz, state and command at 1 kHz): bridge CPU A / B (% of a core)".into(),
+            format!("{m}: closed loop, reach skill remote (10^4-unit responses at 100 Hz, state and command at 1 kHz): bridge CPU A / B (% of a core)"),
             format!("{:.1} / {:.1}", cpu[0], cpu[1]),
         ));
         gb.stop(Duration::from_secs(5));
@@ -413,8 +561,14 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
             arr.iter().sum::<f64>() / arr.len() as f64,
         )
     };
-    let (l, r) = (summary(&local), summary(&remote));
-    for (name, s) in [("local", l), ("remote", r)] {
+    let remote_tcp = remote(None, rows);
+    let remote_tls = remote(Some(ca), rows);
+    let l = summary(&local);
+    for (name, s) in [
+        ("local", l),
+        ("remote (tcp)", summary(&remote_tcp)),
+        ("remote (tls)", summary(&remote_tls)),
+    ] {
         rows.push((
             format!("closed loop, reach skill {name}: converged / error median, p95, max (mm) / arrived_s median, mean / seconds median"),
             format!(
@@ -424,22 +578,24 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows) {
         ));
     }
     // Per target, same target, both converged: remote time over local time.
-    let both: Vec<(f64, f64)> = local
-        .iter()
-        .zip(&remote)
-        .filter(|(a, b)| a.3 && b.3 && a.1 > 0.0)
-        .map(|(a, b)| (a.1, b.1))
-        .collect();
-    let mut ratio: Vec<f64> = both.iter().map(|(a, b)| b / a).collect();
-    let q = quantiles(&mut ratio);
-    let sum = |f: fn(&(f64, f64)) -> f64| both.iter().map(f).sum::<f64>();
-    rows.push((
-        format!(
-            "closed loop, the {} targets both reached: remote / local arrived_s per target (median, max); sum over sum",
-            both.len()
-        ),
-        format!("{:.2}, {:.2}; {:.2}", q.0, q.2, sum(|x| x.1) / sum(|x| x.0)),
-    ));
+    for (m, remote) in [("tcp", &remote_tcp), ("tls", &remote_tls)] {
+        let both: Vec<(f64, f64)> = local
+            .iter()
+            .zip(remote)
+            .filter(|(a, b)| a.3 && b.3 && a.1 > 0.0)
+            .map(|(a, b)| (a.1, b.1))
+            .collect();
+        let mut ratio: Vec<f64> = both.iter().map(|(a, b)| b / a).collect();
+        let q = quantiles(&mut ratio);
+        let sum = |f: fn(&(f64, f64)) -> f64| both.iter().map(f).sum::<f64>();
+        rows.push((
+            format!(
+                "{m}: closed loop, the {} targets both reached: remote / local arrived_s per target (median, max); sum over sum",
+                both.len()
+            ),
+            format!("{:.2}, {:.2}; {:.2}", q.0, q.2, sum(|x| x.1) / sum(|x| x.0)),
+        ));
+    }
 }
 
 fn main() {
@@ -456,8 +612,12 @@ fn main() {
     let n = env("SKILLFIELD_BENCH_TARGETS", 30) as usize;
     let dir = TempDir::new("bridge-bench");
     let mut rows = Rows::new();
-    transport(&dir, window, &mut rows);
-    closed_loop(&dir, n, &mut rows);
+    let ca = make_certs(&dir);
+    for tls in [None, Some(ca.as_path())] {
+        transport(&dir, window, &mut rows, tls);
+        connect_time(&dir, &mut rows, tls);
+    }
+    closed_loop(&dir, n, &mut rows, &ca);
     println!(
         "bridge benchmark: two namespaces bridged over zenoh on 127.0.0.1, {window:?} windows, {n} targets"
     );
