@@ -184,14 +184,15 @@ pub fn check_endpoints(
             (p, _) => bail!("`{e}`: protocol `{p}` is not built (tcp/ and tls/ are)"),
         }
     }
-    if !tls && !insecure {
-        if let Some(e) = listen.iter().find(|e| !is_loopback(e)) {
-            bail!(
-                "refusing to listen on `{e}` without TLS: anyone who reaches it could read \
+    if !tls
+        && !insecure
+        && let Some(e) = listen.iter().find(|e| !is_loopback(e))
+    {
+        bail!(
+            "refusing to listen on `{e}` without TLS: anyone who reaches it could read \
                  every topic and move the arm. Use tls/ with --tls-ca, --tls-cert and \
                  --tls-key, listen on 127.0.0.1, or pass --insecure on a network you trust"
-            );
-        }
+        );
     }
     Ok(())
 }
