@@ -228,11 +228,40 @@ fn quiet(imports: &BTreeMap<String, Import<'_>>, stale: Duration) -> Vec<String>
 }
 
 /// Counts a message from the network that is not published here and says why, naming the
-/// sending host and the topic (or key).
+/// sending host and the topic (or key): the same host, topic and reason at most once a
+/// second, with the count of the ones not logged (a host that may not publish the state
+/// sends a thousand a second).
 fn dropped(report: &mut Report, peer: &str, topic: &str, why: impl std::fmt::Display) {
     report.dropped += 1;
-    tracing::warn!(peer, topic, "dropped a message: {why}");
+    let why = why.to_string();
+    let key = format!("{peer}\u{0}{topic}\u{0}{why}");
+    // Reasons that carry numbers could make many keys: forget them all now and then.
+    if report.said.len() > 1024 {
+        report.said.clear();
+    }
+    let said = report.said.entry(key).or_insert((None, 0));
+    if said
+        .0
+        .is_some_and(|t: Instant| t.elapsed() < DROP_LOG_EVERY)
+    {
+        said.1 += 1;
+        return;
+    }
+    let left_out = std::mem::take(&mut said.1);
+    said.0 = Some(Instant::now());
+    if left_out == 0 {
+        tracing::warn!(peer, topic, "dropped a message: {why}");
+    } else {
+        tracing::warn!(
+            peer,
+            topic,
+            "dropped a message: {why} ({left_out} more since the last line, not logged)"
+        );
+    }
 }
+
+/// A dropped message's log line is said at most this often per host, topic and reason.
+const DROP_LOG_EVERY: Duration = Duration::from_secs(1);
 
 /// Counters of one run.
 #[derive(Debug, Clone, Default)]
@@ -241,8 +270,12 @@ pub struct Report {
     pub sent: BTreeMap<String, u64>,
     /// Messages published here from the network, per service.
     pub received: BTreeMap<String, u64>,
-    /// Messages from the network dropped as malformed.
+    /// Messages from the network dropped (malformed, or from a host that may not publish
+    /// them).
     pub dropped: u64,
+    /// When a drop's line was last said, and how many since were not, by host, topic and
+    /// reason.
+    said: BTreeMap<String, (Option<Instant>, u64)>,
 }
 
 /// `skillfield bridge`: runs until `--duration` or SIGINT/SIGTERM.
@@ -739,5 +772,24 @@ mod section_tests {
                 .collect();
             assert_eq!(allow, want);
         }
+    }
+
+    /// The same drop (host, topic, reason) 100 times in a row is counted 100 times and
+    /// logged once; a second later the next one is logged again with the count of the others;
+    /// another topic has its own line.
+    #[test]
+    fn repeated_drops_are_counted_and_said_once_a_second() {
+        let mut r = Report::default();
+        for _ in 0..100 {
+            dropped(&mut r, "hostC", "state", "this host may not publish it");
+        }
+        dropped(&mut r, "hostC", "command", "this host may not publish it");
+        assert_eq!(r.dropped, 101);
+        let key = "hostC\u{0}state\u{0}this host may not publish it";
+        assert_eq!(r.said[key].1, 99, "left out since the first line");
+        assert_eq!(r.said.len(), 2);
+        r.said.get_mut(key).unwrap().0 = Instant::now().checked_sub(DROP_LOG_EVERY);
+        dropped(&mut r, "hostC", "state", "this host may not publish it");
+        assert_eq!(r.said[key].1, 0, "said again, the count reset");
     }
 }
