@@ -224,6 +224,38 @@ pub struct BridgeAllow {
     pub topics: Vec<String>,
 }
 
+/// Whether `h` can name a host: it is a certificate's common name and a key segment on the
+/// network, so letters, digits, `.`, `-` and `_`, 1 to 63 bytes (a bus name holds that much).
+pub fn check_host_name(h: &str) -> Result<(), String> {
+    let ok = !h.is_empty()
+        && h.len() <= 63
+        && h.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"._-".contains(&b));
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "`{h}`: use letters, digits, `.`, `-` and `_` (1 to 63 bytes)"
+        ))
+    }
+}
+
+/// Whether `p` is a topic pattern over the bus's service names: `/`-separated segments, none
+/// empty, each a name (no wildcard, `=` or `,` inside), `*` (one segment) or `**` (any number).
+pub fn check_topic_pattern(p: &str) -> Result<(), String> {
+    let ok = !p.is_empty()
+        && p.split('/').all(|s| {
+            !s.is_empty() && (s == "*" || s == "**" || !s.contains(['*', '$', '?', '#', '=', ',']))
+        });
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "`{p}`: segments separated by `/`, each a name, `*` or `**`"
+        ))
+    }
+}
+
 impl BridgeAllow {
     /// Checks host names and topic patterns; says which is bad.
     fn check(&self) -> Result<(), String> {
@@ -231,28 +263,10 @@ impl BridgeAllow {
             return Err("[[bridge.allow]] needs `hosts` and `topics`, neither empty".into());
         }
         for h in &self.hosts {
-            let ok = !h.is_empty()
-                && h.len() <= 63
-                && h.bytes()
-                    .all(|b| b.is_ascii_alphanumeric() || b"._-".contains(&b));
-            if !ok {
-                return Err(format!(
-                    "[[bridge.allow]] hosts: `{h}`: use letters, digits, `.`, `-` and `_`"
-                ));
-            }
+            check_host_name(h).map_err(|e| format!("[[bridge.allow]] hosts: {e}"))?;
         }
         for t in &self.topics {
-            let ok = !t.is_empty()
-                && t.split('/').all(|s| {
-                    !s.is_empty()
-                        && (s == "*" || s == "**" || !s.contains(['*', '$', '?', '#', '=', ',']))
-                });
-            if !ok {
-                return Err(format!(
-                    "[[bridge.allow]] topics: `{t}`: segments separated by `/`, each a name, \
-                     `*` or `**`"
-                ));
-            }
+            check_topic_pattern(t).map_err(|e| format!("[[bridge.allow]] topics: {e}"))?;
         }
         Ok(())
     }
@@ -407,16 +421,7 @@ pub fn check_ros_namespace(ns: &str) -> Result<(), String> {
     let Some(rest) = ns.strip_prefix('/') else {
         return Err(format!("`{ns}` is not absolute (give `/` or `/arm`)"));
     };
-    for token in rest.split('/') {
-        check_ros_name(token).map_err(|e| {
-            if token.is_empty() {
-                format!("`{ns}` has an empty part (a `//` or a trailing `/`)")
-            } else {
-                format!("`{ns}`: {e}")
-            }
-        })?;
-    }
-    Ok(())
+    check_ros_tokens(ns, rest)
 }
 
 /// Whether `n` is a relative ROS 2 topic name (`forward_position_controller`,
@@ -425,7 +430,21 @@ pub fn check_ros_relative(n: &str) -> Result<(), String> {
     if n.starts_with('/') {
         return Err(format!("`{n}` starts with `/` (give it relative)"));
     }
-    check_ros_namespace(&format!("/{n}")).map_err(|e| e.replacen("`/", "`", 1))
+    check_ros_tokens(n, n)
+}
+
+/// Whether `tokens` (the part of name `whole` after any leading `/`) are ROS names separated
+/// by single `/`; errors name `whole`.
+fn check_ros_tokens(whole: &str, tokens: &str) -> Result<(), String> {
+    for token in tokens.split('/') {
+        if token.is_empty() {
+            return Err(format!(
+                "`{whole}` has an empty part (a `//` or a trailing `/`)"
+            ));
+        }
+        check_ros_name(token).map_err(|e| format!("`{whole}`: {e}"))?;
+    }
+    Ok(())
 }
 
 impl Ros2Section {

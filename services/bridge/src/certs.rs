@@ -63,45 +63,27 @@ pub fn host_files(dir: &Path, host: &str) -> (PathBuf, PathBuf) {
     )
 }
 
-/// Checks a host name: it is a certificate's common name and a key segment on the network,
-/// so letters, digits, `.`, `-` and `_`, at most 63 bytes (a bus name holds that much).
+/// Checks a host name ([`skillfield_system::check_host_name`]).
 pub fn check_host(host: &str) -> Result<(), CertError> {
-    let ok = !host.is_empty()
-        && host.len() <= 63
-        && host
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b"._-".contains(&b));
-    if ok {
-        Ok(())
-    } else {
-        Err(CertError::Host(host.to_string()))
-    }
+    skillfield_system::check_host_name(host).map_err(|_| CertError::Host(host.to_string()))
 }
 
-/// Writes `text` to `path` through a temporary file in the same folder and a rename, so a
-/// reader never sees half a file; `secret` files are created 0600.
+/// Writes `text` to `path` atomically (`skillfield_skill::atomic`); `secret` files are
+/// created 0600.
 fn write_file(path: &Path, text: &str, secret: bool) -> Result<(), CertError> {
-    use std::os::unix::fs::OpenOptionsExt as _;
-    let err = |source| CertError::Write {
-        file: path.to_path_buf(),
+    let mode = if secret { 0o600 } else { 0o644 };
+    skillfield_skill::atomic::write_atomic_mode(path, mode, |w| w.write_all(text.as_bytes()))
+        .map_err(|source| CertError::Write {
+            file: path.to_path_buf(),
+            source,
+        })
+}
+
+/// Creates folder `out` (and its parents).
+fn create_dir(out: &Path) -> Result<(), CertError> {
+    std::fs::create_dir_all(out).map_err(|source| CertError::Write {
+        file: out.to_path_buf(),
         source,
-    };
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    let mut f = std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .mode(if secret { 0o600 } else { 0o644 })
-        .open(&tmp)
-        .map_err(err)?;
-    f.write_all(text.as_bytes())
-        .and_then(|()| f.sync_all())
-        .map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            err(e)
-        })?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        err(e)
     })
 }
 
@@ -137,10 +119,7 @@ pub fn init(out: &Path, days: i64) -> Result<(PathBuf, PathBuf), CertError> {
             return Err(CertError::Exists(f.clone()));
         }
     }
-    std::fs::create_dir_all(out).map_err(|source| CertError::Write {
-        file: out.to_path_buf(),
-        source,
-    })?;
+    create_dir(out)?;
     let key = KeyPair::generate().map_err(|e| bad(&key_file, e))?;
     let mut p = CertificateParams::default();
     let mut dn = DistinguishedName::new();
@@ -171,10 +150,7 @@ pub fn issue(
     let issuer =
         Issuer::from_ca_cert_pem(&read(&ca_cert)?, ca_key_pair).map_err(|e| bad(&ca_cert, e))?;
     let (cert_file, key_file) = host_files(out, host);
-    std::fs::create_dir_all(out).map_err(|source| CertError::Write {
-        file: out.to_path_buf(),
-        source,
-    })?;
+    create_dir(out)?;
     let key = KeyPair::generate().map_err(|e| bad(&key_file, e))?;
     let mut p = CertificateParams::default();
     let mut dn = DistinguishedName::new();
@@ -213,27 +189,37 @@ fn cert_der(path: &Path) -> Result<Vec<u8>, CertError> {
     Ok(pem.contents)
 }
 
-/// The common name of the certificate in PEM file `path` (a host's name).
-pub fn common_name(path: &Path) -> Result<String, CertError> {
+/// `f` of the certificate in PEM file `path`.
+fn with_cert<T>(
+    path: &Path,
+    f: impl FnOnce(&x509_parser::certificate::X509Certificate<'_>) -> Result<T, CertError>,
+) -> Result<T, CertError> {
     let der = cert_der(path)?;
     let (_, x509) = x509_parser::parse_x509_certificate(&der)
         .map_err(|e| bad(path, format!("not an X.509 certificate: {e}")))?;
-    let cn = x509
-        .subject()
-        .iter_common_name()
-        .next()
-        .and_then(|cn| cn.as_str().ok())
-        .ok_or_else(|| bad(path, "the certificate has no common name"))?;
-    Ok(cn.to_string())
+    f(&x509)
+}
+
+/// The common name of the certificate in PEM file `path` (a host's name).
+pub fn common_name(path: &Path) -> Result<String, CertError> {
+    with_cert(path, |x509| {
+        let cn = x509
+            .subject()
+            .iter_common_name()
+            .next()
+            .and_then(|cn| cn.as_str().ok())
+            .ok_or_else(|| bad(path, "the certificate has no common name"))?;
+        Ok(cn.to_string())
+    })
 }
 
 /// Checks that `cert` is a PEM certificate and `key` a PEM private key that belongs to it.
 pub fn check_pair(cert: &Path, key: &Path) -> Result<(), CertError> {
-    let der = cert_der(cert)?;
-    let (_, x509) = x509_parser::parse_x509_certificate(&der)
-        .map_err(|e| bad(cert, format!("not an X.509 certificate: {e}")))?;
+    let public = with_cert(cert, |x509| {
+        Ok(x509.public_key().subject_public_key.data.to_vec())
+    })?;
     let pair = KeyPair::from_pem(&read(key)?).map_err(|e| bad(key, e))?;
-    if x509.public_key().subject_public_key.data.as_ref() != pair.public_key_raw() {
+    if public != pair.public_key_raw() {
         return Err(bad(
             key,
             format!("this key does not belong to {}", cert.display()),

@@ -46,20 +46,9 @@ impl std::fmt::Display for Allow {
     }
 }
 
-/// Checks a topic pattern: `/`-separated segments, none empty, each a name or `*` or `**`
-/// (no other wildcard characters inside a name).
+/// Checks a topic pattern ([`skillfield_system::check_topic_pattern`]).
 pub fn check_pattern(p: &str) -> Result<(), String> {
-    let ok = !p.is_empty()
-        && p.split('/').all(|s| {
-            !s.is_empty() && (s == "*" || s == "**" || !s.contains(['*', '$', '?', '#', '=']))
-        });
-    if ok {
-        Ok(())
-    } else {
-        Err(format!(
-            "topic pattern `{p}`: segments separated by `/`, each a name, `*` or `**`"
-        ))
-    }
+    skillfield_system::check_topic_pattern(p).map_err(|e| format!("topic pattern {e}"))
 }
 
 /// Whether service `service` (e.g. `skills/reach/response`) matches pattern `p`.
