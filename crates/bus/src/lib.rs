@@ -35,12 +35,14 @@ mod messages;
 mod ports;
 pub mod process;
 pub mod raw;
+mod sparse_log;
 pub mod topics;
 pub mod view;
 
 pub use error::{BusError, IpcError};
 pub use messages::*;
 pub use ports::{FieldUpdate, Inbox, Outbox, SliceInbox, SliceOutbox};
+pub use sparse_log::SparseLog;
 pub use topics::{EventDecl, Message, Notification, Shape, SliceHeader, Topic, TopicDecl};
 
 use error::{ipc, ipc_at};

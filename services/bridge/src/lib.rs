@@ -239,25 +239,15 @@ fn dropped(report: &mut Report, peer: &str, topic: &str, why: impl std::fmt::Dis
     if report.said.len() > 1024 {
         report.said.clear();
     }
-    let said = report.said.entry(key).or_insert((None, 0));
-    if said
-        .0
-        .is_some_and(|t: Instant| t.elapsed() < DROP_LOG_EVERY)
-    {
-        said.1 += 1;
+    let Some(n) = report.said.entry(key).or_default().say(DROP_LOG_EVERY) else {
         return;
-    }
-    let left_out = std::mem::take(&mut said.1);
-    said.0 = Some(Instant::now());
-    if left_out == 0 {
-        tracing::warn!(peer, topic, "dropped a message: {why}");
+    };
+    let more = if n == 0 {
+        String::new()
     } else {
-        tracing::warn!(
-            peer,
-            topic,
-            "dropped a message: {why} ({left_out} more since the last line, not logged)"
-        );
-    }
+        format!(" ({n} more since the last line, not logged)")
+    };
+    tracing::warn!(peer, topic, "dropped a message: {why}{more}");
 }
 
 /// A dropped message's log line is said at most this often per host, topic and reason.
@@ -273,9 +263,8 @@ pub struct Report {
     /// Messages from the network dropped (malformed, or from a host that may not publish
     /// them).
     pub dropped: u64,
-    /// When a drop's line was last said, and how many since were not, by host, topic and
-    /// reason.
-    said: BTreeMap<String, (Option<Instant>, u64)>,
+    /// The log line of a drop, by host, topic and reason.
+    said: BTreeMap<String, skillfield_bus::SparseLog>,
 }
 
 /// `skillfield bridge`: runs until `--duration` or SIGINT/SIGTERM.
@@ -786,10 +775,10 @@ mod section_tests {
         dropped(&mut r, "hostC", "command", "this host may not publish it");
         assert_eq!(r.dropped, 101);
         let key = "hostC\u{0}state\u{0}this host may not publish it";
-        assert_eq!(r.said[key].1, 99, "left out since the first line");
+        assert_eq!(r.said[key].left_out(), 99, "left out since the first line");
         assert_eq!(r.said.len(), 2);
-        r.said.get_mut(key).unwrap().0 = Instant::now().checked_sub(DROP_LOG_EVERY);
+        r.said.get_mut(key).unwrap().backdate(DROP_LOG_EVERY);
         dropped(&mut r, "hostC", "state", "this host may not publish it");
-        assert_eq!(r.said[key].1, 0, "said again, the count reset");
+        assert_eq!(r.said[key].left_out(), 0, "said again, the count reset");
     }
 }

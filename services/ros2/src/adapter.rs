@@ -837,8 +837,9 @@ struct BodyMode {
     state_out: skillfield_bus::Outbox<State>,
     commands: skillfield_bus::Inbox<Command>,
     _role: skillfield_bus::process::RoleLock,
-    /// Dropped robot states since the last log line, and when that was.
-    refused: (u64, Option<Instant>),
+    /// Robot states dropped so far, and their log line (at most one a second: a robot
+    /// sends hundreds of states a second).
+    refused: (u64, skillfield_bus::SparseLog),
 }
 
 impl BodyMode {
@@ -868,7 +869,7 @@ impl BodyMode {
             state_out: bus.publisher::<State>()?,
             commands: bus.subscriber::<Command>()?,
             _role: role,
-            refused: (0, None),
+            refused: (0, skillfield_bus::SparseLog::default()),
         })
     }
 
@@ -884,18 +885,12 @@ impl BodyMode {
                 Err(e) => {
                     self.body.refuse(&e);
                     self.refused.0 += 1;
-                    // At most one line a second: a robot sends hundreds of states a second.
-                    if self
-                        .refused
-                        .1
-                        .is_none_or(|t| t.elapsed() >= Duration::from_secs(1))
-                    {
+                    if self.refused.1.say(Duration::from_secs(1)).is_some() {
                         dropped(
                             counters,
                             &o,
                             format_args!("joint states {e} ({} so far)", self.refused.0),
                         );
-                        self.refused.1 = Some(Instant::now());
                     } else {
                         counters.dropped += 1;
                     }

@@ -13,7 +13,7 @@
 //! good states come again; `--dry-run` logs the commands instead of sending them.
 
 use crate::msgs::{Float64MultiArray, JointState, Message};
-use skillfield_bus::{Command, MAX_DOF, State, now_ns};
+use skillfield_bus::{Command, MAX_DOF, SparseLog, State, now_ns};
 use skillfield_kinematics::{PostureError, Robot};
 use std::time::{Duration, Instant};
 
@@ -111,25 +111,6 @@ pub enum BodyError {
 /// count of the others.
 const SAY_EVERY: Duration = Duration::from_secs(1);
 
-/// A log line that is said at most once per [`SAY_EVERY`], counting the ones left out.
-#[derive(Debug, Default)]
-struct Sparse {
-    last: Option<Instant>,
-    left_out: u64,
-}
-
-impl Sparse {
-    /// `Some(left out since the last line)` if a line may be said now.
-    fn say(&mut self) -> Option<u64> {
-        if self.last.is_some_and(|t| t.elapsed() < SAY_EVERY) {
-            self.left_out += 1;
-            return None;
-        }
-        self.last = Some(Instant::now());
-        Some(std::mem::take(&mut self.left_out))
-    }
-}
-
 /// The body: the robot's kinematics, the mapping of names, what was seen and sent.
 pub struct Body {
     robot: Robot,
@@ -151,11 +132,11 @@ pub struct Body {
     /// Whether commanding is held back (stale or foreign states), and why.
     halted: Option<String>,
     /// The log lines of halting and of going on again.
-    said_halt: Sparse,
-    said_resume: Sparse,
+    said_halt: SparseLog,
+    said_resume: SparseLog,
     /// Commands sent (or logged in a dry run).
     pub commands: u64,
-    last_dry_log: Option<Instant>,
+    said_dry: SparseLog,
 }
 
 impl Body {
@@ -230,10 +211,10 @@ impl Body {
             period: Duration::from_millis(2),
             target: None,
             halted: None,
-            said_halt: Sparse::default(),
-            said_resume: Sparse::default(),
+            said_halt: SparseLog::default(),
+            said_resume: SparseLog::default(),
             commands: 0,
-            last_dry_log: None,
+            said_dry: SparseLog::default(),
         })
     }
 
@@ -268,15 +249,14 @@ impl Body {
     /// Halts commanding, naming why (at most one line a second: see [`SAY_EVERY`]).
     fn halt(&mut self, why: String) {
         if self.halted.is_none()
-            && let Some(left_out) = self.said_halt.say()
+            && let Some(n) = self.said_halt.say(SAY_EVERY)
         {
-            if left_out == 0 {
-                tracing::warn!("not commanding the robot: {why}");
+            let more = if n == 0 {
+                String::new()
             } else {
-                tracing::warn!(
-                    "not commanding the robot: {why} (halted {left_out} more times in the last second or more, not logged)"
-                );
-            }
+                format!(" (halted {n} more times in the last second or more, not logged)")
+            };
+            tracing::warn!("not commanding the robot: {why}{more}");
         }
         self.halted = Some(why);
     }
@@ -302,17 +282,16 @@ impl Body {
             .as_ref()
             .is_some_and(|(p, _)| p.iter().zip(&q).any(|(a, b)| (a - b).abs() > 1e-9));
         if let Some(why) = self.halted.take()
-            && let Some(left_out) = self.said_resume.say()
+            && let Some(n) = self.said_resume.say(SAY_EVERY)
         {
-            if left_out == 0 {
-                tracing::info!(
-                    "the robot's joint states are good again ({why} no more): commanding"
-                );
+            let more = if n == 0 {
+                String::new()
             } else {
-                tracing::info!(
-                    "the robot's joint states are good again ({why} no more): commanding (went on {left_out} more times, not logged)"
-                );
-            }
+                format!(" (went on {n} more times, not logged)")
+            };
+            tracing::info!(
+                "the robot's joint states are good again ({why} no more): commanding{more}"
+            );
         }
         self.seq += 1;
         let dof = q.len();
@@ -392,11 +371,7 @@ impl Body {
 
     /// A dry run's log line for a command (at most 10 a second).
     pub fn log_dry(&mut self, m: &Float64MultiArray, topic: &str) {
-        if self
-            .last_dry_log
-            .is_none_or(|t| t.elapsed() >= Duration::from_millis(100))
-        {
-            self.last_dry_log = Some(Instant::now());
+        if self.said_dry.say(Duration::from_millis(100)).is_some() {
             tracing::info!(topic, commands = self.commands, data = ?m.data, "dry run: not sent");
         }
     }
@@ -595,7 +570,7 @@ mod tests {
                 assert!(body.halted());
             }
             // A second later, the next flip is said again, with the count left out.
-            body.said_halt.last = Instant::now().checked_sub(SAY_EVERY);
+            body.said_halt.backdate(SAY_EVERY);
             body.take(body.positions(&good).unwrap()).unwrap();
             body.refuse(&body.positions(&bad).unwrap_err());
         });
