@@ -323,11 +323,17 @@ impl FieldSpec {
 
     /// Converts a value to fractional grid coordinates.
     pub fn value_to_grid(&self, value: &[f64]) -> Vec<f64> {
-        value
-            .iter()
-            .zip(&self.dims)
-            .map(|(v, d)| (v - d.lo) / d.spacing())
-            .collect()
+        let mut out = vec![0.0; value.len().min(self.dims.len())];
+        self.value_to_grid_into(value, &mut out);
+        out
+    }
+
+    /// [`FieldSpec::value_to_grid`] into `out` (as many coordinates as both have), for a loop
+    /// over many values.
+    pub fn value_to_grid_into(&self, value: &[f64], out: &mut [f64]) {
+        for ((o, v), d) in out.iter_mut().zip(value).zip(&self.dims) {
+            *o = (v - d.lo) / d.spacing();
+        }
     }
 
     /// Checks that `x` is a value of this field: one finite component per dimension.

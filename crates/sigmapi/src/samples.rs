@@ -393,7 +393,6 @@ impl SampleNet {
         let reach2 = reach * reach * (1.0 + 1e-9);
         let (mut eg, mut ew) = (SparseActivation::default(), SparseActivation::default());
         let (mut xg, mut xw) = (Vec::new(), Vec::new());
-        let spacing: Vec<(f64, f64)> = gf.dims().iter().map(|d| (d.lo, d.spacing())).collect();
         let mut at = vec![0.0f64; gf.ndim()];
         let mut pairs: Vec<(f32, f32)> = Vec::new();
         let mut found: Vec<(u32, f32)> = Vec::new();
@@ -403,10 +402,7 @@ impl SampleNet {
             for &p in &idx.ids[a..b] {
                 let p = p as usize;
                 self.part_into(p, f, &mut xg);
-                // `FieldSpec::value_to_grid`, into a buffer (this runs for every candidate).
-                for ((a, x), (lo, step)) in at.iter_mut().zip(&xg).zip(&spacing) {
-                    *a = (x - lo) / step;
-                }
+                gf.value_to_grid_into(&xg, &mut at);
                 let near = centres.iter().any(|c| {
                     c.iter()
                         .zip(&at)
