@@ -23,6 +23,18 @@ fn bridge(ns: &str, domain: &str, flag: &str, port: u16, host: &str, log: &Path)
     spawn_bridge(cache(), ns, domain, flag, port, host, log)
 }
 
+/// Host A of a test: the system without its skills (simulator and arbiter) launched on `ns`,
+/// its arbiter up.
+fn host_without_skills(dir: &TempDir, ns: &str) -> Group {
+    let sys = system_with(dir, |s| s.skills.clear());
+    let host = Group::spawn(
+        &mut sf(&["launch", sys.to_str().unwrap(), "--namespace", ns]),
+        &dir.join("launch.log"),
+    );
+    wait_for(DEADLINE, "host A's arbiter", || status(ns).map(|_| ()));
+    host
+}
+
 /// The skill list of `ns` as JSON.
 fn skills(ns: &str) -> serde_json::Value {
     serde_json::from_str(&ok(&["skill", "list", "--json", "--namespace", ns])).unwrap()
@@ -35,14 +47,7 @@ fn a_skill_on_another_host_joins_reaches_and_drops_out_with_its_link() {
     let (a, b) = (Namespace::new("hostA"), Namespace::new("hostB"));
     let domain = format!("test{}", std::process::id());
     // Host A: simulator and arbiter, no skill.
-    let sys = system_with(&dir, |s| s.skills.clear());
-    let mut host_a = Group::spawn(
-        &mut sf(&["launch", sys.to_str().unwrap(), "--namespace", a.name()]),
-        &dir.join("launch.log"),
-    );
-    wait_for(DEADLINE, "host A's arbiter", || {
-        status(a.name()).map(|_| ())
-    });
+    let mut host_a = host_without_skills(&dir, a.name());
     let port = free_port();
     let mut bridge_a = bridge(
         a.name(),
@@ -546,14 +551,7 @@ fn over_tls_only_hosts_with_the_cas_certificates_join_and_each_publishes_what_it
 
     // Host A: simulator and arbiter, a TLS bridge; hostB and hostC are workstations, hostC
     // may run skills only.
-    let sys = system_with(&dir, |s| s.skills.clear());
-    let mut host_a = Group::spawn(
-        &mut sf(&["launch", sys.to_str().unwrap(), "--namespace", a.name()]),
-        &dir.join("launch.log"),
-    );
-    wait_for(DEADLINE, "host A's arbiter", || {
-        status(a.name()).map(|_| ())
-    });
+    let mut host_a = host_without_skills(&dir, a.name());
     let port = free_port();
     let endpoint = format!("tls/127.0.0.1:{port}");
     let mut flags_a = tls_flags(&ca, &ca, "hostA");
