@@ -5,7 +5,8 @@
    utime + stime from /proc, as a share of one core), with the simulator at 1 kHz.
 2. The latency the adapter adds: an SDK `PointStamped` target's publication (the source
    timestamp of its attachment) to the task table's acknowledgement (the adapter's log line
-   `task acknowledged ... latency_ms`), `--targets` of them; p50 and p99.
+   `task acknowledged ... latency_ms`), `--targets` of them; p50 and p99. Twice: with the
+   SDK's 1 kHz `/joint_states` subscriber of step 1 still running, and after it closed.
 3. Body mode: the SDK robot (python/examples/ros2_robot.py) at 500 Hz as the body, `reach`
    on `--reach` random reachable targets (`babble --random --targets --seed 1`), beside the
    built-in simulator on the same targets in the same run: median error and time per target.
@@ -13,6 +14,9 @@
 Run from the repository's root after a release build, in the pinned venv:
 
     target/py-venv/bin/python python/bench/ros2_harness.py --out target/ros2-harness
+
+`--realtime 50` adds the system file's `[realtime] priority = 50` (the simulator and the
+arbiter under SCHED_FIFO; it needs root or CAP_SYS_NICE).
 """
 
 import argparse
@@ -38,6 +42,7 @@ BIN = os.environ.get("SKILLFIELD_BIN", str(REPO / "target" / "release" / "skillf
 JAZZY = get_typestore(Stores.ROS2_JAZZY)
 JOINTS = ["shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow"]
 CHILDREN = []
+REALTIME = None  # --realtime
 
 
 def free_port():
@@ -87,6 +92,10 @@ def system_file(out: Path, name: str, ros2: str) -> Path:
     text = (REPO / "config" / "systems" / "icub_reach.toml").read_text()
     text = text.replace('"../robots/', f'"{REPO}/config/robots/').replace('"../skills/', f'"{REPO}/config/skills/')
     f = out / f"{name}.toml"
+    if REALTIME:
+        # The system file's own option: simulator and arbiter under SCHED_FIFO (needs root
+        # or CAP_SYS_NICE; refused with a warning, and normal scheduling, otherwise).
+        text += f"\n[realtime]\npriority = {REALTIME}\n"
     f.write_text(text + ros2)
     return f
 
@@ -133,6 +142,31 @@ def kw(t, port, domain):
     return dict(msg_type=t, type_hash=JAZZY.hash_rihs01(t), router_port=port, domain_id=domain)
 
 
+def latency(pub, src, targets):
+    """`targets` PointStamped targets, each after the last one's acknowledgement: the
+    adapter's `latency_ms` (and its network and adapter shares) p50, p99 and max."""
+    T = JAZZY.types
+    pts = [(-0.2884, 0.2777, 0.1888), (-0.25, 0.30, 0.20)]
+    count = lambda: len(re.findall(r"latency_ms=", src.read_text(errors="replace")))
+    before = count()
+    for k in range(targets):
+        x, y, z = pts[k % 2]
+        now = time.time_ns()
+        pub.publish(header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=now // 10**9, nanosec=now % 10**9),
+                                                    frame_id=""), point=T["geometry_msgs/msg/Point"](x=x, y=y, z=z))
+        wait_for("the acknowledgement", lambda: count() > before + k, 15)
+        time.sleep(0.05)
+    text = src.read_text(errors="replace")
+    r = {"targets": 0}
+    for key in ("latency", "network", "adapter"):
+        v = sorted(float(x) for x in re.findall(key + r"_ms=([0-9.]+)", text)[before:])
+        q = lambda p: v[min(len(v) - 1, round(p * (len(v) - 1)))]
+        name = "" if key == "latency" else key + "_"
+        r["targets"] = len(v)
+        r.update({name + "p50": round(q(0.5), 2), name + "p99": round(q(0.99), 2), name + "max": round(v[-1], 2)})
+    return r
+
+
 def joint_states_and_latency(out, seconds, targets, report):
     port, domain = free_port(), 61
     ns = f"r2h{os.getpid()}a"
@@ -156,29 +190,19 @@ def joint_states_and_latency(out, seconds, targets, report):
                                   "rate_hz": round((n1 - n0) / (t1 - t0), 1), "sequence_gaps": gaps,
                                   "missing": missing, "adapter_cpu_percent_of_a_core": round(100 * (c1 - c0) / (t1 - t0), 1)}
         print(json.dumps(report["joint_states"]), flush=True)
-        # Latency: targets alternating between two reachable points.
+        # Latency: targets alternating between two reachable points; once with the SDK's
+        # 1 kHz /joint_states subscriber still taking every state (a Python process busy on
+        # the same 2 cores), once after it closed.
         pub = sdk.ROS2Publisher(topic="/skillfield/target", **kw("geometry_msgs/msg/PointStamped", port, domain))
         time.sleep(1)
-        T = JAZZY.types
-        pts = [(-0.2884, 0.2777, 0.1888), (-0.25, 0.30, 0.20)]
-        log = out / "view-ros2.log"
         src = Path(os.environ.get("SKILLFIELD_CACHE", REPO / ".skillfield" / "cache")) / "logs" / f"{ns}-ros2.log"
-        before = len(re.findall(r"latency_ms=", src.read_text(errors="replace")))
-        for k in range(targets):
-            x, y, z = pts[k % 2]
-            now = time.time_ns()
-            pub.publish(header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=now // 10**9, nanosec=now % 10**9),
-                                                        frame_id=""), point=T["geometry_msgs/msg/Point"](x=x, y=y, z=z))
-            wait_for("the acknowledgement", lambda: len(re.findall(r"latency_ms=", src.read_text(errors="replace"))) > before + k, 15)
-            time.sleep(0.05)
-        text = src.read_text(errors="replace")
-        log.write_text(text)
-        lat = sorted(float(v) for v in re.findall(r"latency_ms=([0-9.]+)", text)[before:])
-        q = lambda p: lat[min(len(lat) - 1, round(p * (len(lat) - 1)))]
-        report["target_latency_ms"] = {"targets": len(lat), "p50": round(q(0.5), 2), "p99": round(q(0.99), 2),
-                                       "max": round(lat[-1], 2)}
+        report["target_latency_ms"] = latency(pub, src, targets)
         print(json.dumps(report["target_latency_ms"]), flush=True)
         sub.close()
+        time.sleep(1)
+        report["target_latency_ms_without_joint_states_subscriber"] = latency(pub, src, targets)
+        print(json.dumps(report["target_latency_ms_without_joint_states_subscriber"]), flush=True)
+        (out / "view-ros2.log").write_text(src.read_text(errors="replace"))
         pub.close()
         s.close()
     finally:
@@ -245,10 +269,15 @@ def main():
     p.add_argument("--targets", type=int, default=200)
     p.add_argument("--reach", type=int, default=30)
     p.add_argument("--skip-body", action="store_true")
+    p.add_argument("--realtime", type=int, metavar="PRIORITY",
+                   help="add [realtime] priority = PRIORITY to the system files")
     a = p.parse_args()
+    report = {}
+    global REALTIME
+    REALTIME = a.realtime
+    report["realtime_priority"] = a.realtime
     a.out.mkdir(parents=True, exist_ok=True)
     os.environ.setdefault("SKILLFIELD_CACHE", str(REPO / "target" / "pytest-skill-cache"))
-    report = {}
     try:
         joint_states_and_latency(a.out, a.seconds, a.targets, report)
         if not a.skip_body:

@@ -909,8 +909,9 @@ fn another_user_can_neither_stop_nor_lock_out_a_running_system() {
     assert!(locks.is_empty(), "lock files left: {locks:?}");
 }
 
-/// `[realtime]` runs the simulator and the arbiter under SCHED_FIFO where the OS allows it,
-/// and falls back with one warning each where it does not; the skills keep normal scheduling.
+/// `[realtime]` runs the simulator, the arbiter and the ROS 2 adapter under SCHED_FIFO where
+/// the OS allows it, and falls back with one warning each where it does not; the skills keep
+/// normal scheduling.
 #[test]
 fn realtime_scheduling_where_the_os_allows_it() {
     let _serial = serial();
@@ -918,6 +919,10 @@ fn realtime_scheduling_where_the_os_allows_it() {
     let ns = Namespace::new("rt");
     let sys = launch_with(&ns, &dir, |s| {
         s.realtime = Some(skillfield_system::RealtimeSection { priority: 10 });
+        s.ros2 = Some(skillfield_system::Ros2Section {
+            listen: vec![format!("tcp/127.0.0.1:{}", skillfield_tests::free_port())],
+            ..Default::default()
+        });
     });
     reach_target(&sys.ns, targets()[0]);
     // Field 41 of /proc/<pid>/stat is the scheduling policy (1: SCHED_FIFO), 40 the
@@ -933,8 +938,12 @@ fn realtime_scheduling_where_the_os_allows_it() {
         (f[38].parse().unwrap(), f[37].parse().unwrap())
     };
     let log = std::fs::read_to_string(&sys.log).unwrap();
-    for who in ["simulator", "arbiter"] {
-        let pid = only_process(&["service", who, ns.name()]);
+    for (who, parts) in [
+        ("simulator", ["service", "simulator"]),
+        ("arbiter", ["service", "arbiter"]),
+        ("ros2 adapter", ["ros2", "--system"]),
+    ] {
+        let pid = only_process(&[parts[0], parts[1], ns.name()]);
         let (pol, prio) = policy(pid);
         if log.contains(&format!("{who}: real-time scheduling (SCHED_FIFO)")) {
             assert_eq!((pol, prio), (1, 10), "{who}");

@@ -24,7 +24,7 @@
 //! [simulator]
 //! max_velocity = 1.5      # rad/s
 //! restart = "on-failure"  # or "never" (also under [arbiter] and per [[skill]])
-//! [realtime]              # optional: simulator and arbiter under SCHED_FIFO
+//! [realtime]              # optional: simulator, arbiter, ROS 2 adapter: SCHED_FIFO
 //! priority = 50
 //! [arbiter]
 //! lookahead = 1.0         # refine the command while the arm moves (grid steps; 0: off)
@@ -164,7 +164,8 @@ impl std::str::FromStr for Restart {
     }
 }
 
-/// Real-time scheduling of the simulator and the arbiter, the control loop's two processes.
+/// Real-time scheduling of the control loop's processes: the simulator, the arbiter and, where a
+/// system has one, the ROS 2 adapter (which relays targets, and as the body states and commands).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RealtimeSection {
@@ -920,7 +921,8 @@ pub struct System {
     pub simulator: SimulatorSection,
     /// Arbiter settings.
     pub arbiter: ArbiterSection,
-    /// Real-time scheduling of the simulator and the arbiter (`None`: normal scheduling).
+    /// Real-time scheduling of the simulator, the arbiter and the ROS 2 adapter (`None`:
+    /// normal scheduling).
     pub realtime: Option<RealtimeSection>,
     /// A bridge to other hosts, started with the system (`None`: none).
     pub bridge: Option<BridgeSection>,

@@ -17,7 +17,7 @@ use crate::msgs::{Header, JointState, Message, PointStamped, StringMsg, Time};
 use crate::rmw::{self, Attachment, EntityKind, Node, TypeInfo};
 use anyhow::{Context as _, Result, bail};
 use skillfield_bus::view::StatusView;
-use skillfield_bus::{Bus, Command, State, Wake, now_ns, wait_once};
+use skillfield_bus::{Bus, Command, Name, State, Wake, now_ns, wait_once};
 use skillfield_client::Client;
 use skillfield_kinematics::Robot;
 use skillfield_skill::Target;
@@ -289,11 +289,29 @@ fn refresh_infos(namespace: String, infos: Infos, stop: mpsc::Receiver<()>) {
             return;
         }
     };
+    // Reading the skills' fields lists the bus's services (files): done again only when the
+    // arbiter's list of skills changed (a skill joined, left or restarted), else every 30 s.
+    let mut listed: Option<Vec<(Name, u64, u64)>> = None;
+    let mut read_at: Option<Instant> = None;
     loop {
-        if let Ok(v) = client.skill_infos()
-            && let Ok(mut g) = infos.lock()
+        let now_listed = client.latest_status().ok().flatten().map(|s| {
+            let n = (s.skill_count as usize).min(s.skills.len());
+            s.skills[..n]
+                .iter()
+                .map(|k| (k.name, k.origin, k.field_hash))
+                .collect::<Vec<_>>()
+        });
+        if now_listed.is_none()
+            || now_listed != listed
+            || read_at.is_none_or(|t| t.elapsed() >= Duration::from_secs(30))
         {
-            *g = v;
+            if let Ok(v) = client.skill_infos()
+                && let Ok(mut g) = infos.lock()
+            {
+                *g = v;
+                read_at = Some(Instant::now());
+            }
+            listed = now_listed;
         }
         match stop.recv_timeout(Duration::from_secs(1)) {
             Err(mpsc::RecvTimeoutError::Timeout) => {}
@@ -950,6 +968,10 @@ pub fn run(args: &Args) -> Result<Counters> {
         last_sent: None,
         min_period_ns: args.rate.map_or(0, |r| (1e9 / r) as u64),
     };
+    // The system's `[realtime]`, as the simulator and the arbiter take it: before zenoh's and
+    // the task worker's threads start, which inherit it. The adapter relays the targets (and,
+    // as the body, the states and commands) on the control path.
+    skillfield_bus::process::realtime_or_warn(sys.realtime.map(|r| r.priority), "ros2 adapter");
     let bus = Bus::open(&args.namespace, "ros2")?;
     let mut body = if args.body {
         Some(BodyMode::new(args, &bus, robot, &sys)?)
