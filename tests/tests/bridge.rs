@@ -371,6 +371,29 @@ fn veth(tls: bool) {
         );
         std::thread::sleep(Duration::from_millis(100));
     }
+    // `status` warns of a bridge with `insecure` and no TLS, and only of that one.
+    let doc = status_a().unwrap();
+    let bridge = doc["launcher"]["processes"]
+        .as_array()
+        .and_then(|v| v.iter().find(|p| p["kind"] == "bridge"))
+        .cloned()
+        .unwrap_or_else(|| panic!("no bridge in host A's launcher: {doc}"));
+    let (_, text, _) = skillfield_tests::run(
+        &mut on_host(a, &["status", "--namespace", ns.name()]),
+        DEADLINE,
+    );
+    if tls {
+        assert!(bridge.get("warning").is_none(), "{bridge}");
+        assert!(!text.contains("insecure"), "{text}");
+    } else {
+        assert!(
+            bridge["warning"]
+                .as_str()
+                .is_some_and(|w| w.contains("no TLS")),
+            "{bridge}"
+        );
+        assert!(text.contains("warning: bridge: insecure: no TLS"), "{text}");
+    }
     // Its shared memory is its own: the machine's /dev/shm has no such system.
     let (s, _, _) = skillfield_tests::run(
         &mut sf(&["status", "--json", "--namespace", ns.name()]),

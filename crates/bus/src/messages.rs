@@ -638,7 +638,7 @@ wire_code!(ProcessStateCode, ProcessState { Running = 0, Restarting = 1, Ended =
 
 /// One process in the launcher's report.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::ProcessStatus/1")]
+#[type_name("skillfield::ProcessStatus/2")]
 #[repr(C)]
 pub struct ProcessStatus {
     /// Which process.
@@ -651,6 +651,14 @@ pub struct ProcessStatus {
     pub pid: u32,
     /// Times the launcher started it again.
     pub restarts: u32,
+    /// What `status` warns of ([`ProcessStatus::INSECURE`]).
+    pub flags: u32,
+}
+
+impl ProcessStatus {
+    /// A bridge started with `insecure` and no TLS: anyone who reaches its port reads every
+    /// topic and may publish into the system.
+    pub const INSECURE: u32 = 1;
 }
 
 /// Bytes of a file path on the wire (UTF-8, zero-padded).
@@ -658,7 +666,7 @@ pub const PATH_LEN: usize = 256;
 
 /// The launcher's report of its system, published a few times a second (history 1).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("skillfield::SystemInfo/4")]
+#[type_name("skillfield::SystemInfo/5")]
 #[repr(C)]
 pub struct SystemInfo {
     /// Counter, from 1.

@@ -435,7 +435,7 @@ message_topic! {
     /// The launcher's report: the system, its processes and their restarts.
     SYSTEM: SystemInfo, stamp sent_ns = TopicDecl {
         pattern: "system",
-        type_name: "skillfield::SystemInfo/4",
+        type_name: "skillfield::SystemInfo/5",
         shape: Shape::Message,
         qos: Qos { max_publishers: 2, max_subscribers: EVERYONE, history: 1, buffer: 4, observer_buffer: 8 },
         wakes: None,

@@ -2,7 +2,7 @@
 //! `status --json` and `skill list --json` print, what the text views are printed from, and
 //! the JSON a recorder or a viewer shows.
 
-use crate::{ProcessKind, ProcessState, SkillState, Status, SystemInfo, name_str};
+use crate::{ProcessKind, ProcessState, ProcessStatus, SkillState, Status, SystemInfo, name_str};
 use serde::Serialize;
 
 /// The running system as the arbiter reports it.
@@ -50,7 +50,14 @@ pub struct ProcessView {
     pub pid: Option<u32>,
     /// Times the launcher started it again.
     pub restarts: u32,
+    /// What is unsafe about it (a bridge with `insecure` and no TLS), if anything.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub warning: Option<String>,
 }
+
+/// [`ProcessView::warning`] for a bridge with [`ProcessStatus::INSECURE`].
+pub const INSECURE_WARNING: &str =
+    "insecure: no TLS; anyone who reaches its port can read every topic and move the arm";
 
 impl LauncherView {
     /// The view of a launcher's report.
@@ -87,6 +94,8 @@ impl LauncherView {
                         },
                         pid: (p.pid != 0).then_some(p.pid),
                         restarts: p.restarts,
+                        warning: (p.flags & ProcessStatus::INSECURE != 0)
+                            .then(|| INSECURE_WARNING.to_string()),
                     }
                 })
                 .collect(),

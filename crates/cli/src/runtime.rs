@@ -427,6 +427,11 @@ pub fn status(args: &StatusArgs, out: &mut dyn Write) -> Result<()> {
                 l.system,
                 procs.join(", ")
             )?;
+            for p in &l.processes {
+                if let Some(w) = &p.warning {
+                    writeln!(out, "warning: {}: {w}", p.name)?;
+                }
+            }
         }
         None => writeln!(out, "launcher: none reports (processes started by hand)")?,
     }

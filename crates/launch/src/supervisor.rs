@@ -689,6 +689,12 @@ impl Launcher {
                 },
                 pid: p.child.as_ref().map_or(0, Child::id),
                 restarts: p.restarts,
+                flags: match &p.spec {
+                    ProcessSpec::Bridge(b) if b.insecure && b.tls_cert.is_none() => {
+                        ProcessStatus::INSECURE
+                    }
+                    _ => 0,
+                },
             };
             info.count = (k + 1) as u32;
         }
