@@ -390,27 +390,28 @@ impl FieldSpec {
         let r = self.radius();
         let inv2s2 = 1.0 / (2.0 * self.sigma * self.sigma);
         // Per dimension: the units within the radius and their 1-D Gaussian factors. The field
-        // Gaussian is the product of these (Eq. 2 with a diagonal metric).
-        let mut axes: Vec<Vec<(usize, f64)>> = Vec::with_capacity(self.ndim());
-        for (v, d) in x.iter().zip(&self.dims) {
-            let p = (v - d.lo) / d.spacing();
-            let lo = (p - r).ceil().max(0.0);
-            let hi = (p + r).floor().min((d.units - 1) as f64);
-            let mut axis = Vec::new();
-            if lo <= hi {
-                for k in lo as usize..=hi as usize {
-                    let g = (-(p - k as f64).powi(2) * inv2s2).exp();
-                    if g >= keep {
-                        axis.push((k, g));
+        // Gaussian is the product of these (Eq. 2 with a diagonal metric). The lists live in a
+        // buffer of the thread's: an inverse query encodes 10^4-10^5 samples.
+        AXES.with_borrow_mut(|axes| {
+            axes.clear();
+            for (v, d) in x.iter().zip(&self.dims) {
+                let p = (v - d.lo) / d.spacing();
+                let lo = (p - r).ceil().max(0.0);
+                let hi = (p + r).floor().min((d.units - 1) as f64);
+                if lo <= hi {
+                    for k in lo as usize..=hi as usize {
+                        let g = (-(p - k as f64).powi(2) * inv2s2).exp();
+                        if g >= keep {
+                            axes.units.push((k, g));
+                        }
                     }
                 }
+                if !axes.end_axis() {
+                    return;
+                }
             }
-            if axis.is_empty() {
-                return Ok(());
-            }
-            axes.push(axis);
-        }
-        self.push_products(&axes, keep, out);
+            self.push_products(axes, keep, out);
+        });
         Ok(())
     }
 
@@ -445,20 +446,19 @@ impl FieldSpec {
         let inv2s2 = 1.0 / (2.0 * self.sigma * self.sigma);
         // Per dimension: the 1-D factor of every unit at or above the cut-off (the box is a
         // product of intervals, so the distance to it is separable in grid units).
-        let axes: Vec<Vec<(usize, f64)>> = x
-            .iter()
-            .zip(&self.dims)
-            .map(|(v, d)| {
-                let p = (v - d.lo) / d.spacing();
+        let mut axes = Axes::default();
+        for (v, d) in x.iter().zip(&self.dims) {
+            let p = (v - d.lo) / d.spacing();
+            axes.units.extend(
                 (0..d.units)
                     .map(|k| {
                         let gap = (p - k as f64).max(0.0);
                         (k, (-gap * gap * inv2s2).exp())
                     })
-                    .filter(|&(_, g)| g >= self.cutoff)
-                    .collect()
-            })
-            .collect();
+                    .filter(|&(_, g)| g >= self.cutoff),
+            );
+            axes.end_axis();
+        }
         let mut out = SparseActivation::default();
         self.push_products(&axes, self.cutoff, &mut out);
         Ok(out)
@@ -472,8 +472,8 @@ impl FieldSpec {
     /// order. Depth first over the axes: a partial product below `keep` ends its branch (the
     /// factors are at most 1), so at 7 dimensions only the strong units' branches are walked,
     /// not all 4^7 combinations. The products are formed in axis order, as a plain loop would.
-    fn push_products(&self, axes: &[Vec<(usize, f64)>], keep: f64, out: &mut SparseActivation) {
-        if axes.iter().any(Vec::is_empty) {
+    fn push_products(&self, axes: &Axes, keep: f64, out: &mut SparseActivation) {
+        if (0..axes.ends.len()).any(|k| axes.axis(k).is_empty()) {
             return;
         }
         self.products_from(axes, 0, 1.0, 0, keep, out);
@@ -481,19 +481,19 @@ impl FieldSpec {
 
     fn products_from(
         &self,
-        axes: &[Vec<(usize, f64)>],
+        axes: &Axes,
         k: usize,
         g: f64,
         flat: usize,
         keep: f64,
         out: &mut SparseActivation,
     ) {
-        let Some(axis) = axes.get(k) else {
+        if k == axes.ends.len() {
             #[allow(clippy::cast_possible_truncation)] // a field's units fit u32 (checked in new)
             out.push_unchecked(flat as u32, g as f32);
             return;
-        };
-        for &(unit, gk) in axis {
+        }
+        for &(unit, gk) in axes.axis(k) {
             let p = g * gk;
             if p >= keep {
                 self.products_from(axes, k + 1, p, flat + unit * self.strides[k], keep, out);
@@ -629,6 +629,39 @@ impl FieldSpec {
         }
         Some(self.grid_to_value(&grid))
     }
+}
+
+/// Per-dimension unit lists for [`FieldSpec::push_products`]: every dimension's units with
+/// their 1-D factor, one after the other in `units`, dimension `k` ending at `ends[k]`.
+#[derive(Debug, Default)]
+struct Axes {
+    units: Vec<(usize, f64)>,
+    ends: Vec<usize>,
+}
+
+impl Axes {
+    fn clear(&mut self) {
+        self.units.clear();
+        self.ends.clear();
+    }
+
+    /// Ends the dimension whose units were pushed last; false if it has none.
+    fn end_axis(&mut self) -> bool {
+        let start = self.ends.last().copied().unwrap_or(0);
+        self.ends.push(self.units.len());
+        self.units.len() > start
+    }
+
+    /// Dimension `k`'s units.
+    fn axis(&self, k: usize) -> &[(usize, f64)] {
+        let start = if k == 0 { 0 } else { self.ends[k - 1] };
+        &self.units[start..self.ends[k]]
+    }
+}
+
+thread_local! {
+    /// [`FieldSpec::encode_above_into`]'s lists, kept between calls.
+    static AXES: std::cell::RefCell<Axes> = std::cell::RefCell::new(Axes::default());
 }
 
 #[cfg(test)]
