@@ -172,7 +172,13 @@ impl TempDir {
 }
 
 impl Drop for TempDir {
+    /// Removes the folder, unless `SKILLFIELD_KEEP_TEMP` is set (then it says where it is,
+    /// for a look at a run's logs and results).
     fn drop(&mut self) {
+        if std::env::var_os("SKILLFIELD_KEEP_TEMP").is_some_and(|v| !v.is_empty()) {
+            eprintln!("kept {}", self.path.display());
+            return;
+        }
         let _ = std::fs::remove_dir_all(&self.path);
     }
 }

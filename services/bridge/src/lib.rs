@@ -306,6 +306,13 @@ pub fn run(args: &Args) -> Result<Report> {
              (`--allow robot=**` lets host robot publish everything)"
         );
     }
+    if tls.is_some() {
+        tracing::warn!(
+            "known defect: zenoh 1.10's TLS link drives one rustls connection from its reading \
+             and its writing task at once (eclipse-zenoh/zenoh#2557, open); with traffic both \
+             ways a TLS bridge can crash with a memory error (docs/tls.md)"
+        );
+    }
     if args.insecure {
         tracing::warn!(
             listen = ?args.listen,
