@@ -22,8 +22,9 @@
 //!    spawning it to the first response read in B (process start, zenoh session, the
 //!    handshake, the first scan of topics), the median of 5 starts.
 //!
-//! Parts 1, 3 and 4 run twice in the same session, over plain TCP and over mutual TLS
-//! (certificates made with `skillfield certs`), and print both rows.
+//! Parts 1, 3 and 4 run three times in the same session, over plain TCP, over mutual TLS
+//! (`tls/`) and over QUIC (`quic/`, the same certificates, made with `skillfield certs`), and
+//! print every row.
 //!
 //! `SKILLFIELD_BENCH_WINDOW` (s, default 20) is each latency/CPU window; `SKILLFIELD_BENCH_TARGETS`
 //! (default 30) the closed loop's target count. Prints a table and writes
@@ -171,12 +172,13 @@ fn quantiles(v: &mut [f64]) -> (f64, f64, f64) {
 
 type Rows = Vec<(String, String)>;
 
-/// The CA folder of a TLS run (`ca.pem` and a certificate per host), or none for plain TCP.
-type Tls<'a> = Option<&'a Path>;
+/// A run with certificates: the link (`tls` or `quic`) and the CA folder (`ca.pem` and a
+/// certificate per host); none for plain TCP.
+type Tls<'a> = Option<(&'static str, &'a Path)>;
 
-/// "tcp" or "tls".
+/// "tcp", "tls" or "quic".
 fn mode(tls: Tls<'_>) -> &'static str {
-    if tls.is_some() { "tls" } else { "tcp" }
+    tls.map_or("tcp", |(m, _)| m)
 }
 
 /// `skillfield certs` for hosts A and B into `dir/ca`.
@@ -217,13 +219,13 @@ fn bridge(
     log: &Path,
     tls: Tls<'_>,
 ) -> Group {
-    let Some(ca) = tls else {
+    let Some((m, ca)) = tls else {
         return spawn_bridge(cache, ns, domain, flag, port, host, log);
     };
     let mut args: Vec<String> = ["bridge", "--namespace", ns, "--domain", domain]
         .map(String::from)
         .to_vec();
-    args.push(format!("{flag}=tls/127.0.0.1:{port}"));
+    args.push(format!("{flag}={m}/127.0.0.1:{port}"));
     args.extend(tls_flags(ca, host));
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
     Group::spawn(&mut skillfield_in(cache, &args), log)
@@ -482,7 +484,7 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows, ca: &Path) {
         let domain = format!("loop{}{m}", std::process::id());
         let mut sys_a = sys.clone();
         sys_a.skills.clear();
-        let cert = |h: &str, ext: &str| tls.map(|c| c.join(format!("{h}.{ext}")));
+        let cert = |h: &str, ext: &str| tls.map(|(_, c)| c.join(format!("{h}.{ext}")));
         sys_a.bridge = Some(skillfield_system::BridgeSection {
             domain: Some(domain.clone()),
             listen: vec![format!("{m}/127.0.0.1:{port}")],
@@ -561,14 +563,15 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows, ca: &Path) {
             arr.iter().sum::<f64>() / arr.len() as f64,
         )
     };
-    let remote_tcp = remote(None, rows);
-    let remote_tls = remote(Some(ca), rows);
-    let l = summary(&local);
-    for (name, s) in [
-        ("local", l),
-        ("remote (tcp)", summary(&remote_tcp)),
-        ("remote (tls)", summary(&remote_tls)),
-    ] {
+    let remotes: Vec<(&str, _)> = [None, Some(("tls", ca)), Some(("quic", ca))]
+        .into_iter()
+        .map(|t| (mode(t), remote(t, rows)))
+        .collect();
+    let mut summaries = vec![("local".to_string(), summary(&local))];
+    for (m, r) in &remotes {
+        summaries.push((format!("remote ({m})"), summary(r)));
+    }
+    for (name, s) in summaries {
         rows.push((
             format!("closed loop, reach skill {name}: converged / error median, p95, max (mm) / arrived_s median, mean / seconds median"),
             format!(
@@ -578,7 +581,7 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows, ca: &Path) {
         ));
     }
     // Per target, same target, both converged: remote time over local time.
-    for (m, remote) in [("tcp", &remote_tcp), ("tls", &remote_tls)] {
+    for (m, remote) in &remotes {
         let both: Vec<(f64, f64)> = local
             .iter()
             .zip(remote)
@@ -613,7 +616,11 @@ fn main() {
     let dir = TempDir::new("bridge-bench");
     let mut rows = Rows::new();
     let ca = make_certs(&dir);
-    for tls in [None, Some(ca.as_path())] {
+    for tls in [
+        None,
+        Some(("tls", ca.as_path())),
+        Some(("quic", ca.as_path())),
+    ] {
         transport(&dir, window, &mut rows, tls);
         connect_time(&dir, &mut rows, tls);
     }

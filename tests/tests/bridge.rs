@@ -561,8 +561,19 @@ const WORKSTATION: &str = "skills/**,tasks/request,bridge/**";
 
 #[test]
 fn over_tls_only_hosts_with_the_cas_certificates_join_and_each_publishes_what_it_may() {
+    only_hosts_with_the_cas_certificates("tls");
+}
+
+#[test]
+fn over_quic_only_hosts_with_the_cas_certificates_join_and_each_publishes_what_it_may() {
+    only_hosts_with_the_cas_certificates("quic");
+}
+
+/// Two namespaces as hosts over `link` (`tls` or `quic`) on 127.0.0.1: who is refused at
+/// connect, the certificate as the host, and the per-host table.
+fn only_hosts_with_the_cas_certificates(link: &str) {
     let _serial = serial();
-    let dir = TempDir::new("tls");
+    let dir = TempDir::new(link);
     let a = Namespace::new("tlsA");
     let domain = format!("tls{}", std::process::id());
     let ca = make_certs(&dir, "ca", &["hostA", "hostB", "hostC"], 30);
@@ -576,7 +587,7 @@ fn over_tls_only_hosts_with_the_cas_certificates_join_and_each_publishes_what_it
     // may run skills only.
     let mut host_a = host_without_skills(&dir, a.name());
     let port = free_port();
-    let endpoint = format!("tls/127.0.0.1:{port}");
+    let endpoint = format!("{link}/127.0.0.1:{port}");
     let mut flags_a = tls_flags(&ca, &ca, "hostA");
     flags_a.extend([
         format!("--listen={endpoint}"),

@@ -55,8 +55,8 @@ pub struct Args {
     /// The network key space shared by the bridged hosts (default: the namespace's name).
     #[arg(long)]
     pub domain: Option<String>,
-    /// Accept peers on this zenoh endpoint (`tls/0.0.0.0:7447`; `tcp/` only on loopback
-    /// or with `--insecure`); repeatable.
+    /// Accept peers on this zenoh endpoint (`quic/0.0.0.0:7447`, `tls/...`; `tcp/` only on
+    /// loopback or with `--insecure`); repeatable.
     #[arg(long)]
     pub listen: Vec<String>,
     /// Connect to a peer at this zenoh endpoint (`tcp/robot.local:7447`); repeatable.
@@ -67,7 +67,8 @@ pub struct Args {
     #[arg(long)]
     pub host: Option<String>,
     /// Mutual TLS: the CA (PEM) a peer's certificate must be signed by; with `--tls-cert` and
-    /// `--tls-key`, every endpoint is `tls/ADDR:PORT` (see `skillfield certs`).
+    /// `--tls-key`, every endpoint is `quic/ADDR:PORT` or `tls/ADDR:PORT` (see `skillfield
+    /// certs`).
     #[arg(long, value_name = "FILE")]
     pub tls_ca: Option<PathBuf>,
     /// Mutual TLS: this host's certificate (PEM); its common name is this host's name.
@@ -306,11 +307,18 @@ pub fn run(args: &Args) -> Result<Report> {
              (`--allow robot=**` lets host robot publish everything)"
         );
     }
-    if tls.is_some() {
+    if let Some(e) = args
+        .listen
+        .iter()
+        .chain(&args.connect)
+        .find(|e| e.starts_with("tls/"))
+    {
         tracing::warn!(
-            "known defect: zenoh 1.10's TLS link drives one rustls connection from its reading \
+            endpoint = e,
+            "known defect: zenoh 1.10's tls/ link drives one rustls connection from its reading \
              and its writing task at once (eclipse-zenoh/zenoh#2557, open); with traffic both \
-             ways a TLS bridge can crash with a memory error (docs/tls.md)"
+             ways a bridge on it can crash with a memory error. Use quic/ (the same \
+             certificates; docs/tls.md)"
         );
     }
     if args.insecure {

@@ -153,8 +153,8 @@ fn protocol(e: &str) -> &str {
 }
 
 /// Checks the endpoints against the TLS settings, before anything binds: with TLS every
-/// endpoint is `tls/`; without it there is none, and a `tcp/` listener beyond loopback needs
-/// `insecure`.
+/// endpoint is `quic/` or `tls/`; without it there is none, and a `tcp/` listener beyond
+/// loopback needs `insecure`.
 pub fn check_endpoints(
     listen: &[String],
     connect: &[String],
@@ -163,14 +163,14 @@ pub fn check_endpoints(
 ) -> Result<()> {
     for e in listen.iter().chain(connect) {
         match (protocol(e), tls) {
-            ("tls", true) | ("tcp", false) => {}
-            ("tls", false) => {
-                bail!("`{e}`: a tls/ endpoint needs --tls-ca, --tls-cert and --tls-key")
+            ("quic" | "tls", true) | ("tcp", false) => {}
+            (p @ ("quic" | "tls"), false) => {
+                bail!("`{e}`: a {p}/ endpoint needs --tls-ca, --tls-cert and --tls-key")
             }
             ("tcp", true) => bail!(
-                "`{e}`: with TLS every endpoint is tls/ (a tcp/ link would carry no certificate)"
+                "`{e}`: with TLS every endpoint is quic/ or tls/ (a tcp/ link would carry no certificate)"
             ),
-            (p, _) => bail!("`{e}`: protocol `{p}` is not built (tcp/ and tls/ are)"),
+            (p, _) => bail!("`{e}`: protocol `{p}` is not built (tcp/, quic/ and tls/ are)"),
         }
     }
     if !tls
@@ -286,6 +286,15 @@ mod tests {
         .unwrap();
         check_endpoints(&v("tls/0.0.0.0:7447"), &[], true, false).unwrap();
         assert!(check_endpoints(&v("tls/0.0.0.0:7447"), &[], false, false).is_err());
+        check_endpoints(
+            &v("quic/0.0.0.0:7447"),
+            &v("quic/10.0.0.2:7447"),
+            true,
+            false,
+        )
+        .unwrap();
+        let e = check_endpoints(&v("quic/0.0.0.0:7447"), &[], false, true).unwrap_err();
+        assert!(e.to_string().contains("--tls-ca"), "{e}");
         assert!(check_endpoints(&[], &v("tcp/10.0.0.1:7447"), true, false).is_err());
     }
 
