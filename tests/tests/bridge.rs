@@ -559,23 +559,26 @@ fn plain(log: &str) -> String {
 /// not the state, the commands, the selection or the status.
 const WORKSTATION: &str = "skills/**,tasks/request,bridge/**";
 
+/// Over `tls/` without host C's part: zenoh 1.10's TLS link is unsound under traffic both
+/// ways (eclipse-zenoh/zenoh#2557; a bridge crashed in a benchmark run), and host C's whole
+/// system publishing into host A's bridge is the most of it; that part runs over QUIC.
 #[test]
-fn over_tls_only_hosts_with_the_cas_certificates_join_and_each_publishes_what_it_may() {
-    only_hosts_with_the_cas_certificates("tls");
+fn over_tls_only_hosts_with_the_cas_certificates_join() {
+    only_hosts_with_the_cas_certificates("tls", false);
 }
 
 #[test]
 fn over_quic_only_hosts_with_the_cas_certificates_join_and_each_publishes_what_it_may() {
-    only_hosts_with_the_cas_certificates("quic");
+    only_hosts_with_the_cas_certificates("quic", true);
 }
 
 /// Two namespaces as hosts over `link` (`tls` or `quic`) on 127.0.0.1: who is refused at
-/// connect, the certificate as the host, and the per-host table.
-fn only_hosts_with_the_cas_certificates(link: &str) {
+/// connect, the certificate as the host, and (`table`) the per-host table.
+fn only_hosts_with_the_cas_certificates(link: &str, table: bool) {
     let _serial = serial();
     let dir = TempDir::new(link);
     let a = Namespace::new("tlsA");
-    let domain = format!("tls{}", std::process::id());
+    let domain = format!("{link}{}", std::process::id());
     let ca = make_certs(&dir, "ca", &["hostA", "hostB", "hostC"], 30);
     // Peers that must be refused: a certificate for hostB from another CA, an expired one
     // from the right CA.
@@ -697,6 +700,11 @@ fn only_hosts_with_the_cas_certificates(link: &str) {
     );
     reach_target(a.name(), t);
     assert!(dist(state(a.name()).1, t) < 1e-3);
+    if !table {
+        assert!(bridge_a.running(), "bridge A ended:\n{}", read(&log_a));
+        host_a.stop(Duration::from_secs(10));
+        return;
+    }
 
     // Host C has a valid certificate but may publish only the bridge's own messages: its
     // own system moves its arm to another target (its arbiter commands, its simulator
@@ -725,7 +733,8 @@ fn only_hosts_with_the_cas_certificates(link: &str) {
     reach_target(c.name(), t2);
     let mut flags_c = tls_flags(&ca, &ca, "hostC");
     flags_c.extend([format!("--connect={endpoint}"), "--allow=hostA=**".into()]);
-    let _bridge_c = bridge_with(c.name(), &domain, &flags_c, &dir.join("bridgeC.log"));
+    let log_c = dir.join("bridgeC.log");
+    let mut bridge_c = bridge_with(c.name(), &domain, &flags_c, &log_c);
     let dropped_line = |topic: &str| {
         plain(&read(&log_a)).lines().any(|l| {
             l.contains("dropped a message")
@@ -734,11 +743,19 @@ fn only_hosts_with_the_cas_certificates(link: &str) {
                 && l.contains("may not publish")
         })
     };
-    wait_for(
-        DEADLINE,
-        "host A's bridge to drop host C's commands",
-        || (dropped_line("command") && dropped_line("state")).then_some(()),
-    );
+    let up = Instant::now();
+    while !(dropped_line("command") && dropped_line("state")) {
+        assert!(
+            up.elapsed() < DEADLINE,
+            "host A's bridge did not drop host C's commands and states (bridge A running: {}, \
+             bridge C running: {});\nbridge A:\n{}\nbridge C:\n{}",
+            bridge_a.running(),
+            bridge_c.running(),
+            read(&log_a),
+            read(&log_c)
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
     std::thread::sleep(Duration::from_millis(500));
     let log = plain(&read(&log_a));
     assert!(
