@@ -700,71 +700,67 @@ fn only_hosts_with_the_cas_certificates(link: &str, table: bool) {
     );
     reach_target(a.name(), t);
     assert!(dist(state(a.name()).1, t) < 1e-3);
-    if !table {
-        assert!(bridge_a.running(), "bridge A ended:\n{}", read(&log_a));
-        host_a.stop(Duration::from_secs(10));
-        return;
-    }
-
-    // Host C has a valid certificate but may publish only the bridge's own messages: its
-    // own system moves its arm to another target (its arbiter commands, its simulator
-    // publishes the state), host A's bridge drops those messages with a line naming host and
-    // topic, and host A's arm stays where host B's skill put it.
-    let c = Namespace::new("tlsC");
-    let mut sys_c =
-        skillfield_system::System::load(&repo("config/systems/icub_reach.toml")).unwrap();
-    sys_c.skills[0].file = Some(file.clone());
-    sys_c.skills[0].name = "reachC".into();
-    let sys_c_path = dir.join("systemC.toml");
-    sys_c.save(&sys_c_path).unwrap();
-    let _host_c = Group::spawn(
-        &mut sf(&[
-            "launch",
-            sys_c_path.to_str().unwrap(),
-            "--namespace",
-            c.name(),
-        ]),
-        &dir.join("launchC.log"),
-    );
-    wait_for(DEADLINE, "host C's skill", || {
-        listed(&status(c.name())?, "reachC").map(|_| ())
-    });
-    let t2 = targets()[1];
-    reach_target(c.name(), t2);
-    let mut flags_c = tls_flags(&ca, &ca, "hostC");
-    flags_c.extend([format!("--connect={endpoint}"), "--allow=hostA=**".into()]);
-    let log_c = dir.join("bridgeC.log");
-    let mut bridge_c = bridge_with(c.name(), &domain, &flags_c, &log_c);
-    let dropped_line = |topic: &str| {
-        plain(&read(&log_a)).lines().any(|l| {
-            l.contains("dropped a message")
-                && l.contains("peer=\"hostC\"")
-                && l.contains(&format!("topic=\"{topic}\""))
-                && l.contains("may not publish")
-        })
-    };
-    let up = Instant::now();
-    while !(dropped_line("command") && dropped_line("state")) {
-        assert!(
-            up.elapsed() < DEADLINE,
-            "host A's bridge did not drop host C's commands and states (bridge A running: {}, \
-             bridge C running: {});\nbridge A:\n{}\nbridge C:\n{}",
-            bridge_a.running(),
-            bridge_c.running(),
-            read(&log_a),
-            read(&log_c)
+    if table {
+        // Host C has a valid certificate but may publish only the bridge's own messages:
+        // its own system moves its arm to another target (its arbiter commands, its
+        // simulator publishes the state), host A's bridge drops those messages with a line
+        // naming host and topic, and host A's arm stays where host B's skill put it.
+        let c = Namespace::new("tlsC");
+        let mut sys_c =
+            skillfield_system::System::load(&repo("config/systems/icub_reach.toml")).unwrap();
+        sys_c.skills[0].file = Some(file.clone());
+        sys_c.skills[0].name = "reachC".into();
+        let sys_c_path = dir.join("systemC.toml");
+        sys_c.save(&sys_c_path).unwrap();
+        let _host_c = Group::spawn(
+            &mut sf(&[
+                "launch",
+                sys_c_path.to_str().unwrap(),
+                "--namespace",
+                c.name(),
+            ]),
+            &dir.join("launchC.log"),
         );
-        std::thread::sleep(Duration::from_millis(50));
+        wait_for(DEADLINE, "host C's skill", || {
+            listed(&status(c.name())?, "reachC").map(|_| ())
+        });
+        let t2 = targets()[1];
+        reach_target(c.name(), t2);
+        let mut flags_c = tls_flags(&ca, &ca, "hostC");
+        flags_c.extend([format!("--connect={endpoint}"), "--allow=hostA=**".into()]);
+        let log_c = dir.join("bridgeC.log");
+        let mut bridge_c = bridge_with(c.name(), &domain, &flags_c, &log_c);
+        let dropped_line = |topic: &str| {
+            plain(&read(&log_a)).lines().any(|l| {
+                l.contains("dropped a message")
+                    && l.contains("peer=\"hostC\"")
+                    && l.contains(&format!("topic=\"{topic}\""))
+                    && l.contains("may not publish")
+            })
+        };
+        let up = Instant::now();
+        while !(dropped_line("command") && dropped_line("state")) {
+            assert!(
+                up.elapsed() < DEADLINE,
+                "host A's bridge did not drop host C's commands and states (bridge A running: {}, \
+                 bridge C running: {});\nbridge A:\n{}\nbridge C:\n{}",
+                bridge_a.running(),
+                bridge_c.running(),
+                read(&log_a),
+                read(&log_c)
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        std::thread::sleep(Duration::from_millis(500));
+        let log = plain(&read(&log_a));
+        assert!(
+            !log.lines()
+                .any(|l| l.contains("importing") && l.contains("hostC")),
+            "host A imported from host C:\n{log}"
+        );
+        assert!(dist(state(a.name()).1, t) < 1e-3);
     }
-    std::thread::sleep(Duration::from_millis(500));
-    let log = plain(&read(&log_a));
-    assert!(
-        !log.lines()
-            .any(|l| l.contains("importing") && l.contains("hostC")),
-        "host A imported from host C:\n{log}"
-    );
-    assert!(dist(state(a.name()).1, t) < 1e-3);
-    assert!(bridge_a.running());
+    assert!(bridge_a.running(), "bridge A ended:\n{}", read(&log_a));
     host_a.stop(Duration::from_secs(10));
 }
 

@@ -311,7 +311,7 @@ pub fn run(args: &Args) -> Result<Report> {
         .listen
         .iter()
         .chain(&args.connect)
-        .find(|e| e.starts_with("tls/"))
+        .find(|e| trust::protocol(e) == "tls")
     {
         tracing::warn!(
             endpoint = e,
@@ -324,7 +324,8 @@ pub fn run(args: &Args) -> Result<Report> {
     if args.insecure {
         tracing::warn!(
             listen = ?args.listen,
-            "--insecure: no TLS; anyone who reaches the port can read every topic and move the arm"
+            "--{}",
+            skillfield_bus::view::INSECURE_WARNING
         );
     }
     let bus = Bus::open(&args.namespace, "bridge")?;

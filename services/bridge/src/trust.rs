@@ -148,7 +148,7 @@ pub fn is_loopback(e: &str) -> bool {
 }
 
 /// The protocol of endpoint `e` (`tcp`, `tls`, ...).
-fn protocol(e: &str) -> &str {
+pub(crate) fn protocol(e: &str) -> &str {
     e.split_once('/').map_or("", |(p, _)| p)
 }
 
