@@ -111,4 +111,18 @@ pub enum NetError {
     /// A query floor outside `(0, 1]`.
     #[error("a query floor must be in (0, 1], not {0}")]
     Floor(f32),
+    /// The units a query is to answer on are not ascending units of the wanted field.
+    #[error(
+        "field `{field}` ({units} units): the units to answer on must be ascending and below {units}; unit {unit} at position {at} is not"
+    )]
+    Within {
+        /// The wanted field.
+        field: String,
+        /// Its units.
+        units: usize,
+        /// The first offending unit.
+        unit: u32,
+        /// Its position in the list.
+        at: usize,
+    },
 }

@@ -55,7 +55,7 @@ mod samples;
 mod train;
 
 pub use error::NetError;
-pub use samples::{LocalFit, SampleNet};
+pub use samples::{LocalFit, SampleNet, check_within};
 pub use sprs::CsMatI;
 
 use skillfield_population::{FieldSpec, SparseActivation};

@@ -46,6 +46,9 @@ pub struct SampleNet {
 struct Bucketed {
     ptr: Vec<u32>,
     ids: Vec<u32>,
+    /// The farthest any sample lies from its nearest unit in one dimension (grid steps, at
+    /// most 1/2; about 0 for samples babbled on the unit centres).
+    slack: f64,
 }
 
 /// The local linear model of one field as a function of the other ([`SampleNet::local_fit`]),
@@ -221,6 +224,7 @@ impl SampleNet {
         for (k, f) in self.fields.iter().enumerate() {
             let units = f.units();
             let (off, len) = if k == 0 { (0, d0) } else { (d0, n - d0) };
+            let mut slack = 0.0f64;
             let nearest: Vec<u32> = (0..count)
                 .map(|p| {
                     x.clear();
@@ -229,7 +233,9 @@ impl SampleNet {
                             .iter()
                             .map(|&v| f64::from(v)),
                     );
-                    nearest_unit(f, &x)
+                    let (u, off) = nearest_unit(f, &x);
+                    slack = slack.max(off);
+                    u
                 })
                 .collect();
             let mut ptr = vec![0u32; units + 1];
@@ -249,7 +255,11 @@ impl SampleNet {
                 }
                 *slot += 1;
             }
-            self.index[k] = Bucketed { ptr, ids };
+            self.index[k] = Bucketed {
+                ptr,
+                ids,
+                slack: slack.min(0.5),
+            };
         }
     }
 
@@ -363,25 +373,10 @@ impl SampleNet {
         want: usize,
         floor: f32,
     ) -> Result<SparseActivation, NetError> {
-        if !(floor > 0.0 && floor <= 1.0) {
-            return Err(NetError::Floor(floor));
-        }
-        let f = self.given_field(given, want)?;
-        let (gf, wf) = (&self.fields[f], &self.fields[want]);
-        // The given units at or above the floor, ascending.
-        let mut g: Vec<(u32, f32)> = Vec::new();
-        given[0].1.for_each_nonzero(|i, v| {
-            if v >= floor {
-                #[allow(clippy::cast_possible_truncation)] // a field's units fit u32
-                g.push((i as u32, v));
-            }
-        });
-        g.sort_unstable_by_key(|&(i, _)| i);
-        // Encodings are compared with the floor before their cast to f32: a hair lower keeps
-        // every unit whose f32 value reaches it (the final test below is exact).
-        let enc_floor = f64::from(floor) * (1.0 - 1e-6);
-        let strong: Vec<usize> = g.iter().map(|&(i, _)| i as usize).collect();
-        let reach = gf.radius_above(enc_floor);
+        let q = self.above(given, want, floor)?;
+        let gf = &self.fields[q.f];
+        let strong: Vec<usize> = q.g.iter().map(|&(i, _)| i as usize).collect();
+        let reach = gf.radius_above(q.enc_floor);
         let cells = touching(gf, &strong, reach);
         // The given units' grid coordinates: a sample farther than `reach` from all of them
         // (Euclidean, in grid steps) reaches none at the floor, and is skipped before its
@@ -391,18 +386,16 @@ impl SampleNet {
             .map(|&i| gf.unit_coords(i).iter().map(|&c| c as f64).collect())
             .collect();
         let reach2 = reach * reach * (1.0 + 1e-9);
-        let (mut eg, mut ew) = (SparseActivation::default(), SparseActivation::default());
-        let (mut xg, mut xw) = (Vec::new(), Vec::new());
         let mut at = vec![0.0f64; gf.ndim()];
-        let mut pairs: Vec<(f32, f32)> = Vec::new();
+        let mut scratch = Scratch::default();
         let mut found: Vec<(u32, f32)> = Vec::new();
-        let idx = &self.index[f];
+        let idx = &self.index[q.f];
         for cell in cells {
             let (a, b) = (idx.ptr[cell] as usize, idx.ptr[cell + 1] as usize);
             for &p in &idx.ids[a..b] {
                 let p = p as usize;
-                self.part_into(p, f, &mut xg);
-                gf.value_to_grid_into(&xg, &mut at);
+                self.part_into(p, q.f, &mut scratch.xg);
+                gf.value_to_grid_into(&scratch.xg, &mut at);
                 let near = centres.iter().any(|c| {
                     c.iter()
                         .zip(&at)
@@ -410,53 +403,153 @@ impl SampleNet {
                         .sum::<f64>()
                         <= reach2
                 });
-                if !near || gf.encode_above_into(&xg, enc_floor, &mut eg).is_err() {
-                    continue;
-                }
-                // (encoding, given) of every given unit this sample reaches at the floor.
-                pairs.clear();
-                for (r, er) in eg.iter() {
-                    if er < floor {
-                        continue;
-                    }
-                    if let Ok(k) = g.binary_search_by_key(&r, |&(i, _)| i) {
-                        pairs.push((er, g[k].1));
-                    }
-                }
-                // A wanted unit's term is `min(er, ec) gr <= er gr`: a sample whose best
-                // `er gr` is below the floor adds nothing (in f32 as below: exact), and one
-                // that does reaches it only at units where `ec >= floor / gr`, so its wanted
-                // encoding is walked above that (a hair lower, as `enc_floor`).
-                let Some(g_best) = pairs
-                    .iter()
-                    .filter(|&&(er, gr)| er * gr >= floor)
-                    .map(|&(_, gr)| gr)
-                    .reduce(f32::max)
-                else {
-                    continue;
-                };
-                let w_floor = (f64::from(floor) / f64::from(g_best)).min(1.0) * (1.0 - 1e-6);
-                self.part_into(p, want, &mut xw);
-                if wf
-                    .encode_above_into(&xw, w_floor.max(enc_floor), &mut ew)
-                    .is_err()
-                {
-                    continue;
-                }
-                for (c, ec) in ew.iter() {
-                    let v = pairs
-                        .iter()
-                        .fold(0.0f32, |m, &(er, gr)| m.max(er.min(ec) * gr));
-                    if v >= floor {
-                        found.push((c, v));
-                    }
+                if near {
+                    self.sample_above(p, &q, &mut scratch, |_| true, &mut found);
                 }
             }
         }
-        // The max over samples per unit, ascending.
-        found.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(b.1.total_cmp(&a.1)));
-        found.dedup_by_key(|u| u.0);
-        Ok(SparseActivation::from_ascending(found).expect("sorted and deduplicated"))
+        Ok(max_per_unit(found))
+    }
+
+    /// [`SampleNet::query_above`] on the units `within` of `want` only (ascending, each a unit
+    /// of the field): the full answer's units at or above `floor` that are in `within`, bit
+    /// for bit. Only the samples whose nearest unit lies within the encoding's reach of a unit
+    /// of `within` are visited, whatever the given activation: a cheap answer where the given
+    /// activation covers most samples (a joint-limit target that most postures meet) but only
+    /// a small set of units can matter (those of a higher-priority skill's answer, Eq. 19).
+    ///
+    /// # Errors
+    /// As [`SampleNet::query_above`]; [`NetError::Within`] for a unit of `within` outside the
+    /// field or out of order.
+    pub fn query_above_within(
+        &self,
+        given: &[(usize, Given<'_>)],
+        want: usize,
+        floor: f32,
+        within: &[u32],
+    ) -> Result<SparseActivation, NetError> {
+        let q = self.above(given, want, floor)?;
+        let wf = &self.fields[want];
+        check_within(wf, within)?;
+        if within.is_empty() || q.g.is_empty() {
+            return Ok(SparseActivation::default());
+        }
+        let cells = reaching(
+            wf,
+            within,
+            wf.radius_above(q.enc_floor),
+            self.index[want].slack,
+        );
+        let mut scratch = Scratch::default();
+        let mut found: Vec<(u32, f32)> = Vec::new();
+        let idx = &self.index[want];
+        for cell in cells {
+            let (a, b) = (idx.ptr[cell] as usize, idx.ptr[cell + 1] as usize);
+            for &p in &idx.ids[a..b] {
+                let p = p as usize;
+                self.part_into(p, q.f, &mut scratch.xg);
+                self.sample_above(
+                    p,
+                    &q,
+                    &mut scratch,
+                    |c| within.binary_search(&c).is_ok(),
+                    &mut found,
+                );
+            }
+        }
+        Ok(max_per_unit(found))
+    }
+
+    /// The checked parts of an above-the-floor query: the given field, its units at or above
+    /// the floor (ascending) and the floors.
+    fn above(
+        &self,
+        given: &[(usize, Given<'_>)],
+        want: usize,
+        floor: f32,
+    ) -> Result<Above, NetError> {
+        if !(floor > 0.0 && floor <= 1.0) {
+            return Err(NetError::Floor(floor));
+        }
+        let f = self.given_field(given, want)?;
+        // The given units at or above the floor, ascending.
+        let mut g: Vec<(u32, f32)> = Vec::new();
+        given[0].1.for_each_nonzero(|i, v| {
+            if v >= floor {
+                #[allow(clippy::cast_possible_truncation)] // a field's units fit u32
+                g.push((i as u32, v));
+            }
+        });
+        g.sort_unstable_by_key(|&(i, _)| i);
+        Ok(Above {
+            f,
+            want,
+            g,
+            floor,
+            // Encodings are compared with the floor before their cast to f32: a hair lower
+            // keeps every unit whose f32 value reaches it (the final test is exact).
+            enc_floor: f64::from(floor) * (1.0 - 1e-6),
+        })
+    }
+
+    /// Adds to `found` sample `p`'s terms at or above the floor on the wanted units that
+    /// `keep` accepts (its given part already in `s.xg`).
+    fn sample_above(
+        &self,
+        p: usize,
+        q: &Above,
+        s: &mut Scratch,
+        keep: impl Fn(u32) -> bool,
+        found: &mut Vec<(u32, f32)>,
+    ) {
+        let (gf, wf) = (&self.fields[q.f], &self.fields[q.want]);
+        let floor = q.floor;
+        if gf.encode_above_into(&s.xg, q.enc_floor, &mut s.eg).is_err() {
+            return;
+        }
+        // (encoding, given) of every given unit this sample reaches at the floor.
+        s.pairs.clear();
+        for (r, er) in s.eg.iter() {
+            if er < floor {
+                continue;
+            }
+            if let Ok(k) = q.g.binary_search_by_key(&r, |&(i, _)| i) {
+                s.pairs.push((er, q.g[k].1));
+            }
+        }
+        // A wanted unit's term is `min(er, ec) gr <= er gr`: a sample whose best `er gr` is
+        // below the floor adds nothing (in f32 as below: exact), and one that does reaches it
+        // only at units where `ec >= floor / gr`, so its wanted encoding is walked above that
+        // (a hair lower, as `enc_floor`).
+        let Some(g_best) = s
+            .pairs
+            .iter()
+            .filter(|&&(er, gr)| er * gr >= floor)
+            .map(|&(_, gr)| gr)
+            .reduce(f32::max)
+        else {
+            return;
+        };
+        let w_floor = (f64::from(floor) / f64::from(g_best)).min(1.0) * (1.0 - 1e-6);
+        self.part_into(p, q.want, &mut s.xw);
+        if wf
+            .encode_above_into(&s.xw, w_floor.max(q.enc_floor), &mut s.ew)
+            .is_err()
+        {
+            return;
+        }
+        for (c, ec) in s.ew.iter() {
+            if !keep(c) {
+                continue;
+            }
+            let v = s
+                .pairs
+                .iter()
+                .fold(0.0f32, |m, &(er, gr)| m.max(er.min(ec) * gr));
+            if v >= floor {
+                found.push((c, v));
+            }
+        }
     }
 
     /// The local linear model of field `1 - field` at value `x` of field `field`: a
@@ -552,8 +645,10 @@ impl SampleNet {
     }
 }
 
-/// The unit nearest to `x` (each coordinate rounded to the grid and clamped into it).
-fn nearest_unit(f: &FieldSpec, x: &[f64]) -> u32 {
+/// The unit nearest to `x` (each coordinate rounded to the grid and clamped into it), and how
+/// far `x` lies from it in the farthest dimension (grid steps).
+fn nearest_unit(f: &FieldSpec, x: &[f64]) -> (u32, f64) {
+    let mut off = 0.0f64;
     let coords: Vec<usize> = f
         .value_to_grid(x)
         .iter()
@@ -561,13 +656,135 @@ fn nearest_unit(f: &FieldSpec, x: &[f64]) -> u32 {
         .map(|(p, d)| {
             #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
             let k = p.round().clamp(0.0, (d.units - 1) as f64) as usize;
+            off = off.max((p - k as f64).abs());
             k
         })
         .collect();
     let flat = f.flat_index(&coords).expect("clamped into the grid");
     #[allow(clippy::cast_possible_truncation)] // a field's units fit u32 (FieldSpec checks)
     let flat = flat as u32;
-    flat
+    (flat, off)
+}
+
+/// Checks that `within` lists units of field `f` in ascending order, as
+/// [`SampleNet::query_above_within`] takes them.
+///
+/// # Errors
+/// [`NetError::Within`] naming the first unit outside the field or out of order.
+pub fn check_within(f: &FieldSpec, within: &[u32]) -> Result<(), NetError> {
+    let units = f.units();
+    let bad = within
+        .iter()
+        .enumerate()
+        .find(|&(k, &u)| u as usize >= units || (k > 0 && within[k - 1] >= u));
+    match bad {
+        Some((at, &unit)) => Err(NetError::Within {
+            field: f.name().to_string(),
+            units,
+            unit,
+            at,
+        }),
+        None => Ok(()),
+    }
+}
+
+/// An above-the-floor query, checked ([`SampleNet::query_above`]).
+struct Above {
+    /// The given field and the wanted one.
+    f: usize,
+    want: usize,
+    /// The given units at or above the floor and their activations, ascending.
+    g: Vec<(u32, f32)>,
+    floor: f32,
+    /// The floor the encodings are compared with (a hair lower).
+    enc_floor: f64,
+}
+
+/// One query's buffers: a sample's parts and their encodings, and its (encoding, given)
+/// pairs.
+#[derive(Default)]
+struct Scratch {
+    xg: Vec<f64>,
+    xw: Vec<f64>,
+    eg: SparseActivation,
+    ew: SparseActivation,
+    pairs: Vec<(f32, f32)>,
+}
+
+/// The max over samples per unit of `found`, ascending.
+fn max_per_unit(mut found: Vec<(u32, f32)>) -> SparseActivation {
+    found.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(b.1.total_cmp(&a.1)));
+    found.dedup_by_key(|u| u.0);
+    SparseActivation::from_ascending(found).expect("sorted and deduplicated")
+}
+
+/// The units of `f` whose samples can lie within `radius` grid steps (Euclidean) of one of
+/// `units`, ascending. A sample lies within `slack` (at most half a step) of its nearest unit
+/// in every dimension, so a sample within `radius` of unit `c` has its nearest unit at an
+/// offset `o` from `c` with `sum_d max(0, |o_d| - slack)^2 <= radius^2`: those offsets around
+/// every unit, marked in a bitset. At 7 dimensions and a radius of one step that is 939 of the
+/// 3^7 box's 2187 offsets for samples anywhere, and 15 (the unit and its 14 direct
+/// neighbours) for samples babbled on the unit centres (`slack` about 0).
+fn reaching(f: &FieldSpec, units: &[u32], radius: f64, slack: f64) -> Vec<usize> {
+    let n = f.ndim();
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let k = (radius + slack).floor().max(0.0) as i64;
+    let r2 = radius * radius * (1.0 + 1e-9);
+    // The offsets, each as its (dimension, step) pairs off zero.
+    let mut offsets: Vec<Vec<(usize, i64)>> = Vec::new();
+    let side = (2 * k + 1) as usize;
+    let total = side.checked_pow(n as u32).unwrap_or(usize::MAX);
+    let mut o = vec![-k; n];
+    for _ in 0..total {
+        let d2: f64 = o
+            .iter()
+            .map(|&v| ((v.abs() as f64) - slack).max(0.0).powi(2))
+            .sum();
+        if d2 <= r2 {
+            offsets.push(
+                o.iter()
+                    .enumerate()
+                    .filter(|(_, v)| **v != 0)
+                    .map(|(d, &v)| (d, v))
+                    .collect(),
+            );
+        }
+        for v in o.iter_mut() {
+            if *v < k {
+                *v += 1;
+                break;
+            }
+            *v = -k;
+        }
+    }
+    let dims: Vec<i64> = f.dims().iter().map(|d| d.units as i64).collect();
+    let strides = f.strides();
+    let mut marks = vec![0u64; f.units().div_ceil(64)];
+    for &u in units {
+        let c = f.unit_coords(u as usize);
+        'offset: for off in &offsets {
+            let mut at = u as i64;
+            for &(d, v) in off {
+                let x = c[d] as i64 + v;
+                if x < 0 || x >= dims[d] {
+                    continue 'offset;
+                }
+                at += v * strides[d] as i64;
+            }
+            #[allow(clippy::cast_sign_loss)]
+            let at = at as usize;
+            marks[at / 64] |= 1 << (at % 64);
+        }
+    }
+    let mut cells = Vec::new();
+    for (w, &bits) in marks.iter().enumerate() {
+        let mut b = bits;
+        while b != 0 {
+            cells.push(w * 64 + b.trailing_zeros() as usize);
+            b &= b - 1;
+        }
+    }
+    cells
 }
 
 /// The units of `f` whose samples can lie within `radius` grid steps (per dimension) of one of

@@ -282,6 +282,100 @@ fn the_answer_above_a_floor_is_the_full_answer_cut_there() {
     }
 }
 
+/// On a set of units the answer is the answer above the floor on those units, bit for bit,
+/// whatever the set (a random share of the field, or one answer's units as a higher-priority
+/// skill's); a set out of order or outside the field is refused.
+#[test]
+fn the_answer_within_a_set_of_units_is_the_answer_above_the_floor_there() {
+    let (joints, h) = fields();
+    // Samples anywhere, and samples on the joint units' centres (the 10-per-joint grid, where
+    // only a unit's direct neighbours' samples can reach it).
+    let grid: Vec<Vec<f64>> = (0..joints.units())
+        .map(|u| {
+            let q: Vec<f64> = joints
+                .unit_coords(u)
+                .iter()
+                .zip(joints.dims())
+                .map(|(&c, d)| d.lo + c as f64 * d.spacing())
+                .collect();
+            let mut s = q.clone();
+            s.extend(hand(&q));
+            s
+        })
+        .collect();
+    for (k, samples) in [babble(10_000, 5, &joints), grid].iter().enumerate() {
+        let mut store = SampleNet::new(vec![joints.clone(), h.clone()]).unwrap();
+        store.train(samples).unwrap();
+        answers_within(&store, &joints, &h, 22 + k as u64);
+    }
+}
+
+fn answers_within(store: &SampleNet, joints: &FieldSpec, h: &FieldSpec, seed: u64) {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let mut kept = 0;
+    for k in 0..10 {
+        let q: Vec<f64> = joints
+            .dims()
+            .iter()
+            .map(|d| rng.random_range(d.lo..d.hi))
+            .collect();
+        let gh = h.encode(&hand(&q)).unwrap();
+        let gj = joints.encode(&q).unwrap();
+        // Another target's answer: the units a higher-priority skill would answer on.
+        let q2: Vec<f64> = joints
+            .dims()
+            .iter()
+            .map(|d| rng.random_range(d.lo..d.hi))
+            .collect();
+        let other = store
+            .query_above(&[(1, Given::from(&h.encode(&hand(&q2)).unwrap()))], 0, 0.3)
+            .unwrap();
+        for (given, want) in [((1, &gh), 0), ((0, &gj), 1)] {
+            let units = store.fields()[want].units();
+            let share: Vec<u32> = (0..units as u32).filter(|_| rng.random_bool(0.3)).collect();
+            let answer: Vec<u32> = if want == 0 {
+                other.iter().map(|(i, _)| i).collect()
+            } else {
+                (0..units as u32).step_by(7).collect()
+            };
+            for within in [&share, &answer] {
+                for floor in [0.05f32, 0.3, 0.6] {
+                    let g = [(given.0, Given::from(given.1))];
+                    let above = store.query_above(&g, want, floor).unwrap();
+                    let cut: Vec<(u32, u32)> = above
+                        .iter()
+                        .filter(|(i, _)| within.binary_search(i).is_ok())
+                        .map(|(i, v)| (i, v.to_bits()))
+                        .collect();
+                    let got: Vec<(u32, u32)> = store
+                        .query_above_within(&g, want, floor, within)
+                        .unwrap()
+                        .iter()
+                        .map(|(i, v)| (i, v.to_bits()))
+                        .collect();
+                    assert_eq!(got, cut, "query {k}, field {want} given, floor {floor}");
+                    kept += got.len();
+                }
+            }
+        }
+    }
+    assert!(kept > 1000, "the answers on the sets hold units ({kept})");
+    let g = h.encode(&[0.0, 0.0, 0.1]).unwrap();
+    let units = joints.units() as u32;
+    for (bad, at) in [(vec![3u32, 2], 1), (vec![1, 1], 1), (vec![0, units], 1)] {
+        match store.query_above_within(&[(1, Given::from(&g))], 0, 0.3, &bad) {
+            Err(NetError::Within { at: a, .. }) => assert_eq!(a, at, "{bad:?}"),
+            other => panic!("{bad:?}: {other:?}"),
+        }
+    }
+    assert!(
+        store
+            .query_above_within(&[(1, Given::from(&g))], 0, 0.3, &[])
+            .unwrap()
+            .is_empty()
+    );
+}
+
 /// The local fit recovers a linear mapping exactly, also at a border and between units, and
 /// has nothing to say where no samples are.
 #[test]

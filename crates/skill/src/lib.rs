@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 pub use skillfield_population::{FNV_OFFSET, fnv1a};
 use skillfield_population::{FieldSpec, SparseActivation};
 use skillfield_sigmapi::{
-    Given, Layout, NetError, NetworkOptions, SampleNet, SigmaPi, TrainReport,
+    Given, Layout, NetError, NetworkOptions, SampleNet, SigmaPi, TrainReport, check_within,
 };
 use std::time::Instant;
 
@@ -257,21 +257,59 @@ impl Skill {
         given: &[(&str, &[f64], Relation)],
         want: &str,
     ) -> Result<SparseActivation, SkillError> {
+        self.respond_on(given, want, None)
+    }
+
+    /// [`Skill::respond`] on the units `within` of field `want` only (ascending): the full
+    /// response's units there, as exactly (for a skill kept as its samples only the samples
+    /// near those units are visited, `SampleNet::query_above_within`). A lower-priority
+    /// skill answers so on a higher-priority skill's units, the only ones where its term of
+    /// Eq. 19 can decide the selection under strict priorities.
+    pub fn respond_within(
+        &self,
+        given: &[(&str, &[f64], Relation)],
+        want: &str,
+        within: &[u32],
+    ) -> Result<SparseActivation, SkillError> {
+        self.respond_on(given, want, Some(within))
+    }
+
+    fn respond_on(
+        &self,
+        given: &[(&str, &[f64], Relation)],
+        want: &str,
+        within: Option<&[u32]>,
+    ) -> Result<SparseActivation, SkillError> {
+        let net_error = |source| SkillError::Net {
+            skill: self.meta.name.clone(),
+            source,
+        };
         match &self.net {
-            Network::Weights(_) => Ok(SparseActivation::from_dense(
-                &self.query_targets(given, want)?,
-                0.0,
-            )),
+            Network::Weights(_) => {
+                let mut dense = self.query_targets(given, want)?;
+                if let Some(within) = within {
+                    let (_, f) = self.field(want)?;
+                    check_within(f, within).map_err(net_error)?;
+                    let mut keep = vec![false; dense.len()];
+                    within.iter().for_each(|&u| keep[u as usize] = true);
+                    dense
+                        .iter_mut()
+                        .zip(&keep)
+                        .filter(|(_, k)| !**k)
+                        .for_each(|(v, _)| *v = 0.0);
+                }
+                Ok(SparseActivation::from_dense(&dense, 0.0))
+            }
             Network::Samples(net) => {
                 let acts = self.encode_targets(given)?;
                 let (w, _) = self.field(want)?;
                 let g: Vec<(usize, Given<'_>)> =
                     acts.iter().map(|(k, a)| (*k, Given::from(a))).collect();
-                net.query_above(&g, w, RESPONSE_FLOOR)
-                    .map_err(|source| SkillError::Net {
-                        skill: self.meta.name.clone(),
-                        source,
-                    })
+                match within {
+                    None => net.query_above(&g, w, RESPONSE_FLOOR),
+                    Some(within) => net.query_above_within(&g, w, RESPONSE_FLOOR, within),
+                }
+                .map_err(net_error)
             }
         }
     }
