@@ -300,7 +300,16 @@ impl<'a> Reacher<'a> {
             if s.has_solution.get() {
                 last_solution = now;
             }
-            let still = settle.see(now, s.state.hand, commanding && !pending, o.settle);
+            // Nor has it before a selection answered the target's task table: until then the
+            // arbiter still commands the previous target's solution, and a still hand there
+            // (a remote skill's answer on its way over the bridge) says nothing of this one.
+            let answered = first.is_some();
+            let still = settle.see(
+                now,
+                s.state.hand,
+                commanding && !pending && answered,
+                o.settle,
+            );
             let elapsed = now.duration_since(start).as_secs_f64();
             path.push((elapsed, s.state.hand));
             if !s.has_solution.get() && now.duration_since(last_solution).as_secs_f64() > 1.0 {
