@@ -119,6 +119,8 @@ impl NativeClient {
             climb_slope: climb_slope
                 .parse()
                 .map_err(|e| errors::invalid(format!("climb_slope: {e}")))?,
+            // Not offered to Python yet: a skill started from Python answers on its field.
+            within_higher: false,
             restart: restart
                 .map(str::parse)
                 .transpose()

@@ -188,6 +188,10 @@ pub struct SkillStartArgs {
     /// `climb_slope`).
     #[arg(long, default_value = "learned")]
     pub climb_slope: skillfield_system::ClimbSlope,
+    /// Answer only on the units the highest-priority skill above this one answers on (a
+    /// system file's `within_higher = true`; strict priorities only).
+    #[arg(long)]
+    pub within_higher: bool,
     /// In a launched system, what its launcher does when the skill fails: `on-failure`
     /// (start it again, as the system's own skills) or `never`. Without a launcher nobody
     /// restarts it, and only `never` is accepted.
@@ -222,6 +226,7 @@ impl SkillStartArgs {
             tasks: self.tasks.clone(),
             climb: self.climb,
             climb_slope: self.climb_slope,
+            within_higher: self.within_higher,
             restart: self.restart,
             timeout: crate::seconds(self.timeout),
         })

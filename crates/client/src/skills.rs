@@ -26,6 +26,8 @@ pub struct SkillStart {
     pub climb: bool,
     /// Where a climbing target's slope comes from.
     pub climb_slope: ClimbSlope,
+    /// It answers only on the units of the skills above its priority (`--within-higher`).
+    pub within_higher: bool,
     /// What the launcher does when it fails; `None`: its default (`on-failure`) where a
     /// launcher runs. Without a launcher only `never` (or `None`) is accepted.
     pub restart: Option<Restart>,
@@ -43,6 +45,7 @@ impl SkillStart {
             tasks: Vec::new(),
             climb: false,
             climb_slope: ClimbSlope::default(),
+            within_higher: false,
             restart: None,
             timeout: Duration::from_secs(20),
         }
@@ -60,6 +63,7 @@ impl SkillStart {
             restart: self.restart.unwrap_or_default(),
             climb: self.climb,
             climb_slope: self.climb_slope,
+            within_higher: self.within_higher,
         };
         e.set_targets(&self.tasks);
         e

@@ -967,6 +967,13 @@ fn system_toml(plan: &Plan, grid: u32) -> String {
         t,
         "task = {{ quality = {{ at_least = [0.4] }} }}\nclimb = true"
     );
+    if wide {
+        // "Quality at least 0.4" holds most postures: millions of units at 7 joints.
+        let _ = writeln!(
+            t,
+            "within_higher = true   # answers only on the reach skill's units (strict priorities)"
+        );
+    }
     t
 }
 

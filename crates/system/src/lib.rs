@@ -716,6 +716,13 @@ pub struct SkillEntry {
     /// value the skill observes on the bus as the arm moves (`"observed"`).
     #[serde(default, skip_serializing_if = "ClimbSlope::is_learned")]
     pub climb_slope: ClimbSlope,
+    /// The skill answers only on the units the highest-priority skill above it answers on
+    /// (`skill --within-higher`): under strict priorities the only units where its term of
+    /// Eq. 19 can decide the selection. For a skill whose answer is most of the field (joint
+    /// limits or a preferred posture on a 6- or 7-joint arm). Refused under weighted
+    /// priorities, where an intersection of lower skills elsewhere can win (default false).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub within_higher: bool,
 }
 
 /// Where a climbing target's slope comes from (see [`SkillEntry::climb_slope`]).
@@ -1007,6 +1014,17 @@ impl System {
                 return Err(bad(format!("two skills are named `{}`", s.name)));
             }
             s.check().map_err(bad)?;
+        }
+        // A skill answering within the higher skills' units leaves out units that can win
+        // only where lower priorities outvote a higher one.
+        if let Some(s) = skills.iter().find(|s| s.within_higher) {
+            let priorities: Vec<f32> = skills.iter().map(|s| s.priority).collect();
+            if skillfield_dnf::regime(&priorities).ok() != Some(skillfield_dnf::Regime::Strict) {
+                return Err(bad(format!(
+                    "skill `{}`: within_higher needs strict priorities (each above the sum of the lower ones); these {priorities:?} are weighted, where an intersection of lower skills off the higher answers can win",
+                    s.name
+                )));
+            }
         }
         for s in &mut skills {
             s.spec = s.spec.as_ref().map(|p| dir.join(p));

@@ -22,6 +22,8 @@ pub use skillfield_system::ClimbSlope;
 use std::path::PathBuf;
 use std::time::Duration;
 
+mod higher;
+
 /// Options of the skill process.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
@@ -62,6 +64,14 @@ pub struct Args {
     /// once the observed value stops rising, until the next selection.
     #[arg(long, default_value = "learned")]
     pub climb_slope: ClimbSlope,
+    /// Answer only on the units that the highest-priority skill above this one answers on,
+    /// and nothing while none does. Under strict priorities (Eq. 19) the selection lies on
+    /// the highest skill's answer, so a lower skill's units elsewhere cannot change it: a
+    /// skill whose answer is most of the field (joint limits, a preferred posture on a
+    /// 7-joint arm: millions of units) then computes and sends only the part that matters.
+    /// The skill reads the other skills' responses (one observer place on each).
+    #[arg(long)]
+    pub within_higher: bool,
 }
 
 /// What a skill process runs with: the typed form of [`Args`] (without the namespace and the
@@ -85,6 +95,8 @@ pub struct Config {
     pub climb: bool,
     /// See [`Args::climb_slope`].
     pub climb_slope: ClimbSlope,
+    /// See [`Args::within_higher`].
+    pub within_higher: bool,
 }
 
 impl Config {
@@ -99,6 +111,7 @@ impl Config {
             no_refine: false,
             climb: false,
             climb_slope: ClimbSlope::Learned,
+            within_higher: false,
         }
     }
 
@@ -110,6 +123,7 @@ impl Config {
             tasks: entry.targets(),
             climb: entry.climb,
             climb_slope: entry.climb_slope,
+            within_higher: entry.within_higher,
             ..Self::new(file)
         }
     }
@@ -136,6 +150,9 @@ impl Config {
         if !self.climb_slope.is_learned() {
             a.push(format!("--climb-slope={}", self.climb_slope.as_str()).into());
         }
+        if self.within_higher {
+            a.push("--within-higher".into());
+        }
         a
     }
 }
@@ -152,6 +169,7 @@ impl Args {
             no_refine: self.no_refine,
             climb: self.climb,
             climb_slope: self.climb_slope,
+            within_higher: self.within_higher,
         }
     }
 }
@@ -258,16 +276,15 @@ fn observe(sources: &[Source], s: &State) -> Vec<f64> {
         .collect()
 }
 
-/// Takes each task field's target from `table` (else its default) and, when they differ from
-/// `targets`, recomputes the response (Eq. 11) and counts a new target set in `header`.
+/// Takes each task field's target from `table` (else its default); when they differ from
+/// `targets` (and fit their fields), takes them and counts a new target set in `header`.
+/// Whether they changed.
 fn update_targets(
-    skill: &skillfield_skill::Skill,
     task_fields: &[TaskField],
     table: &TaskTable,
     targets: &mut [Option<(Vec<f64>, Relation)>],
     header: &mut ResponseHeader,
-    response: &mut SparseActivation,
-) {
+) -> bool {
     let new: Vec<Option<(Vec<f64>, Relation)>> = task_fields
         .iter()
         .map(|t| match table.task(&t.name) {
@@ -285,22 +302,49 @@ fn update_targets(
     if new != *targets && usable {
         targets.clone_from_slice(&new);
         header.targets_seq += 1;
-        let given: Vec<(&str, &[f64], Relation)> = task_fields
-            .iter()
-            .zip(targets.iter())
-            .filter_map(|(t, v)| v.as_ref().map(|(v, r)| (t.name.as_str(), v.as_slice(), *r)))
-            .collect();
-        if given.is_empty() {
+        return true;
+    }
+    false
+}
+
+/// Where a response is computed.
+#[derive(Debug, Clone, Copy)]
+enum Within<'a> {
+    /// On the whole motor field.
+    Field,
+    /// On these units only (ascending): the higher-priority skills' ([`Args::within_higher`]).
+    Units(&'a [u32]),
+    /// Nowhere: no higher-priority skill answers.
+    Nothing,
+}
+
+/// The response (Eq. 11) to `targets` on `within` into `response`; a target the skill refuses
+/// is logged and dropped (the response is then empty).
+fn compute_response(
+    skill: &skillfield_skill::Skill,
+    task_fields: &[TaskField],
+    targets: &mut [Option<(Vec<f64>, Relation)>],
+    within: Within<'_>,
+    response: &mut SparseActivation,
+) {
+    let given: Vec<(&str, &[f64], Relation)> = task_fields
+        .iter()
+        .zip(targets.iter())
+        .filter_map(|(t, v)| v.as_ref().map(|(v, r)| (t.name.as_str(), v.as_slice(), *r)))
+        .collect();
+    let motor = skill.meta.motor.as_str();
+    let answer = match within {
+        _ if given.is_empty() => Ok(SparseActivation::default()),
+        Within::Nothing => Ok(SparseActivation::default()),
+        Within::Field => skill.respond(&given, motor),
+        Within::Units(units) => skill.respond_within(&given, motor, units),
+    };
+    match answer {
+        Ok(r) => *response = r,
+        Err(e) => {
+            tracing::warn!(error = %format!("{:#}", anyhow::Error::from(e)), "task refused");
             response.clear();
-        } else {
-            match skill.respond(&given, skill.meta.motor.as_str()) {
-                Ok(r) => *response = r,
-                Err(e) => {
-                    tracing::warn!(error = %format!("{:#}", anyhow::Error::from(e)), "task refused");
-                    response.clear();
-                    targets.iter_mut().for_each(|t| *t = None);
-                }
-            }
+            targets.iter_mut().for_each(|t| *t = None);
         }
     }
 }
@@ -332,6 +376,12 @@ pub struct SkillNode {
     /// The response's non-zero units (Eq. 11; [`Skill::respond`]).
     response: SparseActivation,
     header: ResponseHeader,
+    /// Answers only on the units of the skills above its priority ([`Args::within_higher`]).
+    within_higher: bool,
+    /// Those units (ascending; `None`: no such skill answers).
+    within: Option<Vec<u32>>,
+    /// They changed since the last response.
+    within_new: bool,
 }
 
 impl SkillNode {
@@ -427,6 +477,9 @@ impl SkillNode {
             state: None,
             command: None,
             header,
+            within_higher: false,
+            within: None,
+            within_new: false,
             skill: std::sync::Arc::new(skill),
         })
     }
@@ -461,6 +514,27 @@ impl SkillNode {
     pub fn with_climb_slope(mut self, slope: ClimbSlope) -> Self {
         self.climb_slope = slope;
         self
+    }
+
+    /// The same node answering only on the units of the skills above its priority (see
+    /// [`Args::within_higher`]), which [`SkillNode::on_higher`] hands it.
+    pub fn with_within_higher(mut self, within_higher: bool) -> Self {
+        self.within_higher = within_higher;
+        self
+    }
+
+    /// Whether it answers only on the higher-priority skills' units.
+    pub fn within_higher(&self) -> bool {
+        self.within_higher
+    }
+
+    /// The units the skills above its priority answer on now (ascending; `None`: none of them
+    /// answers): with [`SkillNode::with_within_higher`] its response is computed on them.
+    pub fn on_higher(&mut self, units: Option<Vec<u32>>) {
+        if self.within != units {
+            self.within = units;
+            self.within_new = true;
+        }
     }
 
     /// The skill's name on the bus.
@@ -580,17 +654,42 @@ impl SkillNode {
     pub fn on_tick(&mut self) -> Result<(&ResponseHeader, &SparseActivation)> {
         // Targets are looked at only when a new table came: a refused target is not retried
         // every tick.
+        let mut recompute = false;
         if std::mem::take(&mut self.table_new) {
             self.header.tasks_seq = self.table.seq;
             self.header.tasks_origin = self.table.origin;
-            update_targets(
-                &self.skill,
+            recompute = update_targets(
                 &self.task_fields,
                 &self.table,
                 &mut self.targets,
                 &mut self.header,
+            );
+        }
+        // A skill that answers within the higher-priority skills' units answers again when
+        // those change; its targets have not (the arbiter does not re-select for it).
+        recompute |= std::mem::take(&mut self.within_new);
+        if recompute {
+            let within = match (&self.within, self.within_higher) {
+                (_, false) => Within::Field,
+                (Some(units), true) => Within::Units(units),
+                (None, true) => Within::Nothing,
+            };
+            let t0 = std::time::Instant::now();
+            compute_response(
+                &self.skill,
+                &self.task_fields,
+                &mut self.targets,
+                within,
                 &mut self.response,
             );
+            if let Within::Units(units) = within {
+                tracing::info!(
+                    within = units.len(),
+                    answered = self.response.len(),
+                    ms = t0.elapsed().as_secs_f64() * 1e3,
+                    "answered on the higher skill's units"
+                );
+            }
         }
         let has_task = self.targets.iter().any(Option::is_some);
         let header = &mut self.header;
@@ -817,7 +916,8 @@ fn start_node(args: &Args) -> Result<(SkillNode, String, Option<Transposing>)> {
         &origin,
     )?
     .with_climb(args.climb)
-    .with_climb_slope(args.climb_slope);
+    .with_climb_slope(args.climb_slope)
+    .with_within_higher(args.within_higher);
     let mut transposing = None;
     if transpose {
         node = node.waiting_for_models();
@@ -895,6 +995,14 @@ pub trait Responder {
     fn on_state(&mut self, s: State);
     /// The arbiter's command (rad), its `seq` and the arbiter's origin, or `None`.
     fn on_command(&mut self, command: Option<(&[f64], u64, u64)>);
+    /// Whether it answers only on the units of the skills above its priority
+    /// ([`Args::within_higher`]); the loop then reads their responses and hands the units
+    /// over through [`Responder::on_higher`].
+    fn within_higher(&self) -> bool {
+        false
+    }
+    /// The units the skills above its priority answer on now (ascending; `None`: none does).
+    fn on_higher(&mut self, _units: Option<Vec<u32>>) {}
     /// One tick: computes the response and hands its header and dense values to `publish`
     /// (once; not at all publishes nothing this tick). An error stops the process.
     fn respond(
@@ -928,6 +1036,12 @@ impl Responder for FileSkill {
     }
     fn on_command(&mut self, command: Option<(&[f64], u64, u64)>) {
         self.node.on_command(command);
+    }
+    fn within_higher(&self) -> bool {
+        self.node.within_higher()
+    }
+    fn on_higher(&mut self, units: Option<Vec<u32>>) {
+        self.node.on_higher(units);
     }
     fn respond(
         &mut self,
@@ -989,6 +1103,29 @@ pub fn run(args: &Args) -> Result<()> {
         },
         &mut skill,
     )?;
+    Ok(())
+}
+
+/// Hands the newest task table, state and command that arrived to `skill`.
+fn take_inputs(
+    skill: &mut dyn Responder,
+    tasks_in: &skillfield_bus::Inbox<TaskTable>,
+    state_in: &skillfield_bus::Inbox<State>,
+    selection_in: &skillfield_bus::SliceInbox<SelectionHeader>,
+) -> Result<()> {
+    if let Some(t) = tasks_in.latest()? {
+        skill.on_tasks(t);
+    }
+    if let Some(s) = state_in.latest()? {
+        skill.on_state(s);
+    }
+    if let Some(h) = selection_in.each_with(|h, _| *h)? {
+        let dof = (h.dof as usize).min(MAX_DOF);
+        skill.on_command(
+            (h.has_peak.get() && h.command_seq > 0)
+                .then(|| (&h.command[..dof], h.command_seq, h.origin)),
+        );
+    }
     Ok(())
 }
 
@@ -1055,6 +1192,10 @@ pub fn serve(opts: &Serve, skill: &mut dyn Responder) -> Result<u64> {
     );
     let mut responses = 0u64;
     let mut watch = skillfield_bus::process::LauncherWatch::new(opts.launcher);
+    // A skill that answers within the higher skills' units reads their responses; what it
+    // is (id, priority, motor field) comes from its own first response.
+    let mut higher = skill.within_higher().then(|| higher::Higher::new(&name_s));
+    let mut own: Option<higher::Own> = None;
     loop {
         let mut stop = false;
         let wake = wait_once(&ws, period * 4, |id| {
@@ -1082,22 +1223,20 @@ pub fn serve(opts: &Serve, skill: &mut dyn Responder) -> Result<u64> {
             break;
         }
         info_out.update_connections()?;
-        if let Some(t) = tasks_in.latest()? {
-            skill.on_tasks(t);
-        }
-        if let Some(s) = state_in.latest()? {
-            skill.on_state(s);
-        }
-        if let Some(h) = selection_in.each_with(|h, _| *h)? {
-            let dof = (h.dof as usize).min(MAX_DOF);
-            skill.on_command(
-                (h.has_peak.get() && h.command_seq > 0)
-                    .then(|| (&h.command[..dof], h.command_seq, h.origin)),
-            );
+        take_inputs(skill, &tasks_in, &state_in, &selection_in)?;
+        if let (Some(h), Some(o)) = (higher.as_mut(), own)
+            && let Some(units) = h.poll(&bus, o, std::time::Instant::now())
+        {
+            skill.on_higher(units);
         }
         // The response travels when it changed (a new target, a new model of it) or a
         // reader needs it; else the header alone (crate skillfield_bus::field).
         skill.respond(&mut |header, response| {
+            own = Some(higher::Own {
+                skill_id: header.skill_id,
+                priority: header.priority,
+                field_hash: header.field_hash,
+            });
             publish_field(&mut outbox, header, response)?;
             responses += 1;
             Ok(())
@@ -1132,6 +1271,7 @@ mod tests {
             no_refine: true,
             climb: true,
             climb_slope: ClimbSlope::Observed,
+            within_higher: true,
         };
         for cfg in [Config::new(PathBuf::from("k.skill")), full] {
             let mut line: Vec<std::ffi::OsString> =

@@ -273,3 +273,50 @@ fn until_its_models_are_ready_a_skill_says_one_is_pending() {
     n.on_state(state(0.5, 0.2));
     assert!(!n.on_tick().unwrap().0.flags.model_pending());
 }
+
+/// A skill that answers within the higher skills' units answers nothing until one answers,
+/// then exactly its own response on their units, recomputed when they change without a new
+/// target set (the arbiter re-selects for targets only); a skill that does not, ignores them.
+#[test]
+fn within_the_higher_skills_units_it_answers_its_response_there_only() {
+    let mut plain = node(&["b_only=0.3"], true);
+    let full: Vec<(u32, f32)> = plain.on_tick().unwrap().1.iter().collect();
+    let units: Vec<u32> = (0..100)
+        .filter(|u| u % 10 < 5 && (u / 10) % 2 == 0)
+        .collect();
+    let on = |full: &[(u32, f32)]| -> Vec<(u32, f32)> {
+        full.iter()
+            .copied()
+            .filter(|(i, _)| units.binary_search(i).is_ok())
+            .collect()
+    };
+    plain.on_higher(Some(units.clone()));
+    assert_eq!(plain.on_tick().unwrap().1.iter().collect::<Vec<_>>(), full);
+
+    let mut n = node(&["b_only=0.3"], true).with_within_higher(true);
+    let (h, r) = n.on_tick().unwrap();
+    assert!(
+        h.flags.has_task() && r.is_empty(),
+        "no higher skill answers yet"
+    );
+    assert_eq!(h.targets_seq, 1);
+    n.on_higher(Some(units.clone()));
+    let (h, r) = n.on_tick().unwrap();
+    let want = on(&full);
+    assert!(!want.is_empty() && want.len() < full.len());
+    assert_eq!(r.iter().collect::<Vec<_>>(), want);
+    assert_eq!(h.targets_seq, 1, "new units are not new targets");
+    n.on_higher(None);
+    assert!(n.on_tick().unwrap().1.is_empty(), "the higher skills left");
+    // A new target while the units stand: recomputed on them.
+    n.on_higher(Some(units.clone()));
+    n.on_tasks(table(&[("b_only", &[0.7], Relation::Equal)]));
+    let (h, r) = n.on_tick().unwrap();
+    assert_eq!(h.targets_seq, 2);
+    let got: Vec<(u32, f32)> = r.iter().collect();
+    let mut other = node(&["b_only=0.7"], true);
+    assert_eq!(
+        got,
+        on(&other.on_tick().unwrap().1.iter().collect::<Vec<_>>())
+    );
+}
