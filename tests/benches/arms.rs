@@ -61,7 +61,7 @@ fn numbers(text: &str, name: &str) -> Vec<f64> {
 fn run_watched(
     cache: &std::path::Path,
     args: &[&str],
-    watch: &[(&str, Vec<String>)],
+    watch: &[(String, Vec<String>)],
 ) -> (f64, BTreeMap<String, u64>) {
     let start = Instant::now();
     let mut child = skillfield_in(cache, args)
@@ -206,24 +206,137 @@ fn arm(name: &str, targets: u32, dir: &TempDir) -> Vec<(String, String)> {
             t_csv.to_str().unwrap(),
         ],
     );
+    // `ARMS_WITHOUT="posture,limits;limits;"`: one reach run per `;`-separated list of skills
+    // left out (`reach --without`), on the same targets and skill files; rows per run are
+    // prefixed with its label. Default: one run with every skill.
+    let variants: Vec<Vec<String>> = std::env::var("ARMS_WITHOUT").map_or_else(
+        |_| vec![Vec::new()],
+        |v| {
+            v.split(';')
+                .map(|l| {
+                    l.split(',')
+                        .filter(|s| !s.is_empty())
+                        .map(str::to_string)
+                        .collect()
+                })
+                .collect()
+        },
+    );
+    let skills: Vec<String> = sys.skills.iter().map(|s| s.name.clone()).collect();
+    let mut results = Vec::new();
+    for without in &variants {
+        let label = if variants.len() == 1 {
+            String::new()
+        } else if without.is_empty() {
+            "all:".to_string()
+        } else {
+            format!("without_{}:", without.join("_"))
+        };
+        let (run_rows, peaks, out) = reach_run(name, system, &t_csv, &cache, dir, &skills, without);
+        for (k, v) in run_rows {
+            rows.push((format!("{label}{k}"), v));
+        }
+        for (k, v) in &peaks {
+            if k != "log" && k != "command" {
+                rows.push((
+                    format!("{label}{k}_mb"),
+                    format!("{:.0}", *v as f64 / 1024.0),
+                ));
+            }
+        }
+        // Each joint task of a skill (a preferred posture): the final joint's distance from
+        // its target, over the rows that converged.
+        for s in &sys.skills {
+            if without.contains(&s.name) {
+                continue;
+            }
+            for t in s.targets() {
+                let Some(j) = sys.motor.dims().iter().position(|d| d.name == t.field) else {
+                    continue;
+                };
+                let rs = skillfield_client::read_csv(&out).unwrap();
+                let mut off: Vec<f64> = rs
+                    .iter()
+                    .filter(|r| r.status == skillfield_client::ReachStatus::Converged)
+                    .filter_map(|r| r.joints.get(j).map(|(_, q)| (q - t.values[0]).abs()))
+                    .collect();
+                off.sort_by(f64::total_cmp);
+                if !off.is_empty() {
+                    rows.push((
+                        format!("{label}{}_off_p50_p95_rad", t.field),
+                        format!("{:.3} / {:.3}", quantile(&off, 0.5), quantile(&off, 0.95)),
+                    ));
+                }
+            }
+        }
+        results.push(out);
+    }
+    if variants.len() > 1 {
+        // Exp. 2's measure per run: the margins against the best possible (the oracle).
+        let mut args = vec!["margins".to_string(), "--robot".into(), robot.into()];
+        for r in &results {
+            args.push("--results".into());
+            args.push(r.to_str().unwrap().into());
+        }
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let out = skillfield_in(&cache, &args).output().unwrap();
+        assert!(
+            out.status.success(),
+            "margins: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        println!(
+            "\n{name}: skillfield margins\n{}",
+            String::from_utf8_lossy(&out.stdout)
+        );
+    }
+    oracle_side_by_side(robot, &t_csv, &mut rows);
+    rows
+}
+
+/// One `reach` run of `system` on the targets `t_csv` with the skills `without` left out:
+/// its rows, the watched processes' peaks and the results file.
+fn reach_run(
+    name: &str,
+    system: &str,
+    t_csv: &std::path::Path,
+    cache: &std::path::Path,
+    dir: &TempDir,
+    skills: &[String],
+    without: &[String],
+) -> (
+    Vec<(String, String)>,
+    BTreeMap<String, u64>,
+    std::path::PathBuf,
+) {
     let ns = Namespace::new(name);
-    let out = dir.join(&format!("{name}-results.csv"));
-    let watch = [
-        (
-            "reach_skill",
-            vec![
-                "service skill".to_string(),
-                ns.name().to_string(),
-                "reach".to_string(),
-            ],
-        ),
-        (
-            "arbiter",
-            vec!["service arbiter".to_string(), ns.name().to_string()],
-        ),
-    ];
+    let tag = without.join("_");
+    let out = dir.join(&format!(
+        "{name}-results{}{tag}.csv",
+        if tag.is_empty() { "" } else { "-without_" }
+    ));
+    let mut rows: Vec<(String, String)> = Vec::new();
+    let mut watch: Vec<(String, Vec<String>)> = skills
+        .iter()
+        .filter(|k| !without.contains(k))
+        .map(|k| {
+            (
+                format!("{k}_skill"),
+                vec![
+                    "service skill".to_string(),
+                    ns.name().to_string(),
+                    k.clone(),
+                ],
+            )
+        })
+        .collect();
+    watch.push((
+        "arbiter".into(),
+        vec!["service arbiter".to_string(), ns.name().to_string()],
+    ));
+    let timeout = std::env::var("ARMS_TIMEOUT").unwrap_or_else(|_| "10".into());
     let (secs, peaks) = run_watched(
-        &cache,
+        cache,
         &[
             "reach",
             "--system",
@@ -235,12 +348,22 @@ fn arm(name: &str, targets: u32, dir: &TempDir) -> Vec<(String, String)> {
             "--namespace",
             ns.name(),
             "--timeout",
-            &std::env::var("ARMS_TIMEOUT").unwrap_or_else(|_| "10".into()),
-        ],
+            &timeout,
+        ]
+        .into_iter()
+        .chain(without.iter().flat_map(|w| ["--without", w.as_str()]))
+        .collect::<Vec<&str>>(),
         &watch,
     );
     let text = std::fs::read_to_string(&out).unwrap();
-    std::fs::copy(&out, repo(&format!("target/arms-bench-{name}.csv"))).unwrap();
+    std::fs::copy(
+        &out,
+        repo(&format!(
+            "target/arms-bench-{name}{}{tag}.csv",
+            if tag.is_empty() { "" } else { "-without_" }
+        )),
+    )
+    .unwrap();
     let err_mm: Vec<f64> = numbers(&text, "error_m").iter().map(|e| e * 1e3).collect();
     let n = column(&text, "status").len();
     let statuses = column(&text, "status");
@@ -309,13 +432,7 @@ fn arm(name: &str, targets: u32, dir: &TempDir) -> Vec<(String, String)> {
         ));
     }
     rows.push(("reach_wall_s".into(), format!("{secs:.0}")));
-    oracle_side_by_side(robot, &t_csv, &mut rows);
-    for (k, v) in &peaks {
-        if k != "log" && k != "command" {
-            rows.push((format!("{k}_mb"), format!("{:.0}", *v as f64 / 1024.0)));
-        }
-    }
-    rows
+    (rows, peaks, out)
 }
 
 /// The repository's oracle on the same targets: multi-start damped least squares inside the
