@@ -900,8 +900,12 @@ fn start_node(args: &Args) -> Result<(SkillNode, String, Option<Transposing>)> {
     // A two-field network computes its local models by forward queries, fast with the
     // transposed copy of its weights. The copy is built on a thread while the skill already
     // publishes its responses (Eq. 11 reads the rows it has), so a restarted skill
-    // contributes again sooner; the models follow once the copy is there.
-    let transpose = skill.net.fields().len() == 2 && !args.no_refine;
+    // contributes again sooner; the models follow once the copy is there. A network kept as
+    // its samples fits its models to them: nothing to transpose, and the copy the thread
+    // starts from would double the process's memory (the Panda's store is 520 MB).
+    let transpose = skill.net.fields().len() == 2
+        && !args.no_refine
+        && skill.net.storage() == skillfield_skill::Storage::Weights;
     if !(args.rate.is_finite() && args.rate > 0.0) {
         bail!("--rate must be > 0");
     }
