@@ -225,12 +225,10 @@ fn arm(name: &str, targets: u32, dir: &TempDir) -> Vec<(String, String)> {
     let skills: Vec<String> = sys.skills.iter().map(|s| s.name.clone()).collect();
     let mut results = Vec::new();
     for without in &variants {
-        let label = if variants.len() == 1 {
-            String::new()
-        } else if without.is_empty() {
-            "all:".to_string()
-        } else {
-            format!("without_{}:", without.join("_"))
+        let label = match variant_tag(without) {
+            _ if variants.len() == 1 => String::new(),
+            t if t.is_empty() => "all:".to_string(),
+            t => format!("{t}:"),
         };
         let (run_rows, peaks, out) = reach_run(name, system, &t_csv, &cache, dir, &skills, without);
         for (k, v) in run_rows {
@@ -246,6 +244,11 @@ fn arm(name: &str, targets: u32, dir: &TempDir) -> Vec<(String, String)> {
         }
         // Each joint task of a skill (a preferred posture): the final joint's distance from
         // its target, over the rows that converged.
+        let converged: Vec<skillfield_client::ReachRow> = skillfield_client::read_csv(&out)
+            .unwrap()
+            .into_iter()
+            .filter(|r| r.status == skillfield_client::ReachStatus::Converged)
+            .collect();
         for s in &sys.skills {
             if without.contains(&s.name) {
                 continue;
@@ -254,10 +257,8 @@ fn arm(name: &str, targets: u32, dir: &TempDir) -> Vec<(String, String)> {
                 let Some(j) = sys.motor.dims().iter().position(|d| d.name == t.field) else {
                     continue;
                 };
-                let rs = skillfield_client::read_csv(&out).unwrap();
-                let mut off: Vec<f64> = rs
+                let mut off: Vec<f64> = converged
                     .iter()
-                    .filter(|r| r.status == skillfield_client::ReachStatus::Converged)
                     .filter_map(|r| r.joints.get(j).map(|(_, q)| (q - t.values[0]).abs()))
                     .collect();
                 off.sort_by(f64::total_cmp);
@@ -294,6 +295,15 @@ fn arm(name: &str, targets: u32, dir: &TempDir) -> Vec<(String, String)> {
     rows
 }
 
+/// The name of the run that leaves out `without`: empty for none, else `without_A_B`.
+fn variant_tag(without: &[String]) -> String {
+    if without.is_empty() {
+        String::new()
+    } else {
+        format!("without_{}", without.join("_"))
+    }
+}
+
 /// One `reach` run of `system` on the targets `t_csv` with the skills `without` left out:
 /// its rows, the watched processes' peaks and the results file.
 fn reach_run(
@@ -310,11 +320,11 @@ fn reach_run(
     std::path::PathBuf,
 ) {
     let ns = Namespace::new(name);
-    let tag = without.join("_");
-    let out = dir.join(&format!(
-        "{name}-results{}{tag}.csv",
-        if tag.is_empty() { "" } else { "-without_" }
-    ));
+    let suffix = match variant_tag(without) {
+        t if t.is_empty() => t,
+        t => format!("-{t}"),
+    };
+    let out = dir.join(&format!("{name}-results{suffix}.csv"));
     let mut rows: Vec<(String, String)> = Vec::new();
     let mut watch: Vec<(String, Vec<String>)> = skills
         .iter()
@@ -356,14 +366,7 @@ fn reach_run(
         &watch,
     );
     let text = std::fs::read_to_string(&out).unwrap();
-    std::fs::copy(
-        &out,
-        repo(&format!(
-            "target/arms-bench-{name}{}{tag}.csv",
-            if tag.is_empty() { "" } else { "-without_" }
-        )),
-    )
-    .unwrap();
+    std::fs::copy(&out, repo(&format!("target/arms-bench-{name}{suffix}.csv"))).unwrap();
     let err_mm: Vec<f64> = numbers(&text, "error_m").iter().map(|e| e * 1e3).collect();
     let n = column(&text, "status").len();
     let statuses = column(&text, "status");

@@ -87,7 +87,7 @@ fn a_skill_within_the_higher_ones_answers_only_on_their_units_and_the_arm_reache
         assert!(a <= w, "answered {a} of {w} units");
     }
     assert!(answered.iter().any(|a| *a > 0.0), "{answered:?}");
-    // Its status row shows it active with the reach skill.
+    // Its targets were taken (a refused one would answer nothing).
     assert!(
         !log.contains("task refused"),
         "no target of the limits skill was refused:\n{log}"

@@ -43,19 +43,27 @@ fn fields() -> (FieldSpec, FieldSpec) {
     (joints, h)
 }
 
+/// A posture drawn uniformly from the joints' ranges.
+fn random_posture(rng: &mut impl Rng, joints: &FieldSpec) -> Vec<f64> {
+    joints
+        .dims()
+        .iter()
+        .map(|d| rng.random_range(d.lo..d.hi))
+        .collect()
+}
+
+/// A sample: posture `q` and its hand position.
+fn sample_of(q: Vec<f64>) -> Vec<f64> {
+    let h = hand(&q);
+    let mut s = q;
+    s.extend(h);
+    s
+}
+
 fn babble(n: usize, seed: u64, joints: &FieldSpec) -> Vec<Vec<f64>> {
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     (0..n)
-        .map(|_| {
-            let q: Vec<f64> = joints
-                .dims()
-                .iter()
-                .map(|d| rng.random_range(d.lo..d.hi))
-                .collect();
-            let mut s = q.clone();
-            s.extend(hand(&q));
-            s
-        })
+        .map(|_| sample_of(random_posture(&mut rng, joints)))
         .collect()
 }
 
@@ -99,11 +107,7 @@ fn the_sample_store_answers_as_the_trained_weights_bit_for_bit() {
     let mut nonzero = 0;
     for k in 0..40 {
         // Inverse: a reachable hand position (and a few off the babbled set).
-        let q: Vec<f64> = joints
-            .dims()
-            .iter()
-            .map(|d| rng.random_range(d.lo..d.hi))
-            .collect();
+        let q = random_posture(&mut rng, &joints);
         let target = hand(&q);
         let g = h.encode(&target).unwrap();
         let want = net.query(&[(1, Given::from(&g))], 0).unwrap();
@@ -245,11 +249,7 @@ fn the_answer_above_a_floor_is_the_full_answer_cut_there() {
     let mut rng = rand::rngs::StdRng::seed_from_u64(21);
     let mut kept = 0;
     for k in 0..20 {
-        let q: Vec<f64> = joints
-            .dims()
-            .iter()
-            .map(|d| rng.random_range(d.lo..d.hi))
-            .collect();
+        let q = random_posture(&mut rng, &joints);
         let gh = h.encode(&hand(&q)).unwrap();
         let gj = joints.encode(&q).unwrap();
         for (given, want) in [((1, &gh), 0), ((0, &gj), 1)] {
@@ -291,17 +291,7 @@ fn the_answer_within_a_set_of_units_is_the_answer_above_the_floor_there() {
     // Samples anywhere, and samples on the joint units' centres (the 10-per-joint grid, where
     // only a unit's direct neighbours' samples can reach it).
     let grid: Vec<Vec<f64>> = (0..joints.units())
-        .map(|u| {
-            let q: Vec<f64> = joints
-                .unit_coords(u)
-                .iter()
-                .zip(joints.dims())
-                .map(|(&c, d)| d.lo + c as f64 * d.spacing())
-                .collect();
-            let mut s = q.clone();
-            s.extend(hand(&q));
-            s
-        })
+        .map(|u| sample_of(joints.centre(u)))
         .collect();
     for (k, samples) in [babble(10_000, 5, &joints), grid].iter().enumerate() {
         let mut store = SampleNet::new(vec![joints.clone(), h.clone()]).unwrap();
@@ -314,19 +304,11 @@ fn answers_within(store: &SampleNet, joints: &FieldSpec, h: &FieldSpec, seed: u6
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     let mut kept = 0;
     for k in 0..10 {
-        let q: Vec<f64> = joints
-            .dims()
-            .iter()
-            .map(|d| rng.random_range(d.lo..d.hi))
-            .collect();
+        let q = random_posture(&mut rng, joints);
         let gh = h.encode(&hand(&q)).unwrap();
         let gj = joints.encode(&q).unwrap();
         // Another target's answer: the units a higher-priority skill would answer on.
-        let q2: Vec<f64> = joints
-            .dims()
-            .iter()
-            .map(|d| rng.random_range(d.lo..d.hi))
-            .collect();
+        let q2 = random_posture(&mut rng, joints);
         let other = store
             .query_above(&[(1, Given::from(&h.encode(&hand(&q2)).unwrap()))], 0, 0.3)
             .unwrap();

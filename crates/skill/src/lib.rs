@@ -286,19 +286,13 @@ impl Skill {
         };
         match &self.net {
             Network::Weights(_) => {
-                let mut dense = self.query_targets(given, want)?;
-                if let Some(within) = within {
-                    let (_, f) = self.field(want)?;
-                    check_within(f, within).map_err(net_error)?;
-                    let mut keep = vec![false; dense.len()];
-                    within.iter().for_each(|&u| keep[u as usize] = true);
-                    dense
-                        .iter_mut()
-                        .zip(&keep)
-                        .filter(|(_, k)| !**k)
-                        .for_each(|(v, _)| *v = 0.0);
-                }
-                Ok(SparseActivation::from_dense(&dense, 0.0))
+                let all = SparseActivation::from_dense(&self.query_targets(given, want)?, 0.0);
+                let Some(within) = within else {
+                    return Ok(all);
+                };
+                check_within(self.field(want)?.1, within).map_err(net_error)?;
+                let kept = all.iter().filter(|(i, _)| within.binary_search(i).is_ok());
+                Ok(SparseActivation::from_ascending(kept).expect("a subset of ascending units"))
             }
             Network::Samples(net) => {
                 let acts = self.encode_targets(given)?;

@@ -94,47 +94,49 @@ impl Higher {
                 }
             }
         }
-        let above = |p: &Peer| {
-            p.header.filter(|h| {
-                h.skill_id != own.skill_id
-                    && h.priority > own.priority
-                    && h.field_hash == own.field_hash
-                    && h.flags.has_task()
-                    && p.copy.units().is_some()
-                    && p.last_rx.is_some_and(|t| now.duration_since(t) <= STALE)
+        // The fresh skills above this one with a task, and the highest of them: under strict
+        // priorities the selection lies on its answer (the ones between add only units on it).
+        let above: Vec<(&Peer, &ResponseHeader)> = self
+            .peers
+            .values()
+            .filter_map(|p| {
+                p.header
+                    .as_ref()
+                    .filter(|h| {
+                        h.skill_id != own.skill_id
+                            && h.priority > own.priority
+                            && h.field_hash == own.field_hash
+                            && h.flags.has_task()
+                            && p.copy.units().is_some()
+                            && p.last_rx.is_some_and(|t| now.duration_since(t) <= STALE)
+                    })
+                    .map(|h| (p, h))
             })
-        };
-        // The highest of them: under strict priorities the selection lies on its answer
-        // (the ones between add only units on it).
-        let top = self
-            .peers
-            .values()
-            .filter_map(|p| above(p).map(|h| h.priority))
-            .reduce(f32::max);
-        let highest = |p: &&Peer| top.is_some_and(|t| above(p).is_some_and(|h| h.priority == t));
-        let mut key: Vec<(u64, u64, u64)> = self
-            .peers
-            .values()
-            .filter(highest)
-            .filter_map(|p| p.header.map(|h| (h.skill_id, h.origin, p.version)))
+            .collect();
+        let top = above.iter().map(|(_, h)| h.priority).reduce(f32::max);
+        let highest: Vec<&(&Peer, &ResponseHeader)> = above
+            .iter()
+            .filter(|(_, h)| Some(h.priority) == top)
+            .collect();
+        let mut key: Vec<(u64, u64, u64)> = highest
+            .iter()
+            .map(|(p, h)| (h.skill_id, h.origin, p.version))
             .collect();
         key.sort_unstable();
         if self.key.as_ref() == Some(&key) {
             return None;
         }
-        self.key = Some(key.clone());
-        if key.is_empty() {
-            return Some(None);
-        }
-        let mut units: Vec<u32> = self
-            .peers
-            .values()
-            .filter(highest)
-            .flat_map(|p| p.copy.units().unwrap_or(&[]).iter().map(|u| u.index))
-            .collect();
-        units.sort_unstable();
-        units.dedup();
-        Some(Some(units))
+        let units = (!key.is_empty()).then(|| {
+            let mut units: Vec<u32> = highest
+                .iter()
+                .flat_map(|(p, _)| p.copy.units().unwrap_or(&[]).iter().map(|u| u.index))
+                .collect();
+            units.sort_unstable();
+            units.dedup();
+            units
+        });
+        self.key = Some(key);
+        Some(units)
     }
 
     /// Follows the skills now on the bus (other than this one) and forgets those gone.

@@ -334,10 +334,9 @@ fn compute_response(
         .collect();
     let motor = skill.meta.motor.as_str();
     let answer = match within {
-        _ if given.is_empty() => Ok(SparseActivation::default()),
-        Within::Nothing => Ok(SparseActivation::default()),
-        Within::Field => skill.respond(&given, motor),
-        Within::Units(units) => skill.respond_within(&given, motor, units),
+        Within::Field if !given.is_empty() => skill.respond(&given, motor),
+        Within::Units(units) if !given.is_empty() => skill.respond_within(&given, motor, units),
+        _ => Ok(SparseActivation::default()),
     };
     match answer {
         Ok(r) => *response = r,
