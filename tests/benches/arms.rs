@@ -433,6 +433,26 @@ fn reach_run(
             "arbiter_ticks_per_s".into(),
             format!("{:.0}", field(l, "rate_hz").unwrap_or(f64::NAN)),
         ));
+        // Where the ticks went: the simulator's states the arbiter never took (it was busy
+        // or not scheduled), ticks longer than a period and the longest.
+        let states = log
+            .lines()
+            .find(|l| l.contains(" stopped ticks=") && !l.contains("arbiter stopped"))
+            .and_then(|l| field(l, "ticks"));
+        if let (Some(missed), Some(states)) = (field(l, "missed_states"), states) {
+            rows.push((
+                "arbiter_missed_states".into(),
+                format!("{missed:.0} of {states:.0} ({:.1} %)", 100.0 * missed / states),
+            ));
+        }
+        rows.push((
+            "arbiter_overruns_longest_ms".into(),
+            format!(
+                "{:.0} / {:.1}",
+                field(l, "overruns").unwrap_or(f64::NAN),
+                field(l, "longest_tick_ms").unwrap_or(f64::NAN)
+            ),
+        ));
     }
     rows.push(("reach_wall_s".into(), format!("{secs:.0}")));
     (rows, peaks, out)

@@ -555,7 +555,9 @@ impl SampleNet {
     /// The local linear model of field `1 - field` at value `x` of field `field`: a
     /// least-squares fit `y(x') ~ value + slope (x' - x)` over the samples whose value on
     /// `field` lies within 1.5 grid steps of `x` in every dimension, each weighted by the
-    /// field's encoding Gaussian (Eq. 1-2, its `sigma`) of its distance to `x`. It is the
+    /// field's encoding Gaussian (Eq. 1-2, its `sigma`) of its distance to `x`, tapered to 0
+    /// toward the window's edge ([`fit_taper`]) so that the fit moves continuously with `x`
+    /// as samples enter and leave the window. It is the
     /// secant of the learned mapping over about a grid step, which is what the refinement
     /// (Eq. 18's local gradient) needs of the forward prediction; it uses only the samples.
     /// `None` where fewer samples than `dims + 1` are near `x` (no association there).
@@ -591,10 +593,11 @@ impl SampleNet {
                     .zip(&at)
                     .map(|(p, a)| p - a)
                     .collect();
-                if dx.iter().any(|d| d.abs() > 1.5) {
+                let taper: f64 = dx.iter().map(|d| fit_taper(d.abs())).product();
+                if taper <= 0.0 {
                     continue;
                 }
-                let w = (-dx.iter().map(|d| d * d).sum::<f64>() * inv2s2).exp();
+                let w = taper * (-dx.iter().map(|d| d * d).sum::<f64>() * inv2s2).exp();
                 self.part_into(p as usize, other, &mut xw);
                 rows.push((w, dx, xw.clone()));
             }
@@ -642,6 +645,22 @@ impl SampleNet {
             slope,
             samples: rows.len(),
         }))
+    }
+}
+
+/// The local fit's taper of a sample `d` grid steps from `x` in one dimension: 1 within one
+/// grid step, 0 from 1.5 on, a smoothstep between. Without it the fit jumped where a joint
+/// crossed half a grid step: grid-babbled samples sit on the unit centres, so a whole layer
+/// of them (0.07 of the centre's Gaussian weight each) entered the window on one side as
+/// another left it on the other, and the fit's value moved by millimetres at a still posture.
+fn fit_taper(d: f64) -> f64 {
+    if d <= 1.0 {
+        1.0
+    } else if d >= 1.5 {
+        0.0
+    } else {
+        let t = (1.5 - d) / 0.5;
+        t * t * (3.0 - 2.0 * t)
     }
 }
 

@@ -421,6 +421,50 @@ fn the_local_fit_is_the_slope_of_the_samples() {
 
 /// A store rebuilt from its values answers as the original; values that are not whole
 /// samples, or not finite, are refused naming the sample.
+/// The local fit moves continuously with the posture: grid-babbled samples enter and leave
+/// its window as a joint crosses half a grid step, and a fit whose value jumped there would
+/// make the refinement (which carries the observation by the fit's prediction) chase a few
+/// millimetres back and forth at a still posture.
+#[test]
+fn the_local_fit_is_continuous_where_samples_enter_its_window() {
+    let (joints, h) = fields();
+    let mut samples = Vec::new();
+    for flat in 0..joints.units() {
+        samples.push(sample_of(joints.centre(flat)));
+    }
+    let mut store = SampleNet::new(vec![joints.clone(), h.clone()]).unwrap();
+    store.train(&samples).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+    let eps = 1e-7;
+    let mut worst = 0.0f64;
+    for _ in 0..40 {
+        // A posture with joint `k` just below and just above a half-step boundary.
+        let mut g = joints.value_to_grid(&random_posture(&mut rng, &joints));
+        let k = rng.random_range(0..joints.ndim());
+        g[k] = g[k].floor().clamp(1.0, 7.0) + 0.5;
+        let fit_at = |d: f64| {
+            let mut x = g.clone();
+            x[k] += d;
+            store
+                .local_fit(0, &joints.grid_to_value(&x))
+                .unwrap()
+                .expect("samples near")
+        };
+        let (below, above) = (fit_at(-eps), fit_at(eps));
+        for (a, b) in below.value.iter().zip(&above.value) {
+            worst = worst.max((a - b).abs());
+        }
+        for (a, b) in below.slope.iter().zip(&above.slope) {
+            assert!((a - b).abs() < 1e-4, "slope jumps at {g:?}: {a} / {b}");
+        }
+    }
+    // 1e-7 grid steps of a hand that moves at most ~0.1 m per grid step.
+    assert!(
+        worst < 1e-6,
+        "the fit's value jumps by {worst} m across a boundary"
+    );
+}
+
 #[test]
 fn a_store_rebuilt_from_its_values_is_the_same() {
     let (joints, h) = fields();

@@ -153,6 +153,40 @@ impl Schedule {
     }
 }
 
+/// Where the control loop's time goes, logged as it stops: what the rate (ticks over the
+/// run's seconds) does not say.
+#[derive(Debug, Default)]
+struct LoopStats {
+    /// The last state taken: its origin and sequence number.
+    last_state: Option<(u64, u64)>,
+    /// States the simulator sent that the loop never took (a newer one replaced each in the
+    /// inbox while the loop was busy): ticks the arbiter lost to its own work.
+    missed_states: u64,
+    /// Ticks whose work (from the wake to the tick's messages sent) took longer than a
+    /// period, and the longest.
+    overruns: u64,
+    longest: Duration,
+}
+
+impl LoopStats {
+    fn took_state(&mut self, s: &State) {
+        if let Some((origin, seq)) = self.last_state
+            && origin == s.origin
+            && s.seq > seq + 1
+        {
+            self.missed_states += s.seq - seq - 1;
+        }
+        self.last_state = Some((s.origin, s.seq));
+    }
+
+    fn ticked(&mut self, work: Duration, period: Duration) {
+        if work > period {
+            self.overruns += 1;
+        }
+        self.longest = self.longest.max(work);
+    }
+}
+
 /// What the arbiter publishes each tick.
 struct Outs {
     command: skillfield_bus::Outbox<skillfield_bus::Command>,
@@ -339,6 +373,7 @@ pub fn run(args: &Args) -> Result<()> {
     let began = Instant::now();
     let mut schedule = Schedule::new(rate, began);
     let mut last_sweep = Instant::now() - Duration::from_secs(1);
+    let mut stats = LoopStats::default();
     loop {
         let mut rescan = false;
         let mut got_state = false;
@@ -378,6 +413,7 @@ pub fn run(args: &Args) -> Result<()> {
         }
         serve_tasks(&mut arb, &requests, &table_out)?;
         if let Some(s) = state_in.latest()? {
+            stats.took_state(&s);
             arb.on_state(s, now);
         }
         for (skill, inbox) in &skills.inboxes {
@@ -389,10 +425,11 @@ pub fn run(args: &Args) -> Result<()> {
         }
         let tick = arb.on_tick(now)?;
         outs.publish(&mut arb, &tick, now)?;
+        stats.ticked(now.elapsed(), schedule.period);
     }
     drop(rescan_tx);
     let _ = housekeeper.join();
-    log_stopped(&arb, began, &mut receipts);
+    log_stopped(&arb, began, &stats, &mut receipts);
     Ok(())
 }
 
@@ -459,7 +496,7 @@ impl Receipts {
 }
 
 /// The arbiter's counts since `began`, logged as it stops (the harnesses read them).
-fn log_stopped(arb: &Arbiter, began: Instant, receipts: &mut Receipts) {
+fn log_stopped(arb: &Arbiter, began: Instant, stats: &LoopStats, receipts: &mut Receipts) {
     let seconds = began.elapsed().as_secs_f64();
     #[allow(clippy::cast_precision_loss)]
     let rate_hz = arb.ticks() as f64 / seconds.max(1e-9);
@@ -468,6 +505,9 @@ fn log_stopped(arb: &Arbiter, began: Instant, receipts: &mut Receipts) {
         settled_ticks = arb.settled_ticks(),
         seconds,
         rate_hz,
+        missed_states = stats.missed_states,
+        overruns = stats.overruns,
+        longest_tick_ms = stats.longest.as_secs_f64() * 1e3,
         "arbiter stopped"
     );
     receipts.log();
