@@ -442,7 +442,10 @@ fn reach_run(
         if let (Some(missed), Some(states)) = (field(l, "missed_states"), states) {
             rows.push((
                 "arbiter_missed_states".into(),
-                format!("{missed:.0} of {states:.0} ({:.1} %)", 100.0 * missed / states),
+                format!(
+                    "{missed:.0} of {states:.0} ({:.1} %)",
+                    100.0 * missed / states
+                ),
             ));
         }
         rows.push((

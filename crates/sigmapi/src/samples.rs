@@ -556,8 +556,8 @@ impl SampleNet {
     /// least-squares fit `y(x') ~ value + slope (x' - x)` over the samples whose value on
     /// `field` lies within 1.5 grid steps of `x` in every dimension, each weighted by the
     /// field's encoding Gaussian (Eq. 1-2, its `sigma`) of its distance to `x`, tapered to 0
-    /// toward the window's edge ([`fit_taper`]) so that the fit moves continuously with `x`
-    /// as samples enter and leave the window. It is the
+    /// between 1 and 1.5 grid steps in each dimension (a smoothstep) so that the fit moves
+    /// continuously with `x` as samples enter and leave the window. It is the
     /// secant of the learned mapping over about a grid step, which is what the refinement
     /// (Eq. 18's local gradient) needs of the forward prediction; it uses only the samples.
     /// `None` where fewer samples than `dims + 1` are near `x` (no association there).

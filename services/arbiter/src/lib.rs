@@ -159,8 +159,9 @@ impl Schedule {
 struct LoopStats {
     /// The last state taken: its origin and sequence number.
     last_state: Option<(u64, u64)>,
-    /// States the simulator sent that the loop never took (a newer one replaced each in the
-    /// inbox while the loop was busy): ticks the arbiter lost to its own work.
+    /// States the simulator sent that the loop never took: a newer one replaced each in the
+    /// inbox while the loop was busy or not scheduled (on 2 cores beside answering skills,
+    /// mostly the latter: docs/seven.md, "Where the arbiter's ticks go").
     missed_states: u64,
     /// Ticks whose work (from the wake to the tick's messages sent) took longer than a
     /// period, and the longest.
@@ -169,7 +170,8 @@ struct LoopStats {
 }
 
 impl LoopStats {
-    fn took_state(&mut self, s: &State) {
+    /// Counts the state taken, and hands it on.
+    fn took_state(&mut self, s: State) -> State {
         if let Some((origin, seq)) = self.last_state
             && origin == s.origin
             && s.seq > seq + 1
@@ -177,6 +179,7 @@ impl LoopStats {
             self.missed_states += s.seq - seq - 1;
         }
         self.last_state = Some((s.origin, s.seq));
+        s
     }
 
     fn ticked(&mut self, work: Duration, period: Duration) {
@@ -413,8 +416,7 @@ pub fn run(args: &Args) -> Result<()> {
         }
         serve_tasks(&mut arb, &requests, &table_out)?;
         if let Some(s) = state_in.latest()? {
-            stats.took_state(&s);
-            arb.on_state(s, now);
+            arb.on_state(stats.took_state(s), now);
         }
         for (skill, inbox) in &skills.inboxes {
             // Every pending sample: one may carry the content the newest only names.
@@ -522,6 +524,28 @@ mod process_tests {
     struct Cli {
         #[command(flatten)]
         args: Args,
+    }
+
+    #[test]
+    fn the_loop_counts_the_states_it_never_took_and_its_long_ticks() {
+        let mut st = LoopStats::default();
+        let state = |origin, seq| State {
+            origin,
+            seq,
+            ..State::default()
+        };
+        for seq in [1, 2, 5, 6, 6] {
+            st.took_state(state(7, seq));
+        }
+        assert_eq!(st.missed_states, 2, "3 and 4 were never taken");
+        // A restarted simulator counts from 1 again: not a gap.
+        st.took_state(state(8, 1));
+        st.took_state(state(8, 3));
+        assert_eq!(st.missed_states, 3);
+        let period = Duration::from_millis(1);
+        st.ticked(Duration::from_micros(300), period);
+        st.ticked(Duration::from_millis(4), period);
+        assert_eq!((st.overruns, st.longest), (1, Duration::from_millis(4)));
     }
 
     #[test]
