@@ -582,8 +582,8 @@ impl SampleNet {
         let (mut xg, mut xw) = (Vec::new(), Vec::new());
         let mut rows: Vec<(f64, Vec<f64>, Vec<f64>)> = Vec::new(); // weight, dx (grid), y
         let idx = &self.index[field];
-        // The buckets within 1.5 grid steps of `x` in every dimension (3 per dimension).
-        for cell in gf.units_near_grid(&at, 1.5) {
+        // The buckets within the window of `x` in every dimension (3 per dimension).
+        for cell in gf.units_near_grid(&at, FIT_WINDOW) {
             let (a, b) = (idx.ptr[cell] as usize, idx.ptr[cell + 1] as usize);
             for &p in &idx.ids[a..b] {
                 self.part_into(p as usize, field, &mut xg);
@@ -648,18 +648,23 @@ impl SampleNet {
     }
 }
 
+/// The local fit's window: samples within this many grid steps of `x` in every dimension.
+const FIT_WINDOW: f64 = 1.5;
+/// Within this many grid steps (in a dimension) a sample has its full weight in the fit.
+const FIT_FLAT: f64 = 1.0;
+
 /// The local fit's taper of a sample `d` grid steps from `x` in one dimension: 1 within one
 /// grid step, 0 from 1.5 on, a smoothstep between. Without it the fit jumped where a joint
 /// crossed half a grid step: grid-babbled samples sit on the unit centres, so a whole layer
 /// of them (0.07 of the centre's Gaussian weight each) entered the window on one side as
 /// another left it on the other, and the fit's value moved by millimetres at a still posture.
 fn fit_taper(d: f64) -> f64 {
-    if d <= 1.0 {
+    if d <= FIT_FLAT {
         1.0
-    } else if d >= 1.5 {
+    } else if d >= FIT_WINDOW {
         0.0
     } else {
-        let t = (1.5 - d) / 0.5;
+        let t = (FIT_WINDOW - d) / (FIT_WINDOW - FIT_FLAT);
         t * t * (3.0 - 2.0 * t)
     }
 }

@@ -67,6 +67,13 @@ fn babble(n: usize, seed: u64, joints: &FieldSpec) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// One sample on each joint unit's centre (the 10-per-joint grid).
+fn grid_samples(joints: &FieldSpec) -> Vec<Vec<f64>> {
+    (0..joints.units())
+        .map(|u| sample_of(joints.centre(u)))
+        .collect()
+}
+
 /// The weights the samples train (Eq. 20), the hand field indexing them.
 fn trained_weights(joints: &FieldSpec, hand: &FieldSpec, samples: &[Vec<f64>]) -> SigmaPi {
     let mut net = SigmaPi::new(
@@ -290,10 +297,10 @@ fn the_answer_within_a_set_of_units_is_the_answer_above_the_floor_there() {
     let (joints, h) = fields();
     // Samples anywhere, and samples on the joint units' centres (the 10-per-joint grid, where
     // only a unit's direct neighbours' samples can reach it).
-    let grid: Vec<Vec<f64>> = (0..joints.units())
-        .map(|u| sample_of(joints.centre(u)))
-        .collect();
-    for (k, samples) in [babble(10_000, 5, &joints), grid].iter().enumerate() {
+    for (k, samples) in [babble(10_000, 5, &joints), grid_samples(&joints)]
+        .iter()
+        .enumerate()
+    {
         let mut store = SampleNet::new(vec![joints.clone(), h.clone()]).unwrap();
         store.train(samples).unwrap();
         answers_within(&store, &joints, &h, 22 + k as u64);
@@ -419,8 +426,6 @@ fn the_local_fit_is_the_slope_of_the_samples() {
     ));
 }
 
-/// A store rebuilt from its values answers as the original; values that are not whole
-/// samples, or not finite, are refused naming the sample.
 /// The local fit moves continuously with the posture: grid-babbled samples enter and leave
 /// its window as a joint crosses half a grid step, and a fit whose value jumped there would
 /// make the refinement (which carries the observation by the fit's prediction) chase a few
@@ -428,12 +433,8 @@ fn the_local_fit_is_the_slope_of_the_samples() {
 #[test]
 fn the_local_fit_is_continuous_where_samples_enter_its_window() {
     let (joints, h) = fields();
-    let mut samples = Vec::new();
-    for flat in 0..joints.units() {
-        samples.push(sample_of(joints.centre(flat)));
-    }
-    let mut store = SampleNet::new(vec![joints.clone(), h.clone()]).unwrap();
-    store.train(&samples).unwrap();
+    let mut store = SampleNet::new(vec![joints.clone(), h]).unwrap();
+    store.train(&grid_samples(&joints)).unwrap();
     let mut rng = rand::rngs::StdRng::seed_from_u64(11);
     let eps = 1e-7;
     let mut worst = 0.0f64;
@@ -465,6 +466,8 @@ fn the_local_fit_is_continuous_where_samples_enter_its_window() {
     );
 }
 
+/// A store rebuilt from its values answers as the original; values that are not whole
+/// samples, or not finite, are refused naming the sample.
 #[test]
 fn a_store_rebuilt_from_its_values_is_the_same() {
     let (joints, h) = fields();
