@@ -38,6 +38,15 @@ pub struct StallSettings {
     pub radius: f64,
     /// A re-selection whose field forms no peak within this gives up: the input is restored.
     pub forming: Duration,
+    /// Or how many times the error may swing from at most `error` to above `swing_error`,
+    /// with the arm near the command and moving, before the refinement calms: a refinement
+    /// that reaches the target and is walked off it again and again (a lower task's steps
+    /// under the lookahead, the arm behind them), whose dips below `error` would start the
+    /// progress window over (0: off).
+    pub swings: u32,
+    /// The error (task grid steps) a swing rises above: well above `error`, so that the
+    /// error's jitter about the threshold while it converges is no swing.
+    pub swing_error: f64,
 }
 
 impl Default for StallSettings {
@@ -52,6 +61,8 @@ impl Default for StallSettings {
             still: 0.05,
             radius: 1.5,
             forming: Duration::from_millis(500),
+            swings: 3,
+            swing_error: 0.1,
         }
     }
 }
@@ -61,8 +72,9 @@ impl Default for StallSettings {
 pub enum Verdict {
     /// Go on refining.
     Refine,
-    /// The refinement oscillates while the arm follows it: from now on (for this
-    /// superposition) refine only with the arm at the command, then watch again.
+    /// The refinement oscillates, or swings off the target and back, while the arm follows
+    /// it: from now on (for this superposition) refine only with the arm at the command, then
+    /// watch again.
     Calm,
     /// Reset the field and select again, with the input cleared around what was tried.
     Reselect,
@@ -92,6 +104,11 @@ pub struct Stall {
     forming_since: Option<Instant>,
     /// The highest task's error at the last refining tick.
     error: Option<f64>,
+    /// The error has been at or below the threshold since the last swing counted.
+    below: bool,
+    /// Times the error rose from the threshold to above `swing_error`, the arm near the
+    /// command.
+    swings: u32,
 }
 
 impl Stall {
@@ -108,6 +125,8 @@ impl Stall {
             done: settings.tries == 0,
             forming_since: None,
             error: None,
+            below: false,
+            swings: 0,
         }
     }
 
@@ -157,6 +176,7 @@ impl Stall {
     ) -> Verdict {
         self.error = error;
         let Some(e) = error.filter(|e| *e > self.settings.error && !self.done) else {
+            self.below |= error.is_some();
             self.window = None;
             self.best = None;
             return Verdict::Refine;
@@ -166,6 +186,18 @@ impl Stall {
             self.window = None;
             self.best = None;
             return Verdict::Refine;
+        }
+        // Far above the threshold after a dip below it: one more swing.
+        if self.below && e > self.settings.swing_error {
+            self.below = false;
+            self.swings += 1;
+        }
+        if self.settings.swings > 0 && self.swings >= self.settings.swings && moving && !self.calmed
+        {
+            self.calmed = true;
+            self.best = None;
+            self.window = None;
+            return Verdict::Calm;
         }
         // A new best restarts the progress window.
         if !self
@@ -230,6 +262,8 @@ impl Stall {
         self.forming_since = Some(now);
         self.window = None;
         self.best = None;
+        self.below = false;
+        self.swings = 0;
     }
 
     /// A selection formed and is commanded.
@@ -390,6 +424,58 @@ mod tests {
             assert_eq!(
                 s.watch(ms(t0, 10 * k), (&g, &g), (true, 0.0), Some(e)),
                 Verdict::Refine
+            );
+        }
+    }
+
+    #[test]
+    fn an_error_that_swings_off_the_target_and_back_calms_after_a_few_swings() {
+        let t0 = Instant::now();
+        // After a 300 ms approach the error dips below the threshold and swings out to 0.24
+        // grid steps again every 300 ms (shorter than the progress window, which each dip
+        // starts over), the arm moving 0.3 grid steps behind the command.
+        let swing = |k: u64| if k >= 30 && k % 30 < 5 { 0.01 } else { 0.24 };
+        let run = |settings: StallSettings| {
+            let mut s = Stall::new(settings);
+            (0..500u64)
+                .find(|&k| {
+                    let g = [k as f64 * 0.01, 0.0];
+                    s.watch(ms(t0, 10 * k), (&g, &g), (true, 0.3), Some(swing(k))) == Verdict::Calm
+                })
+                .map(|k| (k, s.calmed()))
+        };
+        // The first approach (no dip yet) and the first two swings go on refining; the third
+        // swing calms.
+        assert_eq!(run(StallSettings::default()), Some((3 * 30 + 5, true)));
+        // Without the swing count, the dips keep the progress window from ever running out.
+        let off = StallSettings {
+            swings: 0,
+            ..StallSettings::default()
+        };
+        assert_eq!(run(off), None);
+        // An error that jitters about the threshold (0.01 and 0.05 in turn, every 50 ms)
+        // swings nowhere far: no calm.
+        let mut s = Stall::new(StallSettings::default());
+        for k in 0..300u64 {
+            let e = if k % 10 < 5 { 0.01 } else { 0.05 };
+            let g = [k as f64 * 0.01, 0.0];
+            let v = s.watch(ms(t0, 10 * k), (&g, &g), (true, 0.3), Some(e));
+            assert_ne!(v, Verdict::Calm, "tick {k}");
+        }
+        // One dip and one rise (an arm passing through the target on its way) is no swing
+        // to calm on.
+        let mut s = Stall::new(StallSettings::default());
+        for k in 0..100u64 {
+            let e = if k == 10 {
+                0.01
+            } else {
+                0.24 * (1.0 - k as f64 / 200.0)
+            };
+            let g = [k as f64 * 0.1, 0.0];
+            assert_eq!(
+                s.watch(ms(t0, 10 * k), (&g, &g), (true, 0.3), Some(e)),
+                Verdict::Refine,
+                "tick {k}"
             );
         }
     }
