@@ -24,11 +24,18 @@ pub struct StallSettings {
     pub window: Duration,
     /// Or how long the error may go without a new best (by the factor `progress`): a
     /// refinement that oscillates about a point short of the target, the arm following it.
+    /// Only time with the arm near the command counts (see `near`).
     pub progress_window: Duration,
+    /// After a [`Verdict::Calm`], the refinement steps only with the arm at the command, a
+    /// step every few hundred milliseconds: its progress is then judged over this many
+    /// steps (changes of the command) without a new best instead of over the window.
+    pub calm_steps: u32,
     /// A new best error is at most this fraction of the previous best.
     pub progress: f64,
     /// The progress window runs only while the arm is within this (motor grid steps, every
-    /// joint) of the command: an arm on its way to a new selection far off is no oscillation.
+    /// joint) of the command, and stands still while it is farther: an arm on its way to a
+    /// new selection far off is no oscillation, and a refinement whose command leaps ahead
+    /// of the arm now and then is not thereby given a new window.
     pub near: f64,
     /// The command counts as still while it stays within this (motor grid steps, every joint)
     /// of where the window started.
@@ -56,6 +63,7 @@ impl Default for StallSettings {
             error: 0.02,
             window: Duration::from_millis(200),
             progress_window: Duration::from_millis(600),
+            calm_steps: 6,
             progress: 0.9,
             near: 1.0,
             still: 0.05,
@@ -94,8 +102,17 @@ pub struct Stall {
     stalls: Vec<(f64, Vec<f64>)>,
     /// Start of the current still window: when, and the command then (grid coordinates).
     window: Option<(Instant, Vec<f64>)>,
-    /// The best error of this selection's refinement so far, and when it was reached.
-    best: Option<(f64, Instant)>,
+    /// The best error of this selection's refinement so far, and the progress clock and
+    /// the steps then.
+    best: Option<(f64, Duration, u32)>,
+    /// Changes of the command seen with the error above the threshold.
+    steps: u32,
+    /// The command (grid coordinates) at the last refining tick.
+    last: Option<Vec<f64>>,
+    /// The progress clock: refining time with the arm near the command.
+    clock: Duration,
+    /// The last tick the clock ran to (`None`: it stands).
+    clock_at: Option<Instant>,
     /// A [`Verdict::Calm`] was given.
     calmed: bool,
     /// The tries are used up (or off): the refinement goes on where it is.
@@ -121,6 +138,10 @@ impl Stall {
             stalls: Vec::new(),
             window: None,
             best: None,
+            clock: Duration::ZERO,
+            clock_at: None,
+            steps: 0,
+            last: None,
             calmed: false,
             done: settings.tries == 0,
             forming_since: None,
@@ -175,18 +196,28 @@ impl Stall {
         error: Option<f64>,
     ) -> Verdict {
         self.error = error;
+        if self.last.as_deref().is_some_and(|l| l != grid) {
+            self.steps += 1;
+        }
+        self.last = Some(grid.to_vec());
         let Some(e) = error.filter(|e| *e > self.settings.error && !self.done) else {
             self.below |= error.is_some();
             self.window = None;
             self.best = None;
+            self.clock_at = None;
             return Verdict::Refine;
         };
         if lead > self.settings.near {
-            // On its way to a command far off: neither still nor oscillating.
+            // On its way to a command far off: neither still nor oscillating; the progress
+            // clock stands.
             self.window = None;
-            self.best = None;
+            self.clock_at = None;
             return Verdict::Refine;
         }
+        if let Some(t) = self.clock_at {
+            self.clock += now.saturating_duration_since(t);
+        }
+        self.clock_at = Some(now);
         // Far above the threshold after a dip below it: one more swing.
         if self.below && e > self.settings.swing_error {
             self.below = false;
@@ -202,13 +233,17 @@ impl Stall {
         // A new best restarts the progress window.
         if !self
             .best
-            .is_some_and(|(b, _)| e > b * self.settings.progress)
+            .is_some_and(|(b, _, _)| e > b * self.settings.progress)
         {
-            self.best = Some((e, now));
+            self.best = Some((e, self.clock, self.steps));
         }
-        let stuck = self
-            .best
-            .is_some_and(|(_, t)| now.duration_since(t) >= self.settings.progress_window);
+        let stuck = self.best.is_some_and(|(_, c, k)| {
+            if self.calmed {
+                self.steps - k >= self.settings.calm_steps
+            } else {
+                self.clock - c >= self.settings.progress_window
+            }
+        });
         if stuck && moving && !self.calmed {
             self.calmed = true;
             self.best = None;
@@ -266,9 +301,12 @@ impl Stall {
         self.swings = 0;
     }
 
-    /// A selection formed and is commanded.
+    /// A selection formed and is commanded: its refinement starts a new progress window.
     pub fn formed(&mut self) {
         self.forming_since = None;
+        self.window = None;
+        self.best = None;
+        self.clock_at = None;
     }
 
     /// Whether a re-selection has waited longer than allowed for its peak at `now`; if so it
@@ -394,17 +432,63 @@ mod tests {
             "not before the progress window: {} ms",
             k * 10
         );
+        // Calmed, the command steps only with the arm at it, here every 300 ms: progress is
+        // judged over steps, so the stall comes after `calm_steps` steps without a new best,
+        // not after the progress window.
         let calm_at = k;
+        let step_of = |k: u64| (k - calm_at) / 30;
         verdict = Verdict::Refine;
         while verdict == Verdict::Refine {
-            let g = [(k % 7) as f64 * 0.3, 0.0];
-            let e = 0.55 + 0.25 * ((k as f64) * 0.7).sin();
+            let g = [(step_of(k) % 7) as f64 * 0.3, 1.0];
+            let e = 0.55 + 0.25 * ((step_of(k) as f64) * 0.7).sin();
             verdict = s.watch(ms(t0, 10 * k), (&g, &g), (true, 0.0), Some(e));
             k += 1;
-            assert!(k < calm_at + 300, "no stall in 3 s");
+            assert!(k < calm_at + 600, "no stall in 6 s");
         }
         assert_eq!(verdict, Verdict::Reselect);
-        assert!((k - calm_at) * 10 >= StallSettings::default().progress_window.as_millis() as u64);
+        let steps = step_of(k - 1);
+        assert!(
+            steps >= u64::from(StallSettings::default().calm_steps),
+            "a stall after {steps} steps"
+        );
+        // Calmed, a step every 800 ms (longer than the progress window) that brings the
+        // error down by a fifth each time is progress however long it takes.
+        let mut s = Stall::new(StallSettings::default());
+        for k in 0..300u64 {
+            let e = 0.55 + 0.25 * ((k as f64) * 0.7).sin();
+            let g = [(k % 7) as f64 * 0.3, 0.0];
+            if s.watch(ms(t0, 10 * k), (&g, &g), (true, 0.0), Some(e)) == Verdict::Calm {
+                break;
+            }
+        }
+        assert!(s.calmed());
+        for k in 0..600u64 {
+            let step = k / 80;
+            let g = [step as f64 * 0.1, 2.0];
+            let e = 0.5 * 0.8f64.powi(step as i32);
+            assert_eq!(
+                s.watch(ms(t0, 3000 + 10 * k), (&g, &g), (true, 0.0), Some(e)),
+                Verdict::Refine,
+                "tick {k}, error {e}"
+            );
+        }
+        // The same oscillation with the command leaping 1.5 grid steps ahead of the arm on
+        // every fifth tick: those ticks stop the progress clock but do not start it over.
+        let mut s = Stall::new(StallSettings::default());
+        let mut near_ms = 0;
+        let calm = (0..600u64).find(|&k| {
+            let g = [(k % 7) as f64 * 0.3, 0.0];
+            let e = 0.55 + 0.25 * ((k as f64) * 0.7).sin();
+            let lead = if k % 5 == 0 { 1.5 } else { 0.2 };
+            near_ms += u64::from(k % 5 != 0 && k % 5 != 1) * 10;
+            s.watch(ms(t0, 10 * k), (&g, &g), (true, lead), Some(e)) == Verdict::Calm
+        });
+        let calm = calm.expect("calm within 6 s");
+        assert!(
+            near_ms >= StallSettings::default().progress_window.as_millis() as u64,
+            "calm at tick {calm} after {near_ms} ms near the command"
+        );
+        assert!(calm * 10 < 2000, "calm only at {} ms", calm * 10);
         // An arm on its way to a command far off (2 grid steps) is neither still nor
         // oscillating, however long its error stays.
         let mut s = Stall::new(StallSettings::default());
