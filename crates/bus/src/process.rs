@@ -42,6 +42,12 @@ impl ProcessId {
     }
 }
 
+/// Whether a process with this pid runs (a zombie counts as gone), whichever process it is:
+/// for a child just started, whose start time is not known.
+pub fn pid_runs(pid: u32) -> bool {
+    stat(pid).is_some_and(|(state, _)| state != 'Z')
+}
+
 impl std::fmt::Display for ProcessId {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{}:{}", self.pid, self.start)

@@ -150,6 +150,10 @@ impl Starter {
                         .copied()
                 });
                 Ok(match me {
+                    // The launcher's listing can lag behind a start (or not come within its
+                    // wait on a loaded machine): unlisted counts as ended only once the
+                    // process is gone.
+                    None if skillfield_bus::process::pid_runs(started.pid) => None,
                     None => Some("ended (the launcher no longer lists it)".into()),
                     Some(p) if p.restarts > 0 || p.pid != started.pid => {
                         Some("failed (the launcher is restarting it)".into())

@@ -26,7 +26,7 @@ pub struct StallSettings {
     /// refinement that oscillates about a point short of the target, the arm following it.
     /// Only time with the arm near the command counts (see `near`).
     pub progress_window: Duration,
-    /// After a [`Verdict::Calm`], the refinement steps only with the arm at the command, a
+    /// After a calm verdict, the refinement steps only with the arm at the command, a
     /// step every few hundred milliseconds: its progress is then judged over this many
     /// steps (changes of the command) without a new best instead of over the window.
     pub calm_steps: u32,
