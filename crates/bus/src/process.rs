@@ -320,6 +320,8 @@ mod tests {
             ..me
         };
         assert!(!other.alive(), "same pid, another start time");
+        assert!(pid_runs(me.pid), "by its pid alone");
+        assert!(!pid_runs(u32::MAX), "no such pid");
         let mut w = LauncherWatch::new(Some(other));
         assert!(w.gone(Instant::now()));
         let mut w = LauncherWatch::new(None);

@@ -161,7 +161,7 @@ struct LoopStats {
     last_state: Option<(u64, u64)>,
     /// States the simulator sent that the loop never took: a newer one replaced each in the
     /// inbox while the loop was busy or not scheduled (on 2 cores beside answering skills,
-    /// mostly the latter: docs/seven.md, "Where the arbiter's ticks go").
+    /// most likely the latter: docs/seven.md, "Where the arbiter's ticks go").
     missed_states: u64,
     /// Ticks whose work (from the wake to the tick's messages sent) took longer than a
     /// period, and the longest.

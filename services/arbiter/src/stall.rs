@@ -105,7 +105,7 @@ pub struct Stall {
     /// The best error of this selection's refinement so far, and the progress clock and
     /// the steps then.
     best: Option<(f64, Duration, u32)>,
-    /// Changes of the command seen with the error above the threshold.
+    /// Changes of the command over the refining ticks.
     steps: u32,
     /// The command (grid coordinates) at the last refining tick.
     last: Option<Vec<f64>>,
@@ -202,9 +202,7 @@ impl Stall {
         self.last = Some(grid.to_vec());
         let Some(e) = error.filter(|e| *e > self.settings.error && !self.done) else {
             self.below |= error.is_some();
-            self.window = None;
-            self.best = None;
-            self.clock_at = None;
+            self.restart_progress();
             return Verdict::Refine;
         };
         if lead > self.settings.near {
@@ -223,13 +221,7 @@ impl Stall {
             self.below = false;
             self.swings += 1;
         }
-        if self.settings.swings > 0 && self.swings >= self.settings.swings && moving && !self.calmed
-        {
-            self.calmed = true;
-            self.best = None;
-            self.window = None;
-            return Verdict::Calm;
-        }
+        let swung = self.settings.swings > 0 && self.swings >= self.settings.swings;
         // A new best restarts the progress window.
         if !self
             .best
@@ -244,10 +236,9 @@ impl Stall {
                 self.clock - c >= self.settings.progress_window
             }
         });
-        if stuck && moving && !self.calmed {
+        if (swung || stuck) && moving && !self.calmed {
             self.calmed = true;
-            self.best = None;
-            self.window = None;
+            self.restart_progress();
             return Verdict::Calm;
         }
         if stuck {
@@ -273,8 +264,7 @@ impl Stall {
 
     /// The refinement stalled with error `e` at `command` (rad).
     fn stalled(&mut self, e: f64, command: &[f64]) -> Verdict {
-        self.window = None;
-        self.best = None;
+        self.restart_progress();
         self.stalls.push((e, command.to_vec()));
         if self.tries >= self.settings.tries {
             self.done = true;
@@ -295,8 +285,7 @@ impl Stall {
         self.avoid.extend(selected);
         self.avoid.push(grid);
         self.forming_since = Some(now);
-        self.window = None;
-        self.best = None;
+        self.restart_progress();
         self.below = false;
         self.swings = 0;
     }
@@ -304,6 +293,11 @@ impl Stall {
     /// A selection formed and is commanded: its refinement starts a new progress window.
     pub fn formed(&mut self) {
         self.forming_since = None;
+        self.restart_progress();
+    }
+
+    /// The still window and the progress window start over (at the next refining tick).
+    fn restart_progress(&mut self) {
         self.window = None;
         self.best = None;
         self.clock_at = None;
@@ -521,16 +515,14 @@ mod tests {
         let swing = |k: u64| if k >= 30 && k % 30 < 5 { 0.01 } else { 0.24 };
         let run = |settings: StallSettings| {
             let mut s = Stall::new(settings);
-            (0..500u64)
-                .find(|&k| {
-                    let g = [k as f64 * 0.01, 0.0];
-                    s.watch(ms(t0, 10 * k), (&g, &g), (true, 0.3), Some(swing(k))) == Verdict::Calm
-                })
-                .map(|k| (k, s.calmed()))
+            (0..500u64).find(|&k| {
+                let g = [k as f64 * 0.01, 0.0];
+                s.watch(ms(t0, 10 * k), (&g, &g), (true, 0.3), Some(swing(k))) == Verdict::Calm
+            })
         };
         // The first approach (no dip yet) and the first two swings go on refining; the third
         // swing calms.
-        assert_eq!(run(StallSettings::default()), Some((3 * 30 + 5, true)));
+        assert_eq!(run(StallSettings::default()), Some(3 * 30 + 5));
         // Without the swing count, the dips keep the progress window from ever running out.
         let off = StallSettings {
             swings: 0,
