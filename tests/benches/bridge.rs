@@ -227,6 +227,10 @@ fn bridge(
         .to_vec();
     args.push(format!("{flag}={m}/127.0.0.1:{port}"));
     args.extend(tls_flags(ca, host));
+    if m == "tls" {
+        // The bench measures the unsound link too (eclipse-zenoh/zenoh#2557; docs/tls.md).
+        args.push("--unsound-tls".into());
+    }
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
     Group::spawn(&mut skillfield_in(cache, &args), log)
 }
@@ -501,6 +505,7 @@ fn closed_loop(dir: &TempDir, n: usize, rows: &mut Rows, ca: &Path) {
             } else {
                 Vec::new()
             },
+            unsound_tls: m == "tls",
             ..Default::default()
         });
         let sys_a_path = dir.join(&format!("hostA-{m}.toml"));

@@ -299,12 +299,12 @@ fn hosts_in_two_network_namespaces_joined_by_veth() {
 }
 
 #[test]
-fn hosts_in_two_network_namespaces_joined_by_veth_over_tls() {
+fn hosts_in_two_network_namespaces_joined_by_veth_over_quic() {
     veth(true);
 }
 
 /// Host A (system and bridge) and host B (bridge and skill) in two network namespaces joined
-/// by a veth pair, over plain TCP or mutual TLS.
+/// by a veth pair, over plain TCP or (`tls`) mutual TLS on zenoh's QUIC link.
 fn veth(tls: bool) {
     let _serial = serial();
     let pid = std::process::id();
@@ -321,7 +321,7 @@ fn veth(tls: bool) {
         }
     };
     let dir = TempDir::new("veth");
-    let endpoint = format!("{}/{net}.1:7447", if tls { "tls" } else { "tcp" });
+    let endpoint = format!("{}/{net}.1:7447", if tls { "quic" } else { "tcp" });
     let ca = tls.then(|| make_certs(&dir, "ca", &["hostA", "hostB"], 30));
     let file = |h: &str, ext: &str| ca.as_ref().map(|c| c.join(format!("{h}.{ext}")));
     // Host A: simulator, arbiter and a bridge listening on its veth address (over TLS: host
@@ -559,9 +559,10 @@ fn plain(log: &str) -> String {
 /// not the state, the commands, the selection or the status.
 const WORKSTATION: &str = "skills/**,tasks/request,bridge/**";
 
-/// Over `tls/` without host C's part: zenoh 1.10's TLS link is unsound under traffic both
-/// ways (eclipse-zenoh/zenoh#2557; a bridge crashed in a benchmark run), and host C's whole
-/// system publishing into host A's bridge is the most of it; that part runs over QUIC.
+/// Over `tls/` (with `--unsound-tls`), only who is admitted: zenoh 1.10's TLS link is unsound
+/// under traffic both ways (eclipse-zenoh/zenoh#2557): a bridge on it crashed with a memory
+/// error in a benchmark run, and again in one of seven runs of this test's closed loop (which
+/// CI met). The closed loop and the per-host table run over QUIC below.
 #[test]
 fn over_tls_only_hosts_with_the_cas_certificates_join() {
     only_hosts_with_the_cas_certificates("tls", false);
@@ -573,8 +574,9 @@ fn over_quic_only_hosts_with_the_cas_certificates_join_and_each_publishes_what_i
 }
 
 /// Two namespaces as hosts over `link` (`tls` or `quic`) on 127.0.0.1: who is refused at
-/// connect, the certificate as the host, and (`table`) the per-host table.
-fn only_hosts_with_the_cas_certificates(link: &str, table: bool) {
+/// connect and that a host with a valid certificate is admitted; with `closed_loop`, its
+/// skill listed as the certificate's host and driving the arm, and the per-host table.
+fn only_hosts_with_the_cas_certificates(link: &str, closed_loop: bool) {
     let _serial = serial();
     let dir = TempDir::new(link);
     let a = Namespace::new("tlsA");
@@ -591,7 +593,14 @@ fn only_hosts_with_the_cas_certificates(link: &str, table: bool) {
     let mut host_a = host_without_skills(&dir, a.name());
     let port = free_port();
     let endpoint = format!("{link}/127.0.0.1:{port}");
+    // A tls/ endpoint only with --unsound-tls (the bridge refuses it otherwise, tested below).
+    let unsound: &[String] = if link == "tls" {
+        &[String::from("--unsound-tls")]
+    } else {
+        &[]
+    };
     let mut flags_a = tls_flags(&ca, &ca, "hostA");
+    flags_a.extend_from_slice(unsound);
     flags_a.extend([
         format!("--listen={endpoint}"),
         format!("--allow=hostB={WORKSTATION}"),
@@ -639,11 +648,13 @@ fn only_hosts_with_the_cas_certificates(link: &str, table: bool) {
         ),
         ("other-ca", {
             let mut f = tls_flags(&other, &other, "hostB");
+            f.extend_from_slice(unsound);
             f.extend([format!("--connect={endpoint}"), "--allow=hostA=**".into()]);
             f
         }),
         ("expired", {
             let mut f = tls_flags(&ca, &expired, "hostB");
+            f.extend_from_slice(unsound);
             f.extend([format!("--connect={endpoint}"), "--allow=hostA=**".into()]);
             f
         }),
@@ -674,16 +685,24 @@ fn only_hosts_with_the_cas_certificates(link: &str, table: bool) {
         );
     }
 
-    // With valid certificates: host B's skill joins, listed as the certificate's host (the
-    // skill says it runs on `liar`), and the arm reaches with it alone.
+    // With valid certificates host B is admitted: host A's status reaches it.
     let b = Namespace::new("tlsB");
     let mut flags_b = tls_flags(&ca, &ca, "hostB");
+    flags_b.extend_from_slice(unsound);
     flags_b.extend([format!("--connect={endpoint}"), "--allow=hostA=**".into()]);
     let log_b = dir.join("bridgeB.log");
-    let _bridge_b = bridge_with(b.name(), &domain, &flags_b, &log_b);
+    let mut bridge_b = bridge_with(b.name(), &domain, &flags_b, &log_b);
     wait_for(DEADLINE, "host A's status on host B", || {
         status(b.name()).map(|_| ())
     });
+    if !closed_loop {
+        assert!(bridge_b.running(), "bridge B ended:\n{}", read(&log_b));
+        assert!(bridge_a.running(), "bridge A ended:\n{}", read(&log_a));
+        host_a.stop(Duration::from_secs(10));
+        return;
+    }
+    // Its skill joins, listed as the certificate's host (the skill says it runs on `liar`),
+    // and the arm reaches with it alone.
     let (s, out, err) = start_on(b.name(), "liar", "60");
     assert!(s.success(), "{out}{err}\nbridge A:\n{}", read(&log_a));
     let _skill = skillfield_tests::KillOnDrop(skillfield_tests::skill_pid(&out));
@@ -700,66 +719,64 @@ fn only_hosts_with_the_cas_certificates(link: &str, table: bool) {
     );
     reach_target(a.name(), t);
     assert!(dist(state(a.name()).1, t) < 1e-3);
-    if table {
-        // Host C has a valid certificate but may publish only the bridge's own messages:
-        // its own system moves its arm to another target (its arbiter commands, its
-        // simulator publishes the state), host A's bridge drops those messages with a line
-        // naming host and topic, and host A's arm stays where host B's skill put it.
-        let c = Namespace::new("tlsC");
-        let mut sys_c =
-            skillfield_system::System::load(&repo("config/systems/icub_reach.toml")).unwrap();
-        sys_c.skills[0].file = Some(file.clone());
-        sys_c.skills[0].name = "reachC".into();
-        let sys_c_path = dir.join("systemC.toml");
-        sys_c.save(&sys_c_path).unwrap();
-        let _host_c = Group::spawn(
-            &mut sf(&[
-                "launch",
-                sys_c_path.to_str().unwrap(),
-                "--namespace",
-                c.name(),
-            ]),
-            &dir.join("launchC.log"),
-        );
-        wait_for(DEADLINE, "host C's skill", || {
-            listed(&status(c.name())?, "reachC").map(|_| ())
-        });
-        let t2 = targets()[1];
-        reach_target(c.name(), t2);
-        let mut flags_c = tls_flags(&ca, &ca, "hostC");
-        flags_c.extend([format!("--connect={endpoint}"), "--allow=hostA=**".into()]);
-        let log_c = dir.join("bridgeC.log");
-        let mut bridge_c = bridge_with(c.name(), &domain, &flags_c, &log_c);
-        let dropped_line = |topic: &str| {
-            plain(&read(&log_a)).lines().any(|l| {
-                l.contains("dropped a message")
-                    && l.contains("peer=\"hostC\"")
-                    && l.contains(&format!("topic=\"{topic}\""))
-                    && l.contains("may not publish")
-            })
-        };
-        let up = Instant::now();
-        while !(dropped_line("command") && dropped_line("state")) {
-            assert!(
-                up.elapsed() < DEADLINE,
-                "host A's bridge did not drop host C's commands and states (bridge A running: {}, \
-                 bridge C running: {});\nbridge A:\n{}\nbridge C:\n{}",
-                bridge_a.running(),
-                bridge_c.running(),
-                read(&log_a),
-                read(&log_c)
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        std::thread::sleep(Duration::from_millis(500));
-        let log = plain(&read(&log_a));
+    // Host C has a valid certificate but may publish only the bridge's own messages:
+    // its own system moves its arm to another target (its arbiter commands, its
+    // simulator publishes the state), host A's bridge drops those messages with a line
+    // naming host and topic, and host A's arm stays where host B's skill put it.
+    let c = Namespace::new("tlsC");
+    let mut sys_c =
+        skillfield_system::System::load(&repo("config/systems/icub_reach.toml")).unwrap();
+    sys_c.skills[0].file = Some(file.clone());
+    sys_c.skills[0].name = "reachC".into();
+    let sys_c_path = dir.join("systemC.toml");
+    sys_c.save(&sys_c_path).unwrap();
+    let _host_c = Group::spawn(
+        &mut sf(&[
+            "launch",
+            sys_c_path.to_str().unwrap(),
+            "--namespace",
+            c.name(),
+        ]),
+        &dir.join("launchC.log"),
+    );
+    wait_for(DEADLINE, "host C's skill", || {
+        listed(&status(c.name())?, "reachC").map(|_| ())
+    });
+    let t2 = targets()[1];
+    reach_target(c.name(), t2);
+    let mut flags_c = tls_flags(&ca, &ca, "hostC");
+    flags_c.extend([format!("--connect={endpoint}"), "--allow=hostA=**".into()]);
+    let log_c = dir.join("bridgeC.log");
+    let mut bridge_c = bridge_with(c.name(), &domain, &flags_c, &log_c);
+    let dropped_line = |topic: &str| {
+        plain(&read(&log_a)).lines().any(|l| {
+            l.contains("dropped a message")
+                && l.contains("peer=\"hostC\"")
+                && l.contains(&format!("topic=\"{topic}\""))
+                && l.contains("may not publish")
+        })
+    };
+    let up = Instant::now();
+    while !(dropped_line("command") && dropped_line("state")) {
         assert!(
-            !log.lines()
-                .any(|l| l.contains("importing") && l.contains("hostC")),
-            "host A imported from host C:\n{log}"
+            up.elapsed() < DEADLINE,
+            "host A's bridge did not drop host C's commands and states (bridge A running: {}, \
+             bridge C running: {});\nbridge A:\n{}\nbridge C:\n{}",
+            bridge_a.running(),
+            bridge_c.running(),
+            read(&log_a),
+            read(&log_c)
         );
-        assert!(dist(state(a.name()).1, t) < 1e-3);
+        std::thread::sleep(Duration::from_millis(50));
     }
+    std::thread::sleep(Duration::from_millis(500));
+    let log = plain(&read(&log_a));
+    assert!(
+        !log.lines()
+            .any(|l| l.contains("importing") && l.contains("hostC")),
+        "host A imported from host C:\n{log}"
+    );
+    assert!(dist(state(a.name()).1, t) < 1e-3);
     assert!(bridge_a.running(), "bridge A ended:\n{}", read(&log_a));
     host_a.stop(Duration::from_secs(10));
 }
@@ -784,22 +801,44 @@ fn listening_beyond_loopback_without_tls_is_refused_before_anything_binds() {
     );
     // Nothing bound it, and the namespace was not opened.
     std::net::TcpListener::bind(("0.0.0.0", port)).unwrap();
-    assert!(
-        !std::fs::read_dir("/dev/shm").unwrap().flatten().any(|e| e
-            .file_name()
-            .to_string_lossy()
-            .starts_with(&format!("sf_{}_", ns.name()))),
-        "the bridge opened its namespace"
-    );
-    // A TLS bridge refuses a key that is not its certificate's, naming the file.
+    let opened = || {
+        std::fs::read_dir("/dev/shm").unwrap().flatten().any(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .starts_with(&format!("sf_{}_", ns.name()))
+        })
+    };
+    assert!(!opened(), "the bridge opened its namespace");
+    // A tls/ endpoint, with certificates, is refused without --unsound-tls (zenoh's TLS link
+    // is unsound), naming the quic/ endpoint to use; nothing binds.
     let dir = TempDir::new("badkey");
     let ca = make_certs(&dir, "ca", &["hostA", "hostB"], 30);
+    let mut tls_line = vec![
+        "bridge".to_string(),
+        "--namespace".into(),
+        ns.name().into(),
+        "--listen".into(),
+        format!("tls/127.0.0.1:{port}"),
+        "--allow=hostB=**".into(),
+        "--duration=5".into(),
+    ];
+    tls_line.extend(tls_flags(&ca, &ca, "hostA"));
+    let err = fails(&tls_line.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(
+        err.contains("zenoh#2557")
+            && err.contains(&format!("`quic/127.0.0.1:{port}`"))
+            && err.contains("--unsound-tls"),
+        "{err}"
+    );
+    std::net::TcpListener::bind(("127.0.0.1", port)).unwrap();
+    assert!(!opened(), "the bridge opened its namespace");
+    // A TLS bridge refuses a key that is not its certificate's, naming the file.
     let err = fails(&[
         "bridge",
         "--namespace",
         ns.name(),
         "--listen",
-        &format!("tls/127.0.0.1:{port}"),
+        &format!("quic/127.0.0.1:{port}"),
         &format!("--tls-ca={}", ca.join("ca.pem").display()),
         &format!("--tls-cert={}", ca.join("hostA.pem").display()),
         &format!("--tls-key={}", ca.join("hostB.key").display()),

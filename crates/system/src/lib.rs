@@ -181,7 +181,7 @@ pub struct BridgeSection {
     /// The network key space shared by the bridged hosts (default: the namespace's name).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub domain: Option<String>,
-    /// zenoh endpoints to accept peers on (`tls/0.0.0.0:7447`; `tcp/` beyond loopback only
+    /// zenoh endpoints to accept peers on (`quic/0.0.0.0:7447`; `tcp/` beyond loopback only
     /// with `insecure`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub listen: Vec<String>,
@@ -193,7 +193,7 @@ pub struct BridgeSection {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub host: Option<String>,
     /// Mutual TLS: the CA a peer's certificate must be signed by (relative to the system
-    /// file's folder). With `tls_cert` and `tls_key`; every endpoint is then `tls/...`.
+    /// file's folder). With `tls_cert` and `tls_key`; every endpoint is then `quic/...` (or `tls/...`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tls_ca: Option<PathBuf>,
     /// Mutual TLS: this host's certificate.
@@ -205,6 +205,10 @@ pub struct BridgeSection {
     /// Listen beyond loopback without TLS.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub insecure: bool,
+    /// Allow `tls/` endpoints, whose zenoh link is unsound (eclipse-zenoh/zenoh#2557: the
+    /// bridge can crash with a memory error); use `quic/` instead.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub unsound_tls: bool,
     /// Which hosts may publish which topics (`[[bridge.allow]]`; none: every host every
     /// topic, plain TCP only).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -310,6 +314,9 @@ impl BridgeSection {
         }
         if self.insecure {
             a.push("--insecure".into());
+        }
+        if self.unsound_tls {
+            a.push("--unsound-tls".into());
         }
         a
     }

@@ -86,6 +86,10 @@ pub struct Args {
     /// and publish commands).
     #[arg(long)]
     pub insecure: bool,
+    /// Allow `tls/` endpoints, whose zenoh link is unsound (eclipse-zenoh/zenoh#2557: a
+    /// bridge on it can crash with a memory error). Use `quic/` instead.
+    #[arg(long)]
+    pub unsound_tls: bool,
     /// A remote skill's topics lose their publisher here after this long without a message
     /// (ms).
     #[arg(long, default_value_t = 500)]
@@ -283,6 +287,7 @@ pub fn run(args: &Args) -> Result<Report> {
         args.tls_key.as_deref(),
     )?;
     trust::check_endpoints(&args.listen, &args.connect, tls.is_some(), args.insecure)?;
+    trust::check_tls_link(&args.listen, &args.connect, args.unsound_tls)?;
     let host = match (&tls, &args.host) {
         (Some(t), h) => {
             let cn = t.host()?;
@@ -315,9 +320,9 @@ pub fn run(args: &Args) -> Result<Report> {
     {
         tracing::warn!(
             endpoint = e,
-            "known defect: zenoh 1.10's tls/ link drives one rustls connection from its reading \
-             and its writing task at once (eclipse-zenoh/zenoh#2557, open); with traffic both \
-             ways a bridge on it can crash with a memory error. Use quic/ (the same \
+            "--unsound-tls: zenoh 1.10's tls/ link drives one rustls connection from its \
+             reading and its writing task at once (eclipse-zenoh/zenoh#2557, open); with traffic \
+             both ways this bridge can crash with a memory error. Use quic/ (the same \
              certificates; docs/tls.md)"
         );
     }
@@ -746,6 +751,7 @@ mod section_tests {
             tls_cert: Some("-c/robot.pem".into()),
             tls_key: Some("c/robot.key".into()),
             insecure: true,
+            unsound_tls: true,
             allow: vec![skillfield_system::BridgeAllow {
                 hosts: vec!["ws-1".into(), "ws-2".into()],
                 topics: vec!["skills/**".into(), "tasks/request".into()],
@@ -764,7 +770,7 @@ mod section_tests {
                 (a.tls_ca, a.tls_cert, a.tls_key),
                 (b.tls_ca, b.tls_cert, b.tls_key)
             );
-            assert_eq!(a.insecure, b.insecure);
+            assert_eq!((a.insecure, a.unsound_tls), (b.insecure, b.unsound_tls));
             let allow: Vec<String> = a.allow.iter().map(ToString::to_string).collect();
             let want: Vec<String> = b
                 .allow

@@ -179,8 +179,29 @@ pub fn check_endpoints(
     {
         bail!(
             "refusing to listen on `{e}` without TLS: anyone who reaches it could read \
-                 every topic and move the arm. Use tls/ with --tls-ca, --tls-cert and \
+                 every topic and move the arm. Use quic/ with --tls-ca, --tls-cert and \
                  --tls-key, listen on 127.0.0.1, or pass --insecure on a network you trust"
+        );
+    }
+    Ok(())
+}
+
+/// Refuses a `tls/` endpoint unless `unsound_tls`: zenoh 1.10's TLS link drives one rustls
+/// connection from its reading and its writing task at once (eclipse-zenoh/zenoh#2557, open),
+/// and a bridge carries traffic both ways, so it meets the race: here a bridge on it died with
+/// a memory error in one of two benchmark runs and in one of seven runs of a test's closed loop.
+/// `quic/` takes the same certificates and keeps the two directions apart.
+pub fn check_tls_link(listen: &[String], connect: &[String], unsound_tls: bool) -> Result<()> {
+    if unsound_tls {
+        return Ok(());
+    }
+    if let Some(e) = listen.iter().chain(connect).find(|e| protocol(e) == "tls") {
+        let quic = format!("quic/{}", e.split_once('/').map_or("", |(_, a)| a));
+        bail!(
+            "`{e}`: zenoh 1.10's tls/ link is unsound (eclipse-zenoh/zenoh#2557: it reads and \
+             writes one TLS connection from two tasks at once) and a bridge on it can crash with \
+             a memory error under traffic. Use `{quic}` (the same certificates; open the UDP \
+             port), or pass --unsound-tls (`unsound_tls = true` in [bridge]) to take that risk"
         );
     }
     Ok(())
@@ -286,6 +307,17 @@ mod tests {
         .unwrap();
         check_endpoints(&v("tls/0.0.0.0:7447"), &[], true, false).unwrap();
         assert!(check_endpoints(&v("tls/0.0.0.0:7447"), &[], false, false).is_err());
+        // A tls/ link only when asked for, in either direction; the error names the quic/
+        // endpoint to use instead and the flag.
+        let e = check_tls_link(&v("tls/0.0.0.0:7447"), &[], false).unwrap_err();
+        let e = e.to_string();
+        assert!(
+            e.contains("`quic/0.0.0.0:7447`") && e.contains("--unsound-tls"),
+            "{e}"
+        );
+        assert!(check_tls_link(&[], &v("tls/10.0.0.2:7447"), false).is_err());
+        check_tls_link(&v("tls/0.0.0.0:7447"), &v("tls/10.0.0.2:7447"), true).unwrap();
+        check_tls_link(&v("quic/0.0.0.0:7447"), &v("tcp/127.0.0.1:7447"), false).unwrap();
         check_endpoints(
             &v("quic/0.0.0.0:7447"),
             &v("quic/10.0.0.2:7447"),
