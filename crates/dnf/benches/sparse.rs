@@ -8,8 +8,10 @@
 //! `cargo bench -p skillfield-dnf --bench sparse` prints, per size: the input's units and the
 //! units above the input threshold (the tracked set), the graph's edges, the time to set the
 //! input (tracked set and graph), the time per step while the peak forms and once settled,
-//! the steps to settle, the dense step for comparison (at 10^7 units the dense field needs
-//! 7 x 40 MB), and the distance of the two readouts (grid steps) once both settled. Writes
+//! the steps to settle, a new answer to the settled field (its set plus the first step; the
+//! first of six, then the median), the dense step for comparison (at 10^7 units the dense
+//! field needs 7 x 40 MB), and the distance of the two readouts (grid steps) once both
+//! settled. Writes
 //! `target/dnf-sparse-bench.csv`.
 #![allow(clippy::unwrap_used)] // a harness: a panic is a failed run
 #![allow(clippy::too_many_lines)] // a harness reads as one scenario
@@ -84,7 +86,7 @@ fn main() {
     let floor = p.input_threshold();
     let mut rows = Vec::new();
     println!(
-        "{:>6} {:>9} {:>9} {:>9} {:>7} {:>9} {:>8} {:>11} {:>11} {:>7} {:>9} {:>9}",
+        "{:>6} {:>9} {:>9} {:>9} {:>7} {:>9} {:>8} {:>11} {:>11} {:>7} {:>9} {:>8} {:>9} {:>9}",
         "joints",
         "units",
         "input",
@@ -95,6 +97,8 @@ fn main() {
         "step ms(p)",
         "step ms(s)",
         "steps",
+        "new ms 1st",
+        "new ms",
         "dense ms",
         "readout"
     );
@@ -145,6 +149,27 @@ fn main() {
             v[v.len() / 2]
         };
         let (fm, sm) = (median(&mut forming), median(&mut settled));
+        // A new answer to the settled field, as the arbiter meets it when a skill re-answers:
+        // the values a few per cent off and the faintest units gone (so the tracked set
+        // changes); the time to set it plus the first step, alternating with the first input.
+        let changed: Vec<(u32, f32)> = input
+            .iter()
+            .filter(|(_, v)| *v >= 0.02)
+            .map(|&(i, v)| (i, v * (1.0 + 0.05 * (i as f32).sin())))
+            .collect();
+        let mut renew = Vec::new();
+        for k in 0..6 {
+            let next = if k % 2 == 0 { &changed } else { &input };
+            let t = Instant::now();
+            s.set_input(next.iter().copied()).unwrap();
+            s.step();
+            renew.push(t.elapsed().as_secs_f64() * 1e3);
+            s.run_until_settled(3000, 1e-6);
+        }
+        // The first change adds units next to the peak (its rows are rebuilt); the later ones
+        // find the tracked set as it was (a unit leaves only when its input is gone).
+        let first_new = renew[0];
+        let nm = median(&mut renew);
         // The dense field: a few steps for the time, then settled for the readout.
         let mut d = Dnf::new(&shape, p).unwrap();
         let mut dense_in = vec![0.0f32; len];
@@ -174,7 +199,7 @@ fn main() {
             }
         };
         println!(
-            "{nd:>6} {len:>9} {:>9} {:>9} {:>7} {:>9} {set_ms:>8.1} {fm:>11.3} {sm:>11.3} {steps:>7} {dm:>9.2} {agree:>9}",
+            "{nd:>6} {len:>9} {:>9} {:>9} {:>7} {:>9} {set_ms:>8.1} {fm:>11.3} {sm:>11.3} {steps:>7} {first_new:>9.2} {nm:>8.2} {dm:>9.2} {agree:>9}",
             input.len(),
             s.tracked(),
             ever_active.len(),
@@ -182,7 +207,7 @@ fn main() {
         );
         assert!(s.tracked() >= above);
         rows.push(format!(
-            "{nd},{len},{},{},{},{},{max_active},{},{set_ms:.2},{fm:.4},{sm:.4},{steps},{dm:.3},{agree}",
+            "{nd},{len},{},{},{},{},{max_active},{},{set_ms:.2},{fm:.4},{sm:.4},{steps},{first_new:.3},{nm:.3},{dm:.3},{agree}",
             input.len(),
             above,
             s.tracked(),
@@ -193,7 +218,7 @@ fn main() {
     let path =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/dnf-sparse-bench.csv");
     let mut f = std::fs::File::create(&path).unwrap();
-    writeln!(f, "joints,units,input_units,above_threshold,tracked,ever_active,max_active,edges,set_ms,step_forming_ms,step_settled_ms,steps_to_settle,dense_step_ms,readout_distance").unwrap();
+    writeln!(f, "joints,units,input_units,above_threshold,tracked,ever_active,max_active,edges,set_ms,step_forming_ms,step_settled_ms,steps_to_settle,new_answer_first_ms,new_answer_ms,dense_step_ms,readout_distance").unwrap();
     for r in rows {
         writeln!(f, "{r}").unwrap();
     }
