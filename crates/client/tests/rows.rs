@@ -25,10 +25,27 @@ fn row(status: ReachStatus, x: f64) -> ReachRow {
     }
 }
 
-fn temp(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("skillfield-rows-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+/// A folder of one test's own (the tests run in parallel and two write `old.csv`), removed
+/// when dropped.
+struct TempDir(std::path::PathBuf);
+
+impl TempDir {
+    fn new(test: &str) -> Self {
+        let dir =
+            std::env::temp_dir().join(format!("skillfield-rows-{}-{test}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        Self(dir)
+    }
+
+    fn file(&self, name: &str) -> std::path::PathBuf {
+        self.0.join(name)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 fn same(a: &ReachRow, b: &ReachRow) -> bool {
@@ -38,6 +55,7 @@ fn same(a: &ReachRow, b: &ReachRow) -> bool {
 
 #[test]
 fn a_task_on_a_joint_and_the_joint_have_their_own_columns() {
+    let dir = TempDir::new("a_task_on_a_joint_and_the_joint_have_their_own_columns");
     let r = row(ReachStatus::Converged, 0.2);
     let cols = r.columns();
     assert!(cols.contains(&"task_shoulder_roll".to_string()));
@@ -51,7 +69,9 @@ fn a_task_on_a_joint_and_the_joint_have_their_own_columns() {
     bad.joints[0].0 = "seconds".into();
     let e = bad.check().unwrap_err().to_string();
     assert!(e.contains("`seconds` would appear twice"), "{e}");
-    let e = write_csv(&temp("bad.csv"), &[bad]).unwrap_err().to_string();
+    let e = write_csv(&dir.file("bad.csv"), &[bad])
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("seconds"), "{e}");
     // A joint whose column would read back as another kind of column.
     for name in ["task_x", "start_y", "selected_z"] {
@@ -66,17 +86,18 @@ fn a_task_on_a_joint_and_the_joint_have_their_own_columns() {
         ReachRow::template(&names, &["shoulder_roll".into()]).columns(),
         cols
     );
-    assert!(!temp("bad.csv").exists(), "no file for a refused write");
+    assert!(!dir.file("bad.csv").exists(), "no file for a refused write");
 }
 
 #[test]
 fn csv_and_json_read_back_what_was_written() {
+    let dir = TempDir::new("csv_and_json_read_back_what_was_written");
     let rows: Vec<ReachRow> = ReachStatus::ALL
         .iter()
         .enumerate()
         .map(|(k, s)| row(*s, 0.1 + 0.01 * k as f64))
         .collect();
-    let p = temp("round.csv");
+    let p = dir.file("round.csv");
     write_csv(&p, &rows).unwrap();
     let text = std::fs::read_to_string(&p).unwrap();
     assert!(
@@ -114,8 +135,9 @@ fn csv_and_json_read_back_what_was_written() {
 
 #[test]
 fn a_file_from_before_the_reselections_column_reads_with_none() {
+    let dir = TempDir::new("a_file_from_before_the_reselections_column_reads_with_none");
     let r = row(ReachStatus::Converged, 0.3);
-    let p = temp("old.csv");
+    let p = dir.file("old.csv");
     write_csv(&p, std::slice::from_ref(&r)).unwrap();
     let text = std::fs::read_to_string(&p).unwrap();
     let lines: Vec<Vec<&str>> = text.lines().map(|l| l.split(',').collect()).collect();
@@ -141,7 +163,8 @@ fn a_file_from_before_the_reselections_column_reads_with_none() {
 
 #[test]
 fn bad_files_are_refused_naming_the_line_and_the_column() {
-    let p = temp("bad_cell.csv");
+    let dir = TempDir::new("bad_files_are_refused_naming_the_line_and_the_column");
+    let p = dir.file("bad_cell.csv");
     write_csv(
         &p,
         &[
@@ -159,7 +182,7 @@ fn bad_files_are_refused_naming_the_line_and_the_column() {
         "{e}"
     );
 
-    let old = temp("old.csv");
+    let old = dir.file("old.csv");
     std::fs::write(
         &old,
         "target_x,target_y,target_z,error_m,status\n0,0,0,0,converged\n",
@@ -168,7 +191,7 @@ fn bad_files_are_refused_naming_the_line_and_the_column() {
     let e = read_csv(&old).unwrap_err().to_string();
     assert!(e.contains("old.csv: line 2: no column `hand_x`"), "{e}");
 
-    let twice = temp("twice.csv");
+    let twice = dir.file("twice.csv");
     let t = text.replacen("task_shoulder_roll", "shoulder_roll", 1);
     std::fs::write(&twice, t).unwrap();
     let e = read_csv(&twice).unwrap_err().to_string();
@@ -182,10 +205,11 @@ proptest! {
         e in 0.0f64..10.0,
         cycles in any::<u64>(),
     ) {
+        let dir = TempDir::new("any_numbers_read_back_exactly");
         let mut r = row(ReachStatus::Timeout, x);
         r.error_m = e;
         r.cycles = cycles;
-        let p = temp("prop.csv");
+        let p = dir.file("prop.csv");
         write_csv(&p, std::slice::from_ref(&r)).unwrap();
         let back = read_csv(&p).unwrap();
         prop_assert!(same(&r, &back[0]), "{:?}\n{:?}", r, back[0]);
