@@ -150,8 +150,9 @@ fn main() {
         };
         let (fm, sm) = (median(&mut forming), median(&mut settled));
         // A new answer to the settled field, as the arbiter meets it when a skill re-answers:
-        // the values a few per cent off and the faintest units gone (so the tracked set
-        // changes); the time to set it plus the first step, alternating with the first input.
+        // the values a few per cent off (units cross the floor, so the tracked set changes and
+        // the active units' rows are built again) and the faintest units gone; the time to set
+        // it plus the first step, alternating with the first input.
         let changed: Vec<(u32, f32)> = input
             .iter()
             .filter(|(_, v)| *v >= 0.02)
@@ -166,8 +167,8 @@ fn main() {
             renew.push(t.elapsed().as_secs_f64() * 1e3);
             s.run_until_settled(3000, 1e-6);
         }
-        // The first change adds units next to the peak (its rows are rebuilt); the later ones
-        // find the tracked set as it was (a unit leaves only when its input is gone).
+        // The first apart: a change that would keep the tracked set from the second answer on
+        // shows as a first slower than the median.
         let first_new = renew[0];
         let nm = median(&mut renew);
         // The dense field: a few steps for the time, then settled for the readout.

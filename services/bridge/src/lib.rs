@@ -287,7 +287,7 @@ pub fn run(args: &Args) -> Result<Report> {
         args.tls_key.as_deref(),
     )?;
     trust::check_endpoints(&args.listen, &args.connect, tls.is_some(), args.insecure)?;
-    trust::check_tls_link(&args.listen, &args.connect, args.unsound_tls)?;
+    let unsound = trust::check_tls_link(&args.listen, &args.connect, args.unsound_tls)?;
     let host = match (&tls, &args.host) {
         (Some(t), h) => {
             let cn = t.host()?;
@@ -312,12 +312,7 @@ pub fn run(args: &Args) -> Result<Report> {
              (`--allow robot=**` lets host robot publish everything)"
         );
     }
-    if let Some(e) = args
-        .listen
-        .iter()
-        .chain(&args.connect)
-        .find(|e| trust::protocol(e) == "tls")
-    {
+    if let Some(e) = unsound {
         tracing::warn!(
             endpoint = e,
             "--unsound-tls: zenoh 1.10's tls/ link drives one rustls connection from its \

@@ -137,7 +137,7 @@ impl Tls {
 /// Whether the address of endpoint `e` (`tcp/ADDR:PORT`, `tls/[ADDR]:PORT`, maybe with
 /// `?metadata` or `#config`) is a loopback address (or `localhost`).
 pub fn is_loopback(e: &str) -> bool {
-    let addr = e.split_once('/').map_or(e, |(_, a)| a);
+    let addr = address(e);
     let addr = addr.split(['?', '#']).next().unwrap_or(addr);
     let host = addr.rsplit_once(':').map_or(addr, |(h, _)| h);
     let host = host.trim_start_matches('[').trim_end_matches(']');
@@ -145,6 +145,11 @@ pub fn is_loopback(e: &str) -> bool {
         || host
             .parse::<std::net::IpAddr>()
             .is_ok_and(|ip| ip.is_loopback())
+}
+
+/// Endpoint `e` without its protocol (`127.0.0.1:7447` of `tcp/127.0.0.1:7447`).
+fn address(e: &str) -> &str {
+    e.split_once('/').map_or(e, |(_, a)| a)
 }
 
 /// The protocol of endpoint `e` (`tcp`, `tls`, ...).
@@ -190,13 +195,18 @@ pub fn check_endpoints(
 /// connection from its reading and its writing task at once (eclipse-zenoh/zenoh#2557, open),
 /// and a bridge carries traffic both ways, so it meets the race: here a bridge on it died with
 /// a memory error in one of two benchmark runs and in one of seven runs of a test's closed loop.
-/// `quic/` takes the same certificates and keeps the two directions apart.
-pub fn check_tls_link(listen: &[String], connect: &[String], unsound_tls: bool) -> Result<()> {
-    if unsound_tls {
-        return Ok(());
-    }
-    if let Some(e) = listen.iter().chain(connect).find(|e| protocol(e) == "tls") {
-        let quic = format!("quic/{}", e.split_once('/').map_or("", |(_, a)| a));
+/// `quic/` takes the same certificates and keeps the two directions apart. Returns the
+/// `tls/` endpoint taken with `unsound_tls`, if any (the bridge warns of it).
+pub fn check_tls_link<'a>(
+    listen: &'a [String],
+    connect: &'a [String],
+    unsound_tls: bool,
+) -> Result<Option<&'a str>> {
+    let Some(e) = listen.iter().chain(connect).find(|e| protocol(e) == "tls") else {
+        return Ok(None);
+    };
+    if !unsound_tls {
+        let quic = format!("quic/{}", address(e));
         bail!(
             "`{e}`: zenoh 1.10's tls/ link is unsound (eclipse-zenoh/zenoh#2557: it reads and \
              writes one TLS connection from two tasks at once) and a bridge on it can crash with \
@@ -204,7 +214,7 @@ pub fn check_tls_link(listen: &[String], connect: &[String], unsound_tls: bool) 
              port), or pass --unsound-tls (`unsound_tls = true` in [bridge]) to take that risk"
         );
     }
-    Ok(())
+    Ok(Some(e))
 }
 
 /// The zenoh access control of a TLS bridge in `domain`: a peer may declare and query
