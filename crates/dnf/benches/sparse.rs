@@ -17,7 +17,7 @@
 #![allow(clippy::too_many_lines)] // a harness reads as one scenario
 
 use rand::{Rng, SeedableRng};
-use skillfield_dnf::{Dnf, DnfParams, SparseDnf};
+use skillfield_dnf::{Dnf, DnfParams, Plateau, SparseDnf, superpose_units, tilt_toward};
 use std::io::Write;
 use std::time::Instant;
 
@@ -81,13 +81,81 @@ fn patches(shape: &[usize], k: usize, seed: u64) -> Vec<(u32, f32)> {
     out
 }
 
+/// The input as the arbiter superposes a reach answer (Eq. 19's plateau: every unit at or
+/// above the plateau's threshold at the full level) tilted toward a grid point as
+/// `[arbiter] prefer_near = 0.1` tilts it: a flat top of thousands of units that rise
+/// together from rest, so hundreds become active in the same step and their rows are built
+/// in it. Returns the longest step while the peak forms, the rows built in it, and the
+/// units active after it.
+fn plateau_forming(
+    shape: &[usize],
+    p: DnfParams,
+    floor: f32,
+    edge: f32,
+    input: &[(u32, f32)],
+) -> (f64, u64, usize) {
+    let mut flat = Vec::new();
+    superpose_units(&[(1.0, input)], &Plateau::default(), &mut flat).unwrap();
+    let centre: Vec<f64> = shape.iter().map(|&n| n as f64 / 2.0).collect();
+    tilt_toward(&mut flat, shape, &centre, 0.1);
+    let mut s = SparseDnf::new(shape, p, floor)
+        .unwrap()
+        .with_edge_floor(edge)
+        .unwrap();
+    s.set_input(flat.iter().copied()).unwrap();
+    let mut longest = (0.0, 0, 0);
+    for _ in 0..300 {
+        let rows = s.rows_built();
+        let t = Instant::now();
+        s.step();
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        if ms > longest.0 {
+            longest = (ms, s.rows_built() - rows, s.active_len());
+        }
+    }
+    longest
+}
+
+/// The dense field's step (median of 5) on `input`, and the distance of its settled readout
+/// from the sparse field's `s` (grid steps).
+fn dense(shape: &[usize], p: DnfParams, input: &[(u32, f32)], s: &SparseDnf) -> (f64, String) {
+    let len: usize = shape.iter().product();
+    let mut d = Dnf::new(shape, p).unwrap();
+    let mut dense_in = vec![0.0f32; len];
+    for &(i, v) in input {
+        dense_in[i as usize] = v;
+    }
+    let mut dense_steps = Vec::new();
+    for _ in 0..5 {
+        let t = Instant::now();
+        d.step(&dense_in).unwrap();
+        dense_steps.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    dense_steps.sort_by(f64::total_cmp);
+    d.run_until_settled(&dense_in, 3000, 1e-6).unwrap();
+    let agree = match (d.readout_grid(), s.readout_grid()) {
+        (Some(a), Some(b)) => {
+            let e = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| (x - y).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            format!("{e:.1e}")
+        }
+        (a, b) => format!("{} / {}", a.is_some(), b.is_some()),
+    };
+    (dense_steps[2], agree)
+}
+
 fn main() {
     let p = DnfParams::selective();
     let floor = p.input_threshold();
     let mut rows = Vec::new();
     println!(
-        "{:>6} {:>9} {:>9} {:>9} {:>7} {:>9} {:>8} {:>11} {:>11} {:>7} {:>9} {:>8} {:>9} {:>9}",
+        "{:>6} {:>6} {:>9} {:>9} {:>9} {:>7} {:>9} {:>8} {:>11} {:>11} {:>7} {:>9} {:>8} {:>9} {:>9} {:>26}",
         "joints",
+        "edge",
         "units",
         "input",
         "tracked",
@@ -100,9 +168,13 @@ fn main() {
         "new ms 1st",
         "new ms",
         "dense ms",
-        "readout"
+        "readout",
+        "plateau: longest ms, rows"
     );
-    for nd in 4..=7 {
+    // The systems of 6 and more learned joints leave out the lateral pairs below 1e-3 of the
+    // kernel's centre (`[dnf] edge_floor`): those sizes again with it.
+    let sizes = (4..=7).map(|nd| (nd, 0.0f32)).chain([(6, 1e-3), (7, 1e-3)]);
+    for (nd, edge_floor) in sizes {
         let shape = vec![10usize; nd];
         let len: usize = shape.iter().product();
         let input = patches(&shape, nd - 3, 11 + nd as u64);
@@ -118,7 +190,10 @@ fn main() {
             8.0 * input.len() as f64 / 1e6,
             (4.0 * input.len() as f64 + 8.0 * runs as f64) / 1e6
         );
-        let mut s = SparseDnf::new(&shape, p, floor).unwrap();
+        let mut s = SparseDnf::new(&shape, p, floor)
+            .unwrap()
+            .with_edge_floor(edge_floor)
+            .unwrap();
         let t = Instant::now();
         s.set_input(input.iter().copied()).unwrap();
         let set_ms = t.elapsed().as_secs_f64() * 1e3;
@@ -171,55 +246,41 @@ fn main() {
         // shows as a first slower than the median.
         let first_new = renew[0];
         let nm = median(&mut renew);
-        // The dense field: a few steps for the time, then settled for the readout.
-        let mut d = Dnf::new(&shape, p).unwrap();
-        let mut dense_in = vec![0.0f32; len];
-        for &(i, v) in &input {
-            dense_in[i as usize] = v;
-        }
-        let mut dense_steps = Vec::new();
-        for _ in 0..5 {
-            let t = Instant::now();
-            d.step(&dense_in).unwrap();
-            dense_steps.push(t.elapsed().as_secs_f64() * 1e3);
-        }
-        let dm = median(&mut dense_steps);
-        let agree = {
-            d.run_until_settled(&dense_in, 3000, 1e-6).unwrap();
-            match (d.readout_grid(), s.readout_grid()) {
-                (Some(a), Some(b)) => {
-                    let e = a
-                        .iter()
-                        .zip(&b)
-                        .map(|(x, y)| (x - y).powi(2))
-                        .sum::<f64>()
-                        .sqrt();
-                    format!("{e:.1e}")
-                }
-                (a, b) => format!("{} / {}", a.is_some(), b.is_some()),
-            }
+        // The dense field (no edge floor): a few steps for the time, then settled for the
+        // readout; measured once per size.
+        let plateau = plateau_forming(&shape, p, floor, edge_floor, &input);
+        let (dm, agree) = if edge_floor == 0.0 {
+            dense(&shape, p, &input, &s)
+        } else {
+            (f64::NAN, "-".to_string())
         };
         println!(
-            "{nd:>6} {len:>9} {:>9} {:>9} {:>7} {:>9} {set_ms:>8.1} {fm:>11.3} {sm:>11.3} {steps:>7} {first_new:>9.2} {nm:>8.2} {dm:>9.2} {agree:>9}",
+            "{nd:>6} {edge_floor:>6} {len:>9} {:>9} {:>9} {:>7} {:>9} {set_ms:>8.1} {fm:>11.3} {sm:>11.3} {steps:>7} {first_new:>9.2} {nm:>8.2} {dm:>9.2} {agree:>9} {:>14.2} {:>5} of {:>5}",
             input.len(),
             s.tracked(),
             ever_active.len(),
             s.edges(),
+            plateau.0,
+            plateau.1,
+            plateau.2,
         );
         assert!(s.tracked() >= above);
         rows.push(format!(
-            "{nd},{len},{},{},{},{},{max_active},{},{set_ms:.2},{fm:.4},{sm:.4},{steps},{first_new:.3},{nm:.3},{dm:.3},{agree}",
+            "{nd},{edge_floor},{len},{},{},{},{},{max_active},{},{set_ms:.2},{fm:.4},{sm:.4},{steps},{first_new:.3},{nm:.3},{dm:.3},{agree},{:.3},{},{}",
             input.len(),
             above,
             s.tracked(),
             ever_active.len(),
-            s.edges()
+            s.edges(),
+            plateau.0,
+            plateau.1,
+            plateau.2
         ));
     }
     let path =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/dnf-sparse-bench.csv");
     let mut f = std::fs::File::create(&path).unwrap();
-    writeln!(f, "joints,units,input_units,above_threshold,tracked,ever_active,max_active,edges,set_ms,step_forming_ms,step_settled_ms,steps_to_settle,new_answer_first_ms,new_answer_ms,dense_step_ms,readout_distance").unwrap();
+    writeln!(f, "joints,edge_floor,units,input_units,above_threshold,tracked,ever_active,max_active,edges,set_ms,step_forming_ms,step_settled_ms,steps_to_settle,new_answer_first_ms,new_answer_ms,dense_step_ms,readout_distance,plateau_longest_step_ms,plateau_rows_in_it,plateau_active_after_it").unwrap();
     for r in rows {
         writeln!(f, "{r}").unwrap();
     }

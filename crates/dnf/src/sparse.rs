@@ -25,6 +25,47 @@
 
 use crate::field::{grid, implicit_shift, largest_change, readout};
 use crate::{DnfError, DnfParams};
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// A neighbour table is kept when there is an edge floor and the kernel's box, less the
+/// pairs below it, holds at most this many offsets (953 at 7 joints with the systems' floor
+/// of 1e-3; the whole box of radius 2 is 78 125 there, where the range search is the faster).
+const MAX_OFFSETS: usize = 4096;
+
+/// The offsets of a unit's neighbours within the kernel's box (the unit itself included),
+/// those whose weight reaches the edge floor, in row-major (lexicographic) order.
+#[derive(Debug, Clone)]
+struct Offsets {
+    /// Per offset, its `nd` coordinates (each in `-radius..=radius`).
+    delta: Vec<i8>,
+    /// Per offset, its flat offset (what it adds to a unit's flat index, inside the grid).
+    flat: Vec<isize>,
+    /// Per offset, the product of the kernel taps, multiplied in dimension order as the
+    /// range search multiplies them (so a row built from the table is the search's row).
+    weight: Vec<f32>,
+}
+
+/// A multiplicative hash of a flat index (the position map's keys are distinct `u32`s).
+#[derive(Debug, Default, Clone, Copy)]
+struct IndexHasher(u64);
+
+impl Hasher for IndexHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 << 8 | u64::from(b)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        }
+    }
+
+    fn write_u32(&mut self, i: u32) {
+        let h = u64::from(i).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        self.0 = h ^ (h >> 29);
+    }
+
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
 
 /// A dynamic neural field over the support of its input (see the module doc).
 #[derive(Debug, Clone)]
@@ -63,6 +104,14 @@ pub struct SparseDnf {
     next_units: Vec<u32>,
     next_input: Vec<f32>,
     coord: Vec<usize>,
+    /// The neighbour offsets, when there are few enough to look each one up
+    /// ([`MAX_OFFSETS`]); `None`: rows come from the range search.
+    offsets: Option<Offsets>,
+    /// The position in `units` of each tracked unit (for the table's lookups), built at the
+    /// first row after the tracked set changed; empty until then.
+    position: HashMap<u32, u32, BuildHasherDefault<IndexHasher>>,
+    /// Rows built since the field was made.
+    rows_built: u64,
 }
 
 impl SparseDnf {
@@ -108,7 +157,75 @@ impl SparseDnf {
             next_units: Vec::new(),
             next_input: Vec::new(),
             coord: vec![0; nd],
-        })
+            offsets: None,
+            position: HashMap::default(),
+            rows_built: 0,
+        }
+        .with_offsets())
+    }
+
+    /// Enumerates the neighbour offsets under the current edge floor as the range search
+    /// visits them in a box with every unit tracked (the same order, the same products,
+    /// the same pruning), and keeps them if there are at most [`MAX_OFFSETS`].
+    fn with_offsets(mut self) -> Self {
+        fn walk(
+            f: &SparseDnf,
+            d: usize,
+            w: f32,
+            at: &mut Vec<i8>,
+            out: &mut Offsets,
+            cap: usize,
+        ) -> bool {
+            let nd = f.shape.len();
+            let r = i8::try_from(f.radius).unwrap_or(i8::MAX);
+            for o in -r..=r {
+                let wc = w * f.kernel[usize::from(o.unsigned_abs())];
+                let rest = nd - d - 1;
+                if f.min_weight > 0.0
+                    && wc * f.kernel[0].powi(i32::try_from(rest).unwrap_or(i32::MAX)) < f.min_weight
+                {
+                    continue;
+                }
+                at.push(o);
+                if d + 1 == nd {
+                    if out.weight.len() == cap {
+                        return false;
+                    }
+                    out.delta.extend_from_slice(at);
+                    out.flat.push(
+                        at.iter()
+                            .zip(&f.strides)
+                            .map(|(&o, &st)| isize::from(o) * st.cast_signed())
+                            .sum(),
+                    );
+                    out.weight.push(wc);
+                } else if !walk(f, d + 1, wc, at, out, cap) {
+                    return false;
+                }
+                at.pop();
+            }
+            true
+        }
+        self.offsets = None;
+        // Without an edge floor the whole box is looked up, most of it empty at the
+        // support's sparsity (at 5 joints the search's 58 neighbours a row against 3125
+        // offsets: 4x slower in the sparse bench), so the table is kept for the systems
+        // that set a floor.
+        if self.min_weight == 0.0
+            || self.radius > usize::from(i8::MAX.unsigned_abs())
+            || self.shape.is_empty()
+        {
+            return self;
+        }
+        let mut out = Offsets {
+            delta: Vec::new(),
+            flat: Vec::new(),
+            weight: Vec::new(),
+        };
+        if walk(&self, 0, 1.0, &mut Vec::new(), &mut out, MAX_OFFSETS) {
+            self.offsets = Some(out);
+        }
+        self
     }
 
     /// Leaves out of the lateral excitation (Eq. 14) every pair of units whose kernel weight
@@ -128,7 +245,7 @@ impl SparseDnf {
         }
         let centre = self.kernel[0].powi(i32::try_from(self.shape.len()).unwrap_or(i32::MAX));
         self.min_weight = relative * centre;
-        Ok(self)
+        Ok(self.with_offsets())
     }
 
     /// The grid shape.
@@ -167,6 +284,13 @@ impl SparseDnf {
     #[must_use]
     pub fn edges(&self) -> usize {
         self.nbr.len()
+    }
+
+    /// Neighbour rows built since the field was made (a row is built when its unit first
+    /// becomes active after a change of the tracked set): what a step's cost follows.
+    #[must_use]
+    pub fn rows_built(&self) -> u64 {
+        self.rows_built
     }
 
     /// Units whose output is above zero.
@@ -269,6 +393,7 @@ impl SparseDnf {
         self.row = vec![(usize::MAX, 0); self.units.len()];
         self.nbr.clear();
         self.nbr_w.clear();
+        self.position.clear();
         self.refresh_output();
         self.last_change = f32::INFINITY;
         Ok(())
@@ -498,9 +623,11 @@ impl SparseDnf {
     }
 
     /// The neighbour row of tracked unit `k`: the tracked units within the kernel's box
-    /// radius, with the product of the taps. A recursive range search over the sorted units
-    /// (row-major order is lexicographic in the coordinates), one dimension at a time, that
-    /// skips every empty sub-box: its cost follows the neighbours found, not the box volume.
+    /// radius, with the product of the taps, in row-major order. With a neighbour table
+    /// ([`Offsets`]) each offset is looked up in the tracked units' positions; without one,
+    /// a recursive range search over the sorted units (row-major order is lexicographic in
+    /// the coordinates), one dimension at a time, that skips every empty sub-box. Both give
+    /// the same row (tested).
     fn build_row(&mut self, k: usize) {
         let nd = self.shape.len();
         let mut coord = std::mem::take(&mut self.coord);
@@ -510,9 +637,54 @@ impl SparseDnf {
             rem /= self.shape[d];
         }
         let start = self.nbr.len();
-        self.search(0, self.units.len(), 0, 0, 1.0, &coord);
+        if self.offsets.is_some() {
+            self.table_row(&coord);
+        } else {
+            self.search(0, self.units.len(), 0, 0, 1.0, &coord);
+        }
         self.row[k] = (start, self.nbr.len());
         self.coord = coord;
+        self.rows_built += 1;
+    }
+
+    /// The row of the unit at `at` from the neighbour table: each offset inside the grid
+    /// whose unit is tracked, in the table's (row-major) order.
+    fn table_row(&mut self, at: &[usize]) {
+        let Some(t) = self.offsets.as_ref() else {
+            return;
+        };
+        if self.position.is_empty() {
+            self.position.reserve(self.units.len());
+            for (k, &i) in self.units.iter().enumerate() {
+                #[allow(clippy::cast_possible_truncation)] // positions fit u32 (len does)
+                self.position.insert(i, k as u32);
+            }
+        }
+        let nd = self.shape.len();
+        let r = self.radius;
+        let inside = at
+            .iter()
+            .zip(&self.shape)
+            .all(|(&c, &n)| c >= r && c + r < n);
+        let unit: usize = at.iter().zip(&self.strides).map(|(c, s)| c * s).sum();
+        for ((delta, &w), &o) in t.delta.chunks_exact(nd).zip(&t.weight).zip(&t.flat) {
+            // A unit a radius from every border has its whole box inside the grid.
+            if !inside
+                && at
+                    .iter()
+                    .zip(delta)
+                    .zip(&self.shape)
+                    .any(|((&c, &o), &n)| c.wrapping_add_signed(isize::from(o)) >= n)
+            {
+                continue;
+            }
+            #[allow(clippy::cast_possible_truncation)] // inside the grid: below len, a u32
+            let flat = unit.wrapping_add_signed(o) as u32;
+            if let Some(&p) = self.position.get(&flat) {
+                self.nbr.push(p);
+                self.nbr_w.push(w);
+            }
+        }
     }
 
     /// Adds the tracked units among `units[lo..hi]` (those whose coordinates before `d` are
@@ -625,5 +797,83 @@ mod tests {
         }
         // The comparison covered fields with many active units, not only single peaks.
         assert!(checked > 100, "{checked}");
+    }
+
+    /// The rows looked up in the neighbour table are the range search's rows, entry for
+    /// entry (the same neighbours in the same order, the same weights bit for bit), and the
+    /// field steps the same: on grids whose sides are near the kernel's box (most units at
+    /// a border), at edge floors from 1e-5 to 1e-2, through changes of the tracked set.
+    #[test]
+    fn table_rows_are_the_range_search_rows() {
+        let mut compared = 0usize;
+        for (shape, edge) in [
+            (vec![8usize, 7, 6, 8, 7], 1e-3f32),
+            (vec![6, 5, 7, 6, 5, 4], 1e-3),
+            (vec![9, 8, 3, 7], 1e-5),
+            (vec![5, 6, 5, 4, 6, 5, 4], 1e-2),
+        ] {
+            let p = DnfParams::selective();
+            let table = SparseDnf::new(&shape, p, 0.05)
+                .unwrap()
+                .with_edge_floor(edge)
+                .unwrap();
+            assert!(table.offsets.is_some(), "{shape:?} at {edge}: no table");
+            let mut search = table.clone();
+            search.offsets = None;
+            let mut fields = [table, search];
+            for phase in 0..3u64 {
+                let input = humps(&shape, 2 + phase as usize, 7 * phase + shape.len() as u64);
+                for f in &mut fields {
+                    f.set_input(input.iter().copied()).unwrap();
+                }
+                for _ in 0..60 {
+                    for f in &mut fields {
+                        f.step();
+                    }
+                    let [a, b] = &fields;
+                    assert_eq!(a.units, b.units);
+                    for k in 0..a.units.len() {
+                        let (ra, rb) = (a.row[k], b.row[k]);
+                        assert_eq!(ra.0 == usize::MAX, rb.0 == usize::MAX, "row {k} built");
+                        if ra.0 == usize::MAX {
+                            continue;
+                        }
+                        assert_eq!(a.nbr[ra.0..ra.1], b.nbr[rb.0..rb.1], "{shape:?} row {k}");
+                        let wa: Vec<u32> =
+                            a.nbr_w[ra.0..ra.1].iter().map(|w| w.to_bits()).collect();
+                        let wb: Vec<u32> =
+                            b.nbr_w[rb.0..rb.1].iter().map(|w| w.to_bits()).collect();
+                        assert_eq!(wa, wb, "{shape:?} row {k} weights");
+                        compared += ra.1 - ra.0;
+                    }
+                    let ua: Vec<u32> = a.u.iter().map(|u| u.to_bits()).collect();
+                    let ub: Vec<u32> = b.u.iter().map(|u| u.to_bits()).collect();
+                    assert_eq!(ua, ub, "{shape:?}: the fields stepped apart");
+                }
+                assert!(fields[0].rows_built() > 0);
+            }
+        }
+        assert!(compared > 100_000, "{compared}");
+    }
+
+    /// The table holds the pairs at or above the edge floor and no other: at 7 joints with
+    /// the systems' floor of 1e-3 that is 953 of the box's 78 125, and with no floor there
+    /// is no table (the range search is used).
+    #[test]
+    fn the_table_keeps_the_pairs_above_the_edge_floor() {
+        let p = DnfParams::selective();
+        let shape = [10usize; 7];
+        let f = SparseDnf::new(&shape, p, 0.05).unwrap();
+        assert!(f.offsets.is_none(), "no floor: the range search");
+        let f = f.with_edge_floor(1e-3).unwrap();
+        let t = f.offsets.as_ref().unwrap();
+        assert_eq!(t.weight.len(), 953);
+        assert!(t.weight.iter().all(|&w| w >= f.min_weight));
+        assert_eq!(t.delta.len(), 953 * 7);
+        let centre = t
+            .delta
+            .chunks_exact(7)
+            .position(|o| o.iter().all(|&x| x == 0));
+        assert!(centre.is_some(), "a unit is its own neighbour");
     }
 }
