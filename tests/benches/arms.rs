@@ -456,6 +456,30 @@ fn reach_run(
                 field(l, "longest_tick_ms").unwrap_or(f64::NAN)
             ),
         ));
+        // The ticks a stretch more than 10 periods late gave up, and the long ticks by the
+        // part of the tick that took the most of each.
+        rows.push((
+            "arbiter_ticks_given_up".into(),
+            format!("{:.0}", field(l, "ticks_given_up").unwrap_or(f64::NAN)),
+        ));
+        if let Some(by) = l.split("overruns_by_part=").nth(1) {
+            let by = by.split(" ticks_given_up").next().unwrap_or(by);
+            rows.push(("arbiter_overruns_by_part".into(), by.trim().to_string()));
+        }
+    }
+    // From the first command on: the loop with its skills answering, without the start.
+    if let Some(l) = log
+        .lines()
+        .find(|l| l.contains("arbiter since its first command"))
+    {
+        rows.push((
+            "arbiter_ticks_per_s_commanding".into(),
+            format!(
+                "{:.1} ({:.0} given up)",
+                field(l, "rate_hz").unwrap_or(f64::NAN),
+                field(l, "ticks_given_up").unwrap_or(f64::NAN)
+            ),
+        ));
     }
     rows.push(("reach_wall_s".into(), format!("{secs:.0}")));
     (rows, peaks, out)

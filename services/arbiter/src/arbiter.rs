@@ -146,6 +146,27 @@ pub struct Tick {
     pub input_due: bool,
 }
 
+/// Where the last tick's field work went (wall time): what the control loop reports for a
+/// tick longer than its period.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct TickWork {
+    /// The superposition (Eq. 19), with the stall's mask and the tilt: zero when the input
+    /// was unchanged.
+    pub superpose: Duration,
+    /// Setting the field's input ([`SparseDnf::set_input`]): zero when unchanged.
+    pub set_input: Duration,
+    /// The field's step (Eq. 12-14, the rows of newly active units built in it) and readout
+    /// (Eq. 17); zero on a settled tick.
+    pub step: Duration,
+    /// The field's tracked units after the tick.
+    pub tracked: usize,
+    /// The field's active units (`f(u) > 0`) after the tick.
+    pub active: usize,
+    /// Neighbour rows built in the tick (a unit's first step active after a change of the
+    /// tracked set: [`SparseDnf::rows_built`]).
+    pub rows: u64,
+}
+
 /// The arbiter: skills, tasks, the DNF and the command.
 pub struct Arbiter {
     cfg: Config,
@@ -187,6 +208,7 @@ pub struct Arbiter {
     /// Ticks that skipped the superposition and the field's step (the field settled on an
     /// unchanged input).
     settled_ticks: u64,
+    work: TickWork,
     regime: Regime,
     has_solution: bool,
     ticks: u64,
@@ -242,6 +264,7 @@ impl Arbiter {
             input_key: None,
             readout: None,
             settled_ticks: 0,
+            work: TickWork::default(),
             regime: Regime::Strict,
             has_solution: false,
             ticks: 0,
@@ -397,13 +420,17 @@ impl Arbiter {
     /// field whose last step changed no unit by more than [`SETTLED`] (its fixed point for that
     /// input, to within `SETTLED / (1 - 1 / tau)`, the sum of the steps it skips).
     fn superpose_and_step(&mut self, now: Instant) -> Result<()> {
+        self.work = TickWork::default();
         let key = self.active_key(now, |s, _| s.version);
         let same_input = self.input_key.as_ref() == Some(&key);
         if same_input && self.dnf.last_change() <= SETTLED {
             self.settled_ticks += 1;
+            self.work.tracked = self.dnf.tracked();
+            self.work.active = self.dnf.active_len();
             return Ok(());
         }
         if !same_input {
+            let began = Instant::now();
             let responses: Vec<(f32, &[Unit])> = self
                 .skills
                 .active(now, self.cfg.stale)
@@ -425,11 +452,26 @@ impl Arbiter {
                 }
             }
             self.input_key = Some(key);
+            let superposed = Instant::now();
             self.dnf.set_input(self.input.iter().copied())?;
+            self.work.superpose = superposed - began;
+            self.work.set_input = superposed.elapsed();
         }
+        let began = Instant::now();
+        let rows = self.dnf.rows_built();
         self.dnf.step();
         self.readout = self.dnf.readout_grid();
+        self.work.step = began.elapsed();
+        self.work.rows = self.dnf.rows_built() - rows;
+        self.work.tracked = self.dnf.tracked();
+        self.work.active = self.dnf.active_len();
         Ok(())
+    }
+
+    /// Where the last tick's field work went ([`TickWork`]).
+    #[must_use]
+    pub fn tick_work(&self) -> TickWork {
+        self.work
     }
 
     /// The active skills' `(skill_id, of(slot, header))`, sorted by id: what a tick compares

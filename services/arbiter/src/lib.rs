@@ -17,7 +17,7 @@ mod skills;
 mod stall;
 mod tasks;
 
-pub use arbiter::{Arbiter, Config, Tick};
+pub use arbiter::{Arbiter, Config, Tick, TickWork};
 pub use compose::{ComposeOptions, TaskModel, compose};
 pub use rate::RateMeter;
 pub use refiner::RefineSettings;
@@ -109,6 +109,9 @@ struct Schedule {
     period: Duration,
     next_tick: Instant,
     last_state: Option<Instant>,
+    /// Ticks given up: a stretch more than 10 periods late starts the schedule over from
+    /// the tick it runs, and the ticks it was behind are not run.
+    given_up: u64,
 }
 
 impl Schedule {
@@ -118,6 +121,7 @@ impl Schedule {
             period,
             next_tick: now + period,
             last_state: None,
+            given_up: 0,
         }
     }
 
@@ -144,6 +148,12 @@ impl Schedule {
             (got_state && now + self.period.mul_f64(0.5) >= self.next_tick) || now >= deadline;
         if tick {
             self.next_tick = if now > self.next_tick + self.period * 10 {
+                let behind = (now - self.next_tick).as_nanos() / self.period.as_nanos().max(1);
+                self.given_up += u64::try_from(behind).unwrap_or(u64::MAX);
+                tracing::debug!(
+                    behind_ms = (now - self.next_tick).as_secs_f64() * 1e3,
+                    "the schedule was more than 10 periods late: starting it over"
+                );
                 now + self.period
             } else {
                 self.next_tick + self.period
@@ -167,6 +177,100 @@ struct LoopStats {
     /// period, and the longest.
     overruns: u64,
     longest: Duration,
+    /// The long ticks by the part that took the most of them ([`Part`]).
+    overruns_by_part: [u64; Part::ALL.len()],
+    /// At the first command: when, the ticks so far, and the ticks given up so far. The rate
+    /// from there on is the control loop's with its skills answering, without the start
+    /// (skills loading their files beside the loop).
+    first_command: Option<(Instant, u64, u64)>,
+}
+
+/// The parts of a tick's work, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Part {
+    /// From the wake to the tick: skills joining and leaving, task requests, the state and
+    /// every skill's pending responses.
+    Read,
+    /// The superposition of a changed input ([`TickWork::superpose`]).
+    Superpose,
+    /// Setting the field's input ([`TickWork::set_input`]).
+    SetInput,
+    /// The field's step and readout ([`TickWork::step`]).
+    Step,
+    /// The rest of the tick: the selection, the refinement and the stall watch.
+    Refine,
+    /// Sending the command, selection, input and status.
+    Publish,
+}
+
+impl Part {
+    const ALL: [Part; 6] = [
+        Part::Read,
+        Part::Superpose,
+        Part::SetInput,
+        Part::Step,
+        Part::Refine,
+        Part::Publish,
+    ];
+
+    fn name(self) -> &'static str {
+        match self {
+            Part::Read => "read",
+            Part::Superpose => "superpose",
+            Part::SetInput => "set_input",
+            Part::Step => "step",
+            Part::Refine => "refine",
+            Part::Publish => "publish",
+        }
+    }
+}
+
+/// One tick's work split into its parts (wall time, in [`Part::ALL`]'s order).
+#[derive(Debug, Clone, Copy)]
+struct TickParts {
+    parts: [Duration; Part::ALL.len()],
+    work: TickWork,
+}
+
+impl TickParts {
+    /// From the wake (`woke`), the tick's start (`ticked`), its end (`published_from`) and
+    /// the publication's end (`done`), with the arbiter's own account of the field's work.
+    fn new(
+        woke: Instant,
+        ticked: Instant,
+        published_from: Instant,
+        done: Instant,
+        work: TickWork,
+    ) -> Self {
+        let tick = published_from - ticked;
+        let field = work.superpose + work.set_input + work.step;
+        Self {
+            parts: [
+                ticked - woke,
+                work.superpose,
+                work.set_input,
+                work.step,
+                tick.saturating_sub(field),
+                done - published_from,
+            ],
+            work,
+        }
+    }
+
+    fn total(&self) -> Duration {
+        self.parts.iter().sum()
+    }
+
+    /// The part that took the most.
+    fn largest(&self) -> Part {
+        let mut best = 0;
+        for (k, d) in self.parts.iter().enumerate() {
+            if *d > self.parts[best] {
+                best = k;
+            }
+        }
+        Part::ALL[best]
+    }
 }
 
 impl LoopStats {
@@ -182,11 +286,40 @@ impl LoopStats {
         s
     }
 
-    fn ticked(&mut self, work: Duration, period: Duration) {
+    fn ticked(&mut self, parts: &TickParts, period: Duration) {
+        let work = parts.total();
         if work > period {
             self.overruns += 1;
+            let part = parts.largest();
+            self.overruns_by_part[Part::ALL.iter().position(|p| *p == part).unwrap_or(0)] += 1;
+            tracing::debug!(
+                work_ms = work.as_secs_f64() * 1e3,
+                most = part.name(),
+                read_ms = parts.parts[0].as_secs_f64() * 1e3,
+                superpose_ms = parts.parts[1].as_secs_f64() * 1e3,
+                set_input_ms = parts.parts[2].as_secs_f64() * 1e3,
+                step_ms = parts.parts[3].as_secs_f64() * 1e3,
+                refine_ms = parts.parts[4].as_secs_f64() * 1e3,
+                publish_ms = parts.parts[5].as_secs_f64() * 1e3,
+                tracked = parts.work.tracked,
+                active = parts.work.active,
+                rows = parts.work.rows,
+                "a tick longer than its period"
+            );
         }
         self.longest = self.longest.max(work);
+    }
+
+    /// The long ticks by the part that took the most of each, as `part=count` for the parts
+    /// that had any.
+    fn overruns_by_part(&self) -> String {
+        let parts: Vec<String> = Part::ALL
+            .iter()
+            .zip(&self.overruns_by_part)
+            .filter(|(_, n)| **n > 0)
+            .map(|(p, n)| format!("{}={n}", p.name()))
+            .collect();
+        parts.join(" ")
     }
 }
 
@@ -425,13 +558,31 @@ pub fn run(args: &Args) -> Result<()> {
         if !is_tick {
             continue;
         }
-        let tick = arb.on_tick(now)?;
-        outs.publish(&mut arb, &tick, now)?;
-        stats.ticked(now.elapsed(), schedule.period);
+        tick_and_publish(&mut arb, &mut outs, &mut stats, &schedule, now)?;
     }
     drop(rescan_tx);
     let _ = housekeeper.join();
-    log_stopped(&arb, began, &stats, &mut receipts);
+    log_stopped(&arb, began, &stats, &schedule, &mut receipts);
+    Ok(())
+}
+
+/// One tick woken at `now` and its messages, counted in `stats` by its parts.
+fn tick_and_publish(
+    arb: &mut Arbiter,
+    outs: &mut Outs,
+    stats: &mut LoopStats,
+    schedule: &Schedule,
+    now: Instant,
+) -> Result<()> {
+    let ticked = Instant::now();
+    let tick = arb.on_tick(now)?;
+    let published_from = Instant::now();
+    outs.publish(arb, &tick, now)?;
+    let parts = TickParts::new(now, ticked, published_from, Instant::now(), arb.tick_work());
+    stats.ticked(&parts, schedule.period);
+    if tick.command.is_some() && stats.first_command.is_none() {
+        stats.first_command = Some((now, arb.ticks(), schedule.given_up));
+    }
     Ok(())
 }
 
@@ -498,7 +649,13 @@ impl Receipts {
 }
 
 /// The arbiter's counts since `began`, logged as it stops (the harnesses read them).
-fn log_stopped(arb: &Arbiter, began: Instant, stats: &LoopStats, receipts: &mut Receipts) {
+fn log_stopped(
+    arb: &Arbiter,
+    began: Instant,
+    stats: &LoopStats,
+    schedule: &Schedule,
+    receipts: &mut Receipts,
+) {
     let seconds = began.elapsed().as_secs_f64();
     #[allow(clippy::cast_precision_loss)]
     let rate_hz = arb.ticks() as f64 / seconds.max(1e-9);
@@ -510,8 +667,22 @@ fn log_stopped(arb: &Arbiter, began: Instant, stats: &LoopStats, receipts: &mut 
         missed_states = stats.missed_states,
         overruns = stats.overruns,
         longest_tick_ms = stats.longest.as_secs_f64() * 1e3,
+        overruns_by_part = %stats.overruns_by_part(),
+        ticks_given_up = schedule.given_up,
         "arbiter stopped"
     );
+    if let Some((at, ticks, given_up)) = stats.first_command {
+        let seconds = at.elapsed().as_secs_f64();
+        #[allow(clippy::cast_precision_loss)]
+        let rate_hz = (arb.ticks() - ticks) as f64 / seconds.max(1e-9);
+        tracing::info!(
+            ticks = arb.ticks() - ticks,
+            seconds,
+            rate_hz,
+            ticks_given_up = schedule.given_up - given_up,
+            "arbiter since its first command"
+        );
+    }
     receipts.log();
 }
 
@@ -524,6 +695,31 @@ mod process_tests {
     struct Cli {
         #[command(flatten)]
         args: Args,
+    }
+
+    /// A tick a few periods late is caught up (the next ticks are due at once); one more
+    /// than 10 periods late starts the schedule over and counts the ticks it gave up.
+    #[test]
+    fn the_schedule_catches_up_a_few_late_ticks_and_counts_the_ticks_it_gives_up() {
+        let began = Instant::now();
+        let mut s = Schedule::new(1000.0, began);
+        let ms = Duration::from_millis;
+        // Without a simulator the tick's deadline is its time.
+        assert!(!s.is_tick(false, s.deadline(began), began));
+        assert!(s.is_tick(false, s.deadline(began), began + ms(1)));
+        // 5 ms late: the next ticks are due at once, nothing given up.
+        let late = began + ms(7);
+        assert!(s.is_tick(false, s.deadline(late), late));
+        assert!(s.is_tick(false, s.deadline(late), late));
+        assert_eq!(s.given_up, 0);
+        // At 30 ms (the next tick was due at 4 ms): 26 periods behind, given up.
+        let later = began + ms(30);
+        assert!(s.is_tick(false, s.deadline(later), later));
+        assert_eq!(s.given_up, 26);
+        assert!(
+            !s.is_tick(false, s.deadline(later), later),
+            "started over: next at 31 ms"
+        );
     }
 
     #[test]
@@ -543,9 +739,35 @@ mod process_tests {
         st.took_state(state(8, 3));
         assert_eq!(st.missed_states, 3);
         let period = Duration::from_millis(1);
-        st.ticked(Duration::from_micros(300), period);
-        st.ticked(Duration::from_millis(4), period);
+        let ms = |m: u64| Duration::from_micros(m * 100);
+        let at = Instant::now();
+        // A tick of 0.3 ms, then one of 4 ms whose field step took 2.5 ms of it, then one of
+        // 1.5 ms that waited 1.2 ms before the tick.
+        let step = TickWork {
+            step: ms(25),
+            ..TickWork::default()
+        };
+        let short = TickParts::new(at, at + ms(1), at + ms(2), at + ms(3), TickWork::default());
+        let stepped = TickParts::new(at, at + ms(5), at + ms(35), at + ms(40), step);
+        let waited = TickParts::new(
+            at,
+            at + ms(12),
+            at + ms(14),
+            at + ms(15),
+            TickWork::default(),
+        );
+        assert_eq!(stepped.total(), Duration::from_millis(4));
+        assert_eq!(
+            stepped.parts[4],
+            ms(5),
+            "the tick's 3 ms less the step's 2.5"
+        );
+        st.ticked(&short, period);
+        st.ticked(&stepped, period);
         assert_eq!((st.overruns, st.longest), (1, Duration::from_millis(4)));
+        st.ticked(&waited, period);
+        assert_eq!(st.overruns, 2);
+        assert_eq!(st.overruns_by_part(), "read=1 step=1");
     }
 
     #[test]
