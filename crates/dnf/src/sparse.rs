@@ -33,6 +33,10 @@ use std::hash::{BuildHasherDefault, Hasher};
 /// of 1e-3; the whole box of radius 2 is 78 125 there, where the range search is the faster).
 const MAX_OFFSETS: usize = 4096;
 
+/// A change of the tracked set keeps the built rows when fewer than one unit in this many of
+/// the new set joined it ([`SparseDnf::set_input`]).
+const JOINED_FEW: usize = 8;
+
 /// The offsets of a unit's neighbours within the kernel's box (the unit itself included),
 /// those whose weight reaches the edge floor, in row-major (lexicographic) order.
 #[derive(Debug, Clone)]
@@ -245,6 +249,10 @@ impl SparseDnf {
         }
         let centre = self.kernel[0].powi(i32::try_from(self.shape.len()).unwrap_or(i32::MAX));
         self.min_weight = relative * centre;
+        // Rows carry over changes of the tracked set: those built under another floor go.
+        self.row.fill((usize::MAX, 0));
+        self.nbr.clear();
+        self.nbr_w.clear();
         Ok(self.with_offsets())
     }
 
@@ -279,15 +287,17 @@ impl SparseDnf {
     }
 
     /// Edges of the neighbour graph built so far (each unit's own included): a unit's row is
-    /// built when it first becomes active, and the graph is dropped when the tracked set
-    /// changes.
+    /// built when it first becomes active; when the tracked set changes the rows of the
+    /// active units that stay are kept if few units joined (fewer than one in 8), and all
+    /// are dropped otherwise.
     #[must_use]
     pub fn edges(&self) -> usize {
         self.nbr.len()
     }
 
     /// Neighbour rows built since the field was made (a row is built when its unit first
-    /// becomes active after a change of the tracked set): what a step's cost follows.
+    /// becomes active after a change of the tracked set that dropped the rows): what a
+    /// step's cost follows.
     #[must_use]
     pub fn rows_built(&self) -> u64 {
         self.rows_built
@@ -370,18 +380,36 @@ impl SparseDnf {
             std::mem::swap(&mut self.input, &mut self.next_input);
             return Ok(());
         }
-        // A new tracked set: carry `u` over for the units that stay.
+        // A new tracked set: carry `u` over for the units that stay, and note where each
+        // old unit is in the new set.
         let mut u = Vec::with_capacity(self.next_units.len());
+        let mut new_of_old = vec![u32::MAX; self.units.len()];
+        let mut joined: Vec<(u32, u32)> = Vec::new();
         let mut old = 0;
-        for &i in &self.next_units {
+        for (k, &i) in self.next_units.iter().enumerate() {
             while old < self.units.len() && self.units[old] < i {
                 old += 1;
             }
-            u.push(if old < self.units.len() && self.units[old] == i {
-                self.u[old]
+            if old < self.units.len() && self.units[old] == i {
+                u.push(self.u[old]);
+                #[allow(clippy::cast_possible_truncation)] // positions fit u32 (len does)
+                {
+                    new_of_old[old] = k as u32;
+                }
             } else {
-                self.params.h
-            });
+                u.push(self.params.h);
+                #[allow(clippy::cast_possible_truncation)] // positions fit u32 (len does)
+                joined.push((i, k as u32));
+            }
+        }
+        // A new answer (many units joining) drops every row; a change that only a few units
+        // join (a lower skill's answer on a higher one's units) keeps them.
+        if joined.len() * JOINED_FEW > self.next_units.len() {
+            self.row = vec![(usize::MAX, 0); self.next_units.len()];
+            self.nbr.clear();
+            self.nbr_w.clear();
+        } else {
+            self.carry_rows(&new_of_old, self.next_units.len(), &joined);
         }
         std::mem::swap(&mut self.units, &mut self.next_units);
         std::mem::swap(&mut self.input, &mut self.next_input);
@@ -390,13 +418,77 @@ impl SparseDnf {
         self.lateral = vec![0.0; self.units.len()];
         self.prev = vec![0.0; self.units.len()];
         self.scratch = vec![0.0; self.units.len()];
-        self.row = vec![(usize::MAX, 0); self.units.len()];
-        self.nbr.clear();
-        self.nbr_w.clear();
         self.position.clear();
         self.refresh_output();
         self.last_change = f32::INFINITY;
         Ok(())
+    }
+
+    /// The built rows of the units that stay in a new tracked set, at their new positions
+    /// (`new_of_old[old position]`, `u32::MAX` for a unit that left), with the units that
+    /// left taken out and those that `joined` (`(flat index, new position)`, ascending) within
+    /// the kernel's box put in: the row a new build would give (tested). A lower skill's
+    /// answer on the units of a higher one changes the tracked set that way while a peak
+    /// stands, and the step after it would otherwise build every active unit's row again.
+    /// Only the active units' rows are kept: a step needs only these, and each costs a copy
+    /// and, with units joining, a range search over them.
+    fn carry_rows(&mut self, new_of_old: &[u32], len: usize, joined: &[(u32, u32)]) {
+        let joined_flat: Vec<u32> = joined.iter().map(|j| j.0).collect();
+        let (mut found, mut found_w) = (Vec::new(), Vec::new());
+        let mut coord = std::mem::take(&mut self.coord);
+        let mut row = vec![(usize::MAX, 0); len];
+        let mut nbr = Vec::with_capacity(self.nbr.len());
+        let mut nbr_w = Vec::with_capacity(self.nbr.len());
+        for (o, (&(a, b), &k)) in self.row.iter().zip(new_of_old).enumerate() {
+            if a == usize::MAX || k == u32::MAX || self.out[o] <= 0.0 {
+                continue;
+            }
+            found.clear();
+            found_w.clear();
+            if !joined.is_empty() {
+                let mut rem = self.units[o] as usize;
+                for d in (0..self.shape.len()).rev() {
+                    coord[d] = rem % self.shape[d];
+                    rem /= self.shape[d];
+                }
+                Search {
+                    shape: &self.shape,
+                    strides: &self.strides,
+                    kernel: &self.kernel,
+                    radius: self.radius,
+                    min_weight: self.min_weight,
+                    set: &joined_flat,
+                    out: &mut found,
+                    out_w: &mut found_w,
+                }
+                .run(0, joined_flat.len(), 0, 0, 1.0, &coord);
+            }
+            // Both lists ascend in the new positions: merged, the row is in row-major order.
+            let start = nbr.len();
+            let mut f = 0;
+            for (&i, &w) in self.nbr[a..b].iter().zip(&self.nbr_w[a..b]) {
+                let at = new_of_old[i as usize];
+                if at == u32::MAX {
+                    continue;
+                }
+                while f < found.len() && joined[found[f] as usize].1 < at {
+                    nbr.push(joined[found[f] as usize].1);
+                    nbr_w.push(found_w[f]);
+                    f += 1;
+                }
+                nbr.push(at);
+                nbr_w.push(w);
+            }
+            for (&j, &w) in found[f..].iter().zip(&found_w[f..]) {
+                nbr.push(joined[j as usize].1);
+                nbr_w.push(w);
+            }
+            row[k as usize] = (start, nbr.len());
+        }
+        self.coord = coord;
+        self.row = row;
+        self.nbr = nbr;
+        self.nbr_w = nbr_w;
     }
 
     /// Puts every unit back at rest (`u = h`); the input stays.
@@ -640,7 +732,17 @@ impl SparseDnf {
         if self.offsets.is_some() {
             self.table_row(&coord);
         } else {
-            self.search(0, self.units.len(), 0, 0, 1.0, &coord);
+            Search {
+                shape: &self.shape,
+                strides: &self.strides,
+                kernel: &self.kernel,
+                radius: self.radius,
+                min_weight: self.min_weight,
+                set: &self.units,
+                out: &mut self.nbr,
+                out_w: &mut self.nbr_w,
+            }
+            .run(0, self.units.len(), 0, 0, 1.0, &coord);
         }
         self.row[k] = (start, self.nbr.len());
         self.coord = coord;
@@ -686,11 +788,28 @@ impl SparseDnf {
             }
         }
     }
+}
 
-    /// Adds the tracked units among `units[lo..hi]` (those whose coordinates before `d` are
-    /// the query's neighbours, flat offset `base`) within the radius of `at` in dimensions
+/// The range search over a set of units (ascending flat indices) for the neighbours of one
+/// unit: the positions in the set of those within the kernel's box radius, with the product
+/// of the taps, in row-major order (row-major order is lexicographic in the coordinates, so
+/// each dimension narrows a range of the set, and every empty sub-box is skipped).
+struct Search<'a> {
+    shape: &'a [usize],
+    strides: &'a [usize],
+    kernel: &'a [f32],
+    radius: usize,
+    min_weight: f32,
+    set: &'a [u32],
+    out: &'a mut Vec<u32>,
+    out_w: &'a mut Vec<f32>,
+}
+
+impl Search<'_> {
+    /// Adds the units among `set[lo..hi]` (those whose coordinates before `d` are the
+    /// query's neighbours, flat offset `base`) within the radius of `at` in dimensions
     /// `d..`, with weight `w` times their taps.
-    fn search(&mut self, lo: usize, hi: usize, d: usize, base: usize, w: f32, at: &[usize]) {
+    fn run(&mut self, lo: usize, hi: usize, d: usize, base: usize, w: f32, at: &[usize]) {
         let r = self.radius;
         let first = at[d].saturating_sub(r);
         let last = (at[d] + r).min(self.shape[d] - 1);
@@ -698,8 +817,8 @@ impl SparseDnf {
         for c in first..=last {
             let start = base + c * self.strides[d];
             let end = start + self.strides[d];
-            let a = from + self.units[from..hi].partition_point(|&v| (v as usize) < start);
-            let b = a + self.units[a..hi].partition_point(|&v| (v as usize) < end);
+            let a = from + self.set[from..hi].partition_point(|&v| (v as usize) < start);
+            let b = a + self.set[a..hi].partition_point(|&v| (v as usize) < end);
             from = b;
             if a == b {
                 continue;
@@ -716,10 +835,10 @@ impl SparseDnf {
             }
             if d + 1 == self.shape.len() {
                 #[allow(clippy::cast_possible_truncation)] // positions fit u32
-                self.nbr.push(a as u32);
-                self.nbr_w.push(wc);
+                self.out.push(a as u32);
+                self.out_w.push(wc);
             } else {
-                self.search(a, b, d + 1, start, wc, at);
+                self.run(a, b, d + 1, start, wc, at);
             }
         }
     }
@@ -853,6 +972,103 @@ mod tests {
                 assert!(fields[0].rows_built() > 0);
             }
         }
+        assert!(compared > 100_000, "{compared}");
+    }
+
+    /// Every built row of `f` is the row a new build gives now (the same neighbours in the
+    /// same order, the same weights bit for bit); returns the edges compared.
+    fn rows_are_new_builds(f: &SparseDnf) -> usize {
+        let mut fresh = f.clone();
+        fresh.row.fill((usize::MAX, 0));
+        fresh.nbr.clear();
+        fresh.nbr_w.clear();
+        fresh.position.clear();
+        let mut compared = 0;
+        for k in 0..f.units.len() {
+            let (a, b) = f.row[k];
+            if a == usize::MAX {
+                continue;
+            }
+            fresh.build_row(k);
+            let (c, d) = fresh.row[k];
+            assert_eq!(f.nbr[a..b], fresh.nbr[c..d], "row {k}");
+            let w: Vec<u32> = f.nbr_w[a..b].iter().map(|w| w.to_bits()).collect();
+            let v: Vec<u32> = fresh.nbr_w[c..d].iter().map(|w| w.to_bits()).collect();
+            assert_eq!(w, v, "row {k} weights");
+            compared += b - a;
+        }
+        compared
+    }
+
+    /// Rows kept over a change of the tracked set are the rows a new build gives, and the
+    /// field steps bit for bit as one that drops every row at each change: with the range
+    /// search and with the neighbour table, through a new input (rows dropped), inputs that
+    /// shrink (units leave) and one that a few units join.
+    #[test]
+    fn carried_rows_change_nothing() {
+        let p = DnfParams::selective();
+        let (mut carried, mut carried_joined, mut compared) = (0, 0, 0);
+        for (shape, edge) in [
+            (vec![8usize, 7, 6, 8, 7], 0.0f32),
+            (vec![8, 7, 6, 8, 7], 1e-3),
+        ] {
+            let mut a = SparseDnf::new(&shape, p, 0.05).unwrap();
+            if edge > 0.0 {
+                a = a.with_edge_floor(edge).unwrap();
+                assert!(a.offsets.is_some());
+            }
+            let mut b = a.clone();
+            for seed in 0..3u64 {
+                let whole = humps(&shape, 3, seed + 40);
+                for phase in 0..4usize {
+                    // Phase 0: a new input; 1: the same thinned (units only leave); 2: a few
+                    // join again; 3: thinned more.
+                    let keep = |i: usize| match phase {
+                        0 => !i.is_multiple_of(11),
+                        1 => !i.is_multiple_of(11) && !i.is_multiple_of(3),
+                        2 => !i.is_multiple_of(3),
+                        _ => !i.is_multiple_of(3) && !i.is_multiple_of(4),
+                    };
+                    let input: Vec<(u32, f32)> = whole
+                        .iter()
+                        .copied()
+                        .filter(|(i, _)| keep(*i as usize))
+                        .collect();
+                    let rows_before = a.rows_built();
+                    a.set_input(input.iter().copied()).unwrap();
+                    b.set_input(input.iter().copied()).unwrap();
+                    assert_eq!(a.units, b.units);
+                    if phase > 0 {
+                        let kept = a.row.iter().filter(|r| r.0 != usize::MAX).count();
+                        carried += kept;
+                        if phase == 2 {
+                            carried_joined += kept;
+                        }
+                    }
+                    b.row.fill((usize::MAX, 0));
+                    b.nbr.clear();
+                    b.nbr_w.clear();
+                    for step in 0..40 {
+                        a.step();
+                        b.step();
+                        let ua: Vec<u32> = a.u.iter().map(|u| u.to_bits()).collect();
+                        let ub: Vec<u32> = b.u.iter().map(|u| u.to_bits()).collect();
+                        assert_eq!(ua, ub, "{shape:?} seed {seed} phase {phase} step {step}");
+                        assert_eq!(a.readout_grid(), b.readout_grid());
+                        if step % 13 == 0 {
+                            compared += rows_are_new_builds(&a);
+                        }
+                    }
+                    assert!(a.rows_built() > rows_before || phase > 0);
+                }
+            }
+        }
+        // Only active units' rows are kept: a few hundred a change here.
+        assert!(carried > 500, "rows kept over a change: {carried}");
+        assert!(
+            carried_joined > 100,
+            "kept as units joined: {carried_joined}"
+        );
         assert!(compared > 100_000, "{compared}");
     }
 
