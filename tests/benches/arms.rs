@@ -413,6 +413,8 @@ fn reach_run(
             .find_map(|w| w.strip_prefix(&format!("{key}=")))
             .and_then(|v| v.parse().ok())
     };
+    // A logged number, NaN when the line lacks it (the row then says so).
+    let num = |line: &str, key: &str| field(line, key).unwrap_or(f64::NAN);
     if let Some(l) = log.lines().find(|l| l.contains("state->command latency")) {
         let (c, s) = (
             field(l, "commands").unwrap_or(0.0),
@@ -421,17 +423,17 @@ fn reach_run(
         rows.push(("commands_per_s".into(), format!("{:.0}", c / s)));
         rows.push((
             "state_to_command_p50_us".into(),
-            format!("{:.0}", field(l, "p50_us").unwrap_or(f64::NAN)),
+            format!("{:.0}", num(l, "p50_us")),
         ));
         rows.push((
             "state_to_command_p99_us".into(),
-            format!("{:.0}", field(l, "p99_us").unwrap_or(f64::NAN)),
+            format!("{:.0}", num(l, "p99_us")),
         ));
     }
     if let Some(l) = log.lines().find(|l| l.contains("arbiter stopped")) {
         rows.push((
             "arbiter_ticks_per_s".into(),
-            format!("{:.0}", field(l, "rate_hz").unwrap_or(f64::NAN)),
+            format!("{:.0}", num(l, "rate_hz")),
         ));
         // Where the ticks went: the simulator's states the arbiter never took (it was busy
         // or not scheduled), ticks longer than a period and the longest.
@@ -452,15 +454,15 @@ fn reach_run(
             "arbiter_overruns_longest_ms".into(),
             format!(
                 "{:.0} / {:.1}",
-                field(l, "overruns").unwrap_or(f64::NAN),
-                field(l, "longest_tick_ms").unwrap_or(f64::NAN)
+                num(l, "overruns"),
+                num(l, "longest_tick_ms")
             ),
         ));
         // The ticks a stretch more than 10 periods late gave up, and the long ticks by the
         // part of the tick that took the most of each.
         rows.push((
             "arbiter_ticks_given_up".into(),
-            format!("{:.0}", field(l, "ticks_given_up").unwrap_or(f64::NAN)),
+            format!("{:.0}", num(l, "ticks_given_up")),
         ));
         if let Some(by) = l.split("overruns_by_part=").nth(1) {
             let by = by.split(" ticks_given_up").next().unwrap_or(by);
@@ -476,8 +478,8 @@ fn reach_run(
             "arbiter_ticks_per_s_commanding".into(),
             format!(
                 "{:.1} ({:.0} given up)",
-                field(l, "rate_hz").unwrap_or(f64::NAN),
-                field(l, "ticks_given_up").unwrap_or(f64::NAN)
+                num(l, "rate_hz"),
+                num(l, "ticks_given_up")
             ),
         ));
     }

@@ -116,6 +116,12 @@ fn plateau_forming(
     longest
 }
 
+/// The middle of `v` once sorted.
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
 /// The dense field's step (median of 5) on `input`, and the distance of its settled readout
 /// from the sparse field's `s` (grid steps).
 fn dense(shape: &[usize], p: DnfParams, input: &[(u32, f32)], s: &SparseDnf) -> (f64, String) {
@@ -131,7 +137,7 @@ fn dense(shape: &[usize], p: DnfParams, input: &[(u32, f32)], s: &SparseDnf) -> 
         d.step(&dense_in).unwrap();
         dense_steps.push(t.elapsed().as_secs_f64() * 1e3);
     }
-    dense_steps.sort_by(f64::total_cmp);
+    let step_ms = median(&mut dense_steps);
     d.run_until_settled(&dense_in, 3000, 1e-6).unwrap();
     let agree = match (d.readout_grid(), s.readout_grid()) {
         (Some(a), Some(b)) => {
@@ -145,7 +151,7 @@ fn dense(shape: &[usize], p: DnfParams, input: &[(u32, f32)], s: &SparseDnf) -> 
         }
         (a, b) => format!("{} / {}", a.is_some(), b.is_some()),
     };
-    (dense_steps[2], agree)
+    (step_ms, agree)
 }
 
 fn main() {
@@ -219,10 +225,6 @@ fn main() {
             s.step();
             settled.push(t.elapsed().as_secs_f64() * 1e3);
         }
-        let median = |v: &mut Vec<f64>| {
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        };
         let (fm, sm) = (median(&mut forming), median(&mut settled));
         // A new answer to the settled field, as the arbiter meets it when a skill re-answers:
         // the values a few per cent off (units cross the floor, so the tracked set changes and
@@ -246,9 +248,9 @@ fn main() {
         // shows as a first slower than the median.
         let first_new = renew[0];
         let nm = median(&mut renew);
+        let plateau = plateau_forming(&shape, p, floor, edge_floor, &input);
         // The dense field (no edge floor): a few steps for the time, then settled for the
         // readout; measured once per size.
-        let plateau = plateau_forming(&shape, p, floor, edge_floor, &input);
         let (dm, agree) = if edge_floor == 0.0 {
             dense(&shape, p, &input, &s)
         } else {

@@ -446,22 +446,8 @@ impl SparseDnf {
             found.clear();
             found_w.clear();
             if !joined.is_empty() {
-                let mut rem = self.units[o] as usize;
-                for d in (0..self.shape.len()).rev() {
-                    coord[d] = rem % self.shape[d];
-                    rem /= self.shape[d];
-                }
-                Search {
-                    shape: &self.shape,
-                    strides: &self.strides,
-                    kernel: &self.kernel,
-                    radius: self.radius,
-                    min_weight: self.min_weight,
-                    set: &joined_flat,
-                    out: &mut found,
-                    out_w: &mut found_w,
-                }
-                .run(0, joined_flat.len(), 0, 0, 1.0, &coord);
+                self.coords_into(self.units[o], &mut coord);
+                self.search_into(&joined_flat, &coord, &mut found, &mut found_w);
             }
             // Both lists ascend in the new positions: merged, the row is in row-major order.
             let start = nbr.len();
@@ -721,37 +707,52 @@ impl SparseDnf {
     /// the coordinates), one dimension at a time, that skips every empty sub-box. Both give
     /// the same row (tested).
     fn build_row(&mut self, k: usize) {
-        let nd = self.shape.len();
         let mut coord = std::mem::take(&mut self.coord);
-        let mut rem = self.units[k] as usize;
-        for d in (0..nd).rev() {
-            coord[d] = rem % self.shape[d];
-            rem /= self.shape[d];
-        }
+        self.coords_into(self.units[k], &mut coord);
         let start = self.nbr.len();
         if self.offsets.is_some() {
-            self.table_row(&coord);
+            self.table_row(self.units[k] as usize, &coord);
         } else {
-            Search {
-                shape: &self.shape,
-                strides: &self.strides,
-                kernel: &self.kernel,
-                radius: self.radius,
-                min_weight: self.min_weight,
-                set: &self.units,
-                out: &mut self.nbr,
-                out_w: &mut self.nbr_w,
-            }
-            .run(0, self.units.len(), 0, 0, 1.0, &coord);
+            let (mut nbr, mut nbr_w) = (
+                std::mem::take(&mut self.nbr),
+                std::mem::take(&mut self.nbr_w),
+            );
+            self.search_into(&self.units, &coord, &mut nbr, &mut nbr_w);
+            (self.nbr, self.nbr_w) = (nbr, nbr_w);
         }
         self.row[k] = (start, self.nbr.len());
         self.coord = coord;
         self.rows_built += 1;
     }
 
-    /// The row of the unit at `at` from the neighbour table: each offset inside the grid
-    /// whose unit is tracked, in the table's (row-major) order.
-    fn table_row(&mut self, at: &[usize]) {
+    /// The grid coordinates of the unit at flat index `flat`, into `coord`.
+    fn coords_into(&self, flat: u32, coord: &mut [usize]) {
+        let mut rem = flat as usize;
+        for d in (0..self.shape.len()).rev() {
+            coord[d] = rem % self.shape[d];
+            rem /= self.shape[d];
+        }
+    }
+
+    /// Appends to `out` and `out_w` the neighbours of the unit at `at` among `set`
+    /// (ascending flat indices): their positions in `set` and weights, by the range search.
+    fn search_into(&self, set: &[u32], at: &[usize], out: &mut Vec<u32>, out_w: &mut Vec<f32>) {
+        Search {
+            shape: &self.shape,
+            strides: &self.strides,
+            kernel: &self.kernel,
+            radius: self.radius,
+            min_weight: self.min_weight,
+            set,
+            out,
+            out_w,
+        }
+        .run(0, set.len(), 0, 0, 1.0, at);
+    }
+
+    /// The row of the unit at flat index `unit` (coordinates `at`) from the neighbour table:
+    /// each offset inside the grid whose unit is tracked, in the table's (row-major) order.
+    fn table_row(&mut self, unit: usize, at: &[usize]) {
         let Some(t) = self.offsets.as_ref() else {
             return;
         };
@@ -768,7 +769,6 @@ impl SparseDnf {
             .iter()
             .zip(&self.shape)
             .all(|(&c, &n)| c >= r && c + r < n);
-        let unit: usize = at.iter().zip(&self.strides).map(|(c, s)| c * s).sum();
         for ((delta, &w), &o) in t.delta.chunks_exact(nd).zip(&t.weight).zip(&t.flat) {
             // A unit a radius from every border has its whole box inside the grid.
             if !inside
@@ -952,27 +952,30 @@ mod tests {
                     let [a, b] = &fields;
                     assert_eq!(a.units, b.units);
                     for k in 0..a.units.len() {
-                        let (ra, rb) = (a.row[k], b.row[k]);
-                        assert_eq!(ra.0 == usize::MAX, rb.0 == usize::MAX, "row {k} built");
-                        if ra.0 == usize::MAX {
-                            continue;
-                        }
-                        assert_eq!(a.nbr[ra.0..ra.1], b.nbr[rb.0..rb.1], "{shape:?} row {k}");
-                        let wa: Vec<u32> =
-                            a.nbr_w[ra.0..ra.1].iter().map(|w| w.to_bits()).collect();
-                        let wb: Vec<u32> =
-                            b.nbr_w[rb.0..rb.1].iter().map(|w| w.to_bits()).collect();
-                        assert_eq!(wa, wb, "{shape:?} row {k} weights");
-                        compared += ra.1 - ra.0;
+                        let (ra, rb) = (row_bits(a, k), row_bits(b, k));
+                        assert_eq!(ra, rb, "{shape:?} row {k}");
+                        compared += ra.map_or(0, |(n, _)| n.len());
                     }
-                    let ua: Vec<u32> = a.u.iter().map(|u| u.to_bits()).collect();
-                    let ub: Vec<u32> = b.u.iter().map(|u| u.to_bits()).collect();
-                    assert_eq!(ua, ub, "{shape:?}: the fields stepped apart");
+                    assert_eq!(u_bits(a), u_bits(b), "{shape:?}: the fields stepped apart");
                 }
                 assert!(fields[0].rows_built() > 0);
             }
         }
         assert!(compared > 100_000, "{compared}");
+    }
+
+    /// Unit `k`'s row, if built: its neighbours' positions and their weights' bits.
+    fn row_bits(f: &SparseDnf, k: usize) -> Option<(Vec<u32>, Vec<u32>)> {
+        let (a, b) = f.row[k];
+        (a != usize::MAX).then(|| {
+            let w = f.nbr_w[a..b].iter().map(|w| w.to_bits()).collect();
+            (f.nbr[a..b].to_vec(), w)
+        })
+    }
+
+    /// The bits of every tracked unit's `u`.
+    fn u_bits(f: &SparseDnf) -> Vec<u32> {
+        f.u.iter().map(|u| u.to_bits()).collect()
     }
 
     /// Every built row of `f` is the row a new build gives now (the same neighbours in the
@@ -985,17 +988,12 @@ mod tests {
         fresh.position.clear();
         let mut compared = 0;
         for k in 0..f.units.len() {
-            let (a, b) = f.row[k];
-            if a == usize::MAX {
+            let Some(kept) = row_bits(f, k) else {
                 continue;
-            }
+            };
             fresh.build_row(k);
-            let (c, d) = fresh.row[k];
-            assert_eq!(f.nbr[a..b], fresh.nbr[c..d], "row {k}");
-            let w: Vec<u32> = f.nbr_w[a..b].iter().map(|w| w.to_bits()).collect();
-            let v: Vec<u32> = fresh.nbr_w[c..d].iter().map(|w| w.to_bits()).collect();
-            assert_eq!(w, v, "row {k} weights");
-            compared += b - a;
+            compared += kept.0.len();
+            assert_eq!(Some(kept), row_bits(&fresh, k), "row {k}");
         }
         compared
     }
@@ -1051,15 +1049,19 @@ mod tests {
                     for step in 0..40 {
                         a.step();
                         b.step();
-                        let ua: Vec<u32> = a.u.iter().map(|u| u.to_bits()).collect();
-                        let ub: Vec<u32> = b.u.iter().map(|u| u.to_bits()).collect();
-                        assert_eq!(ua, ub, "{shape:?} seed {seed} phase {phase} step {step}");
+                        assert_eq!(
+                            u_bits(&a),
+                            u_bits(&b),
+                            "{shape:?} seed {seed} phase {phase} step {step}"
+                        );
                         assert_eq!(a.readout_grid(), b.readout_grid());
                         if step % 13 == 0 {
                             compared += rows_are_new_builds(&a);
                         }
                     }
-                    assert!(a.rows_built() > rows_before || phase > 0);
+                    if phase == 0 {
+                        assert!(a.rows_built() > rows_before, "a new input builds rows");
+                    }
                 }
             }
         }

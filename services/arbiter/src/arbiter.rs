@@ -163,7 +163,7 @@ pub struct TickWork {
     /// The field's active units (`f(u) > 0`) after the tick.
     pub active: usize,
     /// Neighbour rows built in the tick (a unit's first step active after a change of the
-    /// tracked set: [`SparseDnf::rows_built`]).
+    /// tracked set that dropped the rows: [`SparseDnf::rows_built`]).
     pub rows: u64,
 }
 

@@ -185,7 +185,8 @@ struct LoopStats {
     first_command: Option<(Instant, u64, u64)>,
 }
 
-/// The parts of a tick's work, in order.
+/// The parts of a tick's work, in order (a part's discriminant is its place in
+/// [`Part::ALL`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Part {
     /// From the wake to the tick: skills joining and leaving, task requests, the state and
@@ -261,7 +262,7 @@ impl TickParts {
         self.parts.iter().sum()
     }
 
-    /// The part that took the most.
+    /// The part that took the most (the first of equals).
     fn largest(&self) -> Part {
         let mut best = 0;
         for (k, d) in self.parts.iter().enumerate() {
@@ -291,7 +292,7 @@ impl LoopStats {
         if work > period {
             self.overruns += 1;
             let part = parts.largest();
-            self.overruns_by_part[Part::ALL.iter().position(|p| *p == part).unwrap_or(0)] += 1;
+            self.overruns_by_part[part as usize] += 1;
             tracing::debug!(
                 work_ms = work.as_secs_f64() * 1e3,
                 most = part.name(),
